@@ -1,0 +1,55 @@
+# fingersynth — data-driven finger motion synthesis with interactions.
+# Layers (an arrow means "may link"): service -> synth -> index -> core; ingest -> index -> core;
+# clients -> proto. core/index/ingest/synth never see gRPC or protobuf.
+cmake_minimum_required(VERSION 3.25)
+# C is enabled because FindHDF5 needs it.
+project(fingersynth VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(FINGERSYNTH_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(FINGERSYNTH_BUILD_BENCHMARKS "Build the benchmarks" ON)
+option(FINGERSYNTH_WERROR "Treat warnings as errors" OFF)
+set(FINGERSYNTH_SANITIZE "" CACHE STRING "Sanitizer to build with: '', address, undefined, thread")
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_C_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+# Warnings for our own targets only (third-party headers are SYSTEM includes).
+add_library(fingersynth_warnings INTERFACE)
+target_compile_options(fingersynth_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=local
+                       $<$<BOOL:${FINGERSYNTH_WERROR}>:-Werror>)
+if(FINGERSYNTH_SANITIZE)
+  add_compile_options(-fsanitize=${FINGERSYNTH_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${FINGERSYNTH_SANITIZE})
+endif()
+
+# Dependencies: all from Debian's packages (scripts/install_deps.sh lists them).
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)   # before CGAL: its FindEigen3 defines no target
+find_package(CGAL REQUIRED)
+find_package(absl REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(tools)
+
+if(FINGERSYNTH_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(FINGERSYNTH_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,80 @@
+// Geometry queries against a triangle mesh: closest point, outward normal, signed distance, and the
+// penetration of a capsule (a finger bone) into the mesh.
+//
+// This is fingersynth's only window onto CGAL: geometry.cc (and the CGAL part of mesh loading) are the only
+// translation units that include CGAL headers. A MeshGeometry is built once (AABB tree over the triangles)
+// and is then immutable: const queries are safe from any number of threads.
+//
+// Sign convention: signed distance is negative inside the solid, positive outside, in metres.
+// - Closed meshes: the sign comes from an exact inside test (ray parity on the AABB tree).
+// - Open meshes (e.g. cup1.obj, which has a small hole): there is no inside; the sign comes from the
+//   angle-weighted pseudo-normal of the closest feature (face, edge or vertex), which is exact for closed
+//   manifold meshes and, near an open mesh's surface, says which side of the surface the point lies on.
+#pragma once
+
+#include <memory>
+
+#include "core/math.h"
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace fingersynth {
+
+struct SurfacePoint {
+  double signed_distance = 0;     // metres, < 0 inside
+  Vec3 closest = Vec3::Zero();    // closest point on the surface
+  Vec3 normal = Vec3::UnitZ();    // unit outward normal there (pseudo-normal of the closest feature)
+  int face = -1;                  // closest triangle
+};
+
+struct CapsulePenetration {
+  // Deepest penetration of the capsule into the solid, metres: max over the axis of (radius − signed
+  // distance), clamped at 0. 0 means the capsule does not penetrate.
+  double depth = 0;
+  // Smallest signed distance of the capsule's surface to the mesh: min over the axis of (sd − radius).
+  // Negative when penetrating (then depth == −clearance).
+  double clearance = 0;
+  double s = 0;                   // parameter in [0, 1] along a→b of the deepest axis point
+  Vec3 axis_point = Vec3::Zero(); // that point
+  SurfacePoint surface;           // the surface query there
+};
+
+struct CapsuleQueryOptions {
+  // Axis points examined before refinement (≥ 2; includes both ends).
+  int samples = 5;
+  // Golden-section refinement steps around the best sample (≥ 0); each adds one distance query.
+  int refine_steps = 8;
+  absl::Status Validate() const;
+};
+
+class MeshGeometry {
+ public:
+  // Builds the search structures. Fails on an empty or invalid mesh.
+  static absl::StatusOr<std::shared_ptr<const MeshGeometry>> Build(TriangleMesh mesh);
+  ~MeshGeometry();
+  MeshGeometry(const MeshGeometry&) = delete;
+  MeshGeometry& operator=(const MeshGeometry&) = delete;
+
+  const TriangleMesh& mesh() const { return mesh_; }
+  bool closed() const { return mesh_.closed(); }
+  const Eigen::AlignedBox3d& bounds() const { return bounds_; }
+
+  // All positions in the mesh's own frame.
+  SurfacePoint Query(const Vec3& p) const;
+  double SignedDistance(const Vec3& p) const { return Query(p).signed_distance; }
+  // Inside test: exact for closed meshes, pseudo-normal sign for open ones.
+  bool Inside(const Vec3& p) const;
+  // Capsule with axis a→b and radius r. Uses the bounding box to skip far capsules cheaply (then depth = 0
+  // and clearance is a lower bound: the distance to the box minus r).
+  CapsulePenetration Capsule(const Vec3& a, const Vec3& b, double radius,
+                             const CapsuleQueryOptions& options = {}) const;
+
+ private:
+  struct Impl;
+  explicit MeshGeometry(TriangleMesh mesh);
+  TriangleMesh mesh_;
+  Eigen::AlignedBox3d bounds_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fingersynth

@@ -1,0 +1,27 @@
+include(GoogleTest)
+
+# Path of the read-only real data (../shared/data beside the checkout); tests that need it fail under
+# CI=true when it is missing and skip with a message elsewhere (tests/test_data.h).
+set(FINGERSYNTH_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Real test data")
+
+add_library(fingersynth_test_support INTERFACE)
+target_include_directories(fingersynth_test_support INTERFACE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(fingersynth_test_support INTERFACE
+  FINGERSYNTH_DATA_DIR="${FINGERSYNTH_DATA_DIR}"
+  FINGERSYNTH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(fingersynth_test_support INTERFACE GTest::gtest GTest::gtest_main fingersynth_warnings)
+
+# One executable per test file: tests/<layer>/<name>_test.cc -> <layer>_<name>_test.
+function(fingersynth_add_tests layer)
+  file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/*_test.cc)
+  foreach(src ${test_sources})
+    get_filename_component(name ${src} NAME_WE)
+    set(target ${layer}_${name})
+    add_executable(${target} ${src})
+    target_link_libraries(${target} PRIVATE fingersynth_test_support ${ARGN})
+    gtest_discover_tests(${target} DISCOVERY_MODE PRE_TEST
+                         PROPERTIES ENVIRONMENT "FINGERSYNTH_DATA_DIR=${FINGERSYNTH_DATA_DIR}")
+  endforeach()
+endfunction()
+
+fingersynth_add_tests(core fingersynth::core nlohmann_json::nlohmann_json)
