@@ -26,7 +26,7 @@ endif()
 
 # Warnings for our own targets only (third-party headers are SYSTEM includes).
 add_library(fingersynth_warnings INTERFACE)
-target_compile_options(fingersynth_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=local
+target_compile_options(fingersynth_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=local -Wno-missing-field-initializers
                        $<$<BOOL:${FINGERSYNTH_WERROR}>:-Werror>)
 if(FINGERSYNTH_SANITIZE)
   add_compile_options(-fsanitize=${FINGERSYNTH_SANITIZE} -fno-omit-frame-pointer)

@@ -10,6 +10,15 @@
 // - Open meshes (e.g. cup1.obj, which has a small hole): there is no inside; the sign comes from the
 //   angle-weighted pseudo-normal of the closest feature (face, edge or vertex), which is exact for closed
 //   manifold meshes and, near an open mesh's surface, says which side of the surface the point lies on.
+//   Points whose closest feature is an open boundary edge take the side of that edge's face plane (a point
+//   exactly in that plane counts as outside), so e.g. for a box without its lid the column above the
+//   opening, inside the walls' planes, reads as inside.
+// - Points exactly on the surface count as inside. A closed mesh whose faces are all oriented inward
+//   (negative signed volume) gets its normals flipped so that they point out of the solid.
+// - Non-finite query points give signed_distance = NaN and face = -1.
+//
+// Implementation notes: closest points use our own traversal traits over CGAL's AABB tree (closest child
+// first, no hint KD-tree), which are allocation-free and report the closest feature for the pseudo-normal.
 #pragma once
 
 #include <memory>
@@ -44,6 +53,9 @@ struct CapsuleQueryOptions {
   int samples = 5;
   // Golden-section refinement steps around the best sample (≥ 0); each adds one distance query.
   int refine_steps = 8;
+  // Skip capsules whose axis is farther than the radius from the mesh's bounding box (see Capsule()).
+  // Added for tests and callers that want the sampled clearance even for far capsules.
+  bool cull_with_bounds = true;
   absl::Status Validate() const;
 };
 
@@ -65,7 +77,9 @@ class MeshGeometry {
   // Inside test: exact for closed meshes, pseudo-normal sign for open ones.
   bool Inside(const Vec3& p) const;
   // Capsule with axis a→b and radius r. Uses the bounding box to skip far capsules cheaply (then depth = 0
-  // and clearance is a lower bound: the distance to the box minus r).
+  // and clearance is a lower bound: the distance to the box minus r; s and axis_point are the axis point
+  // nearest the box and surface.face is -1). Options out of range are clamped (samples to [2, 1000],
+  // refine_steps to [0, 200]). Non-finite a, b or r, or r < 0, give depth = clearance = NaN.
   CapsulePenetration Capsule(const Vec3& a, const Vec3& b, double radius,
                              const CapsuleQueryOptions& options = {}) const;
 

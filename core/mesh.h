@@ -9,7 +9,9 @@
 // is closed (every edge shared by exactly two faces); cup1.obj of the ManipNet release is not.
 #pragma once
 
+#include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "core/math.h"
@@ -25,6 +27,9 @@ struct MeshLoadOptions {
   // Upper bound on vertices and on faces; larger files are refused rather than exhausting memory.
   int max_vertices = 5'000'000;
   int max_faces = 10'000'000;
+  // Files larger than this (bytes) are refused before being read (≥ 0). Added with the loaders: a bound on
+  // vertices and faces alone does not stop a huge file of comments or normals from being read into memory.
+  std::int64_t max_file_bytes = std::int64_t{1} << 30;
 
   absl::Status Validate() const;
 };

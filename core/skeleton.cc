@@ -2,8 +2,8 @@
 
 namespace fingersynth {
 
-std::string_view ChannelName(ChannelType c) {
-  static constexpr std::string_view kNames[] = {"Xposition", "Yposition", "Zposition",
+const char* ChannelName(ChannelType c) {
+  static constexpr const char* kNames[] = {"Xposition", "Yposition", "Zposition",
                                                 "Xrotation", "Yrotation", "Zrotation"};
   return kNames[static_cast<int>(c)];
 }

@@ -18,7 +18,7 @@ enum class ChannelType : unsigned char { kXposition, kYposition, kZposition, kXr
 inline bool IsRotation(ChannelType c) { return c >= ChannelType::kXrotation; }
 // Axis 0/1/2 of a position or rotation channel.
 inline Axis ChannelAxis(ChannelType c) { return static_cast<int>(c) % 3; }
-std::string_view ChannelName(ChannelType c);  // "Xposition", ...
+const char* ChannelName(ChannelType c);  // "Xposition", ...
 
 struct Joint {
   std::string name;

@@ -32,7 +32,7 @@
 namespace fingersynth {
 
 // Prefixes a status message with context ("take.json: " + message); keeps the code.
-inline absl::Status WithContext(const absl::Status& s, std::string_view context) {
+inline absl::Status WithContext(const absl::Status& s, const std::string& context) {
   if (s.ok()) return s;
   return absl::Status(s.code(), absl::StrCat(context, ": ", s.message()));
 }

@@ -1,0 +1,144 @@
+#include "core/correction.h"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+namespace fingersynth {
+
+absl::Status CorrectionOptions::Validate() const {
+  if (!(tolerance_m >= 0 && std::isfinite(tolerance_m))) {
+    return absl::InvalidArgumentError("correction.tolerance_m must be finite and ≥ 0");
+  }
+  if (!(contact_margin_m >= 0 && std::isfinite(contact_margin_m))) {
+    return absl::InvalidArgumentError("correction.contact_margin_m must be finite and ≥ 0");
+  }
+  if (max_passes_per_finger < 1) return absl::InvalidArgumentError("correction.max_passes_per_finger must be ≥ 1");
+  if (!(palm_fraction_of_first_bone >= 0 && palm_fraction_of_first_bone < 1)) {
+    return absl::InvalidArgumentError("correction.palm_fraction_of_first_bone must be in [0, 1)");
+  }
+  FS_RETURN_IF_ERROR(ik.Validate());
+  return capsule.Validate();
+}
+
+double RotationDifferenceNorm(const Quat& a, const Quat& b) {
+  return 2.0 * std::sqrt(2.0) * std::sin(0.5 * GeodesicAngle(a, b));
+}
+
+WorldPenetration DeepestPenetration(const Capsule& capsule, std::span<const PlacedCollider> colliders,
+                                    const CapsuleQueryOptions& options) {
+  WorldPenetration best;
+  for (size_t c = 0; c < colliders.size(); ++c) {
+    const PlacedCollider& pc = colliders[c];
+    const CapsulePenetration p =
+        pc.geometry->Capsule(pc.inverse * capsule.a, pc.inverse * capsule.b, capsule.radius, options);
+    if (p.depth > best.depth) {
+      best.depth = p.depth;
+      best.collider = static_cast<int>(c);
+      best.s = p.s;
+      best.axis_point = pc.pose * p.axis_point;
+      best.normal = pc.pose.linear() * p.surface.normal;
+      best.surface = pc.pose * p.surface.closest;
+    }
+  }
+  return best;
+}
+
+namespace {
+
+// Deepest penetrating capsule of a finger in a given pose; `s` is returned along the whole bone.
+struct FingerDeepest {
+  WorldPenetration pen;
+  int bone = -1;
+};
+
+FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<Vec3>& points,
+                          std::span<const PlacedCollider> colliders, const CorrectionOptions& options,
+                          std::vector<Capsule>* scratch) {
+  scratch->clear();
+  model.FingerCapsules(finger, points, scratch);
+  FingerDeepest d;
+  const double f = options.palm_fraction_of_first_bone;
+  for (Capsule c : *scratch) {
+    if (c.bone == 0) c.a += f * (c.b - c.a);
+    WorldPenetration p = DeepestPenetration(c, colliders, options.capsule);
+    if (c.bone == 0) p.s = f + p.s * (1 - f);
+    if (p.depth > d.pen.depth) {
+      d.pen = p;
+      d.bone = c.bone;
+    }
+  }
+  return d;
+}
+
+}  // namespace
+
+FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
+                               const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                               const CorrectionOptions& options) {
+  const FingerChainModel& chain = model.chain(finger);
+  FingerCorrection out;
+  out.rotations = rotations;
+  std::vector<Capsule> scratch;
+  std::vector<Vec3> points = ChainPositions(chain, base, out.rotations);
+  FingerDeepest deepest = FindDeepest(model, finger, points, colliders, options, &scratch);
+  out.depth_before = deepest.pen.depth;
+  std::vector<Quat> best_rotations = out.rotations;
+  double best_depth = deepest.pen.depth;
+  const int n = chain.size();
+  FingerChainModel sub;
+  std::vector<Quat> sub_initial;
+  while (deepest.pen.depth > options.tolerance_m && out.passes < options.max_passes_per_finger) {
+    ++out.passes;
+    int bone = deepest.bone;
+    double s = deepest.pen.s;
+    if (s < 1e-3 && bone > 0) {  // the joint itself: the end of the previous bone
+      --bone;
+      s = 1.0;
+    }
+    const double radius = model.radius(finger, deepest.bone);
+    const Vec3 target = deepest.pen.surface + deepest.pen.normal * (radius + options.contact_margin_m);
+    // The sub-chain of joints 0..bone whose "tip" is the deepest axis point, rigidly attached to bone's frame.
+    sub.offsets.assign(chain.offsets.begin(), chain.offsets.begin() + bone + 1);
+    sub.limits.assign(chain.limits.begin(), chain.limits.begin() + bone + 1);
+    sub.tip_offset = s * (bone + 1 < n ? chain.offsets[bone + 1] : chain.tip_offset);
+    sub_initial.assign(out.rotations.begin(), out.rotations.begin() + bone + 1);
+    const IkResult ik = SolveFingerIk(sub, base, sub_initial, target, options.ik);
+    out.ik_iterations += ik.iterations;
+    std::copy(ik.local_rotations.begin(), ik.local_rotations.end(), out.rotations.begin());
+    points = ChainPositions(chain, base, out.rotations);
+    deepest = FindDeepest(model, finger, points, colliders, options, &scratch);
+    if (std::getenv("FS_DEBUG_CORRECTION")) {
+      std::fprintf(stderr, "pass %d bone %d s %.3f ik res %.5f it %d -> depth %.5f bone %d s %.3f\n", out.passes, bone, s,
+                   ik.residual_m, ik.iterations, deepest.pen.depth, deepest.bone, deepest.pen.s);
+    }
+    if (deepest.pen.depth < best_depth) {
+      best_depth = deepest.pen.depth;
+      best_rotations = out.rotations;
+    }
+  }
+  // Keep the least-penetrating pose seen (a late pass can overshoot into another collider).
+  out.rotations = best_rotations;
+  out.depth_after = best_depth;
+  out.change.resize(rotations.size());
+  for (size_t j = 0; j < rotations.size(); ++j) out.change[j] = RotationDifferenceNorm(rotations[j], out.rotations[j]);
+  return out;
+}
+
+HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int frame,
+                               const std::vector<Iso3>& globals, std::span<const PlacedCollider> colliders,
+                               const CorrectionOptions& options) {
+  HandCorrection h;
+  for (int f = 0; f < kNumFingers; ++f) {
+    FingerCorrection& fc = h.fingers[f];
+    fc = CorrectFinger(model, f, model.ChainBase(globals, f), model.ChainRotations(motion, frame, f), colliders,
+                       options);
+    h.depth_before = std::max(h.depth_before, fc.depth_before);
+    h.depth_after = std::max(h.depth_after, fc.depth_after);
+    for (double c : fc.change) h.magnitude += c;
+    h.changed = h.changed || fc.passes > 0;
+  }
+  return h;
+}
+
+}  // namespace fingersynth

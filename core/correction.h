@@ -1,0 +1,85 @@
+// Collision correction of one hand pose (steps 2 and 7 of the pipeline).
+//
+// Each finger is checked bone by bone against the colliders (capsule queries). While some capsule
+// penetrates deeper than the tolerance, the deepest one is pushed out: its deepest axis point is given a
+// target on the surface along the outward normal at exactly the capsule's radius (plus contact_margin_m),
+// and FABRIK (with the joint limits) moves that very point there, on the sub-chain that ends at it, so only
+// the joints at and before the bone bend. The target sits at contact distance, so a finger that was touching
+// stays in contact rather than being thrown clear. Joints distal to the bone keep their local rotations.
+//
+// Returned per finger joint: the corrected local rotations R*, the change ‖R* − R‖ (Frobenius norm of the
+// rotation-matrix difference, as in the segment cost of Bitan et al. 2016) and the penetration before/after.
+#pragma once
+
+#include <array>
+#include <span>
+#include <vector>
+
+#include "core/geometry.h"
+#include "core/hand_model.h"
+#include "core/ik.h"
+
+namespace fingersynth {
+
+struct CorrectionOptions {
+  double tolerance_m = 0.0005;     // penetrations up to this depth are accepted (metres); ≥ 0
+  double contact_margin_m = 0.0002; // pushed-out capsules end this far outside the surface (metres); ≥ 0
+  int max_passes_per_finger = 12;  // push-out steps per finger before giving up; ≥ 1
+  // The proximal part of each finger's first bone lies in the palm and cannot be moved by the finger's own
+  // joints; this fraction of the first bone (from its base) is neither corrected nor counted. [0, 1).
+  double palm_fraction_of_first_bone = 0.3;
+  IkOptions ik;
+  CapsuleQueryOptions capsule;
+  absl::Status Validate() const;
+};
+
+// A collider placed in the world at the frame being corrected.
+struct PlacedCollider {
+  const MeshGeometry* geometry = nullptr;
+  Iso3 pose = Iso3::Identity();      // mesh → world
+  Iso3 inverse = Iso3::Identity();   // world → mesh
+  static PlacedCollider At(const MeshGeometry* g, const Iso3& pose) { return {g, pose, pose.inverse()}; }
+};
+
+// Deepest penetration of a capsule into any of the colliders (world frame); depth 0 if none.
+struct WorldPenetration {
+  double depth = 0;
+  int collider = -1;
+  double s = 0;
+  Vec3 axis_point = Vec3::Zero();
+  Vec3 normal = Vec3::UnitZ();  // world, outward
+  Vec3 surface = Vec3::Zero();  // world
+};
+WorldPenetration DeepestPenetration(const Capsule& capsule, std::span<const PlacedCollider> colliders,
+                                    const CapsuleQueryOptions& options);
+
+struct FingerCorrection {
+  std::vector<Quat> rotations;     // corrected local rotations, base → last joint
+  std::vector<double> change;      // per joint ‖R* − R‖ (Frobenius)
+  double depth_before = 0, depth_after = 0;  // deepest capsule penetration of this finger (metres)
+  int passes = 0;
+  int ik_iterations = 0;
+};
+
+struct HandCorrection {
+  std::array<FingerCorrection, kNumFingers> fingers;
+  double depth_before = 0, depth_after = 0;  // over all fingers (metres)
+  double magnitude = 0;                      // Σ over joints of ‖R* − R‖
+  bool changed = false;
+};
+
+// Frobenius norm of the difference of two rotation matrices: 2√2 |sin(θ/2)| for relative angle θ.
+double RotationDifferenceNorm(const Quat& a, const Quat& b);
+
+// Corrects the hand of `model` whose current global joint transforms are `globals` (the whole skeleton of
+// the hand's motion at one frame); the local rotations are read from `motion` at `frame`.
+HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int frame,
+                               const std::vector<Iso3>& globals, std::span<const PlacedCollider> colliders,
+                               const CorrectionOptions& options = {});
+
+// The same for one finger given its base frame and local rotations.
+FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
+                               const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                               const CorrectionOptions& options = {});
+
+}  // namespace fingersynth

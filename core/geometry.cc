@@ -1,0 +1,578 @@
+// MeshGeometry over a CGAL AABB tree. One of the two translation units that include CGAL.
+//
+// - Closest point: CGAL's AABB tree traversed closest-child-first with our own traversal traits.
+// The traits
+//   run Ericson's closest-point-on-triangle test, which also says which feature (face, edge or
+//   vertex) is closest, so that its angle-weighted pseudo-normal (Baerentzen & Aanaes 2005) can be
+//   used. This avoids CGAL's hint KD-tree, which allocates on every query.
+// - Inside test (closed meshes): parity of the crossings of a segment from the point to outside the
+//   bounding box, with exact predicates (Epick orientation). A segment through an edge or a vertex
+//   is detected exactly and retried in another direction; after 8 degenerate tries the
+//   pseudo-normal decides.
+#include "core/geometry.h"
+
+#include <CGAL/AABB_traits.h>
+#include <CGAL/AABB_tree.h>
+#include <CGAL/AABB_triangle_primitive.h>
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Intersections_3/Bbox_3_Segment_3.h>
+#include <CGAL/Intersections_3/Segment_3_Triangle_3.h>
+
+#include <algorithm>
+#include <array>
+#include <climits>
+#include <cmath>
+#include <cstdint>
+#include <exception>
+#include <limits>
+#include <new>
+#include <utility>
+#include <vector>
+
+namespace fingersynth {
+namespace {
+
+using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+using Point = Kernel::Point_3;
+using Segment = Kernel::Segment_3;
+using Triangle = Kernel::Triangle_3;
+using TriangleIterator = std::vector<Triangle>::const_iterator;
+using Primitive = CGAL::AABB_triangle_primitive<Kernel, TriangleIterator>;
+using Traits = CGAL::AABB_traits<Kernel, Primitive>;
+using Tree = CGAL::AABB_tree<Traits>;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Closest feature of a triangle (a, b, c): its interior, an edge k (from corner k to corner k+1 mod
+// 3), or a corner k.
+enum Feature : int {
+  kFace = 0,
+  kEdge0 = 1,
+  kEdge1 = 2,
+  kEdge2 = 3,
+  kCorner0 = 4,
+  kCorner1 = 5,
+  kCorner2 = 6
+};
+
+inline Vec3 ToVec(const Point& p) { return Vec3(p.x(), p.y(), p.z()); }
+
+// Closest point to p on segment [a, b]; t in [0, 1].
+inline Vec3 ClosestOnSegment(const Vec3& p, const Vec3& a, const Vec3& b, double* t) {
+  const Vec3 ab = b - a;
+  const double len2 = ab.squaredNorm();
+  *t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  return a + *t * ab;
+}
+
+// Ericson, Real-Time Collision Detection, 5.1.5, with the Voronoi region reported. Degenerate
+// triangles fall back to the closest of the three edges.
+inline Vec3 ClosestOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c,
+                              int* feature) {
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) {
+    *feature = kCorner0;
+    return a;
+  }
+  const Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) {
+    *feature = kCorner1;
+    return b;
+  }
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0 && d1 - d3 > 0) {
+    *feature = kEdge0;
+    return a + (d1 / (d1 - d3)) * ab;
+  }
+  const Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) {
+    *feature = kCorner2;
+    return c;
+  }
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0 && d2 - d6 > 0) {
+    *feature = kEdge2;
+    return a + (d2 / (d2 - d6)) * ac;
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0 && (d4 - d3) + (d5 - d6) > 0) {
+    *feature = kEdge1;
+    return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b);
+  }
+  const double sum = va + vb + vc;
+  if (sum > 0 && std::isfinite(sum)) {
+    *feature = kFace;
+    return a + ab * (vb / sum) + ac * (vc / sum);
+  }
+  // Degenerate (collinear) triangle: closest of the edges.
+  double t = 0;
+  Vec3 best = ClosestOnSegment(p, a, b, &t);
+  double best_d2 = (p - best).squaredNorm();
+  *feature = kEdge0;
+  const Vec3 q1 = ClosestOnSegment(p, b, c, &t);
+  if ((p - q1).squaredNorm() < best_d2) {
+    best = q1;
+    best_d2 = (p - q1).squaredNorm();
+    *feature = kEdge1;
+  }
+  const Vec3 q2 = ClosestOnSegment(p, c, a, &t);
+  if ((p - q2).squaredNorm() < best_d2) {
+    best = q2;
+    *feature = kEdge2;
+  }
+  return best;
+}
+
+inline double AxisGap(double x, double lo, double hi) {
+  return x < lo ? lo - x : (x > hi ? x - hi : 0.0);
+}
+
+inline double BoxSquaredDistance(const Vec3& p, const CGAL::Bbox_3& box) {
+  const double dx = AxisGap(p.x(), box.xmin(), box.xmax());
+  const double dy = AxisGap(p.y(), box.ymin(), box.ymax());
+  const double dz = AxisGap(p.z(), box.zmin(), box.zmax());
+  return dx * dx + dy * dy + dz * dz;
+}
+
+inline double BoxSquaredDistance(const Vec3& p, const Eigen::AlignedBox3d& box) {
+  return (p - p.cwiseMax(box.min()).cwiseMin(box.max())).squaredNorm();
+}
+
+// Distance from segment [a, b] to an axis-aligned box, exactly: the squared distance is a convex
+// piecewise quadratic in the segment parameter, with breaks where a coordinate enters or leaves the
+// box's slab.
+double SegmentBoxDistance(const Vec3& a, const Vec3& b, const Eigen::AlignedBox3d& box,
+                          double* s_out) {
+  const Vec3 dir = b - a;
+  std::array<double, 8> breaks{};
+  int n = 0;
+  breaks[n++] = 0;
+  breaks[n++] = 1;
+  for (int i = 0; i < 3; ++i) {
+    if (dir[i] == 0) continue;
+    for (const double bound : {box.min()[i], box.max()[i]}) {
+      const double t = (bound - a[i]) / dir[i];
+      if (t > 0 && t < 1) breaks[n++] = t;
+    }
+  }
+  for (int i = 1; i < n; ++i) {  // insertion sort (std::sort trips GCC 12's -Warray-bounds here)
+    for (int j = i; j > 0 && breaks[j] < breaks[j - 1]; --j) std::swap(breaks[j], breaks[j - 1]);
+  }
+  double best_d2 = kInf, best_s = 0;
+  auto consider = [&](double t) {
+    const double d2 = BoxSquaredDistance(a + t * dir, box);
+    if (d2 < best_d2) {
+      best_d2 = d2;
+      best_s = t;
+    }
+  };
+  for (int k = 0; k + 1 < n; ++k) {
+    const double t0 = breaks[k], t1 = breaks[k + 1];
+    const Vec3 mid = a + (0.5 * (t0 + t1)) * dir;
+    double num = 0, den = 0;
+    for (int i = 0; i < 3; ++i) {
+      double bound;
+      if (mid[i] < box.min()[i]) {
+        bound = box.min()[i];
+      } else if (mid[i] > box.max()[i]) {
+        bound = box.max()[i];
+      } else {
+        continue;
+      }
+      num -= (a[i] - bound) * dir[i];
+      den += dir[i] * dir[i];
+    }
+    consider(t0);
+    consider(t1);
+    if (den > 0) consider(std::clamp(num / den, t0, t1));
+  }
+  if (n < 2) consider(0);
+  *s_out = best_s;
+  return std::sqrt(best_d2);
+}
+
+enum class Side { kOutside, kInside, kOnSurface, kUnknown };
+
+}  // namespace
+
+struct MeshGeometry::Impl {
+  std::vector<Triangle> triangles;
+  std::vector<Vec3> face_normals;    // unit (zero for a zero-area face)
+  std::vector<Vec3> edge_normals;    // 3 per face, edge k from corner k to corner k+1
+  std::vector<Vec3> vertex_normals;  // angle-weighted, unit
+  Tree tree;
+  Eigen::AlignedBox3d box;
+  double diagonal = 0;
+  bool closed = false;
+
+  const Vec3& PseudoNormal(int face, int feature, const TriangleMesh& mesh) const {
+    if (feature == kFace) return face_normals[face];
+    if (feature <= kEdge2) return edge_normals[3 * face + (feature - kEdge0)];
+    return vertex_normals[mesh.faces[face][feature - kCorner0]];
+  }
+
+  // Closest-point traversal traits for Tree::traversal_with_priority: children nearer to the query
+  // are visited first and nodes farther than the best distance so far are pruned.
+  struct ClosestTraits {
+    const Impl& impl;
+    Vec3 p;
+    double best_d2 = kInf;
+    int best_face = -1;
+    int best_feature = kFace;
+    Vec3 best_point = Vec3::Zero();
+    using Priority = double;
+
+    bool go_further() const { return true; }
+    template <class Query>
+    void intersection(const Query&, const Primitive& primitive) {
+      const Triangle& t = *primitive.id();
+      const Vec3 a = ToVec(t[0]), b = ToVec(t[1]), c = ToVec(t[2]);
+      // The triangle's own box first: leaves of two primitives are tested without a box check.
+      const Vec3 gap =
+          (a.cwiseMin(b).cwiseMin(c) - p).cwiseMax(p - a.cwiseMax(b).cwiseMax(c)).cwiseMax(0.0);
+      if (gap.squaredNorm() >= best_d2) return;
+      int feature = kFace;
+      const Vec3 q = ClosestOnTriangle(p, a, b, c, &feature);
+      const double d2 = (p - q).squaredNorm();
+      if (d2 < best_d2) {
+        best_d2 = d2;
+        best_face = static_cast<int>(primitive.id() - impl.triangles.begin());
+        best_feature = feature;
+        best_point = q;
+      }
+    }
+    template <class Query, class Node>
+    bool do_intersect(const Query&, const Node& node) const {
+      return BoxSquaredDistance(p, node.bbox()) < best_d2;
+    }
+    template <class Query, class Node>
+    std::pair<bool, Priority> do_intersect_with_priority(const Query&, const Node& node) const {
+      const double d2 = BoxSquaredDistance(p, node.bbox());
+      return {d2 < best_d2, -d2};
+    }
+  };
+
+  // Counts the crossings of segment [o, d] with the triangles, exactly; flags a segment through an
+  // edge or a vertex (degenerate: retry) and an origin lying on a triangle.
+  struct ParityTraits {
+    Point o, d;
+    int crossings = 0;
+    bool degenerate = false;
+    bool on_surface = false;
+
+    bool go_further() const { return !degenerate && !on_surface; }
+    template <class Query>
+    void intersection(const Query& segment, const Primitive& primitive) {
+      const Triangle& t = *primitive.id();
+      const Point &a = t[0], &b = t[1], &c = t[2];
+      const CGAL::Orientation so = CGAL::orientation(a, b, c, o);
+      const CGAL::Orientation sd = CGAL::orientation(a, b, c, d);
+      if (so == sd && so != CGAL::COPLANAR) return;  // both ends on the same side of the plane
+      if (so == CGAL::COPLANAR && sd == CGAL::COPLANAR) {
+        // The segment lies in the triangle's plane (or the triangle has no area).
+        if (!CGAL::collinear(a, b, c) && CGAL::do_intersect(segment, t)) degenerate = true;
+        return;
+      }
+      const CGAL::Orientation e0 = CGAL::orientation(o, d, a, b);
+      const CGAL::Orientation e1 = CGAL::orientation(o, d, b, c);
+      const CGAL::Orientation e2 = CGAL::orientation(o, d, c, a);
+      const bool any_positive =
+          e0 == CGAL::POSITIVE || e1 == CGAL::POSITIVE || e2 == CGAL::POSITIVE;
+      const bool any_negative =
+          e0 == CGAL::NEGATIVE || e1 == CGAL::NEGATIVE || e2 == CGAL::NEGATIVE;
+      if (any_positive && any_negative) return;  // the line misses the triangle
+      // The line meets the closed triangle.
+      if (so == CGAL::COPLANAR) {
+        on_surface = true;  // ... at the origin
+        return;
+      }
+      if (sd == CGAL::COPLANAR || e0 == CGAL::COPLANAR || e1 == CGAL::COPLANAR ||
+          e2 == CGAL::COPLANAR) {
+        degenerate = true;  // through an edge or a vertex
+        return;
+      }
+      ++crossings;
+    }
+    template <class Query, class Node>
+    bool do_intersect(const Query& segment, const Node& node) const {
+      return CGAL::do_intersect(segment, node.bbox());
+    }
+  };
+
+  SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh) const {
+    ClosestTraits traits{*this, p};
+    tree.traversal_with_priority(p, traits);
+    SurfacePoint out;
+    out.face = traits.best_face;
+    out.closest = traits.best_point;
+    out.signed_distance = std::sqrt(traits.best_d2);
+    if (traits.best_face >= 0)
+      out.normal = PseudoNormal(traits.best_face, traits.best_feature, mesh);
+    return out;
+  }
+
+  // Exact inside test for a closed mesh by segment parity.
+  Side Parity(const Vec3& p) const {
+    for (int i = 0; i < 3; ++i) {
+      if (!(p[i] >= box.min()[i] && p[i] <= box.max()[i])) return Side::kOutside;
+    }
+    // Leave the box through its nearest faces first (short segments visit few nodes), tilted by
+    // generic amounts so that the segment does not run along the mesh's edges.
+    std::array<std::pair<double, int>, 6> exits;
+    for (int i = 0; i < 3; ++i) {
+      exits[2 * i] = {box.max()[i] - p[i], 2 * i};
+      exits[2 * i + 1] = {p[i] - box.min()[i], 2 * i + 1};
+    }
+    std::sort(exits.begin(), exits.end());
+    static constexpr std::array<std::array<double, 2>, 8> kTilt = {{{0.1234567, 0.0765432},
+                                                                    {-0.0917263, 0.1382711},
+                                                                    {0.1731205, -0.1119137},
+                                                                    {-0.1543322, -0.0528814},
+                                                                    {0.0613387, 0.2071139},
+                                                                    {0.2250613, 0.1834201},
+                                                                    {-0.2117931, 0.0981522},
+                                                                    {0.0388147, -0.2313371}}};
+    const double margin = 1e-3 * diagonal + 1e-9;
+    try {
+      for (int attempt = 0; attempt < 8; ++attempt) {
+        const int exit = exits[attempt % 6].second;
+        const int axis = exit / 2;
+        Vec3 dir;
+        dir[axis] = (exit % 2 == 0) ? 1.0 : -1.0;
+        dir[(axis + 1) % 3] = kTilt[attempt][0];
+        dir[(axis + 2) % 3] = kTilt[attempt][1];
+        const double length = exits[attempt % 6].first + margin;
+        const Vec3 end = p + length * dir;
+        ParityTraits traits{Point(p.x(), p.y(), p.z()), Point(end.x(), end.y(), end.z())};
+        const Segment segment(traits.o, traits.d);
+        tree.traversal(segment, traits);
+        if (traits.on_surface) return Side::kOnSurface;
+        if (!traits.degenerate) return traits.crossings % 2 == 1 ? Side::kInside : Side::kOutside;
+      }
+    } catch (const std::exception&) {
+      // Fall through to the pseudo-normal sign.
+    }
+    return Side::kUnknown;
+  }
+};
+
+MeshGeometry::MeshGeometry(TriangleMesh mesh)
+    : mesh_(std::move(mesh)), impl_(std::make_unique<Impl>()) {
+  Impl& impl = *impl_;
+  const std::vector<Vec3>& v = mesh_.vertices;
+  const std::vector<Eigen::Vector3i>& faces = mesh_.faces;
+  const size_t nf = faces.size();
+  impl.closed = mesh_.closed();
+  impl.triangles.reserve(nf);
+  impl.face_normals.resize(nf);
+  bounds_.setEmpty();
+  for (size_t f = 0; f < nf; ++f) {
+    const Vec3 &a = v[faces[f][0]], &b = v[faces[f][1]], &c = v[faces[f][2]];
+    impl.triangles.emplace_back(Point(a.x(), a.y(), a.z()), Point(b.x(), b.y(), b.z()),
+                                Point(c.x(), c.y(), c.z()));
+    const Vec3 n = (b - a).cross(c - a);
+    const double len = n.norm();
+    impl.face_normals[f] = len > 0 ? Vec3(n / len) : Vec3::Zero();
+    bounds_.extend(a);
+    bounds_.extend(b);
+    bounds_.extend(c);
+  }
+  impl.box = bounds_;
+  impl.diagonal = bounds_.diagonal().norm();
+
+  // Edge pseudo-normals: the (equal-angle) sum of the incident faces' normals.
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> edges;
+  edges.reserve(3 * nf);
+  for (size_t f = 0; f < nf; ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const auto i = static_cast<std::uint32_t>(faces[f][k]);
+      const auto j = static_cast<std::uint32_t>(faces[f][(k + 1) % 3]);
+      edges.emplace_back((std::uint64_t{std::min(i, j)} << 32) | std::max(i, j),
+                         static_cast<std::uint32_t>(3 * f + k));
+    }
+  }
+  std::sort(edges.begin(), edges.end());
+  impl.edge_normals.resize(3 * nf);
+  for (size_t i = 0; i < edges.size();) {
+    size_t j = i;
+    Vec3 sum = Vec3::Zero();
+    while (j < edges.size() && edges[j].first == edges[i].first)
+      sum += impl.face_normals[edges[j++].second / 3];
+    const double len = sum.norm();
+    for (size_t k = i; k < j; ++k) {
+      impl.edge_normals[edges[k].second] =
+          len > 1e-12 ? Vec3(sum / len) : impl.face_normals[edges[k].second / 3];
+    }
+    i = j;
+  }
+  // Vertex pseudo-normals: incident face normals weighted by the face's angle at the vertex.
+  impl.vertex_normals.assign(v.size(), Vec3::Zero());
+  for (size_t f = 0; f < nf; ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const Vec3& p = v[faces[f][k]];
+      const Vec3 e1 = v[faces[f][(k + 1) % 3]] - p, e2 = v[faces[f][(k + 2) % 3]] - p;
+      const double angle = std::atan2(e1.cross(e2).norm(), e1.dot(e2));
+      impl.vertex_normals[faces[f][k]] += angle * impl.face_normals[f];
+    }
+  }
+  for (Vec3& n : impl.vertex_normals) {
+    const double len = n.norm();
+    n = len > 1e-300 ? Vec3(n / len) : Vec3::UnitZ();
+  }
+  // A closed mesh oriented inward (negative volume) gets outward normals.
+  if (impl.closed) {
+    const Vec3 o = bounds_.center();
+    double volume6 = 0;
+    for (const Eigen::Vector3i& f : faces) {
+      volume6 += (v[f[0]] - o).dot((v[f[1]] - o).cross(v[f[2]] - o));
+    }
+    if (volume6 < 0) {
+      for (Vec3& n : impl.face_normals) n = -n;
+      for (Vec3& n : impl.edge_normals) n = -n;
+      for (Vec3& n : impl.vertex_normals) n = -n;
+    }
+  }
+  impl.tree.insert(impl.triangles.cbegin(), impl.triangles.cend());
+  impl.tree.build();
+  impl.tree.do_not_accelerate_distance_queries();
+}
+
+MeshGeometry::~MeshGeometry() = default;
+
+absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(TriangleMesh mesh) {
+  const std::string name = mesh.source.empty() ? std::string("<mesh>") : mesh.source;
+  if (mesh.faces.empty())
+    return absl::InvalidArgumentError(absl::StrCat(name, ": mesh has no faces"));
+  // Re-validate and recompute the edge statistics (the mesh may not come from a loader). Only
+  // repeated indices are dropped here; the loader's degenerate-area threshold has already been
+  // applied.
+  MeshLoadOptions options;
+  options.degenerate_area_m2 = 0;
+  options.max_vertices = INT_MAX;
+  options.max_faces = INT_MAX;
+  const int dropped_before = mesh.dropped_degenerate_faces;
+  FS_RETURN_IF_ERROR(FinalizeMesh(&mesh, options));
+  mesh.dropped_degenerate_faces += dropped_before;
+  try {
+    return std::shared_ptr<const MeshGeometry>(new MeshGeometry(std::move(mesh)));
+  } catch (const std::bad_alloc&) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat(name, ": out of memory building the AABB tree"));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat(name, ": building the AABB tree failed: ", e.what()));
+  }
+}
+
+SurfacePoint MeshGeometry::Query(const Vec3& p) const {
+  if (!p.allFinite()) {
+    SurfacePoint out;
+    out.signed_distance = kNaN;
+    out.closest = Vec3::Constant(kNaN);
+    return out;
+  }
+  SurfacePoint out = impl_->Closest(p, mesh_);
+  bool inside = false;
+  Side side = Side::kUnknown;
+  if (impl_->closed) side = impl_->Parity(p);
+  if (side == Side::kUnknown) {
+    inside = (p - out.closest).dot(out.normal) < 0;
+  } else {
+    inside = side != Side::kOutside;
+  }
+  if (inside) out.signed_distance = -out.signed_distance;
+  return out;
+}
+
+bool MeshGeometry::Inside(const Vec3& p) const {
+  if (!p.allFinite()) return false;
+  if (impl_->closed) {
+    const Side side = impl_->Parity(p);
+    if (side != Side::kUnknown) return side != Side::kOutside;
+  }
+  return Query(p).signed_distance < 0;
+}
+
+absl::Status CapsuleQueryOptions::Validate() const {
+  if (samples < 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("CapsuleQueryOptions.samples must be >= 2, got ", samples));
+  }
+  if (refine_steps < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("CapsuleQueryOptions.refine_steps must be >= 0, got ", refine_steps));
+  }
+  return absl::OkStatus();
+}
+
+CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double radius,
+                                         const CapsuleQueryOptions& options) const {
+  CapsulePenetration out;
+  if (!a.allFinite() || !b.allFinite() || !std::isfinite(radius) || radius < 0) {
+    out.depth = out.clearance = kNaN;
+    out.surface.signed_distance = kNaN;
+    return out;
+  }
+  const Vec3 axis = b - a;
+  if (options.cull_with_bounds) {
+    double s = 0;
+    const double box_distance = SegmentBoxDistance(a, b, bounds_, &s);
+    if (box_distance > radius) {
+      out.depth = 0;
+      out.clearance = box_distance - radius;
+      out.s = s;
+      out.axis_point = a + s * axis;
+      out.surface.signed_distance = box_distance;
+      return out;
+    }
+  }
+  const bool point = axis.squaredNorm() == 0;
+  const int samples = point ? 1 : std::clamp(options.samples, 2, 1000);
+  const int refine_steps = point ? 0 : std::clamp(options.refine_steps, 0, 200);
+
+  SurfacePoint best, trial;
+  double best_s = 0, best_sd = kInf;
+  int best_i = 0;
+  for (int i = 0; i < samples; ++i) {
+    const double s = samples == 1 ? 0.0 : static_cast<double>(i) / (samples - 1);
+    trial = Query(a + s * axis);
+    if (trial.signed_distance < best_sd) {
+      best_sd = trial.signed_distance;
+      best = trial;
+      best_s = s;
+      best_i = i;
+    }
+  }
+  // Golden-section refinement in the bracket [lo, hi] around the best sample (mid is always the
+  // best point seen in the bracket): probe the larger side, keep the better point.
+  constexpr double kGolden = 0.38196601125010515;  // 2 - φ
+  const double step = samples > 1 ? 1.0 / (samples - 1) : 0.0;
+  double lo = best_i > 0 ? best_s - step : best_s;
+  double hi = best_i < samples - 1 ? best_s + step : best_s;
+  double mid = best_s;
+  for (int k = 0; k < refine_steps; ++k) {
+    const double right = hi - mid, left = mid - lo;
+    if (right <= 1e-12 && left <= 1e-12) break;
+    const double x = right >= left ? mid + kGolden * right : mid - kGolden * left;
+    trial = Query(a + x * axis);
+    if (trial.signed_distance < best_sd) {
+      (x > mid ? lo : hi) = mid;
+      mid = x;
+      best_sd = trial.signed_distance;
+      best = trial;
+    } else {
+      (x > mid ? hi : lo) = x;
+    }
+  }
+  out.s = mid;
+  out.axis_point = a + mid * axis;
+  out.surface = best;
+  out.clearance = best_sd - radius;
+  out.depth = std::max(0.0, radius - best_sd);
+  return out;
+}
+
+}  // namespace fingersynth

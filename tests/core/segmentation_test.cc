@@ -1,0 +1,118 @@
+#include "core/segmentation.h"
+
+#include <gtest/gtest.h>
+
+#include "tests/test_data.h"
+
+namespace fingersynth {
+namespace {
+
+TEST(HysteresisTest, EntersBelowAndExitsAboveWithMinimumAndMerge) {
+  ProximitySignal sig;
+  //            0    1    2     3     4     5    6    7    8     9    10   11   12
+  sig.distance = {0.1, 0.1, 0.01, 0.02, 0.01, 0.1, 0.1, 0.1, 0.005, 0.1, 0.1, 0.1, 0.1};
+  sig.nearest.assign(sig.distance.size(), 0);
+  HysteresisOptions o;
+  o.enter_m = 0.012;
+  o.exit_m = 0.025;
+  o.min_frames = 1;
+  o.merge_gap_frames = 0;
+  auto iv = HysteresisIntervals(sig, o);
+  ASSERT_EQ(iv.size(), 2u);
+  EXPECT_EQ(iv[0].begin, 2);  // 0.02 at frame 3 does not exit (hysteresis)
+  EXPECT_EQ(iv[0].end, 5);
+  EXPECT_EQ(iv[1].begin, 8);
+  EXPECT_EQ(iv[1].end, 9);
+  o.merge_gap_frames = 4;  // gap 5..8 is 3 frames
+  iv = HysteresisIntervals(sig, o);
+  ASSERT_EQ(iv.size(), 1u);
+  EXPECT_EQ(iv[0].end, 9);
+  o.merge_gap_frames = 0;
+  o.min_frames = 2;  // the one-frame touch is dropped
+  EXPECT_EQ(HysteresisIntervals(sig, o).size(), 1u);
+}
+
+TEST(SplitTest, CutsAtSpeedMinimaWithinBounds) {
+  std::vector<double> speed(1000);
+  for (int t = 0; t < 1000; ++t) speed[t] = 1.0 + std::cos(2 * kPi * t / 100.0);  // minima at 50, 150, …
+  const auto cuts = SplitAtSpeedMinima(speed, 0, 1000, 30, 120);
+  ASSERT_FALSE(cuts.empty());
+  for (int c : cuts) EXPECT_EQ(c % 100, 50) << c;
+  int prev = 0;
+  for (int c : cuts) {
+    EXPECT_GE(c - prev, 30);
+    EXPECT_LE(c - prev, 120);
+    prev = c;
+  }
+  EXPECT_LE(1000 - prev, 120);
+  // A flat speed (no minima) is still cut to the maximum length.
+  std::vector<double> flat(500, 1.0);
+  const auto flat_cuts = SplitAtSpeedMinima(flat, 0, 500, 30, 100);
+  prev = 0;
+  for (int c : flat_cuts) {
+    EXPECT_GE(c - prev, 30);
+    EXPECT_LE(c - prev, 100);
+    prev = c;
+  }
+  EXPECT_LE(500 - prev, 100);
+  EXPECT_TRUE(SplitAtSpeedMinima(flat, 0, 40, 30, 100).empty());
+}
+
+TEST(SegmentationTest, OptionsValidate) {
+  SegmentationOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  o.max_segment_s = 0.3;
+  EXPECT_FALSE(o.Validate().ok());
+  o = {};
+  o.hysteresis.exit_m = 0.001;
+  EXPECT_FALSE(o.Validate().ok());
+}
+
+// Real data: the frames where the captured fingertips touch the cup (within 5 mm of its surface) must lie
+// inside the interaction intervals found from the proximity signal.
+TEST(SegmentationTest, ManipNetCup1ContactFramesLieInsideInteractions) {
+  FS_REQUIRE_DATA("manipnet/cup1/cup1.bvh");
+  auto take = LoadTake(testing::SourcePath("examples/manipnet/cup1.take.json"));
+  ASSERT_TRUE(take.ok()) << take.status();
+  const MeshGeometry& cup = *take->colliders[0].geometry;
+  for (int h = 0; h < 2; ++h) {
+    const TakeHand& hand = take->hands[h];
+    auto model = HandModel::Build(take->motion_of(hand).skeleton(), hand.resolved);
+    ASSERT_TRUE(model.ok()) << model.status();
+    auto segments = SegmentHand(*take, h, *model);
+    ASSERT_TRUE(segments.ok()) << segments.status();
+    std::vector<char> interaction(take->num_frames(), 0);
+    int covered = 0, prev_end = 0;
+    for (const Segment& s : *segments) {
+      EXPECT_EQ(s.begin, prev_end);
+      prev_end = s.end;
+      EXPECT_GE(s.length(), 1);
+      EXPECT_LE(s.length(), 121);
+      for (int t = s.begin; t < s.end; ++t) interaction[t] = s.interaction();
+      covered += s.interaction() ? s.length() : 0;
+    }
+    EXPECT_EQ(prev_end, take->num_frames());
+    int contact = 0, inside = 0;
+    std::vector<Iso3> globals;
+    for (int t = 0; t < take->num_frames(); ++t) {
+      take->motion_of(hand).GlobalTransforms(t, &globals);
+      const Iso3 to_cup = take->ColliderPose(0, t).inverse();
+      bool touching = false;
+      for (const Vec3& tip : model->Fingertips(globals)) {
+        touching = touching || std::abs(cup.SignedDistance(to_cup * tip)) <= 0.005;
+      }
+      if (touching) {
+        ++contact;
+        inside += interaction[t];
+      }
+    }
+    ASSERT_GT(contact, 50) << SideName(hand.side) << " hand never touches the cup?";
+    const double recall = static_cast<double>(inside) / contact;
+    std::printf("[cup1 %s] %zu segments, interaction covers %.1f%% of frames, contact frames %d, inside %.1f%%\n",
+                SideName(hand.side), segments->size(), 100.0 * covered / take->num_frames(), contact, 100 * recall);
+    EXPECT_GE(recall, 0.90);
+  }
+}
+
+}  // namespace
+}  // namespace fingersynth
