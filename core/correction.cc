@@ -141,4 +141,64 @@ HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int
   return h;
 }
 
+std::vector<PlacedCollider> PlaceColliders(const Take& take, int hand, int frame) {
+  std::vector<PlacedCollider> placed;
+  const TakeHand& h = take.hands[hand];
+  const Skeleton& sk = take.motion_of(h).skeleton();
+  for (int c = 0; c < static_cast<int>(take.colliders.size()); ++c) {
+    const Collider& col = take.colliders[c];
+    if (col.pose.kind == ColliderPoseSource::Kind::kJoint && col.pose.motion == h.motion &&
+        sk.IsAncestor(h.resolved.wrist, col.pose.joint)) {
+      continue;  // attached to this hand
+    }
+    placed.push_back(PlacedCollider::At(col.geometry.get(), take.ColliderPose(c, frame)));
+  }
+  return placed;
+}
+
+double PosePenetration(const HandModel& model, const std::vector<Iso3>& globals,
+                       std::span<const PlacedCollider> colliders, const CorrectionOptions& options) {
+  std::vector<Capsule> scratch;
+  double depth = 0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    depth = std::max(depth, FindDeepest(model, f, model.FingerPoints(globals, f), colliders, options, &scratch).pen.depth);
+  }
+  return depth;
+}
+
+absl::StatusOr<TrackCorrectionStats> CorrectTakeHand(const Take& take, int hand, const HandModel& model,
+                                                     const CorrectionOptions& options, Motion* out,
+                                                     const std::function<void(int)>& progress) {
+  FS_RETURN_IF_ERROR(options.Validate());
+  if (hand < 0 || hand >= static_cast<int>(take.hands.size())) {
+    return absl::InvalidArgumentError(absl::StrCat(take.source, ": no hand ", hand));
+  }
+  const Motion& motion = take.motion_of(take.hands[hand]);
+  *out = motion;
+  TrackCorrectionStats stats;
+  stats.frames = motion.num_frames();
+  stats.depth_before.resize(stats.frames);
+  stats.depth_after.resize(stats.frames);
+  stats.magnitude.resize(stats.frames);
+  std::vector<Iso3> globals;
+  for (int t = 0; t < stats.frames; ++t) {
+    if (progress && t % 64 == 0) progress(t);
+    motion.GlobalTransforms(t, &globals);
+    const std::vector<PlacedCollider> colliders = PlaceColliders(take, hand, t);
+    const HandCorrection hc = CorrectHandPose(model, motion, t, globals, colliders, options);
+    stats.depth_before[t] = hc.depth_before;
+    stats.depth_after[t] = hc.depth_after;
+    stats.magnitude[t] = hc.magnitude;
+    if (hc.changed) ++stats.frames_changed;
+    for (int f = 0; f < kNumFingers; ++f) {
+      stats.ik_iterations += hc.fingers[f].ik_iterations;
+      if (hc.fingers[f].passes == 0) continue;
+      const std::vector<int>& joints = model.joints(f);
+      for (size_t j = 0; j < joints.size(); ++j) out->SetLocalRotation(t, joints[j], hc.fingers[f].rotations[j]);
+    }
+  }
+  if (progress) progress(stats.frames);
+  return stats;
+}
+
 }  // namespace fingersynth

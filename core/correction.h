@@ -12,12 +12,14 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <span>
 #include <vector>
 
 #include "core/geometry.h"
 #include "core/hand_model.h"
 #include "core/ik.h"
+#include "core/take.h"
 
 namespace fingersynth {
 
@@ -81,5 +83,28 @@ HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int
 FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
                                const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
                                const CorrectionOptions& options = {});
+
+// Colliders of a take placed at a frame, for one hand: every collider except those attached to the hand's
+// own joints.
+std::vector<PlacedCollider> PlaceColliders(const Take& take, int hand, int frame);
+
+// Deepest finger-capsule penetration of a pose (metres), counted as the correction counts it.
+double PosePenetration(const HandModel& model, const std::vector<Iso3>& globals,
+                       std::span<const PlacedCollider> colliders, const CorrectionOptions& options = {});
+
+struct TrackCorrectionStats {
+  int frames = 0;
+  int frames_changed = 0;
+  std::vector<double> depth_before;  // per frame, metres
+  std::vector<double> depth_after;   // per frame, metres
+  std::vector<double> magnitude;     // per frame Σ_j ‖R* − R‖
+  long ik_iterations = 0;
+};
+
+// Corrects every frame of one hand of a take and writes the corrected finger rotations into `out` (a copy of
+// the hand's motion; other channels untouched). `progress(frame)` is called now and then when given.
+absl::StatusOr<TrackCorrectionStats> CorrectTakeHand(const Take& take, int hand, const HandModel& model,
+                                                     const CorrectionOptions& options, Motion* out,
+                                                     const std::function<void(int)>& progress = {});
 
 }  // namespace fingersynth

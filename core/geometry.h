@@ -13,8 +13,8 @@
 //   Points whose closest feature is an open boundary edge take the side of that edge's face plane (a point
 //   exactly in that plane counts as outside), so e.g. for a box without its lid the column above the
 //   opening, inside the walls' planes, reads as inside.
-// - Points exactly on the surface count as inside. A closed mesh whose faces are all oriented inward
-//   (negative signed volume) gets its normals flipped so that they point out of the solid.
+// - For closed meshes, points exactly on the surface count as inside. A closed mesh whose faces are all
+//   oriented inward (negative signed volume) gets its normals flipped so that they point out of the solid.
 // - Non-finite query points give signed_distance = NaN and face = -1.
 //
 // Implementation notes: closest points use our own traversal traits over CGAL's AABB tree (closest child

@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <cstdlib>
-#include <cstdint>
 
 #include "absl/strings/str_cat.h"
 
@@ -218,7 +218,9 @@ struct SolverJoint {
   Quat pre, post;
   Vec3 a, f, c;   // limit basis (c = a × f)
   Vec3 v;         // post · bone: the bone as the flexion rotation sees it
+  Vec3 back;      // pre⁻¹ · offset: the bone above this joint, for the backward pass
   double flo, fhi, alo, ahi;
+  bool moves_tip;  // false when this bone and all later ones have zero length
 };
 
 struct Pose {
@@ -277,9 +279,9 @@ void AlignHinge(const SolverJoint& j, const Vec3& u, double* flex) {
   *flex = ClampCircular(best, j.flo, j.fhi);
 }
 
-// Maximises u · R_a(β) R_f(α) v over the box [flo, fhi] × [alo, ahi] (u, v in the pre frame).
-void AlignTwoAxis(const SolverJoint& j, const Vec3& u, double* flex, double* abd) {
-  const Vec3& v = j.v;
+// Maximises u · R_a(β) R_f(α) v over the box [flo, fhi] × [alo, ahi] (u, v in the pre frame), starting
+// from (and never doing worse than) *flex, *abd.
+void AlignTwoAxis(const SolverJoint& j, const Vec3& u, const Vec3& v, double* flex, double* abd) {
   auto value = [&](double al, double be) {
     return u.dot(RotateAbout(j.a, be, RotateAbout(j.f, al, v)));
   };
@@ -302,7 +304,7 @@ void AlignTwoAxis(const SolverJoint& j, const Vec3& u, double* flex, double* abd
   // P cos α + Q sin α, and is stationary where w_a matches u's a-component or w_a is extremal.
   const double p_coef = v.dot(j.a), q_coef = v.dot(j.c);
   const double r = std::hypot(p_coef, q_coef);
-  const double u_norm = u.norm(), v_norm = j.bone_len;
+  const double u_norm = u.norm(), v_norm = v.norm();
   if (r > 1e-12 * v_norm && u_norm > 0) {
     const double phi = std::atan2(q_coef, p_coef);
     std::array<double, 4> cand;
@@ -350,7 +352,7 @@ void ProjectJoint(const Chain& ch, int i, const Fk& fk, const Vec3& goal, Pose* 
       AlignHinge(j, (parent * j.pre).conjugate() * u_world, &pose->flex[i]);
       break;
     case Kind::kTwoAxis:
-      AlignTwoAxis(j, (parent * j.pre).conjugate() * u_world, &pose->flex[i], &pose->abd[i]);
+      AlignTwoAxis(j, (parent * j.pre).conjugate() * u_world, j.v, &pose->flex[i], &pose->abd[i]);
       break;
     case Kind::kFree: {
       const Vec3 u_parent = parent.conjugate() * u_world;
@@ -361,12 +363,60 @@ void ProjectJoint(const Chain& ch, int i, const Fk& fk, const Vec3& goal, Pose* 
   pose->q[i] = LocalRotation(j, pose->flex[i], pose->abd[i]);
 }
 
-// One FABRIK iteration: backward + forward pass on positions, projection, FK. fk holds the current pose
-// on entry and the new one on exit.
+// One FABRIK iteration, fk holding the current pose on entry and the new one on exit.
+// Backward pass: the chain is re-hung from the target, inwards. The last joint's frame turns by the
+// shortest arc that points its bone at the target from the joint's old position; then each joint k
+// takes the limited angles that best point the bone below it (k−1 → k) from the old position of joint
+// k−1 to the new position of joint k, which fixes the frame and the position of joint k−1. With hinges
+// this is what keeps the backward chain a chain the limits allow (a ball-joint backward pass puts the
+// joints off the hinge planes, and the projection then undoes most of the pass).
+// Forward pass: from the fixed first joint outwards, each joint takes the limited angles that best point
+// its bone at the backward position of the next joint (at the target for the last bone); positions are
+// rebuilt by forward kinematics as it goes.
 void FabrikIteration(const Chain& ch, const Vec3& target, Pose* pose, Fk* fk) {
   const int n = ch.n;
-  std::array<Vec3, kMaxJoints + 1> x;  // FABRIK positions
-  // Backward: tip on the target, each joint pulled toward its old position at bone length.
+  std::array<Vec3, kMaxJoints + 1> x;  // backward positions
+  static const int mode = getenv("FABMODE") ? atoi(getenv("FABMODE")) : 1;
+  if (mode == 1) {
+  x[n] = target;
+  const SolverJoint& last = ch.joints[n - 1];
+  Quat w = fk->w[n - 1];
+  const Vec3 old_dir = fk->p[n] - fk->p[n - 1];
+  const Vec3 new_dir = target - fk->p[n - 1];
+  if (last.bone_len > 0 && new_dir.squaredNorm() > 0) {
+    w = (Quat::FromTwoVectors(old_dir, new_dir) * w).normalized();
+  }
+  x[n - 1] = target - w * last.bone;
+  for (int k = n - 1; k >= 1; --k) {
+    const SolverJoint& j = ch.joints[k];
+    const Vec3 u = w.conjugate() * (x[k] - fk->p[k - 1]);  // wanted bone k−1 direction, in F_k
+    Quat qk = pose->q[k];
+    if (j.offset.squaredNorm() > 0 && u.squaredNorm() > 0) {
+      double flex = pose->flex[k], abd = pose->abd[k];
+      switch (j.kind) {
+        case Kind::kHinge: {
+          double angle;
+          if (BestAngleAbout(j.f, j.post * u, j.back, &angle)) {
+            flex = ClampCircular(angle, j.flo, j.fhi);
+          }
+          qk = LocalRotation(j, flex, abd);
+          break;
+        }
+        case Kind::kTwoAxis:
+          AlignTwoAxis(j, j.back, j.post * u, &flex, &abd);
+          qk = LocalRotation(j, flex, abd);
+          break;
+        case Kind::kFree: {
+          const Vec3 current = qk.conjugate() * j.offset;
+          qk = (qk * Quat::FromTwoVectors(current, u).conjugate()).normalized();
+          break;
+        }
+      }
+    }
+    w = w * qk.conjugate();  // frame of joint k−1
+    x[k - 1] = x[k] - w * j.offset;
+  }
+  } else {
   x[n] = target;
   for (int i = n - 1; i >= 1; --i) {
     const double len = ch.joints[i].bone_len;
@@ -374,15 +424,8 @@ void FabrikIteration(const Chain& ch, const Vec3& target, Pose* pose, Fk* fk) {
     const double dn = d.norm();
     x[i] = dn > 0 ? Vec3(x[i + 1] + (len / dn) * d) : Vec3(x[i + 1] + (fk->p[i] - fk->p[i + 1]));
   }
-  // Forward: the first joint stays at its (fixed) position.
-  x[0] = fk->p[0];
-  for (int i = 0; i < n; ++i) {
-    const double len = ch.joints[i].bone_len;
-    const Vec3 d = (i + 1 == n ? target : x[i + 1]) - x[i];
-    const double dn = d.norm();
-    x[i + 1] = dn > 0 ? Vec3(x[i] + (len / dn) * d) : x[i + 1];
   }
-  // Projection from the base, rebuilding each joint's position from its projected parents.
+  // Forward pass.
   Quat w = ch.base_q;
   Vec3 p = ch.base_t;
   for (int i = 0; i < n; ++i) {
@@ -469,11 +512,12 @@ void ApplyStep(const Chain& ch, const Dofs& dofs, const std::array<double, kMaxD
   }
 }
 
-// One Levenberg-Marquardt step on F = ½|target − tip|² in the coordinates, with the full Hessian
-// (JᵀJ minus the residual-weighted second derivatives of the tip): Gauss-Newton alone converges slowly
-// or stops short when the residual stays large (unreachable targets). Coordinates held at a limit by
-// the gradient are left out; the damping is raised until the damped Hessian is positive definite.
-// Returns the trial residual; the pose is updated only if it improves.
+// One Levenberg-Marquardt step on F = ½|target − tip|² in the coordinates. The model Hessian is the full
+// one (JᵀJ minus the residual-weighted second derivatives of the tip) when that is positive definite at
+// the current damping, else the Gauss-Newton JᵀJ: Gauss-Newton alone crawls, and stops short of the
+// minimum, when the residual stays large (unreachable targets); the full Hessian near a saddle or with a
+// large residual in the redundant directions is indefinite. Coordinates held at a limit by the gradient
+// are left out. Returns the trial residual; the pose is updated only if it improves.
 double DlsIteration(const Chain& ch, const Vec3& target, double lambda, double residual, Pose* pose,
                     Fk* fk) {
   using MatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxDofs>;
@@ -489,7 +533,6 @@ double DlsIteration(const Chain& ch, const Vec3& target, double lambda, double r
     const int i = dofs.joint[k];
     arm[k] = tip - fk->p[i];
     col[k] = dofs.axis[k].cross(arm[k]);
-    // A coordinate held at its limit by the gradient does not take part.
     const double descent = col[k].dot(e);  // −∂F/∂θ_k
     const SolverJoint& j = ch.joints[i];
     bool held = false;
@@ -500,52 +543,36 @@ double DlsIteration(const Chain& ch, const Vec3& target, double lambda, double r
     }
     if (!held) active[ma++] = k;
   }
-  static const int mode = getenv("IKNEWTON") ? atoi(getenv("IKNEWTON")) : 2;
-  double best_r = std::numeric_limits<double>::infinity();
-  Pose best_trial;
-  Fk best_fk;
-  bool newton_ok = false;
-  for (int variant0 = 0; variant0 < 2; ++variant0) {
-  int variant = mode == 4 ? 1 - variant0 : variant0;
-  if (mode == 4 && variant == 0 && newton_ok) break;
-  if (mode == 0 && variant == 1) break;
-  if (mode == 1 && variant == 0) continue;
-  if (mode == 3 && variant == 1 && best_r < residual) break;
   std::array<double, kMaxDofs> step{};
   if (ma > 0) {
-    MatX h(ma, ma);
+    MatX gauss_newton(ma, ma), curvature(ma, ma);
     VecX g(ma);
     for (int x = 0; x < ma; ++x) {
       const int a = active[x];
       g(x) = -col[a].dot(e);
       for (int y = x; y < ma; ++y) {
-        const int b = active[y];  // b ≥ a: b is not closer to the base than a
-        Vec3 second = Vec3::Zero();
-        if (variant == 1) {
+        const int b = active[y];  // b is not closer to the base than a
+        // ∂²tip/∂θa∂θb = ωa × (ωb × (tip − pb)); symmetrised for two coordinates of one free joint.
+        Vec3 second = dofs.axis[a].cross(dofs.axis[b].cross(arm[b]));
         if (dofs.joint[a] == dofs.joint[b] && dofs.type[a] >= 2) {
-          // Two rotation-vector coordinates of one free joint: the symmetric second derivative.
-          second = 0.5 * (dofs.axis[a].cross(dofs.axis[b].cross(arm[b])) +
-                          dofs.axis[b].cross(dofs.axis[a].cross(arm[a])));
-        } else {
-          second = dofs.axis[a].cross(dofs.axis[b].cross(arm[b]));
+          second = 0.5 * (second + dofs.axis[b].cross(dofs.axis[a].cross(arm[a])));
         }
-        }
-        h(x, y) = h(y, x) = col[a].dot(col[b]) - e.dot(second);
+        gauss_newton(x, y) = gauss_newton(y, x) = col[a].dot(col[b]);
+        curvature(x, y) = curvature(y, x) = -e.dot(second);
       }
     }
-    double mu = lambda * lambda;
-    Eigen::LLT<MatX> llt;
-    for (int tries = 0; tries < 20; ++tries) {
-      MatX damped = h;
+    const double mu = lambda * lambda;
+    MatX damped = gauss_newton + curvature;
+    damped.diagonal().array() += mu;
+    Eigen::LLT<MatX> llt(damped);
+    if (llt.info() != Eigen::Success) {
+      damped = gauss_newton;
       damped.diagonal().array() += mu;
       llt.compute(damped);
-      if (llt.info() == Eigen::Success) { if (tries == 0 && variant == 1) newton_ok = true; break; }
-      if (mode == 4 && variant == 1) break;
-      mu = std::max(10 * mu, 1e-3 * h.diagonal().cwiseAbs().maxCoeff());
+      if (llt.info() != Eigen::Success) return residual;
     }
-    if (llt.info() != Eigen::Success) continue;
     const VecX d = llt.solve(-g);
-    double max_step = d.cwiseAbs().maxCoeff();
+    const double max_step = d.cwiseAbs().maxCoeff();
     const double scale = max_step > kMaxStepRad ? kMaxStepRad / max_step : 1.0;
     for (int x = 0; x < ma; ++x) step[active[x]] = scale * d(x);
   }
@@ -554,12 +581,9 @@ double DlsIteration(const Chain& ch, const Vec3& target, double lambda, double r
   Fk trial_fk;
   ForwardKinematics(ch, trial, &trial_fk);
   const double r = (trial_fk.p[ch.n] - target).norm();
-  if (r < best_r) { best_r = r; best_trial = trial; best_fk = trial_fk; }
-  }
-  const double r = best_r;
   if (r < residual) {
-    *pose = best_trial;
-    *fk = best_fk;
+    *pose = trial;
+    *fk = trial_fk;
   }
   return r;
 }
@@ -618,6 +642,7 @@ void BuildChain(const FingerChainModel& model, const Iso3& base, const std::vect
     }
     j.post = AxisAngle(b.t, x.twist);
     j.v = j.post * j.bone;
+    j.back = j.pre.conjugate() * j.offset;
     pose->flex[i] = x.flex;
     pose->abd[i] = x.abd;
     pose->q[i] = LocalRotation(j, x.flex, x.abd);
@@ -644,7 +669,7 @@ void Escape(const Chain& ch, int attempt, Pose* pose) {
   for (int pass = 0; pass < 2 && !moved; ++pass) {
     for (int i = 0; i < ch.n; ++i) {
       const SolverJoint& j = ch.joints[i];
-      if (j.kind == Kind::kFree) continue;
+      if (j.kind == Kind::kFree || !j.moves_tip) continue;
       if (pass == 0) {
         push(&pose->flex[i], j.flo, j.fhi);
         if (j.kind == Kind::kTwoAxis) push(&pose->abd[i], j.alo, j.ahi);
@@ -657,7 +682,9 @@ void Escape(const Chain& ch, int attempt, Pose* pose) {
   }
   for (int i = 0; i < ch.n; ++i) {
     const SolverJoint& j = ch.joints[i];
-    if (j.kind != Kind::kFree) pose->q[i] = LocalRotation(j, pose->flex[i], pose->abd[i]);
+    if (j.kind != Kind::kFree && j.moves_tip) {
+      pose->q[i] = LocalRotation(j, pose->flex[i], pose->abd[i]);
+    }
   }
 }
 
@@ -676,7 +703,7 @@ void ScanSeeds(const Chain& ch, const Pose& from, const Vec3& target, Seeds* see
   int m = 0;
   for (int i = 0; i < ch.n; ++i) {
     const SolverJoint& j = ch.joints[i];
-    if (j.kind == Kind::kFree) continue;
+    if (j.kind == Kind::kFree || !j.moves_tip) continue;
     for (int l = 0; l < kSeedLevels; ++l) {
       const double t = static_cast<double>(l) / (kSeedLevels - 1);
       qf[i][l] = AxisAngle(j.f, j.flo + t * (j.fhi - j.flo));
@@ -709,6 +736,10 @@ void ScanSeeds(const Chain& ch, const Pose& from, const Vec3& target, Seeds* see
     for (int i = 0; i < ch.n; ++i) {
       const SolverJoint& j = ch.joints[i];
       p = p + w * j.offset;
+      if (!j.moves_tip) {
+        w = w * from.q[i];
+        continue;
+      }
       switch (j.kind) {
         case Kind::kHinge:
           w = w * (j.pre * qf[i][lv[k++]] * j.post);
@@ -744,7 +775,7 @@ void ApplySeed(const Chain& ch, const Seeds& seeds, int s, Pose* pose) {
   int k = 0;
   for (int i = 0; i < ch.n; ++i) {
     const SolverJoint& j = ch.joints[i];
-    if (j.kind == Kind::kFree) continue;
+    if (j.kind == Kind::kFree || !j.moves_tip) continue;
     auto level = [&](double lo, double hi) {
       return lo + (hi - lo) * seeds.levels[s][k++] / (kSeedLevels - 1);
     };
@@ -767,11 +798,11 @@ void Solve(const Chain& ch, Pose pose, const Vec3& target, const IkOptions& opti
   const double lambda0 = kDampingStart * chain_len;
   double lambda = lambda0;
   const double still = kStillFraction * options.tolerance_m;
-  bool refine = false;  // false: FABRIK passes; true: damped least squares steps
+  bool refine = getenv("DLSONLY") != nullptr;  // false: FABRIK passes; true: damped least squares steps
   int stalled = 0;      // consecutive iterations without a worthwhile improvement
   int restarts = 0;
   Seeds seeds;
-  seeds.count = -1;
+  bool scanned = false;
   int it = 0;
   while (best_residual > options.tolerance_m && it < options.max_iterations) {
     ++it;
@@ -781,6 +812,8 @@ void Solve(const Chain& ch, Pose pose, const Vec3& target, const IkOptions& opti
       FabrikIteration(ch, target, &pose, &fk);
       r = (fk.p[ch.n] - target).norm();
       handover = !(r < kFabrikProgress * residual) || r < kRefineBelow * options.tolerance_m;
+      static const int fabonly = getenv("FABONLY") ? 1 : 0;
+      if (fabonly) handover = false;
     } else {
       r = DlsIteration(ch, target, lambda, residual, &pose, &fk);
       if (r < residual) {
@@ -805,25 +838,30 @@ void Solve(const Chain& ch, Pose pose, const Vec3& target, const IkOptions& opti
         residual = best_residual;
       }
     }
-    if (stalled >= kStallIterations && best_residual > options.tolerance_m) {
-      // A local minimum of the distance (or an unreachable target): leave it a few times.
-      static const int sched = getenv("IKSCHED") ? atoi(getenv("IKSCHED")) : 0;
-      static const int maxr = getenv("IKR") ? atoi(getenv("IKR")) : kMaxRestarts;
-      static const int fab = getenv("IKFAB") ? atoi(getenv("IKFAB")) : 0;
-      if (restarts >= maxr) break;
+    if (stalled >= kStallIterations && best_residual > options.tolerance_m && !getenv("FABONLY")) {
+      // A local minimum of the distance (or an unreachable target). First push the coordinates that
+      // sit at a limit back into the range (the usual trap: a hinge stretched against its limit while
+      // the solution needs it bent); then start from the best seeds of a coarse scan.
+      if (restarts >= kMaxRestarts) break;
       pose = best;
-      int seed = -1;
-      if (sched == 0) seed = restarts - 1;
-      if (sched == 1) seed = restarts;
-      if (sched == 2) seed = restarts == 0 ? 0 : restarts == 1 ? -1 : restarts - 1;
-      if (seed >= 0 && seeds.count < 0) { ScanSeeds(ch, pose, target, &seeds); }
-      if (seed >= 0 && seed < seeds.count) ApplySeed(ch, seeds, seed, &pose); else Escape(ch, restarts, &pose);
-      restarts++;
+      const int seed = restarts - 1;
+      if (seed >= 0 && !scanned) {
+        if (it >= options.max_iterations) break;
+        ++it;  // the scan is a pass of its own
+        ScanSeeds(ch, pose, target, &seeds);
+        scanned = true;
+      }
+      if (seed >= 0 && seed < seeds.count) {
+        ApplySeed(ch, seeds, seed, &pose);
+      } else {
+        Escape(ch, restarts, &pose);
+      }
+      ++restarts;
       ForwardKinematics(ch, pose, &fk);
       residual = (fk.p[ch.n] - target).norm();
       stalled = 0;
       lambda = lambda0;
-      refine = !fab;  // FABRIK would straighten the chain back into the trap it came from
+      refine = true;  // FABRIK would straighten the chain back into the trap it came from
     }
   }
   result->iterations = it;
@@ -1016,6 +1054,11 @@ IkResult SolveFingerIkForPoint(const FingerChainModel& chain, const Iso3& base,
     last.bone = chain.offsets[joint];
     last.bone_len = last.bone.norm();
     last.v = last.kind == Kind::kFree ? last.bone : Vec3(last.post * last.bone);
+  }
+  bool later_bones = false;
+  for (int i = ch.n - 1; i >= 0; --i) {
+    later_bones = later_bones || ch.joints[i].bone_len > 0;
+    ch.joints[i].moves_tip = later_bones;
   }
   Solve(ch, pose, target, options, &result);
   return result;

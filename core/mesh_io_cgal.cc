@@ -278,7 +278,8 @@ absl::Status PreflightPly(std::string_view text, const std::string& path,
         }
       } else if (t.size() == 3) {
         p.type = PlyTypeSize(t[1], &ignored);
-        if (p.type == 0) return error(line_no, absl::StrCat("unknown property type '", Sv(t[1]), "'"));
+        if (p.type == 0)
+          return error(line_no, absl::StrCat("unknown property type '", Sv(t[1]), "'"));
       } else {
         return error(line_no, "malformed property line");
       }
@@ -390,6 +391,18 @@ absl::Status PreflightStl(std::string_view text, const std::string& path,
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": truncated binary STL: the header declares ", n,
                      " triangles, the file has room for ", (text.size() - 84) / 50));
+  }
+  // CGAL merges equal corners through a std::map, where a NaN compares equal to anything and would
+  // be silently merged into another vertex: refuse non-finite corners here.
+  for (std::uint32_t t = 0; t < n; ++t) {
+    for (int k = 0; k < 9; ++k) {
+      float value = 0;
+      std::memcpy(&value, text.data() + 84 + 50ull * t + 12 + 4 * k, 4);
+      if (!std::isfinite(value)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": triangle ", t, " has a non-finite vertex coordinate"));
+      }
+    }
   }
   return absl::OkStatus();
 }

@@ -24,16 +24,18 @@ std::atomic<bool> g_count_allocations{false};
 std::atomic<long> g_allocations{0};
 }  // namespace
 
-void* operator new(std::size_t n) {
+// noinline: GCC 12 otherwise inlines free() into callers of `new` and warns
+// (-Wmismatched-new-delete).
+[[gnu::noinline]] void* operator new(std::size_t n) {
   if (g_count_allocations.load(std::memory_order_relaxed)) ++g_allocations;
   if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
   throw std::bad_alloc();
 }
-void* operator new[](std::size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+[[gnu::noinline]] void* operator new[](std::size_t n) { return operator new(n); }
+[[gnu::noinline]] void operator delete(void* p) noexcept { std::free(p); }
+[[gnu::noinline]] void operator delete[](void* p) noexcept { std::free(p); }
+[[gnu::noinline]] void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+[[gnu::noinline]] void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace fingersynth {
 namespace {
@@ -259,9 +261,13 @@ TEST(GeometryTest, BoxMatchesAnalyticSdfExactly) {
     const double truth = BoxSdf(p, lo, hi);
     const SurfacePoint sp = g->Query(p);
     EXPECT_NEAR(sp.signed_distance, truth, 1e-12) << p.transpose();
-    if (std::abs(truth) > 1e-12) EXPECT_EQ(g->Inside(p), truth < 0) << p.transpose();
+    if (std::abs(truth) > 1e-12) {
+      EXPECT_EQ(g->Inside(p), truth < 0) << p.transpose();
+    }
     // Outside, the normal of the closest feature has a positive component along p − closest.
-    if (truth > 1e-9) EXPECT_GT(sp.normal.dot(p - sp.closest), 0) << p.transpose();
+    if (truth > 1e-9) {
+      EXPECT_GT(sp.normal.dot(p - sp.closest), 0) << p.transpose();
+    }
   }
   // Normals at the middle of a face and near a corner (vertex pseudo-normal = the diagonal
   // direction).
@@ -365,6 +371,7 @@ TEST(CapsuleTest, ThroughSphereDepthIsRadiiMinusAxisDistance) {
   ASSERT_TRUE(g);
   std::mt19937 rng(4);
   std::uniform_real_distribution<double> u(-1, 1);
+  int through = 0, culled = 0;
   for (int i = 0; i < 300; ++i) {
     // A capsule whose axis passes at distance e (0.005 … 0.06) from the centre, with its foot
     // inside the segment.
@@ -378,16 +385,29 @@ TEST(CapsuleTest, ThroughSphereDepthIsRadiiMinusAxisDistance) {
     const CapsulePenetration p = g->Capsule(a, b, r);
     // sd at the foot is within [e − R, e − h]; the refinement finds the minimum to O(step²).
     const double tol = 2e-4;
-    EXPECT_LE(p.depth, std::max(0.0, r + R - e) + tol) << i;
+    EXPECT_LE(p.depth, std::max(0.0, r + R - e) + 1e-12) << i;
     EXPECT_GE(p.depth, std::max(0.0, r + h - e) - tol) << i;
     EXPECT_LE(p.clearance, e - h - r + tol) << i;
-    EXPECT_GE(p.clearance, e - R - r - tol) << i;
-    if (p.depth > 0) EXPECT_DOUBLE_EQ(p.depth, -p.clearance);
-    EXPECT_NEAR((p.axis_point - foot).norm(), 0.0, 0.01) << i;
+    if (p.depth > 0) {
+      EXPECT_DOUBLE_EQ(p.depth, -p.clearance);
+    }
     EXPECT_TRUE(p.axis_point.isApprox(a + p.s * (b - a), 1e-12));
+    if (p.surface.face < 0) {
+      // Culled by the bounding box (only possible when the capsule misses the sphere): the
+      // clearance is a lower bound.
+      ++culled;
+      EXPECT_GT(e, R + r) << i;
+      EXPECT_EQ(p.depth, 0) << i;
+      EXPECT_GT(p.clearance, 0) << i;
+      continue;
+    }
+    EXPECT_GE(p.clearance, e - R - r - 1e-12) << i;
+    EXPECT_NEAR((p.axis_point - foot).norm(), 0.0, 0.01) << i;
     EXPECT_NEAR(p.surface.signed_distance, p.clearance + r, 1e-12);
-    EXPECT_GE(p.surface.face, 0);
+    if (e < R) ++through;
   }
+  EXPECT_GT(through, 150);
+  EXPECT_GT(culled, 5);
 }
 
 TEST(CapsuleTest, OutsideCapsuleHasZeroDepthAndClearance) {

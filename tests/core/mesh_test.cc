@@ -543,6 +543,67 @@ TEST_F(MeshFileTest, TruncatedOffAndPlyNeverCrash) {
   }
 }
 
+TEST_F(MeshFileTest, MutatedFilesNeverCrash) {
+  std::string binary_ply =
+      "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+      "property float y\nproperty float z\nelement face 1\n"
+      "property list uchar int vertex_indices\nend_header\n";
+  const float xyz[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  binary_ply.append(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+  const int tri[3] = {0, 1, 2};
+  binary_ply += static_cast<char>(3);
+  binary_ply.append(reinterpret_cast<const char*>(tri), sizeof(tri));
+  ASSERT_TRUE(LoadMesh(Write("ok.ply", binary_ply)).ok());
+  std::mt19937 rng(99);
+  std::uniform_int_distribution<int> byte(0, 255);
+  int loaded = 0, refused = 0;
+  for (const auto& [ext, original] : {std::pair<std::string, std::string>{".off", kCubeOff},
+                                      {".ply", kCubePly},
+                                      {".ply", binary_ply},
+                                      {".stl", AsciiStl()},
+                                      {".stl", BinaryStl()}}) {
+    for (int trial = 0; trial < 150; ++trial) {
+      std::string mutated = original;
+      const int edits = 1 + static_cast<int>(rng() % 4);
+      for (int k = 0; k < edits; ++k) {
+        const size_t at = rng() % mutated.size();
+        switch (rng() % 3) {
+          case 0:
+            mutated[at] = static_cast<char>(byte(rng));
+            break;
+          case 1:
+            mutated.erase(at, 1 + rng() % 8);
+            break;
+          default:
+            mutated.insert(at, 1, "0123456789 -.\ne#"[rng() % 17]);
+        }
+        if (mutated.empty()) mutated = "x";
+      }
+      const std::string path = Write("mutated" + ext, mutated);
+      absl::StatusOr<TriangleMesh> mesh = LoadMesh(path);
+      if (mesh.ok()) {
+        ++loaded;
+        for (const Eigen::Vector3i& f : mesh->faces) {
+          for (int k = 0; k < 3; ++k) ASSERT_LT(f[k], static_cast<int>(mesh->vertices.size()));
+        }
+        for (const Vec3& v : mesh->vertices) ASSERT_TRUE(v.allFinite());
+      } else {
+        ++refused;
+        EXPECT_NE(Msg(mesh.status()).find(path), std::string::npos) << mesh.status();
+      }
+    }
+  }
+  EXPECT_GT(loaded, 0);
+  EXPECT_GT(refused, 0);
+  // A NaN corner in a binary STL is refused (CGAL's corner merging would hide it).
+  std::string nan_stl = BinaryStl();
+  const float nan = std::nanf("");
+  std::memcpy(&nan_stl[84 + 12 + 4], &nan, 4);
+  absl::StatusOr<TriangleMesh> mesh = LoadMesh(Write("nan.stl", nan_stl));
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_NE(Msg(mesh.status()).find("non-finite"), std::string::npos) << mesh.status();
+}
+
 // ---------------------------------------------------------------------------------------------------
 // Real data (../shared/data).
 
@@ -593,11 +654,12 @@ TEST(RealMeshTest, YcbMeshes) {
     ASSERT_TRUE(mesh.ok()) << mesh.status();
     EXPECT_TRUE(mesh->closed()) << object << ": " << mesh->boundary_edges << " boundary, "
                                 << mesh->nonmanifold_edges << " non-manifold";
-    EXPECT_NEAR(static_cast<double>(mesh->faces.size()), 15728, 50) << object;
+    EXPECT_EQ(mesh->faces.size(), 15728u) << object;
     EXPECT_LT(mesh->Bounds().sizes().maxCoeff(), 0.35) << object;  // metres
     absl::StatusOr<TriangleMesh> collision =
         LoadMesh(testing::DataPath(std::string("ycb/") + object + "/collision.obj"));
     ASSERT_TRUE(collision.ok()) << collision.status();
+    EXPECT_TRUE(collision->closed()) << object;
     std::cout << object << ": mesh " << mesh->vertices.size() << " v / " << mesh->faces.size()
               << " f (" << mesh->dropped_degenerate_faces << " degenerate dropped); collision "
               << collision->vertices.size() << " v / " << collision->faces.size() << " f, "

@@ -1,0 +1,18 @@
+// fingersynth: finger motion synthesis with interactions — command line.
+#include <cstdio>
+
+#include <CLI/CLI.hpp>
+
+#include "tools/fingersynth/commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"fingersynth: data-driven finger motion synthesis with interactions"};
+  app.require_subcommand(1);
+  fingersynth::cli::RegisterCoreCommands(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  return 0;
+}
