@@ -42,6 +42,7 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 
 add_subdirectory(core)
+add_subdirectory(democap)
 add_subdirectory(tools)
 
 if(FINGERSYNTH_BUILD_TESTS)

@@ -1,8 +1,8 @@
 #include "core/correction.h"
 
+#include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
+#include <limits>
 
 namespace fingersynth {
 
@@ -13,7 +13,11 @@ absl::Status CorrectionOptions::Validate() const {
   if (!(contact_margin_m >= 0 && std::isfinite(contact_margin_m))) {
     return absl::InvalidArgumentError("correction.contact_margin_m must be finite and ≥ 0");
   }
-  if (max_passes_per_finger < 1) return absl::InvalidArgumentError("correction.max_passes_per_finger must be ≥ 1");
+  if (max_passes_per_finger < 1)
+    return absl::InvalidArgumentError("correction.max_passes_per_finger must be ≥ 1");
+  if (opening_steps < 0) return absl::InvalidArgumentError("correction.opening_steps must be ≥ 0");
+  if (!(accept_ratio > 0 && accept_ratio <= 1))
+    return absl::InvalidArgumentError("correction.accept_ratio must be in (0, 1]");
   if (!(palm_fraction_of_first_bone >= 0 && palm_fraction_of_first_bone < 1)) {
     return absl::InvalidArgumentError("correction.palm_fraction_of_first_bone must be in [0, 1)");
   }
@@ -25,13 +29,14 @@ double RotationDifferenceNorm(const Quat& a, const Quat& b) {
   return 2.0 * std::sqrt(2.0) * std::sin(0.5 * GeodesicAngle(a, b));
 }
 
-WorldPenetration DeepestPenetration(const Capsule& capsule, std::span<const PlacedCollider> colliders,
+WorldPenetration DeepestPenetration(const Capsule& capsule,
+                                    std::span<const PlacedCollider> colliders,
                                     const CapsuleQueryOptions& options) {
   WorldPenetration best;
   for (size_t c = 0; c < colliders.size(); ++c) {
     const PlacedCollider& pc = colliders[c];
-    const CapsulePenetration p =
-        pc.geometry->Capsule(pc.inverse * capsule.a, pc.inverse * capsule.b, capsule.radius, options);
+    const CapsulePenetration p = pc.geometry->Capsule(
+        pc.inverse * capsule.a, pc.inverse * capsule.b, capsule.radius, options);
     if (p.depth > best.depth) {
       best.depth = p.depth;
       best.collider = static_cast<int>(c);
@@ -53,8 +58,8 @@ struct FingerDeepest {
 };
 
 FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<Vec3>& points,
-                          std::span<const PlacedCollider> colliders, const CorrectionOptions& options,
-                          std::vector<Capsule>* scratch) {
+                          std::span<const PlacedCollider> colliders,
+                          const CorrectionOptions& options, std::vector<Capsule>* scratch) {
   scratch->clear();
   model.FingerCapsules(finger, points, scratch);
   FingerDeepest d;
@@ -74,7 +79,8 @@ FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<
 }  // namespace
 
 FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
-                               const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                               const std::vector<Quat>& rotations,
+                               std::span<const PlacedCollider> colliders,
                                const CorrectionOptions& options) {
   const FingerChainModel& chain = model.chain(finger);
   FingerCorrection out;
@@ -88,6 +94,7 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
   const int n = chain.size();
   FingerChainModel sub;
   std::vector<Quat> sub_initial;
+  std::vector<Iso3> frames(n);
   while (deepest.pen.depth > options.tolerance_m && out.passes < options.max_passes_per_finger) {
     ++out.passes;
     int bone = deepest.bone;
@@ -97,21 +104,51 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
       s = 1.0;
     }
     const double radius = model.radius(finger, deepest.bone);
-    const Vec3 target = deepest.pen.surface + deepest.pen.normal * (radius + options.contact_margin_m);
-    // The sub-chain of joints 0..bone whose "tip" is the deepest axis point, rigidly attached to bone's frame.
-    sub.offsets.assign(chain.offsets.begin(), chain.offsets.begin() + bone + 1);
-    sub.limits.assign(chain.limits.begin(), chain.limits.begin() + bone + 1);
-    sub.tip_offset = s * (bone + 1 < n ? chain.offsets[bone + 1] : chain.tip_offset);
-    sub_initial.assign(out.rotations.begin(), out.rotations.begin() + bone + 1);
-    const IkResult ik = SolveFingerIk(sub, base, sub_initial, target, options.ik);
-    out.ik_iterations += ik.iterations;
-    std::copy(ik.local_rotations.begin(), ik.local_rotations.end(), out.rotations.begin());
+    const Vec3 target =
+        deepest.pen.surface + deepest.pen.normal * (radius + options.contact_margin_m);
+    // Joint frames F_0 … F_{n-1} of the current pose.
+    Iso3 f = base;
+    for (int j = 0; j < n; ++j) {
+      f = f * Eigen::Translation3d(chain.offsets[j]) * out.rotations[j];
+      frames[j] = f;
+    }
+    // Innermost first: bend only the penetrating bone's own joint; if that cannot reach, add the
+    // joints before it one by one. The sub-chain's "tip" is the deepest axis point, rigid in the
+    // bone's frame.
+    const Vec3 point_offset = s * (bone + 1 < n ? chain.offsets[bone + 1] : chain.tip_offset);
+    // Each candidate is judged by the penetration it leaves (the target is only a guide: a one- or
+    // two-joint sub-chain usually cannot reach a 3-D point exactly but may still clear the
+    // surface).
+    std::vector<Quat> best_pose = out.rotations;
+    FingerDeepest best_after = deepest;
+    std::vector<Quat> candidate;
+    for (int first = bone; first >= 0; --first) {
+      sub.offsets.assign(chain.offsets.begin() + first, chain.offsets.begin() + bone + 1);
+      sub.limits.assign(chain.limits.begin() + first, chain.limits.begin() + bone + 1);
+      sub.tip_offset = point_offset;
+      sub_initial.assign(out.rotations.begin() + first, out.rotations.begin() + bone + 1);
+      const Iso3 sub_base = first == 0 ? base : frames[first - 1];
+      const IkResult ik = SolveFingerIk(sub, sub_base, sub_initial, target, options.ik);
+      out.ik_iterations += ik.iterations;
+      if (ik.local_rotations.size() != sub_initial.size()) continue;
+      candidate = out.rotations;
+      std::copy(ik.local_rotations.begin(), ik.local_rotations.end(), candidate.begin() + first);
+      const FingerDeepest after = FindDeepest(model, finger, ChainPositions(chain, base, candidate),
+                                              colliders, options, &scratch);
+      if (after.pen.depth < best_after.pen.depth - 1e-7) {
+        best_after = after;
+        best_pose = candidate;
+      }
+      // Innermost first: stop at the first sub-chain that solves the penetration or makes real
+      // progress (later passes finish the job); longer chains move more of the finger than needed.
+      if (best_after.pen.depth <=
+          std::max(options.tolerance_m, options.accept_ratio * deepest.pen.depth))
+        break;
+    }
+    if (best_after.pen.depth >= deepest.pen.depth - 1e-7) break;  // no sub-chain helps: stop
+    out.rotations = best_pose;
     points = ChainPositions(chain, base, out.rotations);
     deepest = FindDeepest(model, finger, points, colliders, options, &scratch);
-    if (std::getenv("FS_DEBUG_CORRECTION")) {
-      std::fprintf(stderr, "pass %d bone %d s %.3f ik res %.5f it %d -> depth %.5f bone %d s %.3f\n", out.passes, bone, s,
-                   ik.residual_m, ik.iterations, deepest.pen.depth, deepest.bone, deepest.pen.s);
-    }
     if (deepest.pen.depth < best_depth) {
       best_depth = deepest.pen.depth;
       best_rotations = out.rotations;
@@ -120,19 +157,59 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
   // Keep the least-penetrating pose seen (a late pass can overshoot into another collider).
   out.rotations = best_rotations;
   out.depth_after = best_depth;
+  if (best_depth > options.tolerance_m && options.opening_steps > 0) {
+    // The greedy push-outs got stuck (typically a finger wrapped around an object against its
+    // limits). Fall back to opening the finger: scale every joint's flexion toward zero (flat, or
+    // flex_min when zero is outside the limit) by t ∈ [0, 1] from the original pose, and bisect for
+    // the smallest t that clears the surface, so the finger ends touching it.
+    auto opened = [&](double t) {
+      std::vector<Quat> q = rotations;
+      for (int j = 0; j < n; ++j) {
+        const JointLimit& lim = chain.limits[j];
+        if (lim.kind == JointLimit::Kind::kFree) continue;
+        LimitAngles a = DecomposeForLimit(lim, ClampToLimit(lim, rotations[j]));
+        const double open = std::clamp(0.0, lim.flex_min, lim.flex_max);
+        a.flex += t * (open - a.flex);
+        q[j] = ComposeFromLimit(lim, a);
+      }
+      return q;
+    };
+    auto depth_of = [&](const std::vector<Quat>& q) {
+      return FindDeepest(model, finger, ChainPositions(chain, base, q), colliders, options,
+                         &scratch)
+          .pen.depth;
+    };
+    const double open_depth = depth_of(opened(1.0));
+    if (open_depth < best_depth) {
+      double lo = 0, hi = 1, hi_depth = open_depth;
+      for (int i = 0; i < options.opening_steps && hi_depth <= options.tolerance_m; ++i) {
+        const double mid = 0.5 * (lo + hi);
+        const double d = depth_of(opened(mid));
+        if (d <= options.tolerance_m) {
+          hi = mid, hi_depth = d;
+        } else {
+          lo = mid;
+        }
+      }
+      out.rotations = opened(hi);
+      out.depth_after = hi_depth;
+    }
+  }
   out.change.resize(rotations.size());
-  for (size_t j = 0; j < rotations.size(); ++j) out.change[j] = RotationDifferenceNorm(rotations[j], out.rotations[j]);
+  for (size_t j = 0; j < rotations.size(); ++j)
+    out.change[j] = RotationDifferenceNorm(rotations[j], out.rotations[j]);
   return out;
 }
 
 HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int frame,
-                               const std::vector<Iso3>& globals, std::span<const PlacedCollider> colliders,
+                               const std::vector<Iso3>& globals,
+                               std::span<const PlacedCollider> colliders,
                                const CorrectionOptions& options) {
   HandCorrection h;
   for (int f = 0; f < kNumFingers; ++f) {
     FingerCorrection& fc = h.fingers[f];
-    fc = CorrectFinger(model, f, model.ChainBase(globals, f), model.ChainRotations(motion, frame, f), colliders,
-                       options);
+    fc = CorrectFinger(model, f, model.ChainBase(globals, f),
+                       model.ChainRotations(motion, frame, f), colliders, options);
     h.depth_before = std::max(h.depth_before, fc.depth_before);
     h.depth_after = std::max(h.depth_after, fc.depth_after);
     for (double c : fc.change) h.magnitude += c;
@@ -157,16 +234,20 @@ std::vector<PlacedCollider> PlaceColliders(const Take& take, int hand, int frame
 }
 
 double PosePenetration(const HandModel& model, const std::vector<Iso3>& globals,
-                       std::span<const PlacedCollider> colliders, const CorrectionOptions& options) {
+                       std::span<const PlacedCollider> colliders,
+                       const CorrectionOptions& options) {
   std::vector<Capsule> scratch;
   double depth = 0;
   for (int f = 0; f < kNumFingers; ++f) {
-    depth = std::max(depth, FindDeepest(model, f, model.FingerPoints(globals, f), colliders, options, &scratch).pen.depth);
+    depth = std::max(
+        depth, FindDeepest(model, f, model.FingerPoints(globals, f), colliders, options, &scratch)
+                   .pen.depth);
   }
   return depth;
 }
 
-absl::StatusOr<TrackCorrectionStats> CorrectTakeHand(const Take& take, int hand, const HandModel& model,
+absl::StatusOr<TrackCorrectionStats> CorrectTakeHand(const Take& take, int hand,
+                                                     const HandModel& model,
                                                      const CorrectionOptions& options, Motion* out,
                                                      const std::function<void(int)>& progress) {
   FS_RETURN_IF_ERROR(options.Validate());
@@ -194,7 +275,8 @@ absl::StatusOr<TrackCorrectionStats> CorrectTakeHand(const Take& take, int hand,
       stats.ik_iterations += hc.fingers[f].ik_iterations;
       if (hc.fingers[f].passes == 0) continue;
       const std::vector<int>& joints = model.joints(f);
-      for (size_t j = 0; j < joints.size(); ++j) out->SetLocalRotation(t, joints[j], hc.fingers[f].rotations[j]);
+      for (size_t j = 0; j < joints.size(); ++j)
+        out->SetLocalRotation(t, joints[j], hc.fingers[f].rotations[j]);
     }
   }
   if (progress) progress(stats.frames);

@@ -1,14 +1,20 @@
 // Collision correction of one hand pose (steps 2 and 7 of the pipeline).
 //
 // Each finger is checked bone by bone against the colliders (capsule queries). While some capsule
-// penetrates deeper than the tolerance, the deepest one is pushed out: its deepest axis point is given a
-// target on the surface along the outward normal at exactly the capsule's radius (plus contact_margin_m),
-// and FABRIK (with the joint limits) moves that very point there, on the sub-chain that ends at it, so only
-// the joints at and before the bone bend. The target sits at contact distance, so a finger that was touching
-// stays in contact rather than being thrown clear. Joints distal to the bone keep their local rotations.
+// penetrates deeper than the tolerance, the deepest one is pushed out: its deepest axis point is
+// given a target on the surface along the outward normal at exactly the capsule's radius (plus
+// contact_margin_m), and FABRIK (with the joint limits) moves that very point there, on the
+// sub-chain that ends at it, so only the joints at and before the bone bend. The target sits at
+// contact distance, so a finger that was touching stays in contact rather than being thrown clear.
+// Joints distal to the bone keep their local rotations.
 //
-// Returned per finger joint: the corrected local rotations R*, the change ‖R* − R‖ (Frobenius norm of the
-// rotation-matrix difference, as in the segment cost of Bitan et al. 2016) and the penetration before/after.
+// When the greedy push-outs stall (a finger wrapped around an object against its joint limits), the
+// finger is instead opened from its original pose just far enough to clear the surface (bisection),
+// which also ends in contact.
+//
+// Returned per finger joint: the corrected local rotations R*, the change ‖R* − R‖ (Frobenius norm
+// of the rotation-matrix difference, as in the segment cost of Bitan et al. 2016) and the
+// penetration before/after.
 #pragma once
 
 #include <array>
@@ -24,12 +30,21 @@
 namespace fingersynth {
 
 struct CorrectionOptions {
-  double tolerance_m = 0.0005;     // penetrations up to this depth are accepted (metres); ≥ 0
-  double contact_margin_m = 0.0002; // pushed-out capsules end this far outside the surface (metres); ≥ 0
+  double tolerance_m = 0.0005;  // penetrations up to this depth are accepted (metres); ≥ 0
+  double contact_margin_m =
+      0.0002;  // pushed-out capsules end this far outside the surface (metres); ≥ 0
   int max_passes_per_finger = 12;  // push-out steps per finger before giving up; ≥ 1
-  // The proximal part of each finger's first bone lies in the palm and cannot be moved by the finger's own
-  // joints; this fraction of the first bone (from its base) is neither corrected nor counted. [0, 1).
+  // The proximal part of each finger's first bone lies in the palm and cannot be moved by the
+  // finger's own joints; this fraction of the first bone (from its base) is neither corrected nor
+  // counted. [0, 1).
   double palm_fraction_of_first_bone = 0.3;
+  // A push-out bends the penetrating bone's own joint first and adds proximal joints only while the
+  // finger's deepest penetration stays above accept_ratio × its depth before the step. (0, 1].
+  double accept_ratio = 0.5;
+  // When the push-outs leave the finger deeper than the tolerance, the finger is opened from its
+  // original pose (flexion scaled toward flat) by bisection with this many steps; 0 disables the
+  // fallback.
+  int opening_steps = 16;
   IkOptions ik;
   CapsuleQueryOptions capsule;
   absl::Status Validate() const;
@@ -38,9 +53,11 @@ struct CorrectionOptions {
 // A collider placed in the world at the frame being corrected.
 struct PlacedCollider {
   const MeshGeometry* geometry = nullptr;
-  Iso3 pose = Iso3::Identity();      // mesh → world
-  Iso3 inverse = Iso3::Identity();   // world → mesh
-  static PlacedCollider At(const MeshGeometry* g, const Iso3& pose) { return {g, pose, pose.inverse()}; }
+  Iso3 pose = Iso3::Identity();     // mesh → world
+  Iso3 inverse = Iso3::Identity();  // world → mesh
+  static PlacedCollider At(const MeshGeometry* g, const Iso3& pose) {
+    return {g, pose, pose.inverse()};
+  }
 };
 
 // Deepest penetration of a capsule into any of the colliders (world frame); depth 0 if none.
@@ -52,12 +69,13 @@ struct WorldPenetration {
   Vec3 normal = Vec3::UnitZ();  // world, outward
   Vec3 surface = Vec3::Zero();  // world
 };
-WorldPenetration DeepestPenetration(const Capsule& capsule, std::span<const PlacedCollider> colliders,
+WorldPenetration DeepestPenetration(const Capsule& capsule,
+                                    std::span<const PlacedCollider> colliders,
                                     const CapsuleQueryOptions& options);
 
 struct FingerCorrection {
-  std::vector<Quat> rotations;     // corrected local rotations, base → last joint
-  std::vector<double> change;      // per joint ‖R* − R‖ (Frobenius)
+  std::vector<Quat> rotations;               // corrected local rotations, base → last joint
+  std::vector<double> change;                // per joint ‖R* − R‖ (Frobenius)
   double depth_before = 0, depth_after = 0;  // deepest capsule penetration of this finger (metres)
   int passes = 0;
   int ik_iterations = 0;
@@ -73,24 +91,28 @@ struct HandCorrection {
 // Frobenius norm of the difference of two rotation matrices: 2√2 |sin(θ/2)| for relative angle θ.
 double RotationDifferenceNorm(const Quat& a, const Quat& b);
 
-// Corrects the hand of `model` whose current global joint transforms are `globals` (the whole skeleton of
-// the hand's motion at one frame); the local rotations are read from `motion` at `frame`.
+// Corrects the hand of `model` whose current global joint transforms are `globals` (the whole
+// skeleton of the hand's motion at one frame); the local rotations are read from `motion` at
+// `frame`.
 HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int frame,
-                               const std::vector<Iso3>& globals, std::span<const PlacedCollider> colliders,
+                               const std::vector<Iso3>& globals,
+                               std::span<const PlacedCollider> colliders,
                                const CorrectionOptions& options = {});
 
 // The same for one finger given its base frame and local rotations.
 FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
-                               const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                               const std::vector<Quat>& rotations,
+                               std::span<const PlacedCollider> colliders,
                                const CorrectionOptions& options = {});
 
-// Colliders of a take placed at a frame, for one hand: every collider except those attached to the hand's
-// own joints.
+// Colliders of a take placed at a frame, for one hand: every collider except those attached to the
+// hand's own joints.
 std::vector<PlacedCollider> PlaceColliders(const Take& take, int hand, int frame);
 
 // Deepest finger-capsule penetration of a pose (metres), counted as the correction counts it.
 double PosePenetration(const HandModel& model, const std::vector<Iso3>& globals,
-                       std::span<const PlacedCollider> colliders, const CorrectionOptions& options = {});
+                       std::span<const PlacedCollider> colliders,
+                       const CorrectionOptions& options = {});
 
 struct TrackCorrectionStats {
   int frames = 0;
@@ -101,9 +123,11 @@ struct TrackCorrectionStats {
   long ik_iterations = 0;
 };
 
-// Corrects every frame of one hand of a take and writes the corrected finger rotations into `out` (a copy of
-// the hand's motion; other channels untouched). `progress(frame)` is called now and then when given.
-absl::StatusOr<TrackCorrectionStats> CorrectTakeHand(const Take& take, int hand, const HandModel& model,
+// Corrects every frame of one hand of a take and writes the corrected finger rotations into `out`
+// (a copy of the hand's motion; other channels untouched). `progress(frame)` is called now and then
+// when given.
+absl::StatusOr<TrackCorrectionStats> CorrectTakeHand(const Take& take, int hand,
+                                                     const HandModel& model,
                                                      const CorrectionOptions& options, Motion* out,
                                                      const std::function<void(int)>& progress = {});
 

@@ -1,14 +1,14 @@
 // MeshGeometry over a CGAL AABB tree. One of the two translation units that include CGAL.
 //
 // - Closest point: CGAL's AABB tree traversed closest-child-first with our own traversal traits.
-// The traits
-//   run Ericson's closest-point-on-triangle test, which also says which feature (face, edge or
-//   vertex) is closest, so that its angle-weighted pseudo-normal (Baerentzen & Aanaes 2005) can be
-//   used. This avoids CGAL's hint KD-tree, which allocates on every query.
-// - Inside test (closed meshes): parity of the crossings of a segment from the point to outside the
-//   bounding box, with exact predicates (Epick orientation). A segment through an edge or a vertex
-//   is detected exactly and retried in another direction; after 8 degenerate tries the
-//   pseudo-normal decides.
+//   The traits run Ericson's closest-point-on-triangle test, which also says which feature (face,
+//   edge or vertex) is closest, so that its angle-weighted pseudo-normal (Baerentzen & Aanaes 2005)
+//   can be used. This avoids CGAL's hint KD-tree, which allocates on every query.
+// - Inside test (closed meshes): the crossings of a segment from the point to outside the bounding
+//   box, with exact predicates (Epick orientation). They are counted as a winding number when every
+//   edge is used once in each direction (so overlapping closed parts, as in a convex decomposition,
+//   count as inside), else by parity. A segment through an edge or a vertex is detected exactly and
+//   retried in another direction; after 8 degenerate tries the pseudo-normal decides.
 #include "core/geometry.h"
 
 #include <CGAL/AABB_traits.h>
@@ -208,6 +208,8 @@ struct MeshGeometry::Impl {
   Eigen::AlignedBox3d box;
   double diagonal = 0;
   bool closed = false;
+  // Every edge of a closed mesh is used once in each direction: the winding number is meaningful.
+  bool consistently_oriented = false;
 
   const Vec3& PseudoNormal(int face, int feature, const TriangleMesh& mesh) const {
     if (feature == kFace) return face_normals[face];
@@ -227,9 +229,8 @@ struct MeshGeometry::Impl {
     using Priority = double;
 
     bool go_further() const { return true; }
-    template <class Query>
-    void intersection(const Query&, const Primitive& primitive) {
-      const Triangle& t = *primitive.id();
+    void TestFace(int face) {
+      const Triangle& t = impl.triangles[face];
       const Vec3 a = ToVec(t[0]), b = ToVec(t[1]), c = ToVec(t[2]);
       // The triangle's own box first: leaves of two primitives are tested without a box check.
       const Vec3 gap =
@@ -240,10 +241,14 @@ struct MeshGeometry::Impl {
       const double d2 = (p - q).squaredNorm();
       if (d2 < best_d2) {
         best_d2 = d2;
-        best_face = static_cast<int>(primitive.id() - impl.triangles.begin());
+        best_face = face;
         best_feature = feature;
         best_point = q;
       }
+    }
+    template <class Query>
+    void intersection(const Query&, const Primitive& primitive) {
+      TestFace(static_cast<int>(primitive.id() - impl.triangles.begin()));
     }
     template <class Query, class Node>
     bool do_intersect(const Query&, const Node& node) const {
@@ -261,6 +266,7 @@ struct MeshGeometry::Impl {
   struct ParityTraits {
     Point o, d;
     int crossings = 0;
+    int winding = 0;  // crossings counted with the sign of the face's orientation
     bool degenerate = false;
     bool on_surface = false;
 
@@ -296,6 +302,7 @@ struct MeshGeometry::Impl {
         return;
       }
       ++crossings;
+      winding += so == CGAL::POSITIVE ? 1 : -1;
     }
     template <class Query, class Node>
     bool do_intersect(const Query& segment, const Node& node) const {
@@ -303,8 +310,11 @@ struct MeshGeometry::Impl {
     }
   };
 
-  SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh) const {
+  // `hint_face` (if ≥ 0) is tested first: a nearby face (e.g. the previous query's along a capsule
+  // axis) makes the traversal prune from the start. The result does not depend on it.
+  SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh, int hint_face) const {
     ClosestTraits traits{*this, p};
+    if (hint_face >= 0) traits.TestFace(hint_face);
     tree.traversal_with_priority(p, traits);
     SurfacePoint out;
     out.face = traits.best_face;
@@ -315,7 +325,11 @@ struct MeshGeometry::Impl {
     return out;
   }
 
-  // Exact inside test for a closed mesh by segment parity.
+  // Closest point, pseudo-normal and sign (MeshGeometry::Query with an optional hint face).
+  SurfacePoint Query(const Vec3& p, const TriangleMesh& mesh, int hint_face) const;
+
+  // Exact inside test for a closed mesh: crossings of a segment to outside the box, counted as a
+  // winding number (nonzero = inside) when the mesh is consistently oriented, else by parity.
   Side Parity(const Vec3& p) const {
     for (int i = 0; i < 3; ++i) {
       if (!(p[i] >= box.min()[i] && p[i] <= box.max()[i])) return Side::kOutside;
@@ -351,7 +365,9 @@ struct MeshGeometry::Impl {
         const Segment segment(traits.o, traits.d);
         tree.traversal(segment, traits);
         if (traits.on_surface) return Side::kOnSurface;
-        if (!traits.degenerate) return traits.crossings % 2 == 1 ? Side::kInside : Side::kOutside;
+        if (traits.degenerate) continue;
+        const bool inside = consistently_oriented ? traits.winding != 0 : traits.crossings % 2 == 1;
+        return inside ? Side::kInside : Side::kOutside;
       }
     } catch (const std::exception&) {
       // Fall through to the pseudo-normal sign.
@@ -397,7 +413,16 @@ MeshGeometry::MeshGeometry(TriangleMesh mesh)
   }
   std::sort(edges.begin(), edges.end());
   impl.edge_normals.resize(3 * nf);
+  impl.consistently_oriented = impl.closed;
   for (size_t i = 0; i < edges.size();) {
+    if (impl.closed && i + 1 < edges.size()) {
+      // The two uses of an edge of a closed mesh must run in opposite directions.
+      auto forward = [&](size_t e) {
+        const std::uint32_t f = edges[e].second / 3, k = edges[e].second % 3;
+        return faces[f][k] < faces[f][(k + 1) % 3];
+      };
+      if (forward(i) == forward(i + 1)) impl.consistently_oriented = false;
+    }
     size_t j = i;
     Vec3 sum = Vec3::Zero();
     while (j < edges.size() && edges[j].first == edges[i].first)
@@ -467,17 +492,18 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(Triangle
   }
 }
 
-SurfacePoint MeshGeometry::Query(const Vec3& p) const {
+SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh,
+                                       int hint_face) const {
   if (!p.allFinite()) {
     SurfacePoint out;
     out.signed_distance = kNaN;
     out.closest = Vec3::Constant(kNaN);
     return out;
   }
-  SurfacePoint out = impl_->Closest(p, mesh_);
+  SurfacePoint out = Closest(p, mesh, hint_face);
   bool inside = false;
   Side side = Side::kUnknown;
-  if (impl_->closed) side = impl_->Parity(p);
+  if (closed) side = Parity(p);
   if (side == Side::kUnknown) {
     inside = (p - out.closest).dot(out.normal) < 0;
   } else {
@@ -486,6 +512,8 @@ SurfacePoint MeshGeometry::Query(const Vec3& p) const {
   if (inside) out.signed_distance = -out.signed_distance;
   return out;
 }
+
+SurfacePoint MeshGeometry::Query(const Vec3& p) const { return impl_->Query(p, mesh_, -1); }
 
 bool MeshGeometry::Inside(const Vec3& p) const {
   if (!p.allFinite()) return false;
@@ -538,7 +566,7 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
   int best_i = 0;
   for (int i = 0; i < samples; ++i) {
     const double s = samples == 1 ? 0.0 : static_cast<double>(i) / (samples - 1);
-    trial = Query(a + s * axis);
+    trial = impl_->Query(a + s * axis, mesh_, trial.face);
     if (trial.signed_distance < best_sd) {
       best_sd = trial.signed_distance;
       best = trial;
@@ -557,7 +585,7 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
     const double right = hi - mid, left = mid - lo;
     if (right <= 1e-12 && left <= 1e-12) break;
     const double x = right >= left ? mid + kGolden * right : mid - kGolden * left;
-    trial = Query(a + x * axis);
+    trial = impl_->Query(a + x * axis, mesh_, best.face);
     if (trial.signed_distance < best_sd) {
       (x > mid ? lo : hi) = mid;
       mid = x;

@@ -6,7 +6,9 @@
 // and is then immutable: const queries are safe from any number of threads.
 //
 // Sign convention: signed distance is negative inside the solid, positive outside, in metres.
-// - Closed meshes: the sign comes from an exact inside test (ray parity on the AABB tree).
+// - Closed meshes: the sign comes from an exact inside test (ray crossings on the AABB tree, counted as
+//   a winding number when the faces are consistently oriented, so that overlapping closed parts such as
+//   the pieces of a convex decomposition count as inside; by parity otherwise).
 // - Open meshes (e.g. cup1.obj, which has a small hole): there is no inside; the sign comes from the
 //   angle-weighted pseudo-normal of the closest feature (face, edge or vertex), which is exact for closed
 //   manifold meshes and, near an open mesh's surface, says which side of the surface the point lies on.

@@ -5,45 +5,68 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <cstdlib>
 
 #include "absl/strings/str_cat.h"
 
 // Implementation notes
 // --------------------
-// Limit angles. The three limit axes are orthonormalised once (flexion exact, abduction made orthogonal
-// to it, twist = ±(abduction × flexion), the sign taken from the given twist axis), so that axes that
-// are orthonormal only to 1e-6 still give exact round trips. In the proper basis B = [a f a×f] the
-// relative rotation reads  Bᵀ (reference⁻¹ q) B = Rx(β) Ry(α) Rz(±γ),  a Tait-Bryan XYZ sequence with
-// flexion in the middle. Of its two solutions (β, α, γ) and (β+π, π−α, γ+π) we return the one inside
-// the limits (if only one is), else the one with the smaller β² + γ². When cos α = 0 (α = ±90°: the
-// twist axis has turned onto the abduction axis; "gimbal lock") only β ± γ is defined: for kTwoAxis we
-// give β the value closest to its range and the rest to γ, otherwise all of it to β.
+// Limit angles. The three limit axes are orthonormalised (flexion exact, abduction made orthogonal
+// to it, twist = ±(abduction × flexion) with the sign of the given twist axis), so that axes
+// orthonormal only to the accepted 1e-6 still give exact round trips. In the proper basis B = [a f
+// a×f] the relative rotation reads Bᵀ (reference⁻¹ q) B = Rx(β) Ry(α) Rz(±γ), a Tait-Bryan XYZ
+// sequence with flexion in the middle. Of its two solutions (β, α, γ) and (β+π, π−α, γ+π) we return
+// the one inside the limits if only one is, else the one with the smaller β² + γ² (so hinge
+// flexions beyond 90°, e.g. a PIP at 100°, decompose as expected). At α = ±90° (cos α ≤ 1e-9) the
+// twist axis has turned onto the abduction axis and only β ± γ is defined (gimbal lock): kTwoAxis
+// gives β the value of its range closest to the sum and the rest to γ; the other kinds give all of
+// it to β. An MCP flex_max of 90° sits exactly on this singularity (tests/core/ik_test.cc checks
+// the kept components in a lock-proof way).
 //
-// Solver. Each iteration is one of:
-// - FABRIK: a backward and a forward pass on the joint positions (Aristidou & Lasenby 2011), then a
-//   projection into angle space from the base outwards: each joint takes the rotation, among those its
-//   limit allows with the kept components fixed, that best aligns its bone (the segment to the next joint,
-//   or to the tip) with the direction from its (already re-projected) position to the FABRIK position of
-//   the next joint (the target itself for the last bone). Positions are then rebuilt by forward
-//   kinematics. The alignment is solved exactly: a 1-D sinusoid for a hinge, for a two-axis joint the best
-//   of the interior critical points and the four edges of the (α, β) box; a free joint takes the shortest
-//   arc.
-// - Refinement: once FABRIK stops making good progress (a pass that does not at least halve the residual,
-//   or the residual is below a few tolerances), damped least squares steps (Levenberg-Marquardt) in the
-//   limited angle coordinates finish the job: FABRIK + projection converges only linearly near the
-//   limits. Steps that would leave a limit are clamped; coordinates held at a limit by the gradient are
-//   removed from the Jacobian; a step that does not reduce the residual is rejected (it still counts as an
-//   iteration) and the damping is raised.
+// Solver. The coordinates are the limited angles (α for a hinge, α and β for a two-axis joint; the
+// kept components are fixed from the clamped initial pose) and, for a free joint, its rotation.
+// Each iteration is one pass of one of:
+// - FABRIK (the first phase). Backward pass: the chain is re-hung from the target, inwards; the
+//   last joint's frame turns by the shortest arc that points its bone at the target, then each
+//   joint k takes the limited angles that best point the bone above it (k−1 → k) from the old
+//   position of joint k−1, which gives the frame and position of joint k−1 (a limit-aware backward
+//   pass: with a ball-joint pass the joints land off the hinge planes and the projection undoes
+//   most of the work). Forward pass (the projection): from the fixed first joint outwards, each
+//   joint takes the limited angles that best point its bone at the backward position of the next
+//   joint (at the target for the last bone), and positions are rebuilt by forward kinematics. Bone
+//   lengths therefore hold exactly and the limits always hold. "Best point" is solved exactly: a
+//   hinge is a sinusoid in α, clamped on the circle; a two-axis joint takes the best of its
+//   interior critical points and of the optima on the four edges of the (α, β) box; a free joint
+//   turns by the shortest arc.
+// - Refinement. FABRIK + projection cannot turn the plane of a hinge chain (nothing in it twists
+//   the finger about the base-target line) and stalls millimetres off. So once a pass fails to
+//   halve the residual (or the residual is below a few tolerances), Levenberg-Marquardt steps in
+//   the coordinates take over: Newton steps on ½|e|² with the full Hessian when that is positive
+//   definite at the current damping, else Gauss-Newton; coordinates held at a limit by the gradient
+//   are left out; steps are clamped to the limits; a step that does not reduce the residual is
+//   rejected (it still counts as an iteration) and the damping raised.
+// - Restarts. kStallIterations iterations without progress mean a local minimum of the distance
+//   within the limits (or an unreachable target). Up to kMaxRestarts times, from the best pose so
+//   far: first the coordinates sitting at a limit are pushed back into the range (the usual trap: a
+//   hinge stretched against its lower limit while the solution needs it bent), then the best seeds
+//   of a coarse scan (every coordinate at its minimum, middle or maximum: 3^m poses, at most
+//   kMaxSeeds; the scan counts as one iteration) are refined in turn.
 // The best pose seen is returned. The loop stops when the residual is within tolerance, when
-// max_iterations is spent, or when the residual no longer moves (an unreachable target: the chain is then
-// at a local minimum of the distance, normally the closest point of the workspace).
+// max_iterations is spent, or when the last restart has stalled (for an unreachable target the
+// result is then the closest point found, normally the closest point of the workspace).
+//
+// Invalid input (chain, options, initial pose size or values, target, joint index) never crashes:
+// the result is the initial rotations as given, iterations = 0, residual_m = +infinity, reached =
+// false. Joints the solve does not move (all of them when it returns after 0 iterations; joint..n-1
+// in SolveFingerIkForPoint) come back bit for bit as given when they were unit quaternions within
+// their limits.
 
 namespace fingersynth {
 namespace {
 
 constexpr int kMaxJoints = 5;
-constexpr int kMinJoints = 2;
+// The header speaks of 2..5 joints for a finger; a single joint is accepted too (sub-chains, e.g.
+// the MCP alone moving the proximal phalanx, are solved that way by callers).
+constexpr int kMinJoints = 1;
 constexpr double kUnitTolerance = 1e-6;
 constexpr double kTwoPi = 2 * kPi;
 // cos α below which the limit decomposition is treated as gimbal-locked.
@@ -52,7 +75,8 @@ constexpr double kLockCos = 1e-9;
 constexpr double kRangeSlack = 1e-12;
 
 // Solver schedule (see the notes above).
-// FABRIK hands over to refinement after a pass that does not multiply the residual by at least this...
+// FABRIK hands over to refinement after a pass that does not multiply the residual by at least
+// this...
 constexpr double kFabrikProgress = 0.5;
 // ...or once the residual is below this many tolerances.
 constexpr double kRefineBelow = 4;
@@ -74,7 +98,7 @@ constexpr double kMaxStepRad = 0.5;
 
 using Kind = JointLimit::Kind;
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Angles on the circle.
 
 // x shifted by a multiple of 2π into [lo, lo + 2π).
@@ -104,7 +128,7 @@ bool InArc(double x, double lo, double hi, double* shifted) {
   return *shifted <= hi;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Small rotation helpers (no allocation, no Eigen expression temporaries worth mentioning).
 
 Quat AxisAngle(const Vec3& unit_axis, double angle) {
@@ -130,7 +154,7 @@ bool BestAngleAbout(const Vec3& k, const Vec3& x, const Vec3& y, double* angle) 
   return true;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Limit basis and decomposition.
 
 struct LimitBasis {
@@ -205,7 +229,7 @@ bool UnitQuat(const Quat& q) {
   return q.coeffs().allFinite() && std::abs(q.norm() - 1) <= kUnitTolerance;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Solver state.
 
 // One joint of the (sub-)chain, with everything that stays fixed during a solve.
@@ -216,9 +240,9 @@ struct SolverJoint {
   double bone_len;  // |bone|
   // Local rotation: hinge  pre · R_f(α) · post;  two-axis  pre · R_a(β) · R_f(α) · post;  free: q.
   Quat pre, post;
-  Vec3 a, f, c;   // limit basis (c = a × f)
-  Vec3 v;         // post · bone: the bone as the flexion rotation sees it
-  Vec3 back;      // pre⁻¹ · offset: the bone above this joint, for the backward pass
+  Vec3 a, f, c;  // limit basis (c = a × f)
+  Vec3 v;        // post · bone: the bone as the flexion rotation sees it
+  Vec3 back;     // pre⁻¹ · offset: the bone above this joint, for the backward pass
   double flo, fhi, alo, ahi;
   bool moves_tip;  // false when this bone and all later ones have zero length
 };
@@ -270,7 +294,7 @@ const Quat& ParentRotation(const Chain& ch, const Fk& fk, int i) {
   return i == 0 ? ch.base_q : fk.w[i - 1];
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Projection of one joint: limited angles that best align the bone with direction u (world).
 
 void AlignHinge(const SolverJoint& j, const Vec3& u, double* flex) {
@@ -279,8 +303,8 @@ void AlignHinge(const SolverJoint& j, const Vec3& u, double* flex) {
   *flex = ClampCircular(best, j.flo, j.fhi);
 }
 
-// Maximises u · R_a(β) R_f(α) v over the box [flo, fhi] × [alo, ahi] (u, v in the pre frame), starting
-// from (and never doing worse than) *flex, *abd.
+// Maximises u · R_a(β) R_f(α) v over the box [flo, fhi] × [alo, ahi] (u, v in the pre frame),
+// starting from (and never doing worse than) *flex, *abd.
 void AlignTwoAxis(const SolverJoint& j, const Vec3& u, const Vec3& v, double* flex, double* abd) {
   auto value = [&](double al, double be) {
     return u.dot(RotateAbout(j.a, be, RotateAbout(j.f, al, v)));
@@ -300,8 +324,9 @@ void AlignTwoAxis(const SolverJoint& j, const Vec3& u, const Vec3& v, double* fl
     return BestAngleAbout(j.a, RotateAbout(j.f, al, v), u, be);
   };
 
-  // Interior critical points: with β optimal, the value depends on α only through w_a(α) = a·R_f(α)v =
-  // P cos α + Q sin α, and is stationary where w_a matches u's a-component or w_a is extremal.
+  // Interior critical points: with β optimal, the value depends on α only through w_a(α) =
+  // a·R_f(α)v = P cos α + Q sin α, and is stationary where w_a matches u's a-component or w_a is
+  // extremal.
   const double p_coef = v.dot(j.a), q_coef = v.dot(j.c);
   const double r = std::hypot(p_coef, q_coef);
   const double u_norm = u.norm(), v_norm = v.norm();
@@ -366,30 +391,28 @@ void ProjectJoint(const Chain& ch, int i, const Fk& fk, const Vec3& goal, Pose* 
 // One FABRIK iteration, fk holding the current pose on entry and the new one on exit.
 // Backward pass: the chain is re-hung from the target, inwards. The last joint's frame turns by the
 // shortest arc that points its bone at the target from the joint's old position; then each joint k
-// takes the limited angles that best point the bone below it (k−1 → k) from the old position of joint
-// k−1 to the new position of joint k, which fixes the frame and the position of joint k−1. With hinges
-// this is what keeps the backward chain a chain the limits allow (a ball-joint backward pass puts the
-// joints off the hinge planes, and the projection then undoes most of the pass).
-// Forward pass: from the fixed first joint outwards, each joint takes the limited angles that best point
-// its bone at the backward position of the next joint (at the target for the last bone); positions are
-// rebuilt by forward kinematics as it goes.
+// takes the limited angles that best point the bone below it (k−1 → k) from the old position of
+// joint k−1 to the new position of joint k, which fixes the frame and the position of joint k−1.
+// With hinges this is what keeps the backward chain a chain the limits allow (a ball-joint backward
+// pass puts the joints off the hinge planes, and the projection then undoes most of the pass).
+// Forward pass: from the fixed first joint outwards, each joint takes the limited angles that best
+// point its bone at the backward position of the next joint (at the target for the last bone);
+// positions are rebuilt by forward kinematics as it goes.
 void FabrikIteration(const Chain& ch, const Vec3& target, Pose* pose, Fk* fk) {
   const int n = ch.n;
   std::array<Vec3, kMaxJoints + 1> x;  // backward positions
-  static const int mode = getenv("FABMODE") ? atoi(getenv("FABMODE")) : 1;
-  if (mode == 1) {
   x[n] = target;
   const SolverJoint& last = ch.joints[n - 1];
-  Quat w = fk->w[n - 1];
+  Quat wb = fk->w[n - 1];  // frame of the joint being placed
   const Vec3 old_dir = fk->p[n] - fk->p[n - 1];
   const Vec3 new_dir = target - fk->p[n - 1];
   if (last.bone_len > 0 && new_dir.squaredNorm() > 0) {
-    w = (Quat::FromTwoVectors(old_dir, new_dir) * w).normalized();
+    wb = (Quat::FromTwoVectors(old_dir, new_dir) * wb).normalized();
   }
-  x[n - 1] = target - w * last.bone;
+  x[n - 1] = target - wb * last.bone;
   for (int k = n - 1; k >= 1; --k) {
     const SolverJoint& j = ch.joints[k];
-    const Vec3 u = w.conjugate() * (x[k] - fk->p[k - 1]);  // wanted bone k−1 direction, in F_k
+    const Vec3 u = wb.conjugate() * (x[k] - fk->p[k - 1]);  // wanted bone k−1 direction, in F_k
     Quat qk = pose->q[k];
     if (j.offset.squaredNorm() > 0 && u.squaredNorm() > 0) {
       double flex = pose->flex[k], abd = pose->abd[k];
@@ -413,17 +436,8 @@ void FabrikIteration(const Chain& ch, const Vec3& target, Pose* pose, Fk* fk) {
         }
       }
     }
-    w = w * qk.conjugate();  // frame of joint k−1
-    x[k - 1] = x[k] - w * j.offset;
-  }
-  } else {
-  x[n] = target;
-  for (int i = n - 1; i >= 1; --i) {
-    const double len = ch.joints[i].bone_len;
-    Vec3 d = fk->p[i] - x[i + 1];
-    const double dn = d.norm();
-    x[i] = dn > 0 ? Vec3(x[i + 1] + (len / dn) * d) : Vec3(x[i + 1] + (fk->p[i] - fk->p[i + 1]));
-  }
+    wb = wb * qk.conjugate();  // frame of joint k−1
+    x[k - 1] = x[k] - wb * j.offset;
   }
   // Forward pass.
   Quat w = ch.base_q;
@@ -438,7 +452,7 @@ void FabrikIteration(const Chain& ch, const Vec3& target, Pose* pose, Fk* fk) {
   fk->p[n] = p + w * ch.joints[n - 1].bone;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Damped least squares refinement.
 
 constexpr int kMaxDofs = 3 * kMaxJoints;
@@ -480,8 +494,7 @@ void BuildDofs(const Chain& ch, const Pose& pose, const Fk& fk, Dofs* dofs) {
   }
 }
 
-// Applies a coordinate step to the pose (clamping the limited coordinates); returns false if nothing
-// changed.
+// Applies a coordinate step to the pose, clamping the limited coordinates to their ranges.
 void ApplyStep(const Chain& ch, const Dofs& dofs, const std::array<double, kMaxDofs>& step,
                const Fk& fk, Pose* pose) {
   std::array<Vec3, kMaxJoints> free_rot;
@@ -512,12 +525,13 @@ void ApplyStep(const Chain& ch, const Dofs& dofs, const std::array<double, kMaxD
   }
 }
 
-// One Levenberg-Marquardt step on F = ½|target − tip|² in the coordinates. The model Hessian is the full
-// one (JᵀJ minus the residual-weighted second derivatives of the tip) when that is positive definite at
-// the current damping, else the Gauss-Newton JᵀJ: Gauss-Newton alone crawls, and stops short of the
-// minimum, when the residual stays large (unreachable targets); the full Hessian near a saddle or with a
-// large residual in the redundant directions is indefinite. Coordinates held at a limit by the gradient
-// are left out. Returns the trial residual; the pose is updated only if it improves.
+// One Levenberg-Marquardt step on F = ½|target − tip|² in the coordinates. The model Hessian is the
+// full one (JᵀJ minus the residual-weighted second derivatives of the tip) when that is positive
+// definite at the current damping, else the Gauss-Newton JᵀJ: Gauss-Newton alone crawls, and stops
+// short of the minimum, when the residual stays large (unreachable targets); the full Hessian near
+// a saddle or with a large residual in the redundant directions is indefinite. Coordinates held at
+// a limit by the gradient are left out. Returns the trial residual; the pose is updated only if it
+// improves.
 double DlsIteration(const Chain& ch, const Vec3& target, double lambda, double residual, Pose* pose,
                     Fk* fk) {
   using MatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxDofs, kMaxDofs>;
@@ -588,7 +602,7 @@ double DlsIteration(const Chain& ch, const Vec3& target, double lambda, double r
   return r;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Set-up and the main loop.
 
 IkResult FailedResult(const std::vector<Quat>& initial) {
@@ -600,9 +614,9 @@ IkResult FailedResult(const std::vector<Quat>& initial) {
   return result;
 }
 
-// Builds the solver chain for joints 0..n-1 of `model` whose tip is `tip` (in F_{n-1}), from the clamped
-// initial rotations. `unchanged[i]` tells whether initial[i] is a unit quaternion within its limit (the
-// solver then returns it bit for bit when it does not move joint i).
+// Builds the solver chain for joints 0..n-1 of `model` whose tip is `tip` (in F_{n-1}), from the
+// clamped initial rotations. `unchanged[i]` tells whether initial[i] is a unit quaternion within
+// its limit (the solver then returns it bit for bit when it does not move joint i).
 void BuildChain(const FingerChainModel& model, const Iso3& base, const std::vector<Quat>& initial,
                 int n, const Vec3& tip, Chain* ch, Pose* pose,
                 std::array<bool, kMaxJoints>* unchanged) {
@@ -627,6 +641,9 @@ void BuildChain(const FingerChainModel& model, const Iso3& base, const std::vect
     const Quat q0 = initial[i].normalized();
     (*unchanged)[i] = std::abs(initial[i].squaredNorm() - 1) <= 1e-15;
     if (limit.kind == Kind::kFree) {
+      j.pre = j.post = Quat::Identity();
+      j.v = j.bone;
+      j.back = j.offset;
       pose->q[i] = q0;
       continue;
     }
@@ -688,9 +705,10 @@ void Escape(const Chain& ch, int attempt, Pose* pose) {
   }
 }
 
-// Coarse scan of the limited coordinates (each at its minimum, middle or maximum; kept components and
-// free joints as in `from`): the few seeds closest to the target, best first. All 3^m combinations
-// when that is at most kMaxSeeds, else kMaxSeeds of them picked by a fixed pseudo-random sequence.
+// Coarse scan of the limited coordinates (each at its minimum, middle or maximum; kept components
+// and free joints as in `from`): the few seeds closest to the target, best first. All 3^m
+// combinations when that is at most kMaxSeeds, else kMaxSeeds of them picked by a fixed
+// pseudo-random sequence.
 struct Seeds {
   int count = 0;
   std::array<std::array<signed char, 2 * kMaxJoints>, kKeptSeeds> levels;
@@ -699,8 +717,7 @@ struct Seeds {
 
 void ScanSeeds(const Chain& ch, const Pose& from, const Vec3& target, Seeds* seeds) {
   std::array<std::array<Quat, kSeedLevels>, kMaxJoints> qf, qa;
-  std::array<int, 2 * kMaxJoints> coord_joint;
-  int m = 0;
+  int m = 0;  // number of coordinates
   for (int i = 0; i < ch.n; ++i) {
     const SolverJoint& j = ch.joints[i];
     if (j.kind == Kind::kFree || !j.moves_tip) continue;
@@ -709,8 +726,7 @@ void ScanSeeds(const Chain& ch, const Pose& from, const Vec3& target, Seeds* see
       qf[i][l] = AxisAngle(j.f, j.flo + t * (j.fhi - j.flo));
       if (j.kind == Kind::kTwoAxis) qa[i][l] = AxisAngle(j.a, j.alo + t * (j.ahi - j.alo));
     }
-    coord_joint[m++] = i;
-    if (j.kind == Kind::kTwoAxis) coord_joint[m++] = i;
+    m += j.kind == Kind::kTwoAxis ? 2 : 1;
   }
   long total = 1;
   for (int k = 0; k < m && total <= kMaxSeeds; ++k) total *= kSeedLevels;
@@ -798,7 +814,7 @@ void Solve(const Chain& ch, Pose pose, const Vec3& target, const IkOptions& opti
   const double lambda0 = kDampingStart * chain_len;
   double lambda = lambda0;
   const double still = kStillFraction * options.tolerance_m;
-  bool refine = getenv("DLSONLY") != nullptr;  // false: FABRIK passes; true: damped least squares steps
+  bool refine = false;  // false: FABRIK passes; true: damped least squares steps
   int stalled = 0;      // consecutive iterations without a worthwhile improvement
   int restarts = 0;
   Seeds seeds;
@@ -812,8 +828,6 @@ void Solve(const Chain& ch, Pose pose, const Vec3& target, const IkOptions& opti
       FabrikIteration(ch, target, &pose, &fk);
       r = (fk.p[ch.n] - target).norm();
       handover = !(r < kFabrikProgress * residual) || r < kRefineBelow * options.tolerance_m;
-      static const int fabonly = getenv("FABONLY") ? 1 : 0;
-      if (fabonly) handover = false;
     } else {
       r = DlsIteration(ch, target, lambda, residual, &pose, &fk);
       if (r < residual) {
@@ -838,10 +852,10 @@ void Solve(const Chain& ch, Pose pose, const Vec3& target, const IkOptions& opti
         residual = best_residual;
       }
     }
-    if (stalled >= kStallIterations && best_residual > options.tolerance_m && !getenv("FABONLY")) {
+    if (stalled >= kStallIterations && best_residual > options.tolerance_m) {
       // A local minimum of the distance (or an unreachable target). First push the coordinates that
-      // sit at a limit back into the range (the usual trap: a hinge stretched against its limit while
-      // the solution needs it bent); then start from the best seeds of a coarse scan.
+      // sit at a limit back into the range (the usual trap: a hinge stretched against its limit
+      // while the solution needs it bent); then start from the best seeds of a coarse scan.
       if (restarts >= kMaxRestarts) break;
       pose = best;
       const int seed = restarts - 1;
@@ -891,7 +905,7 @@ absl::Status ValidateInputs(const FingerChainModel& chain, const std::vector<Qua
 
 }  // namespace
 
-// -----------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Public API.
 
 absl::Status FingerChainModel::Validate() const {
@@ -912,9 +926,12 @@ absl::Status FingerChainModel::Validate() const {
   if (!tip_offset.allFinite()) return absl::InvalidArgumentError("tip_offset is not finite");
   for (int i = 0; i < n; ++i) {
     const JointLimit& l = limits[i];
-    const std::string name = absl::StrCat("limits[", i, "]");
+    // Messages are built only on failure (Validate runs on every solve).
+    auto bad = [i](const auto&... parts) {
+      return absl::InvalidArgumentError(absl::StrCat("limits[", i, "].", parts...));
+    };
     if (l.kind != Kind::kHinge && l.kind != Kind::kTwoAxis && l.kind != Kind::kFree) {
-      return absl::InvalidArgumentError(absl::StrCat(name, ".kind is not a JointLimit::Kind"));
+      return bad("kind is not a JointLimit::Kind");
     }
     const std::array<std::pair<const char*, const Vec3*>, 3> axes = {
         {{"flexion_axis", &l.flexion_axis},
@@ -922,37 +939,27 @@ absl::Status FingerChainModel::Validate() const {
          {"twist_axis", &l.twist_axis}}};
     for (const auto& [axis_name, axis] : axes) {
       if (!axis->allFinite() || std::abs(axis->norm() - 1) > kUnitTolerance) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(name, ".", axis_name, " is not a unit vector (within 1e-6)"));
+        return bad(axis_name, " is not a unit vector (within 1e-6)");
       }
     }
     for (int p = 0; p < 3; ++p) {
       for (int q = p + 1; q < 3; ++q) {
         if (std::abs(axes[p].second->dot(*axes[q].second)) > kUnitTolerance) {
-          return absl::InvalidArgumentError(absl::StrCat(name, ".", axes[p].first, " and ",
-                                                         axes[q].first,
-                                                         " are not orthogonal (within 1e-6)"));
+          return bad(axes[p].first, " and ", axes[q].first, " are not orthogonal (within 1e-6)");
         }
       }
     }
     if (!UnitQuat(l.reference)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(name, ".reference is not a unit quaternion (within 1e-6)"));
+      return bad("reference is not a unit quaternion (within 1e-6)");
     }
     auto check_range = [&](const char* lo_name, double lo, const char* hi_name,
                            double hi) -> absl::Status {
       if (!std::isfinite(lo) || !std::isfinite(hi)) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(name, ".", lo_name, "/", hi_name, " are not finite"));
+        return bad(lo_name, "/", hi_name, " are not finite");
       }
-      if (lo > hi) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(name, ".", lo_name, " > ", hi_name, " (", lo, " > ", hi, " rad)"));
-      }
+      if (lo > hi) return bad(lo_name, " > ", hi_name, " (", lo, " > ", hi, " rad)");
       if (lo < -kPi - kRangeSlack || hi > kPi + kRangeSlack) {
-        return absl::InvalidArgumentError(absl::StrCat(name, ".", lo_name, "..", hi_name,
-                                                       " is outside [-pi, pi] (", lo, "..", hi,
-                                                       " rad)"));
+        return bad(lo_name, "..", hi_name, " is outside [-pi, pi] (", lo, "..", hi, " rad)");
       }
       return absl::OkStatus();
     };

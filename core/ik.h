@@ -1,6 +1,6 @@
 // FABRIK inverse kinematics for one finger chain, with anatomical joint limits.
 //
-// A finger chain is n joints (n = 2..5) from the finger's base (MCP; CMC for the thumb) to its last joint,
+// A finger chain is n joints (n = 1..5) from the finger's base (MCP; CMC for the thumb) to its last joint,
 // plus the fingertip. Joint i's frame is  F_i = F_{i-1} · Translate(offsets[i]) · Rotate(q_i),  with F_{-1}
 // the chain's base frame (the world transform of the first joint's parent). The tip is F_{n-1} · tip_offset.
 //
@@ -77,8 +77,8 @@ std::vector<Vec3> ChainPositions(const FingerChainModel& chain, const Iso3& base
 IkResult SolveFingerIk(const FingerChainModel& chain, const Iso3& base, const std::vector<Quat>& initial,
                        const Vec3& target, const IkOptions& options = {});
 
-// Moves joint `joint` (0..n-1) or, with joint == n, the tip, to `target`, leaving the joints before it as
-// they are where possible (used to push one penetrating bone out). Same contract as SolveFingerIk.
+// Moves joint `joint` (0..n-1) or, with joint == n, the tip, to `target`, bending the joints before it; the joints from `joint` on keep their
+// local rotations. Same contract as SolveFingerIk.
 IkResult SolveFingerIkForPoint(const FingerChainModel& chain, const Iso3& base,
                                const std::vector<Quat>& initial, int joint, const Vec3& target,
                                const IkOptions& options = {});

@@ -1,14 +1,13 @@
 #include "core/mesh.h"
 
 #include <algorithm>
-#include <cctype>
+#include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
-#include <limits>
 #include <system_error>
 
 #include "absl/strings/ascii.h"
@@ -55,8 +54,8 @@ NumberResult ParseDouble(std::string_view token, double* value) {
   return std::isfinite(*value) ? NumberResult::kOk : NumberResult::kNonFinite;
 }
 
-// Parses a whole token as an integer; a leading '+' is accepted. Overflow is reported as junk's
-// sibling through `overflow`.
+// Parses a whole token as an integer; a leading '+' is accepted. On overflow, returns false with
+// `*overflow` set.
 bool ParseInt(std::string_view token, std::int64_t* value, bool* overflow) {
   *overflow = false;
   if (!token.empty() && token[0] == '+') token.remove_prefix(1);
@@ -82,8 +81,11 @@ class ObjParser {
     while (pos_ < text_.size()) {
       std::string_view line = NextPhysicalLine();
       const std::int64_t statement_line = line_;
-      // Line continuation: a trailing backslash joins the next physical line.
-      if (!line.empty() && line.back() == '\\') {
+      // Line continuation: a trailing backslash joins the next physical line (not on comment lines,
+      // which may end in a Windows path).
+      const size_t first = line.find_first_not_of(" \t");
+      const bool comment = first != std::string_view::npos && line[first] == '#';
+      if (!comment && !line.empty() && line.back() == '\\') {
         joined.assign(line.substr(0, line.size() - 1));
         while (pos_ < text_.size()) {
           const std::string_view next = NextPhysicalLine();
@@ -195,7 +197,7 @@ class ObjParser {
     const auto n = static_cast<std::int64_t>(mesh_.vertices.size());
     if (value == 0) return Error(line, "vertex index 0 is invalid (OBJ indices start at 1)");
     if (value < 0) {
-      if (-value > n) {
+      if (value < -n) {
         return Error(line, absl::StrCat("relative vertex index ", value, " is out of range (", n,
                                         " vertices defined so far)"));
       }
@@ -222,15 +224,16 @@ class ObjParser {
       int index = 0;
       FS_RETURN_IF_ERROR(ParseFaceToken(token, line, &index));
       polygon_.push_back(index);
+      // Checked per vertex so that one enormous polygon cannot exhaust memory either.
+      if (polygon_.size() > 2 &&
+          mesh_.faces.size() + polygon_.size() - 2 > static_cast<size_t>(options_.max_faces)) {
+        return absl::ResourceExhaustedError(absl::StrCat(name_, ":", line, ": more than ",
+                                                         options_.max_faces,
+                                                         " faces (MeshLoadOptions::max_faces)"));
+      }
     }
     if (polygon_.size() < 3) {
       return Error(line, absl::StrCat("a face needs at least 3 vertices, found ", polygon_.size()));
-    }
-    const size_t triangles = polygon_.size() - 2;
-    if (mesh_.faces.size() + triangles > static_cast<size_t>(options_.max_faces)) {
-      return absl::ResourceExhaustedError(absl::StrCat(name_, ":", line, ": more than ",
-                                                       options_.max_faces,
-                                                       " faces (MeshLoadOptions::max_faces)"));
     }
     for (size_t k = 1; k + 1 < polygon_.size(); ++k) {
       mesh_.faces.emplace_back(polygon_[0], polygon_[k], polygon_[k + 1]);

@@ -64,7 +64,9 @@ TEST_F(CorrectionTest, FingerPosedIntoASphereIsPushedOutAndKeepsContact) {
   const PlacedCollider placed = PlacedCollider::At(sphere.get(), Iso3::Identity());
   const std::vector<PlacedCollider> colliders = {placed};
 
-  const FingerCorrection fc = CorrectFinger(*model_, 1, base, pose, colliders);
+  CorrectionOptions options;
+  options.tolerance_m = 5e-5;
+  const FingerCorrection fc = CorrectFinger(*model_, 1, base, pose, colliders, options);
   EXPECT_GT(fc.depth_before, 0.006);
   EXPECT_LE(fc.depth_after, 1e-4) << "passes " << fc.passes;
   // Independent check of the result: every capsule's axis stays ≥ radius − 0.1 mm from the centre.

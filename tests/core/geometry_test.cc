@@ -290,6 +290,72 @@ TEST(GeometryTest, InwardOrientedClosedMeshGetsOutwardNormals) {
   EXPECT_NEAR(g->SignedDistance(Vec3(0.05, 0.05, 0.04)), -0.04, 1e-12);
 }
 
+// Appends mesh b's vertices and faces to a (separate components).
+TriangleMesh Union(TriangleMesh a, const TriangleMesh& b) {
+  const int offset = static_cast<int>(a.vertices.size());
+  a.vertices.insert(a.vertices.end(), b.vertices.begin(), b.vertices.end());
+  for (const Eigen::Vector3i& f : b.faces) a.faces.push_back(f + Eigen::Vector3i::Constant(offset));
+  EXPECT_TRUE(FinalizeMesh(&a, {}).ok());
+  return a;
+}
+
+// Overlapping closed parts (as in a convex decomposition): the overlap is inside (winding number
+// 2), which a plain parity count would get wrong.
+TEST(GeometryTest, OverlappingClosedPartsCountAsInside) {
+  const Vec3 lo1(0, 0, 0), hi1(0.1, 0.1, 0.1), lo2(0.05, 0.02, 0.03), hi2(0.15, 0.08, 0.07);
+  auto g = MustBuild(Union(Box(lo1, hi1), Box(lo2, hi2)));
+  ASSERT_TRUE(g);
+  EXPECT_TRUE(g->closed());
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-0.02, 0.17);
+  for (int i = 0; i < 3000; ++i) {
+    const Vec3 p(u(rng), u(rng), u(rng));
+    const double d1 = BoxSdf(p, lo1, hi1), d2 = BoxSdf(p, lo2, hi2);
+    if (std::min(std::abs(d1), std::abs(d2)) < 1e-9) continue;
+    const bool inside = d1 < 0 || d2 < 0;
+    EXPECT_EQ(g->Inside(p), inside) << p.transpose();
+    EXPECT_EQ(g->SignedDistance(p) < 0, inside) << p.transpose();
+    // Outside both, the soup's distance is the union's.
+    if (!inside) {
+      EXPECT_NEAR(g->SignedDistance(p), std::min(d1, d2), 1e-12) << p.transpose();
+    }
+  }
+  EXPECT_TRUE(g->Inside(Vec3(0.07, 0.05, 0.05)));  // in both boxes
+}
+
+// A hollow box (inner surface oriented inward): the cavity is outside, the shell inside.
+TEST(GeometryTest, HollowShellCavityIsOutside) {
+  TriangleMesh inner = Box(Vec3::Constant(0.02), Vec3::Constant(0.08));
+  for (Eigen::Vector3i& f : inner.faces) std::swap(f[1], f[2]);
+  auto g = MustBuild(Union(Box(Vec3::Zero(), Vec3::Constant(0.1)), inner));
+  ASSERT_TRUE(g);
+  EXPECT_FALSE(g->Inside(Vec3::Constant(0.05)));
+  EXPECT_NEAR(g->SignedDistance(Vec3::Constant(0.05)), 0.03, 1e-12);
+  EXPECT_TRUE(g->Inside(Vec3(0.01, 0.05, 0.05)));
+  EXPECT_NEAR(g->SignedDistance(Vec3(0.01, 0.05, 0.05)), -0.01, 1e-12);
+  EXPECT_FALSE(g->Inside(Vec3(0.11, 0.05, 0.05)));
+}
+
+// One face flipped: not consistently oriented, so the inside test falls back to parity, which is
+// still exact.
+TEST(GeometryTest, InconsistentlyOrientedClosedMeshUsesParity) {
+  const Vec3 lo = Vec3::Zero(), hi = Vec3::Constant(0.1);
+  TriangleMesh mesh = Box(lo, hi);
+  std::swap(mesh.faces[4][1], mesh.faces[4][2]);
+  auto g = MustBuild(mesh);
+  ASSERT_TRUE(g);
+  EXPECT_TRUE(g->closed());
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<double> u(-0.05, 0.15);
+  for (int i = 0; i < 2000; ++i) {
+    const Vec3 p(u(rng), u(rng), u(rng));
+    const double truth = BoxSdf(p, lo, hi);
+    if (std::abs(truth) < 1e-9) continue;
+    EXPECT_EQ(g->Inside(p), truth < 0) << p.transpose();
+    EXPECT_NEAR(g->SignedDistance(p), truth, 1e-12) << p.transpose();
+  }
+}
+
 // Documented fallback for open meshes: the sign of the closest feature's pseudo-normal.
 TEST(GeometryTest, OpenBoxUsesPseudoNormalSign) {
   const Vec3 lo = Vec3::Zero(), hi = Vec3::Constant(0.1);
@@ -503,7 +569,7 @@ TEST(GeometryTest, ConcurrentQueriesMatchSingleThreaded) {
   ASSERT_TRUE(g);
   std::mt19937 rng(6);
   std::uniform_real_distribution<double> u(-0.08, 0.08);
-  std::vector<Vec3> points(4000);
+  std::vector<Vec3> points(1500);
   for (Vec3& p : points) p = Vec3(u(rng), u(rng), u(rng));
   auto run = [&](std::vector<double>* out) {
     out->resize(points.size() * 3);

@@ -1,5 +1,7 @@
 #include "core/ik.h"
 
+#include <gtest/gtest.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -8,8 +10,6 @@
 #include <string>
 #include <vector>
 
-#include <gtest/gtest.h>
-
 namespace fingersynth {
 namespace {
 
@@ -17,7 +17,7 @@ using Kind = JointLimit::Kind;
 
 constexpr double kMm = 1e-3;
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Realistic finger chains.
 //
 // A chain is built the way a rig defines it: each joint has an arbitrary rest frame (the rig's axis
@@ -48,15 +48,15 @@ Iso3 RandomRigid(std::mt19937& rng) {
 struct JointSpec {
   Kind kind;
   double flex_min_deg, flex_max_deg, abd_min_deg = 0, abd_max_deg = 0;
-  double bone_mm;             // to the next joint (or, for the last joint, the tip; see tip_along_last)
-  bool left_handed = false;   // twist axis = −(abduction × flexion), a legal rig convention
+  double bone_mm;  // to the next joint (or, for the last joint, the tip; see tip_along_last)
+  bool left_handed = false;  // twist axis = −(abduction × flexion), a legal rig convention
 };
 
 struct FingerSpec {
-  Vec3 first_joint;           // joint 0 in the base frame
+  Vec3 first_joint;  // joint 0 in the base frame
   std::vector<JointSpec> joints;
-  double axis_jitter_rad;     // per-joint deviation of the anatomical axes from a common frame
-  double rig_frame_angle;     // how far each joint's rest frame is turned from the anatomical one
+  double axis_jitter_rad;       // per-joint deviation of the anatomical axes from a common frame
+  double rig_frame_angle;       // how far each joint's rest frame is turned from the anatomical one
   bool tip_along_last = false;  // tip placed bone_mm along the previous bone (zero end-site rule)
 };
 
@@ -65,7 +65,8 @@ FingerChainModel BuildFinger(std::mt19937& rng, const FingerSpec& spec) {
   FingerChainModel c;
   c.offsets.resize(n);
   c.limits.resize(n);
-  // Anatomical frame of the finger in the base frame: bone along X, flexion about Z, abduction about Y.
+  // Anatomical frame of the finger in the base frame: bone along X, flexion about Z, abduction
+  // about Y.
   const Quat finger = RandomRotation(rng, 0.5);
   Quat parent_frame = Quat::Identity();  // rest orientation of F_{i-1} in the base frame
   Vec3 last_bone_dir = Vec3::UnitX();
@@ -99,11 +100,12 @@ FingerChainModel BuildFinger(std::mt19937& rng, const FingerSpec& spec) {
   return c;
 }
 
-// Index finger: MCP (two-axis), PIP and DIP (hinges); phalanges 45 and 25 mm; the tip (a zero end-site
-// offset in ManipNet files) placed 15 mm along the last bone.
+// Index finger: MCP (two-axis), PIP and DIP (hinges); phalanges 45 and 25 mm; the tip (a zero
+// end-site offset in ManipNet files) placed 15 mm along the last bone.
 FingerSpec IndexSpec() {
   return {Vec3(0.085, 0.012, -0.004),
-          {{Kind::kTwoAxis, -20, 90, -20, 20, 45}, {Kind::kHinge, 0, 110, 0, 0, 25},
+          {{Kind::kTwoAxis, -20, 90, -20, 20, 45},
+           {Kind::kHinge, 0, 110, 0, 0, 25},
            {Kind::kHinge, 0, 80, 0, 0, 15}},
           5 * kDegToRad,
           kPi,
@@ -144,7 +146,9 @@ std::vector<Rig> Rigs() {
 
 // Random limit angles: limited components uniform in their ranges; kept ones small (capture style).
 LimitAngles RandomAngles(std::mt19937& rng, const JointLimit& l) {
-  auto uni = [&](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(rng); };
+  auto uni = [&](double lo, double hi) {
+    return std::uniform_real_distribution<double>(lo, hi)(rng);
+  };
   LimitAngles a;
   a.flex = uni(l.flex_min, l.flex_max);
   a.abd = l.kind == Kind::kTwoAxis ? uni(l.abd_min, l.abd_max) : uni(-8 * kDegToRad, 8 * kDegToRad);
@@ -191,12 +195,12 @@ double Mean(const std::vector<double>& v) {
   return s / static_cast<double>(v.size());
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Invariants every result must satisfy.
 
 // Bone lengths equal the model's (to 1e-9 m), limits hold, and the kept components are those of the
-// initial pose (`kept`: its decomposition). The kept-component test is written without angles so that
-// it also holds at gimbal lock (α = ±90°, where only β ± γ is defined):
+// initial pose (`kept`: its decomposition). The kept-component test is written without angles so
+// that it also holds at gimbal lock (α = ±90°, where only β ± γ is defined):
 //   hinge:     R_a(β0)⁻¹ ref⁻¹ q R_t(γ0)⁻¹ is a rotation about the flexion axis;
 //   two-axis:  M = ref⁻¹ q R_t(γ0)⁻¹ is R_a(β) R_f(α) for some β, α  ⇔  (M f)·a = 0.
 void ExpectValidResult(const FingerChainModel& c, const Iso3& base,
@@ -235,7 +239,7 @@ std::vector<LimitAngles> Decomposed(const FingerChainModel& c, const std::vector
   return out;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Chain kinematics.
 
 TEST(ChainPositionsTest, FollowsTheFrameConvention) {
@@ -255,7 +259,7 @@ TEST(ChainPositionsTest, FollowsTheFrameConvention) {
   EXPECT_TRUE(ChainPositions(c, base, {z90}).empty());  // wrong size: no positions, no crash
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 1–3. Random reachable targets: success, iterations, bone lengths, limits, kept components.
 
 TEST(FingerIkTest, ReachesRandomReachableTargets) {
@@ -274,7 +278,8 @@ TEST(FingerIkTest, ReachesRandomReachableTargets) {
     }
     std::vector<IkResult> results(kTrials);
     const auto start = std::chrono::steady_clock::now();
-    for (int t = 0; t < kTrials; ++t) results[t] = SolveFingerIk(c, rig.base, initial[t], targets[t]);
+    for (int t = 0; t < kTrials; ++t)
+      results[t] = SolveFingerIk(c, rig.base, initial[t], targets[t]);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
@@ -288,7 +293,8 @@ TEST(FingerIkTest, ReachesRandomReachableTargets) {
       EXPECT_LE(r.iterations, 50);
       EXPECT_EQ(r.reached, r.residual_m <= IkOptions().tolerance_m);
       EXPECT_NEAR((Tip(c, rig.base, r.local_rotations) - targets[t]).norm(), r.residual_m, 1e-12);
-      ExpectValidResult(c, rig.base, initial_angles[t], r, rig.name + " trial " + std::to_string(t));
+      ExpectValidResult(c, rig.base, initial_angles[t], r,
+                        rig.name + " trial " + std::to_string(t));
     }
     const double rate = static_cast<double>(reached) / kTrials;
     std::printf(
@@ -313,18 +319,20 @@ TEST(FingerIkTest, BoneLengthsAndLimitsHoldForAnyTargetAndInitialPose) {
       std::vector<Quat> initial;
       for (int i = 0; i < c.size(); ++i) {
         // Limited components anywhere (often outside the limits), kept ones moderate.
-        initial.push_back(ComposeFromLimit(c.limits[i], {wide(rng) / 1.5, wide(rng) / 2, small(rng)}));
+        initial.push_back(
+            ComposeFromLimit(c.limits[i], {wide(rng) / 1.5, wide(rng) / 2, small(rng)}));
       }
       const Vec3 target = first + Vec3(box(rng), box(rng), box(rng));
       const IkResult r = SolveFingerIk(c, rig.base, initial, target);
       // The kept components are the initial pose's (its decomposition, as the solver reads it).
-      ExpectValidResult(c, rig.base, Decomposed(c, initial), r, rig.name + " trial " + std::to_string(t));
+      ExpectValidResult(c, rig.base, Decomposed(c, initial), r,
+                        rig.name + " trial " + std::to_string(t));
       EXPECT_LE(r.iterations, 50);
     }
   }
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 4. Unreachable targets.
 
 // Brute force over the limited coordinates (5° grid; kept components from `kept`): the closest tip.
@@ -382,7 +390,8 @@ TEST(FingerIkTest, UnreachableTargetsGiveTheClosestReachablePoint) {
       Vec3 dir;
       if (t % 2 == 0) {
         // Beyond a reachable fingertip, as seen from the first joint: the chain should stretch.
-        dir = (Tip(c, rig.base, Compose(c, NewLimitedComponents(rng, c, kept))) - first).normalized();
+        dir =
+            (Tip(c, rig.base, Compose(c, NewLimitedComponents(rng, c, kept))) - first).normalized();
       } else {
         dir = Vec3(g(rng), g(rng), g(rng)).normalized();  // anywhere, also behind the hand
       }
@@ -407,7 +416,7 @@ TEST(FingerIkTest, UnreachableTargetsGiveTheClosestReachablePoint) {
   }
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 5. Limit angles, clamping, trivial solves.
 
 std::vector<JointLimit> AllLimits() {
@@ -433,8 +442,9 @@ TEST(LimitAnglesTest, DecomposeComposeRoundTrip) {
       LimitAngles a;
       const double s = std::uniform_real_distribution<double>(0, 1)(rng);
       a.flex = l.kind == Kind::kFree ? any(rng) : l.flex_min + s * (l.flex_max - l.flex_min);
-      a.abd = l.kind == Kind::kTwoAxis ? std::uniform_real_distribution<double>(l.abd_min, l.abd_max)(rng)
-                                       : u(rng);
+      a.abd = l.kind == Kind::kTwoAxis
+                  ? std::uniform_real_distribution<double>(l.abd_min, l.abd_max)(rng)
+                  : u(rng);
       a.twist = u(rng);
       const Quat q = ComposeFromLimit(l, a);
       const LimitAngles b = DecomposeForLimit(l, q);
@@ -458,7 +468,8 @@ TEST(LimitAnglesTest, DecomposeComposeRoundTrip) {
 
 TEST(LimitAnglesTest, GimbalLockAtNinetyDegreesFlexion) {
   // α = 90° turns the twist axis onto the abduction axis: only β + γ is defined. The decomposition
-  // still reproduces the rotation and, for a two-axis joint, reports β inside its range when possible.
+  // still reproduces the rotation and, for a two-axis joint, reports β inside its range when
+  // possible.
   JointLimit l;
   l.kind = Kind::kTwoAxis;
   l.flex_min = -20 * kDegToRad;
@@ -516,7 +527,8 @@ TEST(FingerIkTest, TargetAtTheCurrentTipReturnsAtOnce) {
     std::mt19937 rng(11);
     for (int t = 0; t < 100; ++t) {
       const std::vector<Quat> initial = Compose(rig.chain, RandomPoseAngles(rng, rig.chain));
-      const IkResult r = SolveFingerIk(rig.chain, rig.base, initial, Tip(rig.chain, rig.base, initial));
+      const IkResult r =
+          SolveFingerIk(rig.chain, rig.base, initial, Tip(rig.chain, rig.base, initial));
       EXPECT_LE(r.iterations, 1);
       EXPECT_TRUE(r.reached);
       EXPECT_LT(r.residual_m, 1e-12);
@@ -527,7 +539,7 @@ TEST(FingerIkTest, TargetAtTheCurrentTipReturnsAtOnce) {
   }
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 6. Moving an inner joint.
 
 TEST(FingerIkTest, SolveForPointMovesAnInnerJointOnly) {
@@ -541,7 +553,8 @@ TEST(FingerIkTest, SolveForPointMovesAnInnerJointOnly) {
       for (int t = 0; t < kTrials; ++t) {
         const std::vector<LimitAngles> a0 = RandomPoseAngles(rng, c);
         const std::vector<Quat> initial = Compose(c, a0);
-        const Vec3 target = ChainPositions(c, rig.base, Compose(c, NewLimitedComponents(rng, c, a0)))[joint];
+        const Vec3 target =
+            ChainPositions(c, rig.base, Compose(c, NewLimitedComponents(rng, c, a0)))[joint];
         const IkResult r = SolveFingerIkForPoint(c, rig.base, initial, joint, target);
         const std::string where = rig.name + " joint " + std::to_string(joint);
         ExpectValidResult(c, rig.base, a0, r, where);
@@ -566,11 +579,12 @@ TEST(FingerIkTest, SolveForPointMovesAnInnerJointOnly) {
     const IkResult base_joint = SolveFingerIkForPoint(c, rig.base, initial, 0, target);
     EXPECT_EQ(base_joint.iterations, 0);
     EXPECT_NEAR(base_joint.residual_m, (rig.base * c.offsets[0] - target).norm(), 1e-12);
-    for (int i = 0; i < n; ++i) EXPECT_LT(GeodesicAngle(base_joint.local_rotations[i], initial[i]), 1e-12);
+    for (int i = 0; i < n; ++i)
+      EXPECT_LT(GeodesicAngle(base_joint.local_rotations[i], initial[i]), 1e-12);
   }
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Other chains: free joints, a zero tip offset, more joints.
 
 TEST(FingerIkTest, FreeJointsAndZeroTipOffset) {
@@ -606,7 +620,26 @@ TEST(FingerIkTest, FreeJointsAndZeroTipOffset) {
   EXPECT_GE(reached, 98);
 }
 
-// ---------------------------------------------------------------------------------------------------
+TEST(FingerIkTest, SingleJointChain) {
+  // One two-axis joint (a sub-chain: the MCP moving the end of the proximal phalanx).
+  std::mt19937 rng(23);
+  FingerChainModel full = BuildFinger(rng, IndexSpec());
+  FingerChainModel c;
+  c.offsets = {full.offsets[0]};
+  c.limits = {full.limits[0]};
+  c.tip_offset = full.offsets[1];
+  ASSERT_TRUE(c.Validate().ok()) << c.Validate();
+  const Iso3 base = RandomRigid(rng);
+  for (int t = 0; t < 200; ++t) {
+    const std::vector<LimitAngles> a0 = RandomPoseAngles(rng, c);
+    const Vec3 target = Tip(c, base, Compose(c, NewLimitedComponents(rng, c, a0)));
+    const IkResult r = SolveFingerIk(c, base, Compose(c, a0), target);
+    ExpectValidResult(c, base, a0, r, "single joint trial " + std::to_string(t));
+    EXPECT_TRUE(r.reached) << r.residual_m;
+  }
+}
+
+// -------------------------------------------------------------------------------------------------
 // 7. Invalid input.
 
 void ExpectInvalid(const FingerChainModel& c, const std::string& message_part) {
@@ -629,9 +662,9 @@ TEST(FingerIkTest, InvalidChainsAndOptionsAreReported) {
   ASSERT_TRUE(good.Validate().ok());
   {
     FingerChainModel c = good;
-    c.offsets.resize(1);
-    c.limits.resize(1);
-    ExpectInvalid(c, "offsets.size() = 1");
+    c.offsets.clear();
+    c.limits.clear();
+    ExpectInvalid(c, "offsets.size() = 0");
     c.offsets.resize(6);
     c.limits.resize(6);
     ExpectInvalid(c, "offsets.size() = 6");
@@ -670,7 +703,8 @@ TEST(FingerIkTest, InvalidChainsAndOptionsAreReported) {
     c.limits[1].flexion_axis *= 1.001;
     ExpectInvalid(c, "limits[1].flexion_axis is not a unit vector");
     c = good;
-    c.limits[0].twist_axis = (c.limits[0].twist_axis + 1e-3 * c.limits[0].flexion_axis).normalized();
+    c.limits[0].twist_axis =
+        (c.limits[0].twist_axis + 1e-3 * c.limits[0].flexion_axis).normalized();
     ExpectInvalid(c, "limits[0].flexion_axis and twist_axis are not orthogonal");
     c = good;
     c.limits[2].abduction_axis.setConstant(std::nan(""));
@@ -685,7 +719,8 @@ TEST(FingerIkTest, InvalidChainsAndOptionsAreReported) {
   // Axes orthonormal only to 1e-7 are accepted (and orthonormalised internally).
   {
     FingerChainModel c = good;
-    c.limits[1].twist_axis = (c.limits[1].twist_axis + 1e-7 * c.limits[1].flexion_axis).normalized();
+    c.limits[1].twist_axis =
+        (c.limits[1].twist_axis + 1e-7 * c.limits[1].flexion_axis).normalized();
     EXPECT_TRUE(c.Validate().ok()) << c.Validate();
   }
 
@@ -712,33 +747,13 @@ TEST(FingerIkTest, InvalidChainsAndOptionsAreReported) {
   expect_failed(SolveFingerIk(good, Iso3::Identity(), initial, Vec3(0.1, 0, 0), bad), 3);
   expect_failed(SolveFingerIk(good, Iso3::Identity(), {Quat::Identity()}, Vec3(0.1, 0, 0)), 1);
   expect_failed(SolveFingerIk(good, Iso3::Identity(), initial, Vec3(std::nan(""), 0, 0)), 3);
-  expect_failed(SolveFingerIk(good, Iso3::Identity(), {Quat::Identity(), Quat(0, 0, 0, 0), Quat::Identity()},
-                              Vec3(0.1, 0, 0)),
-                3);
+  expect_failed(
+      SolveFingerIk(good, Iso3::Identity(), {Quat::Identity(), Quat(0, 0, 0, 0), Quat::Identity()},
+                    Vec3(0.1, 0, 0)),
+      3);
   expect_failed(SolveFingerIkForPoint(good, Iso3::Identity(), initial, 4, Vec3(0.1, 0, 0)), 3);
   expect_failed(SolveFingerIkForPoint(good, Iso3::Identity(), initial, -1, Vec3(0.1, 0, 0)), 3);
 }
 
-}  // namespace
-}  // namespace fingersynth
-namespace fingersynth {
-namespace {
-TEST(Debug, FreeFabrik) {
-  std::mt19937 rng(1);
-  FingerChainModel c = BuildFinger(rng, IndexSpec());
-  const char* kinds = getenv("KINDS");
-  for (int i = 0; i < 3; ++i) if (kinds[i] == 'f') c.limits[i].kind = Kind::kFree;
-  const Iso3 base = RandomRigid(rng);
-  std::vector<double> res, its;
-  for (int t = 0; t < 2000; ++t) {
-    auto a0 = RandomPoseAngles(rng, c);
-    auto init = Compose(c, a0);
-    auto target = Tip(c, base, Compose(c, NewLimitedComponents(rng, c, a0)));
-    auto r = SolveFingerIk(c, base, init, target);
-    res.push_back(r.residual_m / kMm);
-    its.push_back(r.iterations);
-  }
-  std::printf("free: residual p50 %.4f p90 %.4f p99 %.4f, its mean %.1f p95 %.0f\n", Percentile(res, 0.5), Percentile(res, 0.9), Percentile(res, 0.99), Mean(its), Percentile(its, 0.95));
-}
 }  // namespace
 }  // namespace fingersynth

@@ -94,7 +94,7 @@ TEST(ObjTest, ForwardReferencesAreAllowed) {
 
 TEST(ObjTest, IgnoresOtherStatementsCrlfAndContinuations) {
   const char* text =
-      "# comment\r\n"
+      "# comment ending in a path C:\\models\\\r\n"
       "mtllib missing.mtl\r\n"
       "g group\r\no object\r\ns 1\r\nusemtl m\r\nusemap m\r\nvp 0.1 0.2\r\nl 1 2\r\n"
       "cstype bezier\r\n"
@@ -180,6 +180,7 @@ TEST(ObjTest, ErrorsNameFileAndLine) {
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\n# c\nf 1 2 4\n", 5, "out of range"},
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", 4, "out of range"},
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999999999999\n", 4, "out of range"},
+      {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -9223372036854775808\n", 4, "out of range"},
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n", 4, "at least 3 vertices"},
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n", 4, "expected a vertex index"},
       {"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3/a/1\n", 4, "malformed face vertex"},
