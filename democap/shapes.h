@@ -92,9 +92,9 @@ absl::StatusOr<TriangleMesh> Ellipsoid(const Vec3& radii, int subdivisions);
 // handle is a closed tube of radius `handle_tube_radius` swept along a half circle of (centre-line)
 // radius `handle_radius` in the xz-plane, centred at (radius + kMugHandleGap, 0, height/2) and
 // bulging towards +x, with flat circular end caps in the plane x = radius + kMugHandleGap facing
-// the cup. Its cross-section has max(8, segments/4) sides, the arc max(8, segments/4) steps (even,
-// so there is a ring at z = height/2). The whole handle lies in x ≥ radius + kMugHandleGap, so the
-// caps sit 0.5 mm outside the cup's outer wall.
+// the cup. Its cross-section has max(8, segments/4) sides, the arc max(8, segments/4) steps
+// (rounded up to even, so there is a ring at z = height/2). The whole handle lies in x ≥ radius +
+// kMugHandleGap, so the caps sit 0.5 mm outside the cup's outer wall.
 //
 // Why two DISJOINT closed components rather than a handle pushed into the wall: overlapping closed
 // surfaces are not the surface of their union. Parity inside tests would count the overlap as
