@@ -1,1 +1,6 @@
-# benchmarks (added with the components they measure)
+# Benchmarks (Google Benchmark). Figures and the commands that produce them: docs/performance.md.
+add_executable(core_benchmark core_benchmark.cc)
+target_link_libraries(core_benchmark PRIVATE fingersynth::core fingersynth::democap benchmark::benchmark
+                      fingersynth_warnings)
+target_compile_definitions(core_benchmark PRIVATE FINGERSYNTH_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
+                          FINGERSYNTH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
