@@ -40,6 +40,12 @@ find_package(absl REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+# The rest of the design card's stack: FLANN and HDF5 (the database, index/ and ingest/), protobuf and gRPC
+# (proto/, service/, clients/). Found here so that a machine missing any of them fails at configure time.
+find_package(flann CONFIG REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(Protobuf REQUIRED)
+find_package(gRPC CONFIG REQUIRED)
 
 add_subdirectory(core)
 add_subdirectory(democap)

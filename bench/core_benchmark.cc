@@ -26,7 +26,8 @@ std::string Data(const std::string& rel) {
   return std::string(env && *env ? env : FINGERSYNTH_DATA_DIR) + "/" + rel;
 }
 
-// The YCB mustard bottle (15.7k triangles) when the real data is there, else a 20k-triangle icosphere.
+// The YCB mustard bottle (15.7k triangles) when the real data is there, else a 20k-triangle
+// icosphere.
 const MeshGeometry& Bottle() {
   static const std::shared_ptr<const MeshGeometry> g = [] {
     auto mesh = LoadMesh(Data("ycb/YcbMustardBottle/mesh.obj"));
@@ -47,7 +48,8 @@ std::vector<Vec3> QueryPoints(const MeshGeometry& g, int n) {
   return p;
 }
 
-// Exact point-triangle distance (Ericson, Real-Time Collision Detection 5.1.5), the brute-force baseline.
+// Exact point-triangle distance (Ericson, Real-Time Collision Detection 5.1.5), the brute-force
+// baseline.
 double PointTriangleDistance(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
   const Vec3 ab = b - a, ac = c - a, ap = p - a;
   const double d1 = ab.dot(ap), d2 = ac.dot(ap);
@@ -78,7 +80,9 @@ void BM_DistanceBruteForce(benchmark::State& state) {
   for (auto _ : state) {
     const Vec3& p = pts[i++ % pts.size()];
     double best = 1e300;
-    for (const auto& f : m.faces) best = std::min(best, PointTriangleDistance(p, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]]));
+    for (const auto& f : m.faces)
+      best = std::min(
+          best, PointTriangleDistance(p, m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]]));
     benchmark::DoNotOptimize(best);
   }
   state.counters["triangles"] = static_cast<double>(m.faces.size());
@@ -99,7 +103,8 @@ void BM_CapsuleNearSurface(benchmark::State& state) {
   std::vector<std::pair<Vec3, Vec3>> caps;
   for (const Vec3& p : pts) {
     const SurfacePoint s = g.Query(p);
-    caps.push_back({s.closest + s.normal * 0.005, s.closest + s.normal * 0.005 + s.normal.unitOrthogonal() * 0.03});
+    caps.push_back({s.closest + s.normal * 0.005,
+                    s.closest + s.normal * 0.005 + s.normal.unitOrthogonal() * 0.03});
   }
   size_t i = 0;
   for (auto _ : state) {
@@ -129,7 +134,8 @@ void BM_FingerIk(benchmark::State& state) {
   size_t i = 0;
   for (auto _ : state) {
     const size_t k = i++ % targets.size();
-    benchmark::DoNotOptimize(SolveFingerIk(chain, Iso3::Identity(), starts[k], targets[k]).residual_m);
+    benchmark::DoNotOptimize(
+        SolveFingerIk(chain, Iso3::Identity(), starts[k], targets[k]).residual_m);
   }
 }
 BENCHMARK(BM_FingerIk);
@@ -138,7 +144,8 @@ void BM_ReadFileBytes(benchmark::State& state) {
   const std::string path = Data("manipnet/cyl_med3/leftHand.bvh");
   if (!std::filesystem::exists(path)) return state.SkipWithError("real data missing");
   for (auto _ : state) benchmark::DoNotOptimize(ReadTextFile(path)->size());
-  state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(std::filesystem::file_size(path)));
+  state.SetBytesProcessed(state.iterations() *
+                          static_cast<int64_t>(std::filesystem::file_size(path)));
 }
 BENCHMARK(BM_ReadFileBytes)->Unit(benchmark::kMillisecond);
 
@@ -146,12 +153,14 @@ void BM_ReadBvh(benchmark::State& state) {
   const std::string path = Data("manipnet/cyl_med3/leftHand.bvh");
   if (!std::filesystem::exists(path)) return state.SkipWithError("real data missing");
   for (auto _ : state) benchmark::DoNotOptimize(ReadBvh(path, {.unit_scale = 0.1})->num_frames());
-  state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(std::filesystem::file_size(path)));
+  state.SetBytesProcessed(state.iterations() *
+                          static_cast<int64_t>(std::filesystem::file_size(path)));
 }
 BENCHMARK(BM_ReadBvh)->Unit(benchmark::kMillisecond);
 
 void BM_CorrectHandPoseCup1(benchmark::State& state) {
-  static const auto take = LoadTake(std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/cup1.take.json");
+  static const auto take =
+      LoadTake(std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/cup1.take.json");
   if (!take.ok()) return state.SkipWithError("real data missing");
   const TakeHand& h = take->hands[1];
   static const HandModel model = *HandModel::Build(take->motion_of(h).skeleton(), h.resolved);
@@ -161,7 +170,8 @@ void BM_CorrectHandPoseCup1(benchmark::State& state) {
     const int frame = (t++ * 7) % take->num_frames();
     take->motion_of(h).GlobalTransforms(frame, &g);
     const auto colliders = PlaceColliders(*take, 1, frame);
-    benchmark::DoNotOptimize(CorrectHandPose(model, take->motion_of(h), frame, g, colliders).depth_after);
+    benchmark::DoNotOptimize(
+        CorrectHandPose(model, take->motion_of(h), frame, g, colliders).depth_after);
   }
 }
 BENCHMARK(BM_CorrectHandPoseCup1);

@@ -12,7 +12,8 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshCache::Get(const std::st
   }
   // Load outside the lock: two threads may load the same mesh once each; the first insert wins.
   FS_ASSIGN_OR_RETURN(TriangleMesh mesh, LoadMesh(path, options));
-  FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> geometry, MeshGeometry::Build(std::move(mesh)));
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> geometry,
+                      MeshGeometry::Build(std::move(mesh)));
   std::lock_guard<std::mutex> lock(mu_);
   auto [it, inserted] = meshes_.emplace(key, geometry);
   return it->second;

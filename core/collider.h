@@ -1,11 +1,13 @@
 // Colliders: the geometry a hand can touch, with its class and where it is at every frame.
 //
-// A collider has a class ("cup", "head", "table", …: what the database's corrected variants are indexed by),
-// a mesh (shared, immutable MeshGeometry in the mesh's own frame) and a pose source:
+// A collider has a class ("cup", "head", "table", …: what the database's corrected variants are
+// indexed by), a mesh (shared, immutable MeshGeometry in the mesh's own frame) and a pose source:
 // - static:  world = offset;
-// - joint:   world = world(joint of one of the take's motions) · offset   (a head, the torso, the other hand);
-// - track:   world = root transform of a root-only BVH at the frame · offset   (ManipNet's object tracks).
-// Meshes are loaded through a MeshCache so that takes sharing a mesh share one search tree.
+// - joint:   world = world(joint of one of the take's motions) · offset   (a head, the torso, the
+// other hand);
+// - track:   world = root transform of a root-only BVH at the frame · offset   (ManipNet's object
+// tracks). Meshes are loaded through a MeshCache so that takes sharing a mesh share one search
+// tree.
 #pragma once
 
 #include <map>

@@ -21,7 +21,8 @@ std::string TempPathFor(const std::string& path) {
 
 absl::Status FsyncPath(const std::string& path, bool directory) {
   const int fd = ::open(path.c_str(), (directory ? O_RDONLY | O_DIRECTORY : O_RDONLY) | O_CLOEXEC);
-  if (fd < 0) return absl::InternalError(absl::StrCat(path, ": cannot open for fsync: ", ErrnoText()));
+  if (fd < 0)
+    return absl::InternalError(absl::StrCat(path, ": cannot open for fsync: ", ErrnoText()));
   const int rc = ::fsync(fd);
   const std::string err = rc != 0 ? ErrnoText() : "";
   ::close(fd);
@@ -56,7 +57,8 @@ absl::StatusOr<std::string> ReadTextFile(const std::string& path, size_t max_byt
   while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) {
     if (data.size() + n > max_bytes) {
       std::fclose(f);
-      return absl::ResourceExhaustedError(absl::StrCat(path, ": larger than the limit of ", max_bytes, " bytes"));
+      return absl::ResourceExhaustedError(
+          absl::StrCat(path, ": larger than the limit of ", max_bytes, " bytes"));
     }
     data.append(buf, n);
   }
@@ -77,7 +79,8 @@ absl::Status CommitFileAtomically(const std::string& path,
   absl::Status s = write(tmp);
   if (s.ok()) s = FsyncPath(tmp, /*directory=*/false);
   if (s.ok() && std::rename(tmp.c_str(), path.c_str()) != 0) {
-    s = absl::InternalError(absl::StrCat(path, ": cannot rename the temporary file into place: ", ErrnoText()));
+    s = absl::InternalError(
+        absl::StrCat(path, ": cannot rename the temporary file into place: ", ErrnoText()));
   }
   if (!s.ok()) {
     std::filesystem::remove(tmp, ec);
@@ -89,7 +92,9 @@ absl::Status CommitFileAtomically(const std::string& path,
 absl::Status WriteFileAtomically(const std::string& path, std::string_view contents) {
   return CommitFileAtomically(path, [&](const std::string& tmp) -> absl::Status {
     const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-    if (fd < 0) return absl::InternalError(absl::StrCat(path, ": cannot create a temporary file: ", ErrnoText()));
+    if (fd < 0)
+      return absl::InternalError(
+          absl::StrCat(path, ": cannot create a temporary file: ", ErrnoText()));
     size_t done = 0;
     while (done < contents.size()) {
       const ssize_t w = ::write(fd, contents.data() + done, contents.size() - done);
@@ -101,7 +106,8 @@ absl::Status WriteFileAtomically(const std::string& path, std::string_view conte
       }
       done += static_cast<size_t>(w);
     }
-    if (::close(fd) != 0) return absl::InternalError(absl::StrCat(path, ": close failed: ", ErrnoText()));
+    if (::close(fd) != 0)
+      return absl::InternalError(absl::StrCat(path, ": close failed: ", ErrnoText()));
     return absl::OkStatus();
   });
 }

@@ -1,9 +1,8 @@
 #include "core/hand_map.h"
 
 #include <algorithm>
-#include <set>
-
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "absl/strings/str_join.h"
 
@@ -11,9 +10,9 @@ namespace fingersynth {
 namespace {
 
 constexpr std::array<const char*, kNumFingers> kFingerNames = {"thumb", "index", "middle", "ring",
-                                                                    "pinky"};
-constexpr std::array<std::string_view, kNumFingers> kHumanIkFingers = {"Thumb", "Index", "Middle", "Ring",
-                                                                       "Pinky"};
+                                                               "pinky"};
+constexpr std::array<std::string_view, kNumFingers> kHumanIkFingers = {"Thumb", "Index", "Middle",
+                                                                       "Ring", "Pinky"};
 
 HandMap ManipNetMap(Side side) {
   HandMap m;
@@ -81,7 +80,8 @@ const char* FingerName(int finger) { return kFingerNames.at(finger); }
 absl::StatusOr<Side> ParseSide(std::string_view s) {
   if (s == "left" || s == "Left" || s == "L" || s == "l") return Side::kLeft;
   if (s == "right" || s == "Right" || s == "R" || s == "r") return Side::kRight;
-  return absl::InvalidArgumentError(absl::StrCat("side must be \"left\" or \"right\", got \"", std::string(s), "\""));
+  return absl::InvalidArgumentError(
+      absl::StrCat("side must be \"left\" or \"right\", got \"", std::string(s), "\""));
 }
 
 std::vector<int> ResolvedHand::FingerJoints() const {
@@ -94,9 +94,9 @@ std::vector<int> ResolvedHand::FingerJoints() const {
 absl::StatusOr<ResolvedHand> ResolveHandMap(const HandMap& map, const Skeleton& sk) {
   const std::vector<std::string> missing = MissingJoints(map, sk);
   if (!missing.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat("hand map (", map.preset, ", ", SideName(map.side),
-                                                   "): joints not in the skeleton: ",
-                                                   absl::StrJoin(missing, ", ")));
+    return absl::InvalidArgumentError(
+        absl::StrCat("hand map (", map.preset, ", ", SideName(map.side),
+                     "): joints not in the skeleton: ", absl::StrJoin(missing, ", ")));
   }
   ResolvedHand r;
   r.side = map.side;
@@ -112,29 +112,34 @@ absl::StatusOr<ResolvedHand> ResolveHandMap(const HandMap& map, const Skeleton& 
     }
     for (size_t i = 0; i < names.size(); ++i) {
       const int j = sk.Find(names[i]);
-      if (!used.insert(j).second) problems.push_back(absl::StrCat(fname, ": joint ", names[i], " used twice"));
+      if (!used.insert(j).second)
+        problems.push_back(absl::StrCat(fname, ": joint ", names[i], " used twice"));
       if (i > 0 && sk.joint(j).parent != r.fingers[f].back()) {
-        problems.push_back(absl::StrCat(fname, ": ", names[i], " is not a child of ", names[i - 1]));
+        problems.push_back(
+            absl::StrCat(fname, ": ", names[i], " is not a child of ", names[i - 1]));
       }
       r.fingers[f].push_back(j);
     }
     if (!sk.IsAncestor(r.wrist, r.fingers[f].front()) || r.fingers[f].front() == r.wrist) {
-      problems.push_back(absl::StrCat(fname, ": ", names.front(), " does not hang below the wrist ", map.wrist));
+      problems.push_back(
+          absl::StrCat(fname, ": ", names.front(), " does not hang below the wrist ", map.wrist));
     }
     if (!map.tips[f].empty()) {
       const int t = sk.Find(map.tips[f]);
       if (t < 0) {
-        problems.push_back(absl::StrCat(fname, ": tip joint ", map.tips[f], " not in the skeleton"));
+        problems.push_back(
+            absl::StrCat(fname, ": tip joint ", map.tips[f], " not in the skeleton"));
       } else if (sk.joint(t).parent != r.fingers[f].back()) {
-        problems.push_back(absl::StrCat(fname, ": tip ", map.tips[f], " is not a child of ", names.back()));
+        problems.push_back(
+            absl::StrCat(fname, ": tip ", map.tips[f], " is not a child of ", names.back()));
       } else {
         r.tips[f] = t;
       }
     }
   }
   if (!problems.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat("hand map (", map.preset, ", ", SideName(map.side),
-                                                   "): ", absl::StrJoin(problems, "; ")));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "hand map (", map.preset, ", ", SideName(map.side), "): ", absl::StrJoin(problems, "; ")));
   }
   return r;
 }
@@ -147,28 +152,33 @@ absl::StatusOr<HandMap> DetectHandMap(const Skeleton& sk, Side side, bool side_i
     if (missing.empty()) {
       complete.push_back(m);
     } else if (sk.Find(m.wrist) >= 0) {
-      partial.push_back(absl::StrCat(m.preset, " (wrist ", m.wrist, ") lacks ", absl::StrJoin(missing, ", ")));
+      partial.push_back(
+          absl::StrCat(m.preset, " (wrist ", m.wrist, ") lacks ", absl::StrJoin(missing, ", ")));
     }
   };
   if (!side_in_names) consider(ManipNetMap(side));
-  for (const std::string& prefix : HumanIkPrefixes(sk, side)) consider(HumanIkMap(sk, prefix, side));
+  for (const std::string& prefix : HumanIkPrefixes(sk, side))
+    consider(HumanIkMap(sk, prefix, side));
   if (complete.size() == 1) return complete.front();
   if (complete.size() > 1) {
     std::vector<std::string> wrists;
     for (const auto& m : complete) wrists.push_back(m.wrist);
-    return absl::InvalidArgumentError(absl::StrCat("ambiguous ", SideName(side), " hand: several presets match (",
-                                                   absl::StrJoin(wrists, ", "), "); give an explicit hand map"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("ambiguous ", SideName(side), " hand: several presets match (",
+                     absl::StrJoin(wrists, ", "), "); give an explicit hand map"));
   }
   if (!partial.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat("incomplete ", SideName(side), " hand: ",
-                                                   absl::StrJoin(partial, "; "), "; give an explicit hand map"));
+    return absl::InvalidArgumentError(absl::StrCat("incomplete ", SideName(side),
+                                                   " hand: ", absl::StrJoin(partial, "; "),
+                                                   "; give an explicit hand map"));
   }
   return absl::NotFoundError(absl::StrCat("no ", SideName(side),
                                           " hand found by the presets (manipnet, mixamo, humanik, "
                                           "perception_neuron); give an explicit hand map"));
 }
 
-absl::StatusOr<std::vector<HandMap>> DetectHandMaps(const Skeleton& sk, std::optional<Side> single_hand_side) {
+absl::StatusOr<std::vector<HandMap>> DetectHandMaps(const Skeleton& sk,
+                                                    std::optional<Side> single_hand_side) {
   std::vector<HandMap> maps;
   if (single_hand_side) {
     // A one-hand file: ManipNet names, or side-named presets for that side only.
@@ -179,7 +189,8 @@ absl::StatusOr<std::vector<HandMap>> DetectHandMaps(const Skeleton& sk, std::opt
   }
   if (sk.Find("WRIST") >= 0) {
     return absl::InvalidArgumentError(
-        "the skeleton has a ManipNet-style WRIST joint, whose name carries no side: give the hand's side");
+        "the skeleton has a ManipNet-style WRIST joint, whose name carries no side: give the "
+        "hand's side");
   }
   std::vector<std::string> errors;
   for (Side side : {Side::kLeft, Side::kRight}) {
@@ -192,7 +203,8 @@ absl::StatusOr<std::vector<HandMap>> DetectHandMaps(const Skeleton& sk, std::opt
   }
   if (maps.empty()) {
     return absl::NotFoundError(
-        "no hand found by the presets (manipnet, mixamo, humanik, perception_neuron); give an explicit hand map");
+        "no hand found by the presets (manipnet, mixamo, humanik, perception_neuron); give an "
+        "explicit hand map");
   }
   return maps;
 }
@@ -203,7 +215,8 @@ absl::StatusOr<HandMap> ParseHandMapJson(std::string_view text, const std::strin
   auto field_error = [&](const std::string& field, const std::string& what) {
     return absl::InvalidArgumentError(absl::StrCat(name, ": field '", field, "': ", what));
   };
-  if (!j.is_object()) return absl::InvalidArgumentError(absl::StrCat(name, ": a hand map is a JSON object"));
+  if (!j.is_object())
+    return absl::InvalidArgumentError(absl::StrCat(name, ": a hand map is a JSON object"));
   for (const auto& [key, value] : j.items()) {
     if (key != "side" && key != "wrist" && key != "fingers" && key != "tips" && key != "$schema") {
       return field_error(key, "unknown field (expected side, wrist, fingers, tips)");
@@ -215,9 +228,11 @@ absl::StatusOr<HandMap> ParseHandMapJson(std::string_view text, const std::strin
   auto side = ParseSide(j["side"].get<std::string>());
   if (!side.ok()) return field_error("side", std::string(side.status().message()));
   m.side = *side;
-  if (!j.contains("wrist") || !j["wrist"].is_string()) return field_error("wrist", "required string");
+  if (!j.contains("wrist") || !j["wrist"].is_string())
+    return field_error("wrist", "required string");
   m.wrist = j["wrist"].get<std::string>();
-  if (!j.contains("fingers") || !j["fingers"].is_object()) return field_error("fingers", "required object");
+  if (!j.contains("fingers") || !j["fingers"].is_object())
+    return field_error("fingers", "required object");
   const auto& fingers = j["fingers"];
   for (const auto& [key, value] : fingers.items()) {
     if (std::find(kFingerNames.begin(), kFingerNames.end(), key) == kFingerNames.end()) {
@@ -232,7 +247,8 @@ absl::StatusOr<HandMap> ParseHandMapJson(std::string_view text, const std::strin
       continue;
     }
     const auto& chain = fingers[fname];
-    if (!chain.is_array()) return field_error("fingers." + fname, "must be an array of joint names");
+    if (!chain.is_array())
+      return field_error("fingers." + fname, "must be an array of joint names");
     for (size_t i = 0; i < chain.size(); ++i) {
       if (!chain[i].is_string()) {
         return field_error(absl::StrCat("fingers.", fname, "[", i, "]"), "must be a joint name");
@@ -240,7 +256,8 @@ absl::StatusOr<HandMap> ParseHandMapJson(std::string_view text, const std::strin
       m.fingers[f].push_back(chain[i].get<std::string>());
     }
   }
-  if (!missing.empty()) return field_error("fingers", "missing fingers: " + absl::StrJoin(missing, ", "));
+  if (!missing.empty())
+    return field_error("fingers", "missing fingers: " + absl::StrJoin(missing, ", "));
   if (j.contains("tips")) {
     if (!j["tips"].is_object()) return field_error("tips", "must be an object finger → joint name");
     for (const auto& [key, value] : j["tips"].items()) {

@@ -26,11 +26,13 @@ Vec3 Perpendicular(const Vec3& v, const Vec3& to) {
 absl::Status HandModelOptions::Validate() const {
   for (int f = 0; f < kNumFingers; ++f) {
     if (radii_m[f].empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("radii_m.", FingerName(f), ": needs at least one radius"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("radii_m.", FingerName(f), ": needs at least one radius"));
     }
     for (double r : radii_m[f]) {
       if (!(r > 0 && std::isfinite(r))) {
-        return absl::InvalidArgumentError(absl::StrCat("radii_m.", FingerName(f), ": radii must be finite and > 0"));
+        return absl::InvalidArgumentError(
+            absl::StrCat("radii_m.", FingerName(f), ": radii must be finite and > 0"));
       }
     }
   }
@@ -52,7 +54,8 @@ absl::Status HandModelOptions::Validate() const {
        {thumb_ip_flex_min_deg, thumb_ip_flex_max_deg}}};
   for (const auto& [lo, hi] : ranges) {
     if (!(lo <= hi) || !std::isfinite(lo) || !std::isfinite(hi) || hi - lo > 360) {
-      return absl::InvalidArgumentError("joint limit ranges must be finite with min ≤ max (degrees)");
+      return absl::InvalidArgumentError(
+          "joint limit ranges must be finite with min ≤ max (degrees)");
     }
   }
   if (!(mcp_abd_deg >= 0 && thumb_cmc_abd_deg >= 0)) {
@@ -76,7 +79,8 @@ absl::StatusOr<HandModel> HandModel::Build(const Skeleton& sk, const ResolvedHan
   Vec3 palm = hand.side == Side::kRight ? radial.cross(forward) : forward.cross(radial);
   if (palm.norm() < 1e-9 || radial.norm() < 1e-9) {
     return absl::InvalidArgumentError(
-        "hand rest pose is degenerate: the finger bases are collinear with the wrist, so the palm has no normal");
+        "hand rest pose is degenerate: the finger bases are collinear with the wrist, so the palm "
+        "has no normal");
   }
   palm.normalize();
   const Vec3 ulnar = -radial.normalized();
@@ -98,18 +102,21 @@ absl::StatusOr<HandModel> HandModel::Build(const Skeleton& sk, const ResolvedHan
       chain.tip_offset = *last.end_site;
     } else {
       const Vec3 dir = chain.offsets[n - 1].normalized();
-      const double len = options.tip_length_m > 0 ? options.tip_length_m
-                                                  : options.tip_length_ratio * chain.offsets[n - 1].norm();
+      const double len = options.tip_length_m > 0
+                             ? options.tip_length_m
+                             : options.tip_length_ratio * chain.offsets[n - 1].norm();
       chain.tip_offset = dir * len;
     }
     for (int i = 0; i < n; ++i) {
       if (chain.offsets[i].norm() < 1e-9 && i > 0) {
-        return absl::InvalidArgumentError(absl::StrCat(FingerName(f), " finger: joint ", sk.joint(c[i]).name,
+        return absl::InvalidArgumentError(absl::StrCat(FingerName(f), " finger: joint ",
+                                                       sk.joint(c[i]).name,
                                                        " has a zero offset (zero-length bone)"));
       }
     }
     if (chain.tip_offset.norm() < 1e-9) {
-      return absl::InvalidArgumentError(absl::StrCat(FingerName(f), " finger: zero-length last bone"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(FingerName(f), " finger: zero-length last bone"));
     }
     chain.limits.resize(n);
     for (int i = 0; i < n; ++i) {
@@ -117,7 +124,9 @@ absl::StatusOr<HandModel> HandModel::Build(const Skeleton& sk, const ResolvedHan
       const Vec3 s = Perpendicular(f == 0 ? thumb_palm : palm, bone);
       JointLimit& lim = chain.limits[i];
       lim.twist_axis = bone;
-      lim.abduction_axis = s;
+      // Positive abduction moves the bone toward the little finger on both hands (the mirror image
+      // of a right hand's axis for a left hand).
+      lim.abduction_axis = hand.side == Side::kRight ? s : Vec3(-s);
       lim.flexion_axis = bone.cross(s).normalized();
       const bool hinge = i >= n - 2;
       lim.kind = hinge ? JointLimit::Kind::kHinge : JointLimit::Kind::kTwoAxis;
@@ -184,9 +193,11 @@ std::vector<Vec3> HandModel::FingerPoints(const std::vector<Iso3>& globals, int 
   return p;
 }
 
-void HandModel::FingerCapsules(int finger, const std::vector<Vec3>& points, std::vector<Capsule>* out) const {
+void HandModel::FingerCapsules(int finger, const std::vector<Vec3>& points,
+                               std::vector<Capsule>* out) const {
   for (size_t i = 0; i + 1 < points.size(); ++i) {
-    out->push_back(Capsule{points[i], points[i + 1], radii_[finger][i], finger, static_cast<int>(i)});
+    out->push_back(
+        Capsule{points[i], points[i + 1], radii_[finger][i], finger, static_cast<int>(i)});
   }
 }
 
@@ -197,7 +208,8 @@ void HandModel::Capsules(const std::vector<Iso3>& globals, std::vector<Capsule>*
 
 std::array<Vec3, kNumFingers> HandModel::Fingertips(const std::vector<Iso3>& globals) const {
   std::array<Vec3, kNumFingers> tips;
-  for (int f = 0; f < kNumFingers; ++f) tips[f] = globals[hand_.fingers[f].back()] * chains_[f].tip_offset;
+  for (int f = 0; f < kNumFingers; ++f)
+    tips[f] = globals[hand_.fingers[f].back()] * chains_[f].tip_offset;
   return tips;
 }
 

@@ -1,16 +1,18 @@
-// The kinematic and collision model of one hand of one skeleton: finger chains for IK (with joint limits)
-// and a capsule per finger bone for collision queries.
+// The kinematic and collision model of one hand of one skeleton: finger chains for IK (with joint
+// limits) and a capsule per finger bone for collision queries.
 //
-// Built once per (skeleton, hand map) and then immutable. Bones: for a chain j0 … j(n−1), bone i runs from
-// joint i to joint i+1, and the last bone from j(n−1) to the fingertip. The fingertip is the tip joint, else
-// the End Site when its offset is non-zero, else an extrapolation of tip_length_ratio × the last bone along
-// it (ManipNet's End Sites are zero), or tip_length_m when that is set.
+// Built once per (skeleton, hand map) and then immutable. Bones: for a chain j0 … j(n−1), bone i
+// runs from joint i to joint i+1, and the last bone from j(n−1) to the fingertip. The fingertip is
+// the tip joint, else the End Site when its offset is non-zero, else an extrapolation of
+// tip_length_ratio × the last bone along it (ManipNet's End Sites are zero), or tip_length_m when
+// that is set.
 //
-// Joint-limit axes come from the rest pose (all rotation channels zero, which for the rigs we support is a
-// flat hand): the palm side s (from the wrist, finger bases and the hand's side), the bone direction d, the
-// flexion axis d × s (positive flexion curls toward the palm), abduction about s, twist about d. The thumb
-// bends toward the palm and across it; its flexion direction is s turned toward the little finger by
-// thumb_flexion_turn_deg.
+// Joint-limit axes come from the rest pose (all rotation channels zero, which for the rigs we
+// support is a flat hand): the palm side s (from the wrist, finger bases and the hand's side), the
+// bone direction d, the flexion axis d × s (positive flexion curls toward the palm), abduction
+// about ±s (positive abduction moves the bone toward the little finger on either hand), twist about
+// d. The thumb bends toward the palm and across it; its flexion direction is s turned toward the
+// little finger by thumb_flexion_turn_deg.
 #pragma once
 
 #include <array>
@@ -24,8 +26,8 @@
 namespace fingersynth {
 
 struct HandModelOptions {
-  // Capsule radii per finger (thumb … pinky), from the finger's base bone outward, metres. A chain longer
-  // than its list uses the last value. Defaults: an adult hand (finger widths 14–22 mm).
+  // Capsule radii per finger (thumb … pinky), from the finger's base bone outward, metres. A chain
+  // longer than its list uses the last value. Defaults: an adult hand (finger widths 14–22 mm).
   std::array<std::vector<double>, kNumFingers> radii_m = {{{0.011, 0.0105, 0.0095, 0.0085},
                                                            {0.0095, 0.0085, 0.0075},
                                                            {0.0095, 0.0085, 0.0075},
@@ -37,8 +39,8 @@ struct HandModelOptions {
   double tip_length_ratio = 0.75;
   // If > 0, overrides tip_length_ratio with an absolute length (metres).
   double tip_length_m = 0.0;
-  // Joint limits in degrees (relative to the rest pose). MCP: two-axis; PIP/DIP: hinge. Thumb: CMC joints
-  // two-axis, the last two hinges.
+  // Joint limits in degrees (relative to the rest pose). MCP: two-axis; PIP/DIP: hinge. Thumb: CMC
+  // joints two-axis, the last two hinges.
   double mcp_flex_min_deg = -30, mcp_flex_max_deg = 100, mcp_abd_deg = 30;
   double pip_flex_min_deg = -10, pip_flex_max_deg = 120;
   double dip_flex_min_deg = -20, dip_flex_max_deg = 100;

@@ -1,20 +1,25 @@
 // FABRIK inverse kinematics for one finger chain, with anatomical joint limits.
 //
-// A finger chain is n joints (n = 1..5) from the finger's base (MCP; CMC for the thumb) to its last joint,
-// plus the fingertip. Joint i's frame is  F_i = F_{i-1} · Translate(offsets[i]) · Rotate(q_i),  with F_{-1}
-// the chain's base frame (the world transform of the first joint's parent). The tip is F_{n-1} · tip_offset.
+// A finger chain is n joints (n = 1..5) from the finger's base (MCP; CMC for the thumb) to its last
+// joint, plus the fingertip. Joint i's frame is  F_i = F_{i-1} · Translate(offsets[i]) ·
+// Rotate(q_i),  with F_{-1} the chain's base frame (the world transform of the first joint's
+// parent). The tip is F_{n-1} · tip_offset.
 //
-// Joint limits are expressed on the rotation relative to the joint's reference rotation (identity = the
-// skeleton's rest pose), decomposed as  q = reference · R(abduction_axis, β) · R(flexion_axis, α) · R(twist_axis, γ):
-// - kHinge (PIP, DIP, thumb MCP/IP): α ∈ [flex_min, flex_max]; β and γ are kept from the initial pose.
-// - kTwoAxis (MCP, thumb CMC): α ∈ [flex_min, flex_max], β ∈ [abd_min, abd_max]; γ kept from the initial pose.
+// Joint limits are expressed on the rotation relative to the joint's reference rotation (identity =
+// the skeleton's rest pose), decomposed as  q = reference · R(abduction_axis, β) · R(flexion_axis,
+// α) · R(twist_axis, γ):
+// - kHinge (PIP, DIP, thumb MCP/IP): α ∈ [flex_min, flex_max]; β and γ are kept from the initial
+// pose.
+// - kTwoAxis (MCP, thumb CMC): α ∈ [flex_min, flex_max], β ∈ [abd_min, abd_max]; γ kept from the
+// initial pose.
 // - kFree: no limit (tests and unusual rigs).
-// Keeping the initial pose's remaining components means a correction changes only what it must: captured
-// fingers keep their style, and the solver never snaps a 3-channel capture onto an idealised hinge.
+// Keeping the initial pose's remaining components means a correction changes only what it must:
+// captured fingers keep their style, and the solver never snaps a 3-channel capture onto an
+// idealised hinge.
 //
-// The solver alternates FABRIK's backward/forward passes on joint positions with a projection onto the
-// limits in angle space, then rebuilds positions by forward kinematics, so bone lengths are preserved
-// exactly and every returned rotation satisfies its limit.
+// The solver alternates FABRIK's backward/forward passes on joint positions with a projection onto
+// the limits in angle space, then rebuilds positions by forward kinematics, so bone lengths are
+// preserved exactly and every returned rotation satisfies its limit.
 #pragma once
 
 #include <vector>
@@ -46,16 +51,17 @@ struct FingerChainModel {
 };
 
 struct IkOptions {
-  int max_iterations = 50;        // FABRIK iterations (one backward + forward pass + projection each); ≥ 1
-  double tolerance_m = 1e-4;      // stop when the tip is this close to the target (metres); > 0
+  int max_iterations =
+      50;  // FABRIK iterations (one backward + forward pass + projection each); ≥ 1
+  double tolerance_m = 1e-4;  // stop when the tip is this close to the target (metres); > 0
   absl::Status Validate() const;
 };
 
 struct IkResult {
   std::vector<Quat> local_rotations;  // n, each within its limit
   int iterations = 0;
-  double residual_m = 0;              // distance tip → target after solving
-  bool reached = false;               // residual_m ≤ tolerance_m
+  double residual_m = 0;  // distance tip → target after solving
+  bool reached = false;   // residual_m ≤ tolerance_m
 };
 
 // Joint-limit angles of a local rotation: α (flexion), β (abduction), γ (twist), radians.
@@ -72,13 +78,15 @@ bool WithinLimit(const JointLimit& limit, const Quat& q, double slack_rad = 1e-9
 std::vector<Vec3> ChainPositions(const FingerChainModel& chain, const Iso3& base,
                                  const std::vector<Quat>& local_rotations);
 
-// Moves the fingertip to `target` (world). `initial` (n rotations) is the starting pose and supplies the
-// components the limits keep. Initial rotations outside their limits are clamped first.
-IkResult SolveFingerIk(const FingerChainModel& chain, const Iso3& base, const std::vector<Quat>& initial,
-                       const Vec3& target, const IkOptions& options = {});
+// Moves the fingertip to `target` (world). `initial` (n rotations) is the starting pose and
+// supplies the components the limits keep. Initial rotations outside their limits are clamped
+// first.
+IkResult SolveFingerIk(const FingerChainModel& chain, const Iso3& base,
+                       const std::vector<Quat>& initial, const Vec3& target,
+                       const IkOptions& options = {});
 
-// Moves joint `joint` (0..n-1) or, with joint == n, the tip, to `target`, bending the joints before it; the joints from `joint` on keep their
-// local rotations. Same contract as SolveFingerIk.
+// Moves joint `joint` (0..n-1) or, with joint == n, the tip, to `target`, bending the joints before
+// it; the joints from `joint` on keep their local rotations. Same contract as SolveFingerIk.
 IkResult SolveFingerIkForPoint(const FingerChainModel& chain, const Iso3& base,
                                const std::vector<Quat>& initial, int joint, const Vec3& target,
                                const IkOptions& options = {});

@@ -26,14 +26,15 @@ double NearestBranch(double a, double hint) {
   return a + 2 * kPi * std::round((hint - a) / (2 * kPi));
 }
 
-// Tait-Bryan decomposition R = R_i(a) R_j(b) R_k(c) with i, j, k distinct. At gimbal lock only a ± c is
-// defined: c is kept at `hint_c` and a solved for.
+// Tait-Bryan decomposition R = R_i(a) R_j(b) R_k(c) with i, j, k distinct. At gimbal lock only a ±
+// c is defined: c is kept at `hint_c` and a solved for.
 void TaitBryan(const Eigen::Matrix3d& m, int i, int j, int k, double hint_c, double out[3]) {
   // Parity of the permutation (i, j, k): +1 for cyclic (XYZ, YZX, ZXY), -1 otherwise.
   const double sign = ((j - i + 3) % 3 == 1) ? 1.0 : -1.0;
   // For R = Ri(a) Rj(b) Rk(c):  m(i,k) = sign * sin(b).
   const double sb = std::clamp(sign * m(i, k), -1.0, 1.0);
-  // |cos b| from the other two entries of row i: exact near ±90°, where acos/asin lose half the digits.
+  // |cos b| from the other two entries of row i: exact near ±90°, where acos/asin lose half the
+  // digits.
   const double cb = std::hypot(m(i, i), m(i, j));
   const double b = std::atan2(sb, cb);
   double a, c;
@@ -42,7 +43,8 @@ void TaitBryan(const Eigen::Matrix3d& m, int i, int j, int k, double hint_c, dou
     c = std::atan2(-sign * m(i, j), m(i, i));
   } else {
     c = hint_c;
-    const Eigen::Matrix3d mc = m * Eigen::AngleAxisd(-c, UnitAxis(k)).toRotationMatrix();  // R_i(a) R_j(b)
+    const Eigen::Matrix3d mc =
+        m * Eigen::AngleAxisd(-c, UnitAxis(k)).toRotationMatrix();  // R_i(a) R_j(b)
     a = std::atan2(sign * mc(k, j), mc(j, j));
   }
   out[0] = a;
@@ -69,7 +71,8 @@ void QuatToEuler(const Quat& q, std::span<const Axis> axes, std::span<const doub
   int k = 3 - i - j;
   if (n == 3) k = axes[2];
   double sol[3];
-  TaitBryan(qn.toRotationMatrix(), i, j, k, n == 3 && hint_rad.size() >= 3 ? hint_rad[2] : 0.0, sol);
+  TaitBryan(qn.toRotationMatrix(), i, j, k, n == 3 && hint_rad.size() >= 3 ? hint_rad[2] : 0.0,
+            sol);
   // The second solution: (a + π, π - b, c + π).
   double alt[3] = {sol[0] + kPi, kPi - sol[1], sol[2] + kPi};
   auto fit = [&](double s[3]) {

@@ -1,18 +1,20 @@
-// Small math vocabulary on Eigen: vectors, quaternions, rigid transforms and Euler angles in any order.
+// Small math vocabulary on Eigen: vectors, quaternions, rigid transforms and Euler angles in any
+// order.
 //
 // Conventions (used everywhere in fingersynth):
 // - Units: metres and radians inside; BVH channel values stay in degrees (their file unit).
-// - Rotations act on column vectors. An Euler sequence "Y X Z" means R = Ry(a0) * Rx(a1) * Rz(a2), the
+// - Rotations act on column vectors. An Euler sequence "Y X Z" means R = Ry(a0) * Rx(a1) * Rz(a2),
+// the
 //   BVH reading: the product of the channel rotations in the listed order.
-// - Quaternions are unit Eigen::Quaterniond; q and -q are the same rotation. GeodesicAngle handles that.
+// - Quaternions are unit Eigen::Quaterniond; q and -q are the same rotation. GeodesicAngle handles
+// that.
 #pragma once
-
-#include <array>
-#include <cmath>
-#include <span>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <array>
+#include <cmath>
+#include <span>
 
 namespace fingersynth {
 
@@ -29,13 +31,15 @@ using Axis = int;
 
 inline Vec3 UnitAxis(Axis a) { return Vec3::Unit(a); }
 
-// R = R_{axes[0]}(angles[0]) * R_{axes[1]}(angles[1]) * ...  (radians); any number of axes, repeats allowed.
+// R = R_{axes[0]}(angles[0]) * R_{axes[1]}(angles[1]) * ...  (radians); any number of axes, repeats
+// allowed.
 Quat EulerToQuat(std::span<const Axis> axes, std::span<const double> angles_rad);
 
-// Inverse of EulerToQuat for 1, 2 or 3 distinct axes. For three axes the exact Tait-Bryan angles are
-// returned; of the two equivalent solutions (and their 2π shifts), the one closest to `hint_rad` is chosen,
-// so that decomposing a slowly varying rotation gives continuous channel curves. For fewer axes the result
-// is the closest representable rotation in the swing-twist sense (documented approximation).
+// Inverse of EulerToQuat for 1, 2 or 3 distinct axes. For three axes the exact Tait-Bryan angles
+// are returned; of the two equivalent solutions (and their 2π shifts), the one closest to
+// `hint_rad` is chosen, so that decomposing a slowly varying rotation gives continuous channel
+// curves. For fewer axes the result is the closest representable rotation in the swing-twist sense
+// (documented approximation).
 void QuatToEuler(const Quat& q, std::span<const Axis> axes, std::span<const double> hint_rad,
                  std::span<double> out_angles_rad);
 
@@ -46,7 +50,8 @@ double GeodesicAngle(const Quat& a, const Quat& b);
 Vec3 QuatLog(const Quat& q);
 Quat QuatExp(const Vec3& rotation_vector);
 
-// Returns q or -q, whichever is on the same hemisphere as `reference` (for averaging and filtering).
+// Returns q or -q, whichever is on the same hemisphere as `reference` (for averaging and
+// filtering).
 inline Quat SameHemisphere(const Quat& q, const Quat& reference) {
   return q.dot(reference) < 0 ? Quat(-q.w(), -q.x(), -q.y(), -q.z()) : q;
 }

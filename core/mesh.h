@@ -1,12 +1,15 @@
 // Triangle meshes read from OBJ, OFF, STL and PLY files.
 //
 // Loading is strict about what would corrupt geometry and tolerant of what real exports contain:
-// - rejected with an error naming file and line (OBJ/OFF) or element: NaN/Inf coordinates, face indices out
+// - rejected with an error naming file and line (OBJ/OFF) or element: NaN/Inf coordinates, face
+// indices out
 //   of range, junk where numbers are expected, truncated files, a mesh with no faces left;
-// - tolerated: a missing or unreadable .mtl file (materials are ignored), negative (relative) OBJ indices,
+// - tolerated: a missing or unreadable .mtl file (materials are ignored), negative (relative) OBJ
+// indices,
 //   v/vt/vn face tokens, polygons (fan-triangulated), degenerate faces (dropped and counted).
-// Vertices are scaled to metres by MeshLoadOptions::unit_scale. After loading, the mesh reports whether it
-// is closed (every edge shared by exactly two faces); cup1.obj of the ManipNet release is not.
+// Vertices are scaled to metres by MeshLoadOptions::unit_scale. After loading, the mesh reports
+// whether it is closed (every edge shared by exactly two faces); cup1.obj of the ManipNet release
+// is not.
 #pragma once
 
 #include <cstdint>
@@ -27,17 +30,18 @@ struct MeshLoadOptions {
   // Upper bound on vertices and on faces; larger files are refused rather than exhausting memory.
   int max_vertices = 5'000'000;
   int max_faces = 10'000'000;
-  // Files larger than this (bytes) are refused before being read (≥ 0). Added with the loaders: a bound on
-  // vertices and faces alone does not stop a huge file of comments or normals from being read into memory.
+  // Files larger than this (bytes) are refused before being read (≥ 0). Added with the loaders: a
+  // bound on vertices and faces alone does not stop a huge file of comments or normals from being
+  // read into memory.
   std::int64_t max_file_bytes = std::int64_t{1} << 30;
 
   absl::Status Validate() const;
 };
 
 struct TriangleMesh {
-  std::vector<Vec3> vertices;             // metres, in the mesh's own frame
-  std::vector<Eigen::Vector3i> faces;     // counter-clockwise seen from outside (as in the file)
-  std::string source;                     // path or name, for messages
+  std::vector<Vec3> vertices;          // metres, in the mesh's own frame
+  std::vector<Eigen::Vector3i> faces;  // counter-clockwise seen from outside (as in the file)
+  std::string source;                  // path or name, for messages
 
   // Filled by FinalizeMesh.
   int dropped_degenerate_faces = 0;
@@ -53,7 +57,8 @@ absl::StatusOr<TriangleMesh> LoadMesh(const std::string& path, const MeshLoadOpt
 // Parses OBJ text; `name` is used in messages.
 absl::StatusOr<TriangleMesh> ParseObj(std::string_view text, const std::string& name,
                                       const MeshLoadOptions& options = {});
-// Validates indices and finiteness, scales nothing, drops degenerate faces, computes edge statistics.
+// Validates indices and finiteness, scales nothing, drops degenerate faces, computes edge
+// statistics.
 absl::Status FinalizeMesh(TriangleMesh* mesh, const MeshLoadOptions& options);
 
 }  // namespace fingersynth

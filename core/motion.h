@@ -1,11 +1,12 @@
 // A motion clip: a skeleton and, per frame, the value of every channel.
 //
-// Channel values are kept as read (rotation channels in degrees, exactly as in the file; position channels
-// in metres after unit scaling), so that writing a clip back reproduces every value it was not asked to
-// change. Local rotations and translations are derived on demand:
+// Channel values are kept as read (rotation channels in degrees, exactly as in the file; position
+// channels in metres after unit scaling), so that writing a clip back reproduces every value it was
+// not asked to change. Local rotations and translations are derived on demand:
 //   local rotation    = product of the joint's rotation channels in file order (column vectors);
-//   local translation = the offset, with each axis that has a position channel replaced by that channel;
-//   world(j)          = world(parent) * Translate(local translation) * Rotate(local rotation).
+//   local translation = the offset, with each axis that has a position channel replaced by that
+//   channel; world(j)          = world(parent) * Translate(local translation) * Rotate(local
+//   rotation).
 #pragma once
 
 #include <string>
@@ -31,7 +32,8 @@ class Motion {
   const ChannelMatrix& channels() const { return channels_; }
   ChannelMatrix& mutable_channels() { return channels_; }
 
-  // Metres per unit of the file this clip came from (1 if built in memory); used when writing it back.
+  // Metres per unit of the file this clip came from (1 if built in memory); used when writing it
+  // back.
   double source_unit_scale() const { return source_unit_scale_; }
   void set_source_unit_scale(double s) { source_unit_scale_ = s; }
 

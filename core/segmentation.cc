@@ -16,7 +16,8 @@ struct HandSample {
   double radius;
 };
 
-void HandSamples(const HandModel& model, const std::vector<Iso3>& globals, std::vector<HandSample>* out) {
+void HandSamples(const HandModel& model, const std::vector<Iso3>& globals,
+                 std::vector<HandSample>* out) {
   out->clear();
   for (int f = 0; f < kNumFingers; ++f) {
     const std::vector<Vec3> pts = model.FingerPoints(globals, f);
@@ -46,7 +47,8 @@ absl::Status ProximityOptions::Validate() const {
 
 absl::Status HysteresisOptions::Validate() const {
   if (!std::isfinite(enter_m) || !std::isfinite(exit_m) || exit_m < enter_m) {
-    return absl::InvalidArgumentError("hysteresis: enter_m and exit_m must be finite with exit_m ≥ enter_m");
+    return absl::InvalidArgumentError(
+        "hysteresis: enter_m and exit_m must be finite with exit_m ≥ enter_m");
   }
   if (min_frames < 1 || merge_gap_frames < 0) {
     return absl::InvalidArgumentError("hysteresis: min_frames ≥ 1 and merge_gap_frames ≥ 0");
@@ -60,13 +62,15 @@ absl::Status SegmentationOptions::Validate() const {
   if (proximity.cull_distance_m <= hysteresis.exit_m) {
     return absl::InvalidArgumentError("proximity.cull_distance_m must exceed hysteresis.exit_m");
   }
-  for (double v : {min_interaction_s, merge_gap_s, min_segment_s, max_segment_s, speed_smoothing_s}) {
+  for (double v :
+       {min_interaction_s, merge_gap_s, min_segment_s, max_segment_s, speed_smoothing_s}) {
     if (!(v >= 0 && std::isfinite(v))) {
       return absl::InvalidArgumentError("segmentation durations must be finite and ≥ 0 seconds");
     }
   }
   if (!(min_segment_s > 0) || max_segment_s < 2 * min_segment_s) {
-    return absl::InvalidArgumentError("segmentation: need min_segment_s > 0 and max_segment_s ≥ 2 × min_segment_s");
+    return absl::InvalidArgumentError(
+        "segmentation: need min_segment_s > 0 and max_segment_s ≥ 2 × min_segment_s");
   }
   return absl::OkStatus();
 }
@@ -186,7 +190,8 @@ std::vector<double> WristSpeed(const Motion& motion, int wrist, int window) {
   return s;
 }
 
-std::vector<int> SplitAtSpeedMinima(std::span<const double> speed, int begin, int end, int min_len, int max_len) {
+std::vector<int> SplitAtSpeedMinima(std::span<const double> speed, int begin, int end, int min_len,
+                                    int max_len) {
   std::vector<int> cuts;
   min_len = std::max(1, min_len);
   max_len = std::max(max_len, 2 * min_len);
@@ -194,7 +199,8 @@ std::vector<int> SplitAtSpeedMinima(std::span<const double> speed, int begin, in
   // Local minima, strongest (slowest) first; accept a cut if it keeps every piece ≥ min_len.
   std::vector<int> minima;
   for (int t = begin + min_len; t <= end - min_len; ++t) {
-    const double l = speed[t - 1], c = speed[t], r = t + 1 < static_cast<int>(speed.size()) ? speed[t + 1] : c;
+    const double l = speed[t - 1], c = speed[t],
+                 r = t + 1 < static_cast<int>(speed.size()) ? speed[t + 1] : c;
     if (c <= l && c < r) minima.push_back(t);
   }
   std::stable_sort(minima.begin(), minima.end(), [&](int a, int b) { return speed[a] < speed[b]; });

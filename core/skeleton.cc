@@ -4,7 +4,7 @@ namespace fingersynth {
 
 const char* ChannelName(ChannelType c) {
   static constexpr const char* kNames[] = {"Xposition", "Yposition", "Zposition",
-                                                "Xrotation", "Yrotation", "Zrotation"};
+                                           "Xrotation", "Yrotation", "Zrotation"};
   return kNames[static_cast<int>(c)];
 }
 

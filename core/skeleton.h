@@ -1,7 +1,9 @@
-// Joint hierarchy of a motion file: names, parents, rest offsets and the channels each joint animates.
+// Joint hierarchy of a motion file: names, parents, rest offsets and the channels each joint
+// animates.
 //
-// Joints are stored in depth-first (file) order, so a parent always precedes its children. Offsets are in
-// metres (scaled at load time). A joint's channels index into the per-frame channel vector of a Motion.
+// Joints are stored in depth-first (file) order, so a parent always precedes its children. Offsets
+// are in metres (scaled at load time). A joint's channels index into the per-frame channel vector
+// of a Motion.
 #pragma once
 
 #include <optional>
@@ -13,7 +15,14 @@
 
 namespace fingersynth {
 
-enum class ChannelType : unsigned char { kXposition, kYposition, kZposition, kXrotation, kYrotation, kZrotation };
+enum class ChannelType : unsigned char {
+  kXposition,
+  kYposition,
+  kZposition,
+  kXrotation,
+  kYrotation,
+  kZrotation
+};
 
 inline bool IsRotation(ChannelType c) { return c >= ChannelType::kXrotation; }
 // Axis 0/1/2 of a position or rotation channel.
@@ -22,11 +31,12 @@ const char* ChannelName(ChannelType c);  // "Xposition", ...
 
 struct Joint {
   std::string name;
-  int parent = -1;                   // index into Skeleton::joints, -1 for a root
-  Vec3 offset = Vec3::Zero();        // rest translation from the parent, metres
+  int parent = -1;                    // index into Skeleton::joints, -1 for a root
+  Vec3 offset = Vec3::Zero();         // rest translation from the parent, metres
   std::vector<ChannelType> channels;  // in file order
-  int first_channel = 0;             // index of channels[0] in a frame's channel vector
-  // "End Site" child: present for leaves in BVH. Offset in metres (may be zero, as in ManipNet files).
+  int first_channel = 0;              // index of channels[0] in a frame's channel vector
+  // "End Site" child: present for leaves in BVH. Offset in metres (may be zero, as in ManipNet
+  // files).
   std::optional<Vec3> end_site;
 
   // Index (into `channels`) of the position channel for an axis, or -1.

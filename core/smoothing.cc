@@ -53,7 +53,8 @@ void RtsSmoothScalar(std::span<double> x, double dt, const RtsOptions& options) 
   }
 }
 
-std::vector<Quat> SmoothRotationTrack(std::span<const Quat> track, double dt, const RtsOptions& options) {
+std::vector<Quat> SmoothRotationTrack(std::span<const Quat> track, double dt,
+                                      const RtsOptions& options) {
   std::vector<Quat> out(track.begin(), track.end());
   const size_t n = track.size();
   if (n < 2) return out;
@@ -75,7 +76,8 @@ std::vector<Quat> SmoothRotationTrack(std::span<const Quat> track, double dt, co
     for (int k = 0; k < 3; ++k) comp[k][t] = v[k];
   }
   for (auto& c : comp) RtsSmoothScalar(c, dt, options);
-  for (size_t t = 0; t < n; ++t) out[t] = (centre * QuatExp(Vec3(comp[0][t], comp[1][t], comp[2][t]))).normalized();
+  for (size_t t = 0; t < n; ++t)
+    out[t] = (centre * QuatExp(Vec3(comp[0][t], comp[1][t], comp[2][t]))).normalized();
   return out;
 }
 

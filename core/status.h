@@ -1,8 +1,8 @@
 // Status helpers for fallible boundaries.
 //
-// fingersynth returns absl::Status / absl::StatusOr<T> at every boundary that can fail on input (files,
-// requests, options). The codes are gRPC's, so the service maps them one to one. Messages name the file,
-// line, field or frame at fault. These macros keep call sites short.
+// fingersynth returns absl::Status / absl::StatusOr<T> at every boundary that can fail on input
+// (files, requests, options). The codes are gRPC's, so the service maps them one to one. Messages
+// name the file, line, field or frame at fault. These macros keep call sites short.
 #pragma once
 
 #include <utility>
@@ -15,10 +15,10 @@
 #define FS_STATUS_CONCAT_(a, b) FS_STATUS_CONCAT_INNER_(a, b)
 
 // Returns from the current function if `expr` (an absl::Status) is not OK.
-#define FS_RETURN_IF_ERROR(expr)                       \
-  do {                                                 \
-    ::absl::Status fs_status_ = (expr);                \
-    if (!fs_status_.ok()) return fs_status_;           \
+#define FS_RETURN_IF_ERROR(expr)             \
+  do {                                       \
+    ::absl::Status fs_status_ = (expr);      \
+    if (!fs_status_.ok()) return fs_status_; \
   } while (false)
 
 // `FS_ASSIGN_OR_RETURN(auto x, F());` assigns the value of an absl::StatusOr or returns its error.

@@ -2,9 +2,8 @@
 
 #include <cmath>
 #include <filesystem>
-#include <set>
-
 #include <nlohmann/json.hpp>
+#include <set>
 
 namespace fingersynth {
 namespace {
@@ -19,7 +18,8 @@ struct Ctx {
   }
 };
 
-absl::StatusOr<double> GetScale(const Ctx& ctx, const json& obj, const std::string& field, double fallback) {
+absl::StatusOr<double> GetScale(const Ctx& ctx, const json& obj, const std::string& field,
+                                double fallback) {
   if (!obj.contains("unit_scale")) return fallback;
   const json& v = obj["unit_scale"];
   if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() <= 0) {
@@ -51,7 +51,8 @@ absl::StatusOr<Iso3> GetTransform(const Ctx& ctx, const json& obj, const std::st
   Iso3 t = Iso3::Identity();
   if (obj.contains("translation")) {
     const json& v = obj["translation"];
-    if (!v.is_array() || v.size() != 3) return ctx.Error(field + ".translation", "must be [x, y, z] in metres");
+    if (!v.is_array() || v.size() != 3)
+      return ctx.Error(field + ".translation", "must be [x, y, z] in metres");
     Vec3 x;
     for (int i = 0; i < 3; ++i) {
       if (!v[i].is_number() || !std::isfinite(v[i].get<double>())) {
@@ -63,7 +64,8 @@ absl::StatusOr<Iso3> GetTransform(const Ctx& ctx, const json& obj, const std::st
   }
   if (obj.contains("rotation_wxyz")) {
     const json& v = obj["rotation_wxyz"];
-    if (!v.is_array() || v.size() != 4) return ctx.Error(field + ".rotation_wxyz", "must be [w, x, y, z]");
+    if (!v.is_array() || v.size() != 4)
+      return ctx.Error(field + ".rotation_wxyz", "must be [w, x, y, z]");
     double q[4];
     for (int i = 0; i < 4; ++i) {
       if (!v[i].is_number() || !std::isfinite(v[i].get<double>())) {
@@ -86,7 +88,8 @@ Iso3 Take::ColliderPose(int c, int frame) const {
     case ColliderPoseSource::Kind::kStatic:
       return col.pose.offset;
     case ColliderPoseSource::Kind::kJoint:
-      return motions[col.pose.motion].motion->GlobalTransform(frame, col.pose.joint) * col.pose.offset;
+      return motions[col.pose.motion].motion->GlobalTransform(frame, col.pose.joint) *
+             col.pose.offset;
     case ColliderPoseSource::Kind::kTrack:
       return col.pose.track->GlobalTransform(frame, 0) * col.pose.offset;
   }
@@ -94,17 +97,20 @@ Iso3 Take::ColliderPose(int c, int frame) const {
 }
 
 absl::Status Take::Validate() const {
-  if (motions.empty()) return absl::InvalidArgumentError(absl::StrCat(source, ": a take needs at least one motion"));
+  if (motions.empty())
+    return absl::InvalidArgumentError(absl::StrCat(source, ": a take needs at least one motion"));
   const int frames = num_frames();
   const double dt = frame_time();
   auto check = [&](const Motion& m, const std::string& what) -> absl::Status {
     if (m.num_frames() != frames) {
       return absl::InvalidArgumentError(absl::StrCat(source, ": ", what, " has ", m.num_frames(),
-                                                     " frames but ", motions.front().path, " has ", frames));
+                                                     " frames but ", motions.front().path, " has ",
+                                                     frames));
     }
     if (std::abs(m.frame_time() - dt) > 1e-6 * dt) {
-      return absl::InvalidArgumentError(absl::StrCat(source, ": ", what, " has frame time ", m.frame_time(),
-                                                     " s but ", motions.front().path, " has ", dt, " s"));
+      return absl::InvalidArgumentError(absl::StrCat(source, ": ", what, " has frame time ",
+                                                     m.frame_time(), " s but ",
+                                                     motions.front().path, " has ", dt, " s"));
     }
     return absl::OkStatus();
   };
@@ -112,35 +118,46 @@ absl::Status Take::Validate() const {
   std::set<std::string> names;
   for (const Collider& c : colliders) {
     if (!names.insert(c.name).second) {
-      return absl::InvalidArgumentError(absl::StrCat(source, ": collider name '", c.name, "' used twice"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(source, ": collider name '", c.name, "' used twice"));
     }
-    if (!c.geometry) return absl::InvalidArgumentError(absl::StrCat(source, ": collider '", c.name, "' has no mesh"));
+    if (!c.geometry)
+      return absl::InvalidArgumentError(
+          absl::StrCat(source, ": collider '", c.name, "' has no mesh"));
     if (c.pose.kind == ColliderPoseSource::Kind::kTrack) {
-      if (!c.pose.track) return absl::InvalidArgumentError(absl::StrCat(source, ": collider '", c.name, "' has no track"));
+      if (!c.pose.track)
+        return absl::InvalidArgumentError(
+            absl::StrCat(source, ": collider '", c.name, "' has no track"));
       FS_RETURN_IF_ERROR(check(*c.pose.track, c.pose.track_path));
     }
     if (c.pose.kind == ColliderPoseSource::Kind::kJoint &&
-        (c.pose.motion < 0 || c.pose.motion >= static_cast<int>(motions.size()) || c.pose.joint < 0 ||
+        (c.pose.motion < 0 || c.pose.motion >= static_cast<int>(motions.size()) ||
+         c.pose.joint < 0 ||
          c.pose.joint >= motions[c.pose.motion].motion->skeleton().num_joints())) {
-      return absl::InvalidArgumentError(absl::StrCat(source, ": collider '", c.name, "' names a missing joint"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(source, ": collider '", c.name, "' names a missing joint"));
     }
   }
   for (const TakeHand& h : hands) {
     if (h.motion < 0 || h.motion >= static_cast<int>(motions.size())) {
-      return absl::InvalidArgumentError(absl::StrCat(source, ": a hand refers to a missing motion"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(source, ": a hand refers to a missing motion"));
     }
   }
   return absl::OkStatus();
 }
 
-absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name, const std::string& base_dir,
-                               const TakeLoadOptions& options) {
+absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name,
+                               const std::string& base_dir, const TakeLoadOptions& options) {
   const Ctx ctx{name};
   json root = json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (root.is_discarded()) return absl::InvalidArgumentError(absl::StrCat(name, ": not valid JSON"));
-  if (!root.is_object()) return absl::InvalidArgumentError(absl::StrCat(name, ": a take is a JSON object"));
-  FS_RETURN_IF_ERROR(CheckKeys(ctx, root, "", {"$schema", "name", "unit_scale", "motions", "hands", "colliders",
-                                               "split", "tags", "description"}));
+  if (root.is_discarded())
+    return absl::InvalidArgumentError(absl::StrCat(name, ": not valid JSON"));
+  if (!root.is_object())
+    return absl::InvalidArgumentError(absl::StrCat(name, ": a take is a JSON object"));
+  FS_RETURN_IF_ERROR(CheckKeys(ctx, root, "",
+                               {"$schema", "name", "unit_scale", "motions", "hands", "colliders",
+                                "split", "tags", "description"}));
   Take take;
   take.source = name;
   if (root.contains("name")) {
@@ -193,44 +210,52 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name, c
       TakeHand th;
       FS_ASSIGN_OR_RETURN(const std::string side, GetString(ctx, h, "side", field));
       auto parsed_side = ParseSide(side);
-      if (!parsed_side.ok()) return ctx.Error(field + ".side", std::string(parsed_side.status().message()));
+      if (!parsed_side.ok())
+        return ctx.Error(field + ".side", std::string(parsed_side.status().message()));
       th.side = *parsed_side;
       std::string motion_id = take.motions.front().id;
       if (h.contains("motion")) {
         FS_ASSIGN_OR_RETURN(motion_id, GetString(ctx, h, "motion", field));
       }
       th.motion = find_motion(motion_id);
-      if (th.motion < 0) return ctx.Error(field + ".motion", "no motion with id '" + motion_id + "'");
+      if (th.motion < 0)
+        return ctx.Error(field + ".motion", "no motion with id '" + motion_id + "'");
       const Skeleton& sk = take.motions[th.motion].motion->skeleton();
       if (!h.contains("hand_map") || (h["hand_map"].is_string() && h["hand_map"] == "auto")) {
         // A skeleton with a side-less hand (ManipNet's one hand per file) takes the side from here.
         const bool sideless = sk.Find("WRIST") >= 0;
         auto map = DetectHandMap(sk, th.side, /*side_in_names=*/!sideless);
-        if (!map.ok()) return WithContext(map.status(), absl::StrCat(name, ": ", field, ".hand_map"));
+        if (!map.ok())
+          return WithContext(map.status(), absl::StrCat(name, ": ", field, ".hand_map"));
         th.map = *map;
       } else if (h["hand_map"].is_string()) {
         const std::string path = ResolvePath(base_dir, h["hand_map"].get<std::string>());
         FS_ASSIGN_OR_RETURN(const std::string text_map, ReadTextFile(path, 1 << 20));
         auto map = ParseHandMapJson(text_map, path);
-        if (!map.ok()) return WithContext(map.status(), absl::StrCat(name, ": ", field, ".hand_map"));
+        if (!map.ok())
+          return WithContext(map.status(), absl::StrCat(name, ": ", field, ".hand_map"));
         th.map = *map;
       } else if (h["hand_map"].is_object()) {
-        auto map = ParseHandMapJson(h["hand_map"].dump(), absl::StrCat(name, ": ", field, ".hand_map"));
+        auto map =
+            ParseHandMapJson(h["hand_map"].dump(), absl::StrCat(name, ": ", field, ".hand_map"));
         if (!map.ok()) return map.status();
         th.map = *map;
       } else {
-        return ctx.Error(field + ".hand_map", "must be \"auto\", a file name or an inline hand map object");
+        return ctx.Error(field + ".hand_map",
+                         "must be \"auto\", a file name or an inline hand map object");
       }
       if (th.map.side != th.side) {
         return ctx.Error(field + ".hand_map", "its side differs from the hand's side");
       }
       auto resolved = ResolveHandMap(th.map, sk);
       if (!resolved.ok()) {
-        return WithContext(resolved.status(), absl::StrCat(name, ": ", field, " (", take.motions[th.motion].path, ")"));
+        return WithContext(resolved.status(), absl::StrCat(name, ": ", field, " (",
+                                                           take.motions[th.motion].path, ")"));
       }
       th.resolved = *resolved;
       for (const TakeHand& other : take.hands) {
-        if (other.side == th.side) return ctx.Error(field + ".side", "two hands with the same side");
+        if (other.side == th.side)
+          return ctx.Error(field + ".side", "two hands with the same side");
       }
       take.hands.push_back(std::move(th));
     }
@@ -261,7 +286,8 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name, c
         auto loaded = LoadMesh(col.mesh_path, mo);
         geometry = loaded.ok() ? MeshGeometry::Build(*std::move(loaded)) : loaded.status();
       }
-      if (!geometry.ok()) return WithContext(geometry.status(), absl::StrCat(name, ": ", field, ".mesh"));
+      if (!geometry.ok())
+        return WithContext(geometry.status(), absl::StrCat(name, ": ", field, ".mesh"));
       col.geometry = *geometry;
       if (!c.contains("pose") || !c["pose"].is_object()) {
         return ctx.Error(field + ".pose", "required object {type: static | joint | track, ...}");
@@ -274,14 +300,16 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name, c
         FS_RETURN_IF_ERROR(CheckKeys(ctx, p, pf, {"type", "translation", "rotation_wxyz"}));
         col.pose.kind = ColliderPoseSource::Kind::kStatic;
       } else if (type == "joint") {
-        FS_RETURN_IF_ERROR(CheckKeys(ctx, p, pf, {"type", "motion", "joint", "translation", "rotation_wxyz"}));
+        FS_RETURN_IF_ERROR(
+            CheckKeys(ctx, p, pf, {"type", "motion", "joint", "translation", "rotation_wxyz"}));
         col.pose.kind = ColliderPoseSource::Kind::kJoint;
         std::string motion_id = take.motions.front().id;
         if (p.contains("motion")) {
           FS_ASSIGN_OR_RETURN(motion_id, GetString(ctx, p, "motion", pf));
         }
         col.pose.motion = find_motion(motion_id);
-        if (col.pose.motion < 0) return ctx.Error(pf + ".motion", "no motion with id '" + motion_id + "'");
+        if (col.pose.motion < 0)
+          return ctx.Error(pf + ".motion", "no motion with id '" + motion_id + "'");
         FS_ASSIGN_OR_RETURN(col.pose.joint_name, GetString(ctx, p, "joint", pf));
         col.pose.joint = take.motions[col.pose.motion].motion->skeleton().Find(col.pose.joint_name);
         if (col.pose.joint < 0) {
@@ -289,7 +317,8 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name, c
                                               take.motions[col.pose.motion].path);
         }
       } else if (type == "track") {
-        FS_RETURN_IF_ERROR(CheckKeys(ctx, p, pf, {"type", "file", "unit_scale", "translation", "rotation_wxyz"}));
+        FS_RETURN_IF_ERROR(
+            CheckKeys(ctx, p, pf, {"type", "file", "unit_scale", "translation", "rotation_wxyz"}));
         col.pose.kind = ColliderPoseSource::Kind::kTrack;
         FS_ASSIGN_OR_RETURN(const std::string file, GetString(ctx, p, "file", pf));
         col.pose.track_path = ResolvePath(base_dir, file);

@@ -1,11 +1,14 @@
-// A take: one capture (or one synthesis input). One or more motion files, a hand map per hand, colliders.
+// A take: one capture (or one synthesis input). One or more motion files, a hand map per hand,
+// colliders.
 //
-// Described by a JSON file (schemas/take.schema.json); relative paths are relative to that file's folder.
+// Described by a JSON file (schemas/take.schema.json); relative paths are relative to that file's
+// folder.
 //   {
 //     "name": "cup1",
 //     "unit_scale": 0.1,                     // default metres per file unit for every file below
-//     "motions": [{"id": "left", "file": "cup1/leftHand.bvh"}, {"id": "right", "file": "cup1/rightHand.bvh"}],
-//     "hands": [{"side": "left", "motion": "left"},            // hand map detected from the preset
+//     "motions": [{"id": "left", "file": "cup1/leftHand.bvh"}, {"id": "right", "file":
+//     "cup1/rightHand.bvh"}], "hands": [{"side": "left", "motion": "left"},            // hand map
+//     detected from the preset
 //               {"side": "right", "motion": "right", "hand_map": "rig/right_hand.json"}],
 //     "colliders": [{"name": "cup", "class": "cup", "mesh": "meshes/cup1.obj",
 //                    "pose": {"type": "track", "file": "cup1/cup1.bvh"}},
@@ -13,8 +16,9 @@
 //                    "pose": {"type": "joint", "motion": "body", "joint": "Head",
 //                             "translation": [0, 0.09, 0.02], "rotation_wxyz": [1, 0, 0, 0]}}]
 //   }
-// Every motion and track must have the same frame count and frame time. Static/offset transforms are in
-// metres. Errors name the file and the field ("cup1.take.json: colliders[0].pose.file: ...").
+// Every motion and track must have the same frame count and frame time. Static/offset transforms
+// are in metres. Errors name the file and the field ("cup1.take.json: colliders[0].pose.file:
+// ...").
 #pragma once
 
 #include <memory>
@@ -38,7 +42,7 @@ struct TakeMotion {
 
 struct TakeHand {
   Side side = Side::kRight;
-  int motion = 0;      // index into Take::motions
+  int motion = 0;  // index into Take::motions
   HandMap map;
   ResolvedHand resolved;
 };
@@ -60,10 +64,11 @@ struct Take {
 };
 
 struct TakeLoadOptions {
-  // Shared mesh cache (optional; one per process is typical). When null, meshes are loaded per take.
+  // Shared mesh cache (optional; one per process is typical). When null, meshes are loaded per
+  // take.
   MeshCache* mesh_cache = nullptr;
-  BvhReadOptions bvh;        // limits; its unit_scale is overridden by the take's declarations
-  MeshLoadOptions mesh;      // likewise
+  BvhReadOptions bvh;    // limits; its unit_scale is overridden by the take's declarations
+  MeshLoadOptions mesh;  // likewise
 };
 
 absl::StatusOr<Take> LoadTake(const std::string& path, const TakeLoadOptions& options = {});

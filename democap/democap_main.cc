@@ -2,10 +2,9 @@
 //   fingersynth-democap --out DIR [--seed S] [--takes N] [--threads T]
 #include <unistd.h>
 
+#include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
-
-#include <CLI/CLI.hpp>
 
 #include "democap/generator.h"
 
@@ -15,8 +14,12 @@ int main(int argc, char** argv) {
   fingersynth::democap::SessionOptions o;
   app.add_option("--out", out, "Output folder")->required();
   app.add_option("--seed", o.seed, "Random seed (same seed, same bytes)")->capture_default_str();
-  app.add_option("--takes", o.takes, "Number of takes")->capture_default_str()->check(CLI::Range(1, 100000));
-  app.add_option("--threads", o.threads, "Worker threads")->capture_default_str()->check(CLI::Range(1, 256));
+  app.add_option("--takes", o.takes, "Number of takes")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--threads", o.threads, "Worker threads")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 256));
   app.add_option("--eval-fraction", o.eval_fraction, "Fraction of takes held out for evaluation")
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
@@ -27,12 +30,15 @@ int main(int argc, char** argv) {
   });
   if (tty) std::fprintf(stderr, "\n");
   if (!summary.ok()) {
-    std::fprintf(stderr, "fingersynth-democap: %s\n", std::string(summary.status().message()).c_str());
+    std::fprintf(stderr, "fingersynth-democap: %s\n",
+                 std::string(summary.status().message()).c_str());
     return 1;
   }
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("demo capture: %d takes (%d eval), %ld frames, max ground-truth finger penetration %.3f mm, %.1f s -> %s\n",
-              summary->takes, summary->eval_takes, summary->frames, summary->max_penetration_m * 1e3, s,
-              out.c_str());
+  std::printf(
+      "demo capture: %d takes (%d eval), %ld frames, max ground-truth finger penetration %.3f mm, "
+      "%.1f s -> %s\n",
+      summary->takes, summary->eval_takes, summary->frames, summary->max_penetration_m * 1e3, s,
+      out.c_str());
   return 0;
 }

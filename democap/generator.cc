@@ -5,9 +5,8 @@
 #include <cmath>
 #include <filesystem>
 #include <mutex>
-#include <thread>
-
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "core/bvh.h"
 #include "core/file_io.h"
@@ -32,7 +31,9 @@ class Rng {
     z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
     return z ^ (z >> 31);
   }
-  double Uniform(double lo = 0, double hi = 1) { return lo + (hi - lo) * ((Next() >> 11) * 0x1.0p-53); }
+  double Uniform(double lo = 0, double hi = 1) {
+    return lo + (hi - lo) * ((Next() >> 11) * 0x1.0p-53);
+  }
   int Int(int n) { return static_cast<int>(Next() % static_cast<uint64_t>(n)); }
 
  private:
@@ -57,8 +58,8 @@ const Quat kZUpToYUp(Eigen::AngleAxisd(-kPi / 2, Vec3::UnitX()));
 // ---------------------------------------------------------------------------------------------------
 // Scene catalog.
 
-constexpr double kTableTop = 0.95;  // counter height, metres
-const Vec3 kTableCentre(0, 0, 0.50);
+constexpr double kTableTop = 0.95;           // counter height, metres
+const Vec3 kTableCentre(0, 0, 0.58);         // front edge at z = 0.23, clear of the resting hands
 const Vec3 kTableSize(1.4, 0.7, kTableTop);  // x width, z depth (mesh y), height (mesh z)
 
 struct ObjectSpec {
@@ -88,8 +89,8 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> Add(Catalog* c, const std::s
 absl::StatusOr<Catalog> MakeCatalog() {
   Catalog c;
   constexpr int kSeg = 48;
-  auto object = [&](std::string cls, std::string size, absl::StatusOr<TriangleMesh> mesh, double height,
-                    std::function<double(double)> radius_at) -> absl::Status {
+  auto object = [&](std::string cls, std::string size, absl::StatusOr<TriangleMesh> mesh,
+                    double height, std::function<double(double)> radius_at) -> absl::Status {
     ObjectSpec s;
     s.cls = std::move(cls);
     s.size = std::move(size);
@@ -101,25 +102,32 @@ absl::StatusOr<Catalog> MakeCatalog() {
     return absl::OkStatus();
   };
   for (auto [size, r, h] : {std::tuple{"m", 0.040, 0.095}, std::tuple{"l", 0.044, 0.105}}) {
-    FS_RETURN_IF_ERROR(object("mug", size, Mug(r, h, 0.004, 0.030, 0.006, kSeg), h, [r = r](double) { return r; }));
+    FS_RETURN_IF_ERROR(object("mug", size, Mug(r, h, 0.004, 0.030, 0.006, kSeg), h,
+                              [r = r](double) { return r; }));
   }
-  for (auto [size, rb, rt, h] : {std::tuple{"m", 0.030, 0.040, 0.100}, std::tuple{"l", 0.034, 0.046, 0.120}}) {
-    FS_RETURN_IF_ERROR(object("cup", size, Cup(rb, rt, h, 0.003, kSeg), h,
-                              [rb = rb, rt = rt, h = h](double z) { return rb + (rt - rb) * z / h; }));
+  for (auto [size, rb, rt, h] :
+       {std::tuple{"m", 0.030, 0.040, 0.100}, std::tuple{"l", 0.034, 0.046, 0.120}}) {
+    FS_RETURN_IF_ERROR(
+        object("cup", size, Cup(rb, rt, h, 0.003, kSeg), h,
+               [rb = rb, rt = rt, h = h](double z) { return rb + (rt - rb) * z / h; }));
   }
   for (auto [size, r, h] : {std::tuple{"m", 0.033, 0.21}, std::tuple{"l", 0.038, 0.25}}) {
-    FS_RETURN_IF_ERROR(object("bottle", size, Bottle(r, h, 0.013, 0.07, kSeg), h, [r = r](double) { return r; }));
+    FS_RETURN_IF_ERROR(
+        object("bottle", size, Bottle(r, h, 0.013, 0.07, kSeg), h, [r = r](double) { return r; }));
   }
   for (auto [size, r] : {std::tuple{"m", 0.040}, std::tuple{"l", 0.055}}) {
     auto sphere = Sphere(r, 3);
     if (sphere.ok()) {
       for (Vec3& v : sphere->vertices) v.z() += r;  // stand on the table like the others
     }
-    FS_RETURN_IF_ERROR(object("ball", size, std::move(sphere), 2 * r, [r = r](double) { return r; }));
+    FS_RETURN_IF_ERROR(
+        object("ball", size, std::move(sphere), 2 * r, [r = r](double) { return r; }));
     c.objects.back().ball = true;
   }
-  for (auto [size, sx, sy, sz] : {std::tuple{"m", 0.060, 0.060, 0.100}, std::tuple{"l", 0.075, 0.050, 0.140}}) {
-    FS_RETURN_IF_ERROR(object("box", size, Box(Vec3(sx, sy, sz)), sz, [sx = sx](double) { return sx / 2; }));
+  for (auto [size, sx, sy, sz] :
+       {std::tuple{"m", 0.060, 0.060, 0.100}, std::tuple{"l", 0.075, 0.050, 0.140}}) {
+    FS_RETURN_IF_ERROR(
+        object("box", size, Box(Vec3(sx, sy, sz)), sz, [sx = sx](double) { return sx / 2; }));
     c.objects.back().box = true;
     c.objects.back().box_size = Vec3(sx, sy, sz);
   }
@@ -182,7 +190,7 @@ HandShape Open() {
   HandShape s;
   s.proximal = {0.05, 0.05, 0.05, 0.05, 0.05};
   s.distal = {0.05, 0.08, 0.08, 0.08, 0.08};
-  s.spread = {0, 0.4, 0.1, -0.2, -0.5};
+  s.spread = {0, -0.4, -0.1, 0.2, 0.5};
   s.opposition = 0.55;
   return s;
 }
@@ -190,7 +198,7 @@ HandShape Closed() {
   HandShape s;
   s.proximal = {0.8, 1.0, 1.0, 1.0, 1.0};
   s.distal = {0.9, 0.9, 0.9, 0.9, 0.9};
-  s.spread = {0, 0.1, 0, -0.1, -0.2};
+  s.spread = {0, -0.1, 0, 0.1, 0.2};
   s.opposition = 0.8;
   return s;
 }
@@ -198,14 +206,18 @@ HandShape Closed() {
 Pose BodyPose(const DemoRig& rig, const Plan& plan, double t) {
   Pose p = RestPose(rig);
   const double w = 2 * kPi;
-  p.root += Vec3(plan.sway_amp * std::sin(w * 0.21 * t + plan.sway_phase), 0.003 * std::sin(w * 0.4 * t),
-                 0.6 * plan.sway_amp * std::sin(w * 0.13 * t + 1.3 * plan.sway_phase));
+  p.root +=
+      Vec3(plan.sway_amp * std::sin(w * 0.21 * t + plan.sway_phase), 0.003 * std::sin(w * 0.4 * t),
+           0.6 * plan.sway_amp * std::sin(w * 0.13 * t + 1.3 * plan.sway_phase));
   const double ramp = MinJerk(t / 0.6) * MinJerk((plan.duration - t) / 0.6);
-  p.local[rig.spine] = Quat(Eigen::AngleAxisd(0.5 * plan.lean * ramp + 0.02 * std::sin(w * 0.17 * t), Vec3::UnitX()));
-  p.local[rig.spine1] = Quat(Eigen::AngleAxisd(0.5 * plan.lean * ramp, Vec3::UnitX()) *
-                             Eigen::AngleAxisd(0.03 * std::sin(w * 0.11 * t + plan.sway_phase), Vec3::UnitY()));
+  p.local[rig.spine] = Quat(
+      Eigen::AngleAxisd(0.5 * plan.lean * ramp + 0.02 * std::sin(w * 0.17 * t), Vec3::UnitX()));
+  p.local[rig.spine1] =
+      Quat(Eigen::AngleAxisd(0.5 * plan.lean * ramp, Vec3::UnitX()) *
+           Eigen::AngleAxisd(0.03 * std::sin(w * 0.11 * t + plan.sway_phase), Vec3::UnitY()));
   p.local[rig.neck] = Quat(Eigen::AngleAxisd(0.04 * std::sin(w * 0.23 * t), Vec3::UnitY()));
-  p.local[rig.head] = Quat(Eigen::AngleAxisd(-0.6 * plan.lean * ramp + 0.03 * std::sin(w * 0.19 * t), Vec3::UnitX()));
+  p.local[rig.head] = Quat(
+      Eigen::AngleAxisd(-0.6 * plan.lean * ramp + 0.03 * std::sin(w * 0.19 * t), Vec3::UnitX()));
   return p;
 }
 
@@ -242,14 +254,15 @@ struct Scene {
 };
 
 // Colliders for one hand at a frame: table, head, the held/placed object, the other hand's palm.
-std::vector<PlacedCollider> SceneColliders(const Scene& sc, const std::vector<Iso3>& g, int side, int object,
-                                           const Iso3& object_pose) {
+std::vector<PlacedCollider> SceneColliders(const Scene& sc, const std::vector<Iso3>& g, int side,
+                                           int object, const Iso3& object_pose) {
   const Catalog& c = *sc.catalog;
   std::vector<PlacedCollider> out;
   out.push_back(PlacedCollider::At(c.table.get(), Pose3(kTableCentre, kZUpToYUp)));
   out.push_back(PlacedCollider::At(c.head.get(), g[sc.rig->head] * c.head_offset));
   const int other = 1 - side;
-  out.push_back(PlacedCollider::At(c.palm[other].get(), g[sc.rig->arms[other].hand] * c.palm_offset[other]));
+  out.push_back(
+      PlacedCollider::At(c.palm[other].get(), g[sc.rig->arms[other].hand] * c.palm_offset[other]));
   if (object >= 0) out.push_back(PlacedCollider::At(c.objects[object].geometry.get(), object_pose));
   return out;
 }
@@ -289,14 +302,13 @@ void PlanGrasp(const Scene& sc, Rng& rng, int object, int side, Plan* plan) {
     f = Vec3(-mx * std::sin(phi), 0, std::cos(phi));
     palm_target = base + Vec3(0, obj.height + 0.004, 0);
   } else {
-    n = Vec3(mx * -std::cos(phi), 0, std::sin(phi)) * -1.0;  // palm faces the midline side of the object
+    // Palm toward the object from the hand's outer side (a handshake-like side grasp), thumb up.
     n = Vec3(-mx * std::cos(phi), 0, std::sin(phi));
-    n = -n;
-    n = Vec3(mx > 0 ? -std::cos(phi) : std::cos(phi), 0, std::sin(phi));
     f = side == 1 ? n.cross(Vec3::UnitY()) : Vec3::UnitY().cross(n);
     const double z = obj.height * rng.Uniform(0.3, 0.5);
     if (obj.box) yaw = std::atan2(n.x(), n.z());  // a face toward the palm
-    if (obj.cls == "mug") yaw = std::atan2(n.x(), n.z()) + kPi / 2 * (rng.Uniform() < 0.5 ? 1 : -1);
+    // The mug's handle (its local +x) on the far side, away from the approaching palm.
+    if (obj.cls == "mug") yaw = std::atan2(-n.z(), n.x()) + rng.Uniform(-0.4, 0.4);
     const double r = obj.box ? obj.box_size.y() / 2 : obj.radius_at(z);
     palm_target = base + Vec3(0, z, 0) - n * (r + 0.004);
   }
@@ -318,14 +330,15 @@ void PlanGrasp(const Scene& sc, Rng& rng, int object, int side, Plan* plan) {
   const Iso3 placed = Pose3(grasp.translation() + move, Quat(grasp.linear()));
   ArmTrack& arm = plan->arms[side];
   const Iso3 rest = RestWrist(rig, g0, side);
-  arm.keys = {{0, rest, false, Relaxed()},
-              {0.26 * D, Pose3(grasp.translation() + away, Quat(grasp.linear())), false, pre},
-              {0.38 * D, grasp, false, closed},
-              {0.52 * D, Pose3(grasp.translation() + lift, Quat(grasp.linear())), false, closed},
-              {0.66 * D, placed, false, closed},
-              {0.74 * D, placed, false, pre},
-              {0.84 * D, Pose3(placed.translation() + away, Quat(grasp.linear())), false, Relaxed()},
-              {D, rest, false, Relaxed()}};
+  arm.keys = {
+      {0, rest, false, Relaxed()},
+      {0.26 * D, Pose3(grasp.translation() + away, Quat(grasp.linear())), false, pre},
+      {0.38 * D, grasp, false, closed},
+      {0.52 * D, Pose3(grasp.translation() + lift, Quat(grasp.linear())), false, closed},
+      {0.66 * D, placed, false, closed},
+      {0.74 * D, placed, false, pre},
+      {0.84 * D, Pose3(placed.translation() + away, Quat(grasp.linear())), false, Relaxed()},
+      {D, rest, false, Relaxed()}};
   plan->held = {object, side, 0.38 * D, 0.66 * D, object_pose, grasp.inverse() * object_pose};
 }
 
@@ -348,22 +361,26 @@ void PlanHead(const Scene& sc, Rng& rng, int side, bool scratch, Plan* plan) {
   Vec3 f = Vec3(0, 1, -0.4) - Vec3(0, 1, -0.4).dot(n) * n;
   f.normalize();
   const Quat hand_q = HandOrientation(side, f, n);
-  const Vec3 palm_target = centre + (surface - centre).normalized() * (surface - centre).norm() + outward * 0.012;
+  const Vec3 palm_target =
+      centre + (surface - centre).normalized() * (surface - centre).norm() + outward * 0.012;
   const Iso3 contact_local = Pose3(palm_target - hand_q * PalmSkinPoint(side), hand_q);
   const Iso3 contact_world = head * contact_local;
-  const std::vector<PlacedCollider> at_head = {PlacedCollider::At(sc.catalog->head.get(), head * sc.catalog->head_offset)};
+  const std::vector<PlacedCollider> at_head = {
+      PlacedCollider::At(sc.catalog->head.get(), head * sc.catalog->head_offset)};
   // Back off the hand until the open hand is clear, then close the fingers onto the head.
   Iso3 hand_local = contact_local;
   for (int i = 0; i < 40; ++i) {
     double d = 0;
-    for (int fi = 0; fi < 5; ++fi) d = std::max(d, FingerDepth(rig.hands[side], fi, head * hand_local, Open(), at_head));
+    for (int fi = 0; fi < 5; ++fi)
+      d = std::max(d, FingerDepth(rig.hands[side], fi, head * hand_local, Open(), at_head));
     if (d <= 0.0002) break;
     hand_local.translation() += outward * 0.002;
   }
   (void)contact_world;
   HandShape closed_target = Closed();
   closed_target.proximal = {0.4, 0.7, 0.7, 0.7, 0.7};
-  const HandShape closed = CloseOnto(rig.hands[side], head * hand_local, Open(), closed_target, at_head, 0.0002);
+  const HandShape closed =
+      CloseOnto(rig.hands[side], head * hand_local, Open(), closed_target, at_head, 0.0002);
   ArmTrack& arm = plan->arms[side];
   std::vector<Iso3> g0;
   PoseGlobals(rig, BodyPose(rig, *plan, 0), &g0);
@@ -371,12 +388,9 @@ void PlanHead(const Scene& sc, Rng& rng, int side, bool scratch, Plan* plan) {
   Iso3 near = hand_local;
   near.translation() += outward * 0.07;
   arm.pole = Vec3(0, -1, 0.2);
-  arm.keys = {{0, rest, false, Relaxed()},
-              {0.22 * D, near, true, Open()},
-              {t_contact, hand_local, true, closed},
-              {0.72 * D, hand_local, true, closed},
-              {0.8 * D, near, true, Open()},
-              {D, rest, false, Relaxed()}};
+  arm.keys = {{0, rest, false, Relaxed()},           {0.22 * D, near, true, Open()},
+              {t_contact, hand_local, true, closed}, {0.72 * D, hand_local, true, closed},
+              {0.8 * D, near, true, Open()},         {D, rest, false, Relaxed()}};
   if (scratch) {
     arm.modulation.begin = t_contact;
     arm.modulation.end = 0.72 * D;
@@ -396,12 +410,13 @@ void PlanTable(const Scene& sc, Rng& rng, int side, bool tap, Plan* plan) {
   const Vec3 f(std::sin(phi) * -mx * 0.0 + std::sin(phi), 0, std::cos(phi));
   const Vec3 n(0, -1, 0);
   const Quat hand_q = HandOrientation(side, f, n);
-  const Vec3 palm_point(mx * rng.Uniform(0.10, 0.30), kTableTop + rng.Uniform(0.012, 0.025), rng.Uniform(0.28, 0.38));
+  const Vec3 palm_point(mx * rng.Uniform(0.10, 0.30), kTableTop + rng.Uniform(0.012, 0.025),
+                        rng.Uniform(0.28, 0.38));
   const Iso3 on_table = Pose3(palm_point - hand_q * PalmSkinPoint(side), hand_q);
   const std::vector<PlacedCollider> table = {
       PlacedCollider::At(sc.catalog->table.get(), Pose3(kTableCentre, kZUpToYUp))};
   HandShape flat = Open();
-  flat.spread = {0, 0.2, 0, -0.1, -0.2};
+  flat.spread = {0, -0.2, 0, 0.1, 0.2};
   flat = OpenUntilClear(rig.hands[side], on_table, flat, flat, table, 0.0002);
   HandShape target = Relaxed();
   target.proximal = {0.2, 0.45, 0.45, 0.45, 0.45};
@@ -411,9 +426,12 @@ void PlanTable(const Scene& sc, Rng& rng, int side, bool tap, Plan* plan) {
   const Iso3 rest = RestWrist(rig, g0, side);
   Iso3 above = on_table;
   above.translation() += Vec3(0, 0.08, -0.03);
-  arm.keys = {{0, rest, false, Relaxed()},          {0.25 * D, above, false, flat},
-              {0.35 * D, on_table, false, rest_shape}, {0.75 * D, on_table, false, rest_shape},
-              {0.83 * D, above, false, Relaxed()},  {D, rest, false, Relaxed()}};
+  arm.keys = {{0, rest, false, Relaxed()},
+              {0.25 * D, above, false, flat},
+              {0.35 * D, on_table, false, rest_shape},
+              {0.75 * D, on_table, false, rest_shape},
+              {0.83 * D, above, false, Relaxed()},
+              {D, rest, false, Relaxed()}};
   if (tap) {
     arm.modulation.begin = 0.35 * D;
     arm.modulation.end = 0.75 * D;
@@ -453,7 +471,8 @@ void PlanClap(const Scene& sc, Rng& rng, Plan* plan) {
       const int o = 1 - s;
       const std::vector<PlacedCollider> other = {
           PlacedCollider::At(sc.catalog->palm[o].get(), w[o] * sc.catalog->palm_offset[o])};
-      for (int fi = 0; fi < 5; ++fi) d = std::max(d, FingerDepth(rig.hands[s], fi, w[s], shape, other));
+      for (int fi = 0; fi < 5; ++fi)
+        d = std::max(d, FingerDepth(rig.hands[s], fi, w[s], shape, other));
     }
     return d;
   };
@@ -496,9 +515,10 @@ void PlanGesture(const Scene& sc, Rng& rng, int side, Plan* plan) {
     l[3].proximal[1] = 0.05, l[3].distal[1] = 0.05;
     l[4] = Closed();  // V
     l[4].proximal[1] = l[4].proximal[2] = 0.05, l[4].distal[1] = l[4].distal[2] = 0.05;
-    l[4].spread[1] = 0.8, l[4].spread[2] = -0.5;
+    l[4].spread[1] = -0.8, l[4].spread[2] = 0.5;
     l[5] = Relaxed();  // pinch
-    l[5].proximal[1] = 0.55, l[5].distal[1] = 0.6, l[5].proximal[0] = 0.6, l[5].distal[0] = 0.5, l[5].opposition = 0.9;
+    l[5].proximal[1] = 0.55, l[5].distal[1] = 0.6, l[5].proximal[0] = 0.6, l[5].distal[0] = 0.5,
+    l[5].opposition = 0.9;
     return l;
   }();
   ArmTrack& arm = plan->arms[side];
@@ -508,9 +528,11 @@ void PlanGesture(const Scene& sc, Rng& rng, int side, Plan* plan) {
   const int n = 2 + rng.Int(4);
   for (int i = 0; i < n; ++i) {
     const double t = D * (0.15 + 0.7 * (i + rng.Uniform(0.2, 0.8)) / n);
-    const Vec3 p = shoulder + Vec3(-mx * rng.Uniform(-0.1, 0.25), rng.Uniform(-0.35, 0.0), rng.Uniform(0.2, 0.4));
+    const Vec3 p = shoulder + Vec3(-mx * rng.Uniform(-0.1, 0.25), rng.Uniform(-0.22, 0.05),
+                                   rng.Uniform(0.2, 0.4));
     const Vec3 f = Vec3(-mx * rng.Uniform(-0.2, 0.6), rng.Uniform(-0.2, 0.6), 1.0).normalized();
-    const Vec3 palm = Vec3(-mx * rng.Uniform(0.3, 1.0), rng.Uniform(-1.0, 0.2), rng.Uniform(-0.3, 0.3));
+    const Vec3 palm =
+        Vec3(-mx * rng.Uniform(0.3, 1.0), rng.Uniform(-1.0, 0.2), rng.Uniform(-0.3, 0.3));
     HandShape s = library[rng.Int(static_cast<int>(library.size()))];
     for (int fi = 0; fi < 5; ++fi) {
       s.proximal[fi] = std::clamp(s.proximal[fi] + rng.Uniform(-0.1, 0.1), -0.1, 1.0);
@@ -519,6 +541,35 @@ void PlanGesture(const Scene& sc, Rng& rng, int side, Plan* plan) {
     arm.keys.push_back({t, Pose3(p, HandOrientation(side, f, palm)), false, s});
   }
   arm.keys.push_back({D, rest, false, Relaxed()});
+}
+
+// Leaving and returning to the rest pose, the hand passes above the counter's edge: a via key lifts
+// it (fingers hang below a resting wrist and would otherwise sweep through the counter).
+void AddLiftVias(ArmTrack* arm) {
+  auto& k = arm->keys;
+  if (k.size() < 3) return;
+  auto via = [](const ArmKey& rest, const ArmKey& next, double t) {
+    ArmKey v = next;
+    v.t = t;
+    v.head_relative = false;
+    Vec3 p =
+        rest.wrist.translation() + 0.35 * (next.wrist.translation() - rest.wrist.translation());
+    p.z() = std::min(rest.wrist.translation().z(), next.wrist.translation().z()) -
+            0.02;  // close to the body
+    p.y() = std::max(p.y() + 0.18, next.wrist.translation().y());
+    v.wrist = Pose3(p, Quat(next.wrist.linear()));
+    v.shape = HandShape::Lerp(rest.shape, next.shape, 0.5);
+    return v;
+  };
+  if (!k[1].head_relative) {
+    const ArmKey first = via(k[0], k[1], 0.5 * (k[0].t + k[1].t));
+    k.insert(k.begin() + 1, first);
+  }
+  const size_t n = k.size();
+  if (!k[n - 2].head_relative) {
+    const ArmKey last = via(k[n - 1], k[n - 2], 0.5 * (k[n - 2].t + k[n - 1].t));
+    k.insert(k.end() - 1, last);
+  }
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -564,6 +615,9 @@ Plan MakePlan(const Scene& sc, const SessionOptions& o, int index) {
     PlanGesture(sc, rng, side, &plan);
     if (rng.Uniform() < 0.5) PlanGesture(sc, rng, 1 - side, &plan);
   }
+  for (ArmTrack& arm : plan.arms) {
+    if (plan.activity != "gesture" && arm.keys.size() > 2) AddLiftVias(&arm);
+  }
   char name[64];
   std::snprintf(name, sizeof name, "%03d_%s", index, plan.activity.c_str());
   plan.name = name;
@@ -575,14 +629,16 @@ double Quantize(double v, double step) { return std::round(v / step) * step; }
 TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
   const DemoRig& rig = *sc.rig;
   TakeResult r;
-  r.body = Motion(rig.skeleton, 1.0 / o.fps, Motion::ChannelMatrix::Zero(plan.frames, rig.skeleton.num_channels()));
+  r.body = Motion(rig.skeleton, 1.0 / o.fps,
+                  Motion::ChannelMatrix::Zero(plan.frames, rig.skeleton.num_channels()));
   r.body.set_source_unit_scale(0.01);
   const Attachment& held = plan.held;
   if (held.object >= 0) {
     std::vector<Joint> joints(1);
     joints[0].name = sc.catalog->objects[held.object].cls;
-    joints[0].channels = {ChannelType::kXposition, ChannelType::kYposition, ChannelType::kZposition,
-                          ChannelType::kZrotation, ChannelType::kXrotation, ChannelType::kYrotation};
+    joints[0].channels = {ChannelType::kXposition, ChannelType::kYposition,
+                          ChannelType::kZposition, ChannelType::kZrotation,
+                          ChannelType::kXrotation, ChannelType::kYrotation};
     joints[0].end_site = Vec3::Zero();
     r.track = Motion(Skeleton(joints), 1.0 / o.fps, Motion::ChannelMatrix::Zero(plan.frames, 6));
     r.track->set_source_unit_scale(0.01);
@@ -610,14 +666,18 @@ TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
         object_pose = placed;
       }
     }
-    // Fingers: the keyed shape, opened where it would enter anything (approach, release, modulation).
+    // Fingers: the keyed shape, opened where it would enter anything (approach, release,
+    // modulation).
     for (int s = 0; s < 2; ++s) {
       const Iso3 hand = g[rig.arms[s].hand];
-      const std::vector<PlacedCollider> colliders = SceneColliders(sc, g, s, held.object, object_pose);
-      const HandShape safe = OpenUntilClear(rig.hands[s], hand, shapes[s], Open(), colliders, 0.0002);
+      const std::vector<PlacedCollider> colliders =
+          SceneColliders(sc, g, s, held.object, object_pose);
+      const HandShape safe =
+          OpenUntilClear(rig.hands[s], hand, shapes[s], Open(), colliders, 0.0002);
       ApplyHandShape(rig, s, safe, &pose);
       for (int f = 0; f < 5; ++f) {
-        r.max_penetration = std::max(r.max_penetration, FingerDepth(rig.hands[s], f, hand, safe, colliders));
+        const double d = FingerDepth(rig.hands[s], f, hand, safe, colliders);
+        r.max_penetration = std::max(r.max_penetration, d);
       }
     }
     WritePose(rig, pose, t, &r.body);
@@ -634,7 +694,8 @@ TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
       for (size_t c = 0; c < j.channels.size(); ++c) {
         auto col = m->mutable_channels().col(j.first_channel + static_cast<int>(c));
         const bool rot = IsRotation(j.channels[c]);
-        for (int t = 0; t < col.size(); ++t) col[t] = rot ? Quantize(col[t], 1e-4) : Quantize(col[t] / 0.01, 1e-4) * 0.01;
+        for (int t = 0; t < col.size(); ++t)
+          col[t] = rot ? Quantize(col[t], 1e-4) : Quantize(col[t] / 0.01, 1e-4) * 0.01;
       }
     }
   };
@@ -651,40 +712,51 @@ json Transform(const Iso3& x) {
 
 json TakeJson(const Scene& sc, const Plan& plan, bool has_track) {
   const Catalog& c = *sc.catalog;
-  json j = {{"$schema", "../../../schemas/take.schema.json"},
-            {"name", plan.name},
-            {"split", plan.eval ? "eval" : "train"},
-            {"tags", {plan.activity}},
-            {"description", "fingersynth demo capture (procedural)"},
-            {"unit_scale", 0.01},
-            {"motions", {{{"id", "body"}, {"file", plan.name + ".bvh"}}}},
-            {"hands", {{{"side", "left"}, {"motion", "body"}}, {{"side", "right"}, {"motion", "body"}}}}};
+  json j = {
+      {"$schema", "../../../schemas/take.schema.json"},
+      {"name", plan.name},
+      {"split", plan.eval ? "eval" : "train"},
+      {"tags", {plan.activity}},
+      {"description", "fingersynth demo capture (procedural)"},
+      {"unit_scale", 0.01},
+      {"motions", {{{"id", "body"}, {"file", plan.name + ".bvh"}}}},
+      {"hands", {{{"side", "left"}, {"motion", "body"}}, {{"side", "right"}, {"motion", "body"}}}}};
   auto pose = [](json p, const Iso3& x) {
     const json t = Transform(x);
     for (auto& [k, v] : t.items()) p[k] = v;
     return p;
   };
-  j["colliders"].push_back({{"name", "table"}, {"class", "table"}, {"mesh", "../meshes/table.obj"}, {"unit_scale", 1.0},
+  j["colliders"].push_back({{"name", "table"},
+                            {"class", "table"},
+                            {"mesh", "../meshes/table.obj"},
+                            {"unit_scale", 1.0},
                             {"pose", pose({{"type", "static"}}, Pose3(kTableCentre, kZUpToYUp))}});
-  j["colliders"].push_back({{"name", "head"}, {"class", "head"}, {"mesh", "../meshes/head.obj"}, {"unit_scale", 1.0},
-                            {"pose", pose({{"type", "joint"}, {"motion", "body"}, {"joint", "mixamorig:Head"}},
-                                          c.head_offset)}});
+  j["colliders"].push_back(
+      {{"name", "head"},
+       {"class", "head"},
+       {"mesh", "../meshes/head.obj"},
+       {"unit_scale", 1.0},
+       {"pose", pose({{"type", "joint"}, {"motion", "body"}, {"joint", "mixamorig:Head"}},
+                     c.head_offset)}});
   for (int s = 0; s < 2; ++s) {
     j["colliders"].push_back(
         {{"name", s == 0 ? "left_palm" : "right_palm"},
          {"class", "hand"},
          {"mesh", s == 0 ? "../meshes/palm_left.obj" : "../meshes/palm_right.obj"},
          {"unit_scale", 1.0},
-         {"pose", pose({{"type", "joint"}, {"motion", "body"}, {"joint", s == 0 ? "mixamorig:LeftHand" : "mixamorig:RightHand"}},
+         {"pose", pose({{"type", "joint"},
+                        {"motion", "body"},
+                        {"joint", s == 0 ? "mixamorig:LeftHand" : "mixamorig:RightHand"}},
                        c.palm_offset[s])}});
   }
   if (has_track) {
     const ObjectSpec& obj = c.objects[plan.held.object];
-    j["colliders"].push_back({{"name", obj.cls},
-                              {"class", obj.cls},
-                              {"mesh", "../meshes/" + obj.file},
-                              {"unit_scale", 1.0},
-                              {"pose", {{"type", "track"}, {"file", plan.name + "_" + obj.cls + ".bvh"}}}});
+    j["colliders"].push_back(
+        {{"name", obj.cls},
+         {"class", obj.cls},
+         {"mesh", "../meshes/" + obj.file},
+         {"unit_scale", 1.0},
+         {"pose", {{"type", "track"}, {"file", plan.name + "_" + obj.cls + ".bvh"}}}});
   }
   return j;
 }
@@ -692,14 +764,19 @@ json TakeJson(const Scene& sc, const Plan& plan, bool has_track) {
 }  // namespace
 
 absl::Status SessionOptions::Validate() const {
-  if (takes < 1 || takes > 100000) return absl::InvalidArgumentError("takes must be in [1, 100000]");
-  if (!(eval_fraction >= 0 && eval_fraction < 1)) return absl::InvalidArgumentError("eval_fraction must be in [0, 1)");
+  if (takes < 1 || takes > 100000)
+    return absl::InvalidArgumentError("takes must be in [1, 100000]");
+  if (!(eval_fraction >= 0 && eval_fraction < 1))
+    return absl::InvalidArgumentError("eval_fraction must be in [0, 1)");
   if (!(min_duration_s >= 1 && max_duration_s >= min_duration_s && max_duration_s <= 600)) {
-    return absl::InvalidArgumentError("durations: need 1 ≤ min_duration_s ≤ max_duration_s ≤ 600 seconds");
+    return absl::InvalidArgumentError(
+        "durations: need 1 ≤ min_duration_s ≤ max_duration_s ≤ 600 seconds");
   }
   if (!(fps >= 10 && fps <= 1000)) return absl::InvalidArgumentError("fps must be in [10, 1000]");
-  if (threads < 1 || threads > 256) return absl::InvalidArgumentError("threads must be in [1, 256]");
-  if (!(penetration_tolerance_m > 0)) return absl::InvalidArgumentError("penetration_tolerance_m must be > 0");
+  if (threads < 1 || threads > 256)
+    return absl::InvalidArgumentError("threads must be in [1, 256]");
+  if (!(penetration_tolerance_m > 0))
+    return absl::InvalidArgumentError("penetration_tolerance_m must be > 0");
   return absl::OkStatus();
 }
 
@@ -712,17 +789,20 @@ absl::StatusOr<SessionSummary> GenerateSession(const std::string& out_dir, const
   std::error_code ec;
   for (const char* sub : {"meshes", "takes"}) {
     std::filesystem::create_directories(std::filesystem::path(out_dir) / sub, ec);
-    if (ec) return absl::InternalError(absl::StrCat(out_dir, "/", sub, ": cannot create: ", ec.message()));
+    if (ec)
+      return absl::InternalError(
+          absl::StrCat(out_dir, "/", sub, ": cannot create: ", ec.message()));
   }
   for (const auto& [name, mesh] : catalog.files) {
-    FS_RETURN_IF_ERROR(WriteObj(mesh, (std::filesystem::path(out_dir) / "meshes" / name).string(), 1.0,
-                                "fingersynth demo capture collider (metres)"));
+    FS_RETURN_IF_ERROR(WriteObj(mesh, (std::filesystem::path(out_dir) / "meshes" / name).string(),
+                                1.0, "fingersynth demo capture collider (metres)"));
   }
   // Plans first (cheap, sequential), then the takes in parallel.
   std::vector<Plan> plans;
   for (int i = 0; i < o.takes; ++i) plans.push_back(MakePlan(sc, o, i));
   // Evaluation split: every k-th take, so that every activity appears in both.
-  const int eval_every = o.eval_fraction > 0 ? std::max(1, static_cast<int>(std::lround(1.0 / o.eval_fraction))) : 0;
+  const int eval_every =
+      o.eval_fraction > 0 ? std::max(1, static_cast<int>(std::lround(1.0 / o.eval_fraction))) : 0;
   SessionSummary summary;
   for (Plan& p : plans) {
     p.eval = eval_every > 0 && p.index % eval_every == eval_every - 1;
@@ -740,7 +820,9 @@ absl::StatusOr<SessionSummary> GenerateSession(const std::string& out_dir, const
       const std::filesystem::path dir = std::filesystem::path(out_dir) / "takes";
       absl::Status s = WriteBvh(r.body, (dir / (plan.name + ".bvh")).string());
       if (s.ok() && r.track) {
-        s = WriteBvh(*r.track, (dir / (plan.name + "_" + catalog.objects[plan.held.object].cls + ".bvh")).string());
+        s = WriteBvh(
+            *r.track,
+            (dir / (plan.name + "_" + catalog.objects[plan.held.object].cls + ".bvh")).string());
       }
       if (s.ok()) {
         s = WriteFileAtomically((dir / (plan.name + ".take.json")).string(),
@@ -758,12 +840,14 @@ absl::StatusOr<SessionSummary> GenerateSession(const std::string& out_dir, const
   for (int t = 0; t < std::min(o.threads, o.takes); ++t) pool.emplace_back(worker);
   for (auto& th : pool) th.join();
   FS_RETURN_IF_ERROR(first_error);
-  json manifest = {{"$schema", "../../schemas/manifest.schema.json"},
-                   {"name", "democap"},
-                   {"description", "fingersynth demo capture: procedural stand-in for a finger mocap database"},
-                   {"generator", {{"seed", o.seed}, {"takes", o.takes}, {"fps", o.fps}}}};
+  json manifest = {
+      {"$schema", "../../schemas/manifest.schema.json"},
+      {"name", "democap"},
+      {"description", "fingersynth demo capture: procedural stand-in for a finger mocap database"},
+      {"generator", {{"seed", o.seed}, {"takes", o.takes}, {"fps", o.fps}}}};
   for (const Plan& p : plans) {
-    manifest["takes"].push_back({{"file", "takes/" + p.name + ".take.json"}, {"split", p.eval ? "eval" : "train"}});
+    manifest["takes"].push_back(
+        {{"file", "takes/" + p.name + ".take.json"}, {"split", p.eval ? "eval" : "train"}});
   }
   std::map<std::string, std::string> canonical;
   for (const ObjectSpec& obj : catalog.objects) {
@@ -772,9 +856,10 @@ absl::StatusOr<SessionSummary> GenerateSession(const std::string& out_dir, const
   canonical["table"] = "meshes/table.obj";
   canonical["head"] = "meshes/head.obj";
   canonical["hand"] = "meshes/palm_right.obj";
-  for (const auto& [cls, mesh] : canonical) manifest["classes"][cls] = {{"mesh", mesh}, {"unit_scale", 1.0}};
-  FS_RETURN_IF_ERROR(WriteFileAtomically((std::filesystem::path(out_dir) / "manifest.json").string(),
-                                         manifest.dump(2) + "\n"));
+  for (const auto& [cls, mesh] : canonical)
+    manifest["classes"][cls] = {{"mesh", mesh}, {"unit_scale", 1.0}};
+  FS_RETURN_IF_ERROR(WriteFileAtomically(
+      (std::filesystem::path(out_dir) / "manifest.json").string(), manifest.dump(2) + "\n"));
   summary.takes = o.takes;
   for (size_t i = 0; i < plans.size(); ++i) {
     summary.frames += frames[i];

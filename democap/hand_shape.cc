@@ -27,7 +27,8 @@ std::vector<Quat> FingerRotations(const HandModel& model, int f, const HandShape
   const FingerChainModel& c = model.chain(f);
   std::vector<Quat> q(c.size());
   if (f == 0) {
-    q[0] = ComposeFromLimit(c.limits[0], {s.proximal[0] * kThumbCmc, s.opposition * kOpposition, 0});
+    q[0] =
+        ComposeFromLimit(c.limits[0], {s.proximal[0] * kThumbCmc, s.opposition * kOpposition, 0});
     q[1] = ComposeFromLimit(c.limits[1], {s.distal[0] * kThumbMcp, 0, 0});
     q[2] = ComposeFromLimit(c.limits[2], {s.distal[0] * kThumbIp, 0, 0});
   } else {
@@ -50,8 +51,8 @@ void ApplyHandShape(const DemoRig& rig, int side, const HandShape& shape, Pose* 
 
 double FingerDepth(const HandModel& model, int f, const Iso3& hand_world, const HandShape& shape,
                    std::span<const PlacedCollider> colliders) {
-  const std::vector<Vec3> pts =
-      ChainPositions(model.chain(f), hand_world, FingerRotations(model, f, shape));  // bases hang below the hand
+  const std::vector<Vec3> pts = ChainPositions(
+      model.chain(f), hand_world, FingerRotations(model, f, shape));  // bases hang below the hand
   std::vector<Capsule> caps;
   model.FingerCapsules(f, pts, &caps);
   double depth = 0;
@@ -61,10 +62,11 @@ double FingerDepth(const HandModel& model, int f, const Iso3& hand_world, const 
 
 namespace {
 
-// Largest t in [0, 1] with depth(blend(t)) ≤ tol, assuming blend(0) is clear (bisection; t = 1 if clear).
+// Largest t in [0, 1] with depth(blend(t)) ≤ tol, assuming blend(0) is clear (bisection; t = 1 if
+// clear).
 template <typename Blend>
-double LastClear(const HandModel& model, int f, const Iso3& hand, std::span<const PlacedCollider> colliders,
-                 double tol, Blend blend) {
+double LastClear(const HandModel& model, int f, const Iso3& hand,
+                 std::span<const PlacedCollider> colliders, double tol, Blend blend) {
   if (FingerDepth(model, f, hand, blend(1.0), colliders) <= tol) return 1.0;
   double lo = 0, hi = 1;
   for (int i = 0; i < kBisections; ++i) {
@@ -80,8 +82,9 @@ double LastClear(const HandModel& model, int f, const Iso3& hand, std::span<cons
 
 }  // namespace
 
-HandShape CloseOnto(const HandModel& model, const Iso3& hand, const HandShape& from, const HandShape& to,
-                    std::span<const PlacedCollider> colliders, double tol, std::array<bool, 5>* touching) {
+HandShape CloseOnto(const HandModel& model, const Iso3& hand, const HandShape& from,
+                    const HandShape& to, std::span<const PlacedCollider> colliders, double tol,
+                    std::array<bool, 5>* touching) {
   HandShape out = from;
   for (int f = 0; f < 5; ++f) {
     // Stage 1: the whole finger closes together.
@@ -115,8 +118,9 @@ HandShape CloseOnto(const HandModel& model, const Iso3& hand, const HandShape& f
   return out;
 }
 
-HandShape OpenUntilClear(const HandModel& model, const Iso3& hand, const HandShape& shape, const HandShape& open,
-                         std::span<const PlacedCollider> colliders, double tol) {
+HandShape OpenUntilClear(const HandModel& model, const Iso3& hand, const HandShape& shape,
+                         const HandShape& open, std::span<const PlacedCollider> colliders,
+                         double tol) {
   HandShape out = shape;
   for (int f = 0; f < 5; ++f) {
     if (FingerDepth(model, f, hand, out, colliders) <= tol) continue;

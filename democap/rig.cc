@@ -33,8 +33,10 @@ DemoRig MakeDemoRig() {
     j.name = "mixamorig:" + name;
     j.parent = parent;
     j.offset = offset;
-    if (root) j.channels = {ChannelType::kXposition, ChannelType::kYposition, ChannelType::kZposition};
-    j.channels.insert(j.channels.end(), {ChannelType::kZrotation, ChannelType::kXrotation, ChannelType::kYrotation});
+    if (root)
+      j.channels = {ChannelType::kXposition, ChannelType::kYposition, ChannelType::kZposition};
+    j.channels.insert(j.channels.end(),
+                      {ChannelType::kZrotation, ChannelType::kXrotation, ChannelType::kYrotation});
     joints.push_back(j);
     return static_cast<int>(joints.size()) - 1;
   };
@@ -45,13 +47,16 @@ DemoRig MakeDemoRig() {
   rig.neck = add("Neck", rig.spine2, Vec3(0, 0.14, 0));
   rig.head = add("Head", rig.neck, Vec3(0, 0.10, 0.01));
   joints.back().end_site = Vec3(0, 0.18, 0);
-  // Finger bases relative to the wrist (left hand: +x forward along the arm, +z toward the thumb) and
-  // phalanx lengths (adult hand, metres).
-  const std::array<Vec3, 5> base = {
-      Vec3(0.022, -0.012, 0.028), Vec3(0.092, 0, 0.024), Vec3(0.095, 0, 0.004), Vec3(0.089, 0, -0.015),
-      Vec3(0.080, 0, -0.032)};
-  const double bones[5][3] = {{0.036, 0.032, 0.027}, {0.045, 0.026, 0.020}, {0.050, 0.030, 0.021},
-                              {0.046, 0.028, 0.020}, {0.036, 0.021, 0.018}};
+  // Finger bases relative to the wrist (left hand: +x forward along the arm, +z toward the thumb)
+  // and phalanx lengths (adult hand, metres).
+  const std::array<Vec3, 5> base = {Vec3(0.022, -0.012, 0.028), Vec3(0.092, 0, 0.024),
+                                    Vec3(0.095, 0, 0.004), Vec3(0.089, 0, -0.015),
+                                    Vec3(0.080, 0, -0.032)};
+  const double bones[5][3] = {{0.036, 0.032, 0.027},
+                              {0.045, 0.026, 0.020},
+                              {0.050, 0.030, 0.021},
+                              {0.046, 0.028, 0.020},
+                              {0.036, 0.021, 0.018}};
   for (int s = 0; s < 2; ++s) {
     const std::string side = s == 0 ? "Left" : "Right";
     const double mx = s == 0 ? 1.0 : -1.0;
@@ -147,7 +152,8 @@ double SolveArm(const DemoRig& rig, int side, const Iso3& wrist, const Vec3& pol
   pose->local[a.arm] = (parent.conjugate() * arm_world).normalized();
   const Quat fore_world_twistfree = AlignTwo(arm_world * rest_dir, arm_world * Vec3(0, 0, -1), fore,
                                              bend - bend.dot(fore) * fore);
-  // Distribute the hand's twist about the forearm axis into the forearm (as a real forearm pronates).
+  // Distribute the hand's twist about the forearm axis into the forearm (as a real forearm
+  // pronates).
   const Quat hand_world(wrist.linear());
   Quat fore_world = fore_world_twistfree;
   {

@@ -1,14 +1,14 @@
 // Access to the real data in ../shared/data for tests.
 //
-// FS_REQUIRE_DATA(path) skips the test with a message when the file is missing, except under CI=true, where
-// missing data is a failure: CI always has ../shared beside the checkout.
+// FS_REQUIRE_DATA(path) skips the test with a message when the file is missing, except under
+// CI=true, where missing data is a failure: CI always has ../shared beside the checkout.
 #pragma once
+
+#include <gtest/gtest.h>
 
 #include <cstdlib>
 #include <filesystem>
 #include <string>
-
-#include <gtest/gtest.h>
 
 namespace fingersynth::testing {
 
@@ -27,11 +27,11 @@ inline bool InCi() {
 
 }  // namespace fingersynth::testing
 
-#define FS_REQUIRE_DATA(rel)                                                               \
-  do {                                                                                     \
-    const std::string fs_p_ = ::fingersynth::testing::DataPath(rel);                       \
-    if (!std::filesystem::exists(fs_p_)) {                                                 \
-      if (::fingersynth::testing::InCi()) FAIL() << "real test data missing: " << fs_p_;   \
-      GTEST_SKIP() << "real test data missing (set FINGERSYNTH_DATA_DIR): " << fs_p_;      \
-    }                                                                                      \
+#define FS_REQUIRE_DATA(rel)                                                             \
+  do {                                                                                   \
+    const std::string fs_p_ = ::fingersynth::testing::DataPath(rel);                     \
+    if (!std::filesystem::exists(fs_p_)) {                                               \
+      if (::fingersynth::testing::InCi()) FAIL() << "real test data missing: " << fs_p_; \
+      GTEST_SKIP() << "real test data missing (set FINGERSYNTH_DATA_DIR): " << fs_p_;    \
+    }                                                                                    \
   } while (false)

@@ -106,15 +106,17 @@ TEST_F(CorrectionTest, FreeFingerIsUntouched) {
 }
 
 TEST_F(CorrectionTest, WholeHandAgainstAPlacedTable) {
-  // A flat hand lowered into a table whose top is 4 mm below the finger axes: every finger is pushed up.
+  // A flat hand lowered into a table whose top is 4 mm below the finger axes: every finger is
+  // pushed up.
   const Vec3 wrist = globals_[model_->hand().wrist].translation();
-  TriangleMesh box = testing::MakeBoxMesh(wrist + Vec3(-0.5, -0.5, -0.5), wrist + Vec3(0.5, -0.004, 0.5));
+  TriangleMesh box =
+      testing::MakeBoxMesh(wrist + Vec3(-0.5, -0.5, -0.5), wrist + Vec3(0.5, -0.004, 0.5));
   ASSERT_TRUE(FinalizeMesh(&box, {}).ok());
   const auto table = *MeshGeometry::Build(std::move(box));
   const std::vector<PlacedCollider> colliders = {PlacedCollider::At(table.get(), Iso3::Identity())};
   const HandCorrection hc = CorrectHandPose(*model_, motion_, 0, globals_, colliders);
-  // The four fingers lift off by extending at the MCP (the test thumb sits lower, in the palm's plane
-  // below the fingers, and cannot clear the table within its limits).
+  // The four fingers lift off by extending at the MCP (the test thumb sits lower, in the palm's
+  // plane below the fingers, and cannot clear the table within its limits).
   for (int f = 1; f < kNumFingers; ++f) {
     EXPECT_GT(hc.fingers[f].depth_before, 0.003) << FingerName(f);
     EXPECT_LE(hc.fingers[f].depth_after, 5e-4) << FingerName(f);

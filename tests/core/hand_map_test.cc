@@ -114,7 +114,8 @@ TEST(HandMapTest, JsonErrorsNameTheField) {
       {R"({"wrist": "W", "fingers": {}})", "side"},
       {R"({"side": "up", "wrist": "W", "fingers": {}})", "side"},
       {R"({"side": "left", "fingers": {}})", "wrist"},
-      {R"({"side": "left", "wrist": "W", "fingers": {"thumb": ["a", "b"]}})", "missing fingers: index, middle, ring, pinky"},
+      {R"({"side": "left", "wrist": "W", "fingers": {"thumb": ["a", "b"]}})",
+       "missing fingers: index, middle, ring, pinky"},
       {R"({"side": "left", "wrist": "W", "fingers": {"toe": ["a"]}})", "fingers.toe"},
       {R"({"side": "left", "wrist": "W", "fingers": {"thumb": [1, 2]}})", "fingers.thumb[0]"},
       {R"({"side": "left", "wrist": "W", "fingerz": {}})", "fingerz"},
@@ -122,7 +123,8 @@ TEST(HandMapTest, JsonErrorsNameTheField) {
   for (const Case& c : cases) {
     auto m = ParseHandMapJson(c.json, "map.json");
     ASSERT_FALSE(m.ok()) << c.json;
-    EXPECT_NE(m.status().message().find(c.expect), std::string::npos) << c.json << " → " << m.status();
+    EXPECT_NE(m.status().message().find(c.expect), std::string::npos)
+        << c.json << " → " << m.status();
     EXPECT_NE(m.status().message().find("map.json"), std::string::npos);
   }
 }

@@ -1,8 +1,8 @@
 #include "core/math.h"
 
-#include <random>
-
 #include <gtest/gtest.h>
+
+#include <random>
 
 namespace fingersynth {
 namespace {
@@ -11,10 +11,10 @@ TEST(EulerTest, ProductOfChannelRotationsInListedOrder) {
   const std::array<Axis, 3> yxz = {1, 0, 2};
   const std::array<double, 3> a = {0.3, -0.5, 1.1};
   const Quat q = EulerToQuat(yxz, a);
-  const Eigen::Matrix3d expected = (Eigen::AngleAxisd(0.3, Vec3::UnitY()) *
-                                    Eigen::AngleAxisd(-0.5, Vec3::UnitX()) *
-                                    Eigen::AngleAxisd(1.1, Vec3::UnitZ()))
-                                       .toRotationMatrix();
+  const Eigen::Matrix3d expected =
+      (Eigen::AngleAxisd(0.3, Vec3::UnitY()) * Eigen::AngleAxisd(-0.5, Vec3::UnitX()) *
+       Eigen::AngleAxisd(1.1, Vec3::UnitZ()))
+          .toRotationMatrix();
   EXPECT_TRUE(q.toRotationMatrix().isApprox(expected, 1e-12));
 }
 
@@ -29,7 +29,8 @@ TEST(EulerTest, RoundTripAllSixOrdersWithHint) {
       const Quat q = EulerToQuat(order, a);
       std::array<double, 3> out{};
       QuatToEuler(q, order, a, out);
-      for (int k = 0; k < 3; ++k) EXPECT_NEAR(out[k], a[k], 1e-9) << "order " << order[0] << order[1] << order[2];
+      for (int k = 0; k < 3; ++k)
+        EXPECT_NEAR(out[k], a[k], 1e-9) << "order " << order[0] << order[1] << order[2];
       // Without a hint the angles may differ but the rotation must be the same.
       std::array<double, 3> zero{}, out2{};
       QuatToEuler(q, order, zero, out2);

@@ -34,7 +34,8 @@ TEST(HysteresisTest, EntersBelowAndExitsAboveWithMinimumAndMerge) {
 
 TEST(SplitTest, CutsAtSpeedMinimaWithinBounds) {
   std::vector<double> speed(1000);
-  for (int t = 0; t < 1000; ++t) speed[t] = 1.0 + std::cos(2 * kPi * t / 100.0);  // minima at 50, 150, …
+  for (int t = 0; t < 1000; ++t)
+    speed[t] = 1.0 + std::cos(2 * kPi * t / 100.0);  // minima at 50, 150, …
   const auto cuts = SplitAtSpeedMinima(speed, 0, 1000, 30, 120);
   ASSERT_FALSE(cuts.empty());
   for (int c : cuts) EXPECT_EQ(c % 100, 50) << c;
@@ -68,8 +69,8 @@ TEST(SegmentationTest, OptionsValidate) {
   EXPECT_FALSE(o.Validate().ok());
 }
 
-// Real data: the frames where the captured fingertips touch the cup (within 5 mm of its surface) must lie
-// inside the interaction intervals found from the proximity signal.
+// Real data: the frames where the captured fingertips touch the cup (within 5 mm of its surface)
+// must lie inside the interaction intervals found from the proximity signal.
 TEST(SegmentationTest, ManipNetCup1ContactFramesLieInsideInteractions) {
   FS_REQUIRE_DATA("manipnet/cup1/cup1.bvh");
   auto take = LoadTake(testing::SourcePath("examples/manipnet/cup1.take.json"));
@@ -108,8 +109,11 @@ TEST(SegmentationTest, ManipNetCup1ContactFramesLieInsideInteractions) {
     }
     ASSERT_GT(contact, 50) << SideName(hand.side) << " hand never touches the cup?";
     const double recall = static_cast<double>(inside) / contact;
-    std::printf("[cup1 %s] %zu segments, interaction covers %.1f%% of frames, contact frames %d, inside %.1f%%\n",
-                SideName(hand.side), segments->size(), 100.0 * covered / take->num_frames(), contact, 100 * recall);
+    std::printf(
+        "[cup1 %s] %zu segments, interaction covers %.1f%% of frames, contact frames %d, inside "
+        "%.1f%%\n",
+        SideName(hand.side), segments->size(), 100.0 * covered / take->num_frames(), contact,
+        100 * recall);
     EXPECT_GE(recall, 0.90);
   }
 }

@@ -1,8 +1,8 @@
 #include "core/smoothing.h"
 
-#include <random>
-
 #include <gtest/gtest.h>
+
+#include <random>
 
 namespace fingersynth {
 namespace {
@@ -28,7 +28,8 @@ TEST(SmoothingTest, ReducesNoiseOnARealisticFingerTrack) {
   }
   const std::vector<Quat> smooth = SmoothRotationTrack(noisy, dt, RtsOptions{});
   const double before = RmsAngle(noisy, truth), after = RmsAngle(smooth, truth);
-  EXPECT_LT(after, 0.5 * before) << "before " << before * kRadToDeg << "° after " << after * kRadToDeg << "°";
+  EXPECT_LT(after, 0.5 * before) << "before " << before * kRadToDeg << "° after "
+                                 << after * kRadToDeg << "°";
 }
 
 TEST(SmoothingTest, KeepsConstantAndLinearTracks) {
@@ -36,7 +37,8 @@ TEST(SmoothingTest, KeepsConstantAndLinearTracks) {
   std::vector<Quat> constant(100, QuatExp(Vec3(0.3, -0.2, 0.5))), ramp;
   for (int t = 0; t < 200; ++t) ramp.push_back(QuatExp(Vec3(0, 0, 0.01 * t)));
   EXPECT_LT(RmsAngle(SmoothRotationTrack(constant, dt, {}), constant), 1e-9);
-  // A constant-velocity model follows a uniform rotation exactly (up to the initial velocity prior).
+  // A constant-velocity model follows a uniform rotation exactly (up to the initial velocity
+  // prior).
   const auto smooth_ramp = SmoothRotationTrack(ramp, dt, {});
   EXPECT_LT(RmsAngle(smooth_ramp, ramp), 0.05 * kDegToRad);
 }

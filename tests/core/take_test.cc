@@ -1,9 +1,9 @@
 #include "core/take.h"
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
-
-#include <gtest/gtest.h>
 
 #include "tests/test_data.h"
 
@@ -37,7 +37,9 @@ TEST(TakeTest, LoadsManipNetCup1) {
     double best = 1e9;
     for (int t = 0; t < take->num_frames(); t += 10) {
       const Vec3 wrist = take->motion_of(h).GlobalTransform(t, h.resolved.wrist).translation();
-      best = std::min(best, (take->ColliderPose(0, t).inverse() * wrist - cup.geometry->bounds().center()).norm());
+      best = std::min(
+          best,
+          (take->ColliderPose(0, t).inverse() * wrist - cup.geometry->bounds().center()).norm());
     }
     EXPECT_LT(best, 0.25);
   }
@@ -47,7 +49,8 @@ TEST(TakeTest, EveryManipNetExampleLoads) {
   FS_REQUIRE_DATA("manipnet/cyl_med3/cyl_med.bvh");
   MeshCache cache;
   for (const char* name : {"cup1", "mug1", "cube_med2", "cyl_med3"}) {
-    auto take = LoadTake(Example(std::string("manipnet/") + name + ".take.json"), {.mesh_cache = &cache});
+    auto take =
+        LoadTake(Example(std::string("manipnet/") + name + ".take.json"), {.mesh_cache = &cache});
     ASSERT_TRUE(take.ok()) << take.status();
     EXPECT_GE(take->num_frames(), 4000) << name;
   }
@@ -57,8 +60,8 @@ class TakeErrorTest : public ::testing::Test {
  protected:
   void SetUp() override {
     dir_ = std::filesystem::temp_directory_path() /
-           ("fs_take_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+           ("fs_take_test_" + std::to_string(::testing::UnitTest::GetInstance()->random_seed()) +
+            "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     std::filesystem::create_directories(dir_);
     Write("hand.bvh", HandBvh(10));
     Write("short.bvh", HandBvh(9));
@@ -68,13 +71,18 @@ class TakeErrorTest : public ::testing::Test {
           "f 1 4 3 2\nf 5 6 7 8\nf 1 2 6 5\nf 2 3 7 6\nf 3 4 8 7\nf 4 1 5 8\n");
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
-  void Write(const std::string& name, const std::string& text) { std::ofstream(dir_ / name) << text; }
+  void Write(const std::string& name, const std::string& text) {
+    std::ofstream(dir_ / name) << text;
+  }
   static std::string HandBvh(int frames) {
-    std::string s = "HIERARCHY\nROOT WRIST\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation\n";
+    std::string s =
+        "HIERARCHY\nROOT WRIST\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition "
+        "Yrotation Xrotation Zrotation\n";
     auto chain = [&](const std::vector<std::string>& names, double y) {
       std::string out;
       for (size_t i = 0; i < names.size(); ++i) {
-        out += "JOINT " + names[i] + "\n{\nOFFSET " + (i == 0 ? "-1 " + std::to_string(y) + " 0" : "-0.3 0 0") +
+        out += "JOINT " + names[i] + "\n{\nOFFSET " +
+               (i == 0 ? "-1 " + std::to_string(y) + " 0" : "-0.3 0 0") +
                "\nCHANNELS 3 Yrotation Xrotation Zrotation\n";
       }
       out += "End Site\n{\nOFFSET 0 0 0\n}\n";
@@ -94,8 +102,10 @@ class TakeErrorTest : public ::testing::Test {
     return s;
   }
   static std::string TrackBvh(int frames) {
-    std::string s = "HIERARCHY\nROOT obj\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation\nEnd Site\n{\nOFFSET 0 0 0\n}\n}\nMOTION\nFrames: " +
-                    std::to_string(frames) + "\nFrame Time: 0.008333333\n";
+    std::string s =
+        "HIERARCHY\nROOT obj\n{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Yrotation "
+        "Xrotation Zrotation\nEnd Site\n{\nOFFSET 0 0 0\n}\n}\nMOTION\nFrames: " +
+        std::to_string(frames) + "\nFrame Time: 0.008333333\n";
     for (int t = 0; t < frames; ++t) s += "0 0 " + std::to_string(0.01 * t) + " 0 0 0\n";
     return s;
   }
@@ -121,16 +131,25 @@ TEST_F(TakeErrorTest, ErrorsNameFileAndField) {
       {R"({"motions": []})", "motions"},
       {R"({"motions": [{"id": "r"}]})", "motions[0].file"},
       {R"({"motions": [{"id": "r", "file": "missing.bvh"}]})", "missing.bvh"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh", "unit_scale": -1}]})", "motions[0].unit_scale"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "hands": [{"side": "middle"}]})", "hands[0].side"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "hands": [{"side": "left", "motion": "x"}]})", "hands[0].motion"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh", "unit_scale": -1}]})",
+       "motions[0].unit_scale"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "hands": [{"side": "middle"}]})",
+       "hands[0].side"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "hands": [{"side": "left", "motion": "x"}]})",
+       "hands[0].motion"},
       {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "bogus": 1})", "bogus"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}, {"id": "s", "file": "short.bvh"}]})", "frames"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "orbit"}}]})", "colliders[0].pose.type"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "nope.obj", "pose": {"type": "static"}}]})", "colliders[0].mesh"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "joint", "joint": "Head"}}]})", "colliders[0].pose.joint"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "static", "rotation_wxyz": [0, 0, 0, 0]}}]})", "rotation_wxyz"},
-      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "track", "file": "short.bvh"}}]})", "frames"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}, {"id": "s", "file": "short.bvh"}]})",
+       "frames"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "orbit"}}]})",
+       "colliders[0].pose.type"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "nope.obj", "pose": {"type": "static"}}]})",
+       "colliders[0].mesh"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "joint", "joint": "Head"}}]})",
+       "colliders[0].pose.joint"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "static", "rotation_wxyz": [0, 0, 0, 0]}}]})",
+       "rotation_wxyz"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "track", "file": "short.bvh"}}]})",
+       "frames"},
   };
   for (const Case& c : cases) {
     const absl::Status s = Load(c.json);

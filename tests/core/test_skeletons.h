@@ -11,11 +11,12 @@
 
 namespace fingersynth::testing {
 
-// A body root with one or two HumanIK-named hands ("<prefix>LeftHand", "<prefix>LeftHandIndex1..3", …),
-// flat at rest: fingers along +x (left) / −x (right), palms facing −y, thumbs on the +z side. Every joint
-// has three rotation channels (Z X Y); the root also has three position channels. Units: metres.
-inline Skeleton MakeHandsSkeleton(const std::string& prefix = "", bool tips = false, bool metacarpals = false,
-                                  bool left = true, bool right = true) {
+// A body root with one or two HumanIK-named hands ("<prefix>LeftHand", "<prefix>LeftHandIndex1..3",
+// …), flat at rest: fingers along +x (left) / −x (right), palms facing −y, thumbs on the +z side.
+// Every joint has three rotation channels (Z X Y); the root also has three position channels.
+// Units: metres.
+inline Skeleton MakeHandsSkeleton(const std::string& prefix = "", bool tips = false,
+                                  bool metacarpals = false, bool left = true, bool right = true) {
   std::vector<Joint> joints;
   auto add = [&](const std::string& name, int parent, Vec3 offset, bool position = false) {
     Joint j;
@@ -25,16 +26,24 @@ inline Skeleton MakeHandsSkeleton(const std::string& prefix = "", bool tips = fa
     if (position) {
       j.channels = {ChannelType::kXposition, ChannelType::kYposition, ChannelType::kZposition};
     }
-    j.channels.insert(j.channels.end(), {ChannelType::kZrotation, ChannelType::kXrotation, ChannelType::kYrotation});
+    j.channels.insert(j.channels.end(),
+                      {ChannelType::kZrotation, ChannelType::kXrotation, ChannelType::kYrotation});
     joints.push_back(j);
     return static_cast<int>(joints.size()) - 1;
   };
   const int root = add(prefix + "Hips", -1, Vec3(0, 1.0, 0), true);
   const char* fingers[] = {"Thumb", "Index", "Middle", "Ring", "Pinky"};
   // Base offsets from the wrist (left hand, +x forward, +z radial), and bone lengths.
-  const Vec3 base[] = {{0.025, -0.01, 0.03}, {0.09, 0, 0.025}, {0.095, 0, 0.005}, {0.09, 0, -0.015}, {0.08, 0, -0.033}};
-  const double bones[5][3] = {{0.035, 0.032, 0.028}, {0.045, 0.026, 0.019}, {0.05, 0.03, 0.02},
-                              {0.046, 0.028, 0.019}, {0.036, 0.021, 0.017}};
+  const Vec3 base[] = {{0.025, -0.01, 0.03},
+                       {0.09, 0, 0.025},
+                       {0.095, 0, 0.005},
+                       {0.09, 0, -0.015},
+                       {0.08, 0, -0.033}};
+  const double bones[5][3] = {{0.035, 0.032, 0.028},
+                              {0.045, 0.026, 0.019},
+                              {0.05, 0.03, 0.02},
+                              {0.046, 0.028, 0.019},
+                              {0.036, 0.021, 0.017}};
   for (int s = 0; s < 2; ++s) {
     if ((s == 0 && !left) || (s == 1 && !right)) continue;
     const std::string side = s == 0 ? "Left" : "Right";
@@ -72,7 +81,8 @@ inline Motion MakeRestMotion(const Skeleton& sk, int frames = 1, double dt = 1.0
 }
 
 // A UV sphere (closed, outward faces) of radius r centred at c.
-inline TriangleMesh MakeSphereMesh(double r, const Vec3& c = Vec3::Zero(), int stacks = 48, int slices = 96) {
+inline TriangleMesh MakeSphereMesh(double r, const Vec3& c = Vec3::Zero(), int stacks = 48,
+                                   int slices = 96) {
   TriangleMesh m;
   m.source = "sphere";
   m.vertices.push_back(c + Vec3(0, 0, r));
@@ -80,7 +90,8 @@ inline TriangleMesh MakeSphereMesh(double r, const Vec3& c = Vec3::Zero(), int s
     const double th = kPi * i / stacks;
     for (int j = 0; j < slices; ++j) {
       const double ph = 2 * kPi * j / slices;
-      m.vertices.push_back(c + r * Vec3(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th)));
+      m.vertices.push_back(
+          c + r * Vec3(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th)));
     }
   }
   m.vertices.push_back(c + Vec3(0, 0, -r));
@@ -93,7 +104,8 @@ inline TriangleMesh MakeSphereMesh(double r, const Vec3& c = Vec3::Zero(), int s
       m.faces.emplace_back(ring(i, j), ring(i + 1, j + 1), ring(i, j + 1));
     }
   }
-  for (int j = 0; j < slices; ++j) m.faces.emplace_back(south, ring(stacks - 1, j + 1), ring(stacks - 1, j));
+  for (int j = 0; j < slices; ++j)
+    m.faces.emplace_back(south, ring(stacks - 1, j + 1), ring(stacks - 1, j));
   return m;
 }
 
@@ -106,9 +118,11 @@ inline TriangleMesh MakeBoxMesh(const Vec3& lo, const Vec3& hi) {
   TriangleMesh m;
   m.source = "box";
   for (int i = 0; i < 8; ++i) {
-    m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
+    m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(),
+                            i & 4 ? hi.z() : lo.z());
   }
-  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  const int quads[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4},
+                           {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
   for (const auto& q : quads) {
     m.faces.emplace_back(q[0], q[1], q[2]);
     m.faces.emplace_back(q[0], q[2], q[3]);

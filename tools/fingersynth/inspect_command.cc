@@ -1,7 +1,6 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-
 #include <nlohmann/json.hpp>
 
 #include "core/correction.h"
@@ -15,7 +14,9 @@ namespace fingersynth::cli {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+double Seconds(Clock::time_point a) {
+  return std::chrono::duration<double>(Clock::now() - a).count();
+}
 
 int Fail(const absl::Status& s) {
   std::fprintf(stderr, "fingersynth: %s\n", std::string(s.message()).c_str());
@@ -32,14 +33,18 @@ absl::StatusOr<LoadedTake> Load(const std::string& path, MeshCache* cache) {
   FS_ASSIGN_OR_RETURN(lt.take, LoadTake(path, {.mesh_cache = cache}));
   for (const TakeHand& h : lt.take.hands) {
     auto model = HandModel::Build(lt.take.motion_of(h).skeleton(), h.resolved);
-    if (!model.ok()) return WithContext(model.status(), absl::StrCat(path, ": ", SideName(h.side), " hand"));
+    if (!model.ok())
+      return WithContext(model.status(), absl::StrCat(path, ": ", SideName(h.side), " hand"));
     lt.models.push_back(*std::move(model));
   }
   return lt;
 }
 
 nlohmann::json SummaryJson(const Summary& s, double scale) {
-  return {{"mean", s.mean * scale}, {"p50", s.p50 * scale}, {"p95", s.p95 * scale}, {"max", s.max * scale}};
+  return {{"mean", s.mean * scale},
+          {"p50", s.p50 * scale},
+          {"p95", s.p95 * scale},
+          {"max", s.max * scale}};
 }
 
 int RunInspect(const std::string& path, const std::string& report_path) {
@@ -49,21 +54,25 @@ int RunInspect(const std::string& path, const std::string& report_path) {
   if (!lt.ok()) return Fail(lt.status());
   const Take& take = lt->take;
   const double load_s = Seconds(t0);
-  std::printf("take %s: %d frames at %.1f fps (%.1f s), loaded in %.2f s\n", take.name.c_str(), take.num_frames(),
-              1.0 / take.frame_time(), take.num_frames() * take.frame_time(), load_s);
-  nlohmann::json report = {{"take", take.name}, {"frames", take.num_frames()}, {"fps", 1.0 / take.frame_time()}};
+  std::printf("take %s: %d frames at %.1f fps (%.1f s), loaded in %.2f s\n", take.name.c_str(),
+              take.num_frames(), 1.0 / take.frame_time(), take.num_frames() * take.frame_time(),
+              load_s);
+  nlohmann::json report = {
+      {"take", take.name}, {"frames", take.num_frames()}, {"fps", 1.0 / take.frame_time()}};
   for (const TakeMotion& m : take.motions) {
     std::printf("  motion %-6s %s: %d joints, %d channels\n", m.id.c_str(), m.path.c_str(),
                 m.motion->skeleton().num_joints(), m.motion->skeleton().num_channels());
   }
   for (const Collider& c : take.colliders) {
     const TriangleMesh& mesh = c.geometry->mesh();
-    std::printf("  collider %s (class %s): %zu triangles, %s, %s\n", c.name.c_str(), c.class_name.c_str(),
-                mesh.faces.size(), mesh.closed() ? "closed" : "open",
+    std::printf("  collider %s (class %s): %zu triangles, %s, %s\n", c.name.c_str(),
+                c.class_name.c_str(), mesh.faces.size(), mesh.closed() ? "closed" : "open",
                 c.pose.kind == ColliderPoseSource::Kind::kTrack   ? "tracked"
                 : c.pose.kind == ColliderPoseSource::Kind::kJoint ? "attached to a joint"
-                                                                   : "static");
-    report["colliders"].push_back({{"name", c.name}, {"class", c.class_name}, {"triangles", mesh.faces.size()},
+                                                                  : "static");
+    report["colliders"].push_back({{"name", c.name},
+                                   {"class", c.class_name},
+                                   {"triangles", mesh.faces.size()},
                                    {"closed", mesh.closed()}});
   }
   for (size_t h = 0; h < take.hands.size(); ++h) {
@@ -77,7 +86,8 @@ int RunInspect(const std::string& path, const std::string& report_path) {
     for (const Segment& s : *segments) {
       if (s.interaction()) interaction_frames += s.length(), ++interaction_segments;
     }
-    // The capture's own penetration (mocap calibration makes real fingers sink into nominal meshes).
+    // The capture's own penetration (mocap calibration makes real fingers sink into nominal
+    // meshes).
     const auto tp = Clock::now();
     std::vector<double> depth(take.num_frames());
     std::vector<Iso3> globals;
@@ -87,24 +97,29 @@ int RunInspect(const std::string& path, const std::string& report_path) {
     }
     const double pen_s = Seconds(tp);
     const Summary pen = Summarize(depth);
-    std::printf("  %s hand (%s preset, wrist %s): %zu segments, %d interaction (%.1f%% of frames); "
-                "segmentation %.0f fps\n",
-                SideName(hand.side), hand.map.preset.c_str(), hand.map.wrist.c_str(), segments->size(),
-                interaction_segments, 100.0 * interaction_frames / take.num_frames(),
-                take.num_frames() / seg_s);
-    std::printf("    captured finger penetration: mean %.2f mm, p95 %.2f mm, max %.2f mm, %.1f%% of frames > 1 mm "
-                "(%.0f fps)\n",
-                pen.mean * 1e3, pen.p95 * 1e3, pen.max * 1e3, 100 * FractionAbove(depth, 1e-3),
-                take.num_frames() / pen_s);
-    nlohmann::json hj = {{"side", SideName(hand.side)},
-                         {"preset", hand.map.preset},
-                         {"segments", segments->size()},
-                         {"interaction_segments", interaction_segments},
-                         {"interaction_fraction", static_cast<double>(interaction_frames) / take.num_frames()},
-                         {"captured_penetration_mm", SummaryJson(pen, 1e3)},
-                         {"segmentation_fps", take.num_frames() / seg_s}};
+    std::printf(
+        "  %s hand (%s preset, wrist %s): %zu segments, %d interaction (%.1f%% of frames); "
+        "segmentation %.0f fps\n",
+        SideName(hand.side), hand.map.preset.c_str(), hand.map.wrist.c_str(), segments->size(),
+        interaction_segments, 100.0 * interaction_frames / take.num_frames(),
+        take.num_frames() / seg_s);
+    std::printf(
+        "    captured finger penetration: mean %.2f mm, p95 %.2f mm, max %.2f mm, %.1f%% of frames "
+        "> 1 mm "
+        "(%.0f fps)\n",
+        pen.mean * 1e3, pen.p95 * 1e3, pen.max * 1e3, 100 * FractionAbove(depth, 1e-3),
+        take.num_frames() / pen_s);
+    nlohmann::json hj = {
+        {"side", SideName(hand.side)},
+        {"preset", hand.map.preset},
+        {"segments", segments->size()},
+        {"interaction_segments", interaction_segments},
+        {"interaction_fraction", static_cast<double>(interaction_frames) / take.num_frames()},
+        {"captured_penetration_mm", SummaryJson(pen, 1e3)},
+        {"segmentation_fps", take.num_frames() / seg_s}};
     for (const Segment& s : *segments) {
-      hj["segment_list"].push_back({s.begin, s.end, s.collider >= 0 ? take.colliders[s.collider].class_name : ""});
+      hj["segment_list"].push_back(
+          {s.begin, s.end, s.collider >= 0 ? take.colliders[s.collider].class_name : ""});
     }
     report["hands"].push_back(hj);
   }
@@ -116,7 +131,8 @@ int RunInspect(const std::string& path, const std::string& report_path) {
   return 0;
 }
 
-int RunCorrect(const std::string& path, const std::string& out_dir, const CorrectionOptions& options) {
+int RunCorrect(const std::string& path, const std::string& out_dir,
+               const CorrectionOptions& options) {
   const auto t0 = Clock::now();
   MeshCache cache;
   auto lt = Load(path, &cache);
@@ -124,9 +140,12 @@ int RunCorrect(const std::string& path, const std::string& out_dir, const Correc
   const Take& take = lt->take;
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
-  if (ec) return Fail(absl::InternalError(absl::StrCat(out_dir, ": cannot create folder: ", ec.message())));
-  std::printf("take %s: %d frames, %zu hands, %zu colliders (loaded in %.2f s)\n", take.name.c_str(),
-              take.num_frames(), take.hands.size(), take.colliders.size(), Seconds(t0));
+  if (ec)
+    return Fail(
+        absl::InternalError(absl::StrCat(out_dir, ": cannot create folder: ", ec.message())));
+  std::printf("take %s: %d frames, %zu hands, %zu colliders (loaded in %.2f s)\n",
+              take.name.c_str(), take.num_frames(), take.hands.size(), take.colliders.size(),
+              Seconds(t0));
   nlohmann::json report = {{"take", take.name}, {"tolerance_mm", options.tolerance_m * 1e3}};
   std::vector<Motion> corrected(take.motions.size());
   std::vector<bool> touched(take.motions.size(), false);
@@ -141,7 +160,8 @@ int RunCorrect(const std::string& path, const std::string& out_dir, const Correc
     progress.Finish();
     if (!stats.ok()) return Fail(stats.status());
     const double secs = Seconds(tc);
-    // Copy this hand's finger channels into the motion file's corrected copy (two hands may share one file).
+    // Copy this hand's finger channels into the motion file's corrected copy (two hands may share
+    // one file).
     Motion& dst = corrected[hand.motion];
     for (int j : hand.resolved.FingerJoints()) {
       const Joint& joint = dst.skeleton().joint(j);
@@ -150,11 +170,13 @@ int RunCorrect(const std::string& path, const std::string& out_dir, const Correc
     }
     touched[hand.motion] = true;
     const Summary before = Summarize(stats->depth_before), after = Summarize(stats->depth_after);
-    std::printf("  %s hand: %d/%d frames changed; penetration max %.2f → %.2f mm, p95 %.2f → %.2f mm, "
-                "frames > 1 mm %.1f%% → %.1f%%; %.0f fps\n",
-                SideName(hand.side), stats->frames_changed, stats->frames, before.max * 1e3, after.max * 1e3,
-                before.p95 * 1e3, after.p95 * 1e3, 100 * FractionAbove(stats->depth_before, 1e-3),
-                100 * FractionAbove(stats->depth_after, 1e-3), stats->frames / secs);
+    std::printf(
+        "  %s hand: %d/%d frames changed; penetration max %.2f → %.2f mm, p95 %.2f → %.2f mm, "
+        "frames > 1 mm %.1f%% → %.1f%%; %.0f fps\n",
+        SideName(hand.side), stats->frames_changed, stats->frames, before.max * 1e3,
+        after.max * 1e3, before.p95 * 1e3, after.p95 * 1e3,
+        100 * FractionAbove(stats->depth_before, 1e-3),
+        100 * FractionAbove(stats->depth_after, 1e-3), stats->frames / secs);
     report["hands"].push_back({{"side", SideName(hand.side)},
                                {"frames_changed", stats->frames_changed},
                                {"penetration_before_mm", SummaryJson(before, 1e3)},
@@ -167,7 +189,9 @@ int RunCorrect(const std::string& path, const std::string& out_dir, const Correc
   }
   for (size_t m = 0; m < take.motions.size(); ++m) {
     if (!touched[m]) continue;
-    const std::string file = (std::filesystem::path(out_dir) / std::filesystem::path(take.motions[m].path).filename()).string();
+    const std::string file =
+        (std::filesystem::path(out_dir) / std::filesystem::path(take.motions[m].path).filename())
+            .string();
     absl::Status s = WriteBvh(corrected[m], file);
     if (!s.ok()) return Fail(s);
     std::printf("  wrote %s\n", file.c_str());
@@ -183,17 +207,20 @@ int RunCorrect(const std::string& path, const std::string& out_dir, const Correc
 }  // namespace
 
 void RegisterCoreCommands(CLI::App& app) {
-  auto* inspect = app.add_subcommand("inspect", "Summarize a take: hands, colliders, segmentation, penetration");
+  auto* inspect = app.add_subcommand(
+      "inspect", "Summarize a take: hands, colliders, segmentation, penetration");
   static std::string inspect_take, inspect_report;
   inspect->add_option("take", inspect_take, "Take JSON file")->required();
   inspect->add_option("--report", inspect_report, "Also write the summary as JSON here");
   inspect->callback([&]() { std::exit(RunInspect(inspect_take, inspect_report)); });
 
-  auto* correct = app.add_subcommand("correct", "Remove finger penetration from a take's captured fingers");
+  auto* correct =
+      app.add_subcommand("correct", "Remove finger penetration from a take's captured fingers");
   static std::string correct_take, correct_out;
   static CorrectionOptions options;
   correct->add_option("take", correct_take, "Take JSON file")->required();
-  correct->add_option("--out", correct_out, "Output folder for corrected BVH files and report.json")->required();
+  correct->add_option("--out", correct_out, "Output folder for corrected BVH files and report.json")
+      ->required();
   static double tolerance_mm = options.tolerance_m * 1e3;
   correct->add_option("--tolerance-mm", tolerance_mm, "Accepted penetration depth, millimetres")
       ->check(CLI::Range(0.0, 100.0))

@@ -1,7 +1,6 @@
 // fingersynth: finger motion synthesis with interactions — command line.
-#include <cstdio>
-
 #include <CLI/CLI.hpp>
+#include <cstdio>
 
 #include "tools/fingersynth/commands.h"
 

@@ -7,8 +7,11 @@
 namespace fingersynth {
 
 Progress::Progress(std::string label, long total)
-    : label_(std::move(label)), total_(total > 0 ? total : 1), tty_(::isatty(STDERR_FILENO) == 1),
-      start_(std::chrono::steady_clock::now()), last_(start_) {}
+    : label_(std::move(label)),
+      total_(total > 0 ? total : 1),
+      tty_(::isatty(STDERR_FILENO) == 1),
+      start_(std::chrono::steady_clock::now()),
+      last_(start_) {}
 
 Progress::~Progress() { Finish(); }
 
@@ -20,8 +23,8 @@ void Progress::Update(long done) {
   const double s = std::chrono::duration<double>(now - start_).count();
   const double frac = static_cast<double>(done) / total_;
   const int width = 30, filled = static_cast<int>(frac * width);
-  std::fprintf(stderr, "\r%-28s [%.*s%*s] %5.1f%%  %6.1fs", label_.c_str(), filled, "##############################",
-               width - filled, "", 100 * frac, s);
+  std::fprintf(stderr, "\r%-28s [%.*s%*s] %5.1f%%  %6.1fs", label_.c_str(), filled,
+               "##############################", width - filled, "", 100 * frac, s);
   std::fflush(stderr);
 }
 
