@@ -1,5 +1,7 @@
 #include "core/bvh.h"
 
+#include "core/file_io.h"
+
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -664,17 +666,6 @@ absl::Status CheckWritable(const Motion& motion) {
   return absl::OkStatus();
 }
 
-absl::Status WriteAll(int fd, absl::string_view data) {
-  while (!data.empty()) {
-    const ssize_t n = ::write(fd, data.data(), data.size());
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return absl::ErrnoToStatus(errno, "write");
-    }
-    data.remove_prefix(static_cast<size_t>(n));
-  }
-  return absl::OkStatus();
-}
 
 }  // namespace
 
@@ -777,59 +768,7 @@ std::string FormatBvh(const Motion& motion) {
 
 absl::Status WriteBvh(const Motion& motion, const std::string& path) {
   FS_RETURN_IF_ERROR(WithContext(CheckWritable(motion), absl::StrCat(path, ": cannot write BVH")));
-  const std::string text = FormatBvh(motion);
-
-  namespace fs = std::filesystem;
-  const fs::path target(path);
-  if (target.filename().empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": not a file path"));
-  }
-  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  auto fail = [&](absl::string_view what, int err) {
-    return absl::ErrnoToStatus(err, absl::StrCat(path, ": ", what));
-  };
-
-  // A unique temporary name in the target's folder (so the rename stays on one filesystem). O_EXCL
-  // makes the name ours; the mode is 0666 minus the umask, as for any new file.
-  static std::atomic<uint64_t> counter{0};
-  const uint64_t clock =
-      static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
-  std::string tmp;
-  int fd = -1;
-  for (int attempt = 0; attempt < 100 && fd < 0; ++attempt) {
-    const uint64_t tag = clock ^ (counter.fetch_add(1) * 0x9E3779B97F4A7C15ull);
-    tmp = (dir / absl::StrCat(".", target.filename().string(), ".tmp-", ::getpid(), "-", tag))
-              .string();
-    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
-    if (fd < 0 && errno != EEXIST) return fail("cannot create a temporary file", errno);
-  }
-  if (fd < 0) return fail("cannot create a temporary file", EEXIST);
-
-  absl::Status status = WriteAll(fd, text);
-  if (!status.ok()) {
-    status = WithContext(status, absl::StrCat(path, ": writing ", tmp));
-  } else if (::fsync(fd) != 0) {
-    status = fail("fsync of the temporary file", errno);
-  }
-  if (::close(fd) != 0 && status.ok()) status = fail("close of the temporary file", errno);
-  if (status.ok() && ::rename(tmp.c_str(), path.c_str()) != 0) {
-    status = fail("cannot rename the temporary file over it", errno);
-  }
-  if (!status.ok()) {
-    ::unlink(tmp.c_str());
-    return status;
-  }
-  // Make the rename durable. Some filesystems cannot fsync a directory (EINVAL): nothing more to do
-  // there.
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd < 0) return fail("written, but cannot open its folder to fsync it", errno);
-  if (::fsync(dfd) != 0 && errno != EINVAL && errno != ENOTSUP) {
-    const int err = errno;
-    ::close(dfd);
-    return fail("written, but fsync of its folder failed", err);
-  }
-  ::close(dfd);
-  return absl::OkStatus();
+  return WriteFileAtomically(path, FormatBvh(motion));
 }
 
 }  // namespace fingersynth

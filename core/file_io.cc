@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -14,9 +15,14 @@ namespace {
 
 std::string ErrnoText() { return std::strerror(errno); }
 
+// A unique, hidden temporary name in the target's folder (so the rename stays on one filesystem).
 std::string TempPathFor(const std::string& path) {
-  static std::atomic<unsigned> counter{0};
-  return absl::StrCat(path, ".tmp.", ::getpid(), ".", counter.fetch_add(1));
+  static std::atomic<uint64_t> counter{0};
+  const uint64_t clock = static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  const uint64_t tag = clock ^ (counter.fetch_add(1) * 0x9E3779B97F4A7C15ull);
+  const std::filesystem::path target(path);
+  return (target.parent_path() / absl::StrCat(".", target.filename().string(), ".tmp-", ::getpid(), "-", tag))
+      .string();
 }
 
 absl::Status FsyncPath(const std::string& path, bool directory) {
@@ -72,6 +78,9 @@ absl::Status CommitFileAtomically(const std::string& path,
                                   const std::function<absl::Status(const std::string&)>& write) {
   const std::string dir = DirName(path);
   std::error_code ec;
+  if (std::filesystem::path(path).filename().empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": not a file path"));
+  }
   if (!std::filesystem::is_directory(dir, ec)) {
     return absl::NotFoundError(absl::StrCat(path, ": folder ", dir, " does not exist"));
   }
