@@ -288,11 +288,11 @@ void PlanGrasp(const Scene& sc, Rng& rng, int object, int side, Plan* plan) {
   const DemoRig& rig = *sc.rig;
   const ObjectSpec& obj = sc.catalog->objects[object];
   const double mx = side == 0 ? 1.0 : -1.0, D = plan->duration;
-  plan->lean = rng.Uniform(0.08, 0.2);
+  plan->lean = rng.Uniform(0.2, 0.32);
   std::vector<Iso3> g0;
   PoseGlobals(rig, BodyPose(rig, *plan, 0), &g0);
   // Object on the counter in front of the hand's side, the approach direction and the grasp height.
-  const Vec3 base(mx * rng.Uniform(0.08, 0.30), kTableTop, rng.Uniform(0.30, 0.40));
+  const Vec3 base(mx * rng.Uniform(0.10, 0.28), kTableTop, rng.Uniform(0.35, 0.41));
   const double phi = rng.Uniform(-0.35, 0.35);
   Vec3 n, f;  // palm normal (toward the object) and finger direction
   Vec3 palm_target;
@@ -305,7 +305,8 @@ void PlanGrasp(const Scene& sc, Rng& rng, int object, int side, Plan* plan) {
     // Palm toward the object from the hand's outer side (a handshake-like side grasp), thumb up.
     n = Vec3(-mx * std::cos(phi), 0, std::sin(phi));
     f = side == 1 ? n.cross(Vec3::UnitY()) : Vec3::UnitY().cross(n);
-    const double z = obj.height * rng.Uniform(0.3, 0.5);
+    // High enough that the little-finger side of the hand stays above the counter.
+    const double z = std::min(obj.height - 0.012, std::max(0.06, obj.height * rng.Uniform(0.35, 0.55)));
     if (obj.box) yaw = std::atan2(n.x(), n.z());  // a face toward the palm
     // The mug's handle (its local +x) on the far side, away from the approaching palm.
     if (obj.cls == "mug") yaw = std::atan2(-n.z(), n.x()) + rng.Uniform(-0.4, 0.4);
@@ -326,7 +327,7 @@ void PlanGrasp(const Scene& sc, Rng& rng, int object, int side, Plan* plan) {
   const HandShape closed = CloseOnto(rig.hands[side], grasp, pre, Closed(), at_grasp, 0.0002);
   const Vec3 away = -n * 0.10 + Vec3(0, 0.04, 0);
   const Vec3 lift(rng.Uniform(-0.03, 0.03), rng.Uniform(0.08, 0.16), rng.Uniform(-0.03, 0.03));
-  Vec3 move(mx * rng.Uniform(-0.08, 0.08), 0, rng.Uniform(-0.05, 0.05));
+  Vec3 move(mx * rng.Uniform(-0.06, 0.06), 0, rng.Uniform(-0.04, 0.02));
   const Iso3 placed = Pose3(grasp.translation() + move, Quat(grasp.linear()));
   ArmTrack& arm = plan->arms[side];
   const Iso3 rest = RestWrist(rig, g0, side);
@@ -403,7 +404,7 @@ void PlanHead(const Scene& sc, Rng& rng, int side, bool scratch, Plan* plan) {
 void PlanTable(const Scene& sc, Rng& rng, int side, bool tap, Plan* plan) {
   const DemoRig& rig = *sc.rig;
   const double mx = side == 0 ? 1.0 : -1.0, D = plan->duration;
-  plan->lean = rng.Uniform(0.05, 0.15);
+  plan->lean = rng.Uniform(0.15, 0.25);
   std::vector<Iso3> g0;
   PoseGlobals(rig, BodyPose(rig, *plan, 0), &g0);
   const double phi = rng.Uniform(-0.4, 0.2) * mx;
@@ -530,7 +531,7 @@ void PlanGesture(const Scene& sc, Rng& rng, int side, Plan* plan) {
     const double t = D * (0.15 + 0.7 * (i + rng.Uniform(0.2, 0.8)) / n);
     const Vec3 p = shoulder + Vec3(-mx * rng.Uniform(-0.1, 0.25), rng.Uniform(-0.22, 0.05),
                                    rng.Uniform(0.2, 0.4));
-    const Vec3 f = Vec3(-mx * rng.Uniform(-0.2, 0.6), rng.Uniform(-0.2, 0.6), 1.0).normalized();
+    const Vec3 f = Vec3(-mx * rng.Uniform(-0.3, 0.25), rng.Uniform(-0.1, 0.6), 1.0).normalized();
     const Vec3 palm =
         Vec3(-mx * rng.Uniform(0.3, 1.0), rng.Uniform(-1.0, 0.2), rng.Uniform(-0.3, 0.3));
     HandShape s = library[rng.Int(static_cast<int>(library.size()))];
@@ -616,7 +617,7 @@ Plan MakePlan(const Scene& sc, const SessionOptions& o, int index) {
     if (rng.Uniform() < 0.5) PlanGesture(sc, rng, 1 - side, &plan);
   }
   for (ArmTrack& arm : plan.arms) {
-    if (plan.activity != "gesture" && arm.keys.size() > 2) AddLiftVias(&arm);
+    if (arm.keys.size() > 2) AddLiftVias(&arm);
   }
   char name[64];
   std::snprintf(name, sizeof name, "%03d_%s", index, plan.activity.c_str());
@@ -655,7 +656,8 @@ TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
     for (int s = 0; s < 2; ++s) {
       Iso3 wrist;
       EvalArm(plan.arms[s], time, head, &wrist, &shapes[s]);
-      SolveArm(rig, s, wrist, plan.arms[s].pole, &pose);
+      const double miss = SolveArm(rig, s, wrist, plan.arms[s].pole, &pose);
+      if (miss > 0.001 && std::getenv("FS_DEBUG_DEMOCAP")) std::fprintf(stderr, "%s t=%d side %d MISS %.1f mm\n", plan.name.c_str(), t, s, miss * 1e3);
     }
     PoseGlobals(rig, pose, &g);
     if (held.object >= 0) {
@@ -678,6 +680,12 @@ TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
       for (int f = 0; f < 5; ++f) {
         const double d = FingerDepth(rig.hands[s], f, hand, safe, colliders);
         r.max_penetration = std::max(r.max_penetration, d);
+        if (d > 0.001 && std::getenv("FS_DEBUG_DEMOCAP")) {
+          for (size_t c = 0; c < colliders.size(); ++c) {
+            const double dc = FingerDepth(rig.hands[s], f, hand, safe, std::span(&colliders[c], 1));
+            if (dc > 0.001) std::fprintf(stderr, "%s t=%d side %d finger %d collider %zu depth %.1f mm\n", plan.name.c_str(), t, s, f, c, dc * 1e3);
+          }
+        }
       }
     }
     WritePose(rig, pose, t, &r.body);

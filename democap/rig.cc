@@ -150,8 +150,9 @@ double SolveArm(const DemoRig& rig, int side, const Iso3& wrist, const Vec3& pol
   // Upper arm: rest direction → upper, rest bend (−z, elbows bend backward at rest) → bend.
   const Quat arm_world = AlignTwo(rest_dir, Vec3(0, 0, -1), upper, bend);
   pose->local[a.arm] = (parent.conjugate() * arm_world).normalized();
-  const Quat fore_world_twistfree = AlignTwo(arm_world * rest_dir, arm_world * Vec3(0, 0, -1), fore,
-                                             bend - bend.dot(fore) * fore);
+  // Forearm: the same bend-plane normal m, so the elbow has no spurious twist.
+  const Vec3 m = upper.cross(bend).normalized();
+  const Quat fore_world_twistfree = AlignTwo(rest_dir, Vec3(0, 0, -1), fore, m.cross(fore));
   // Distribute the hand's twist about the forearm axis into the forearm (as a real forearm
   // pronates).
   const Quat hand_world(wrist.linear());
