@@ -40,5 +40,14 @@ int main(int argc, char** argv) {
       "%.1f s -> %s\n",
       summary->takes, summary->eval_takes, summary->frames, summary->max_penetration_m * 1e3, s,
       out.c_str());
+  int over = 0;
+  for (const auto& [name, depth] : summary->penetration_by_take) {
+    if (depth > o.penetration_tolerance_m) {
+      if (over++ < 10)
+        std::printf("  %s: max finger penetration %.2f mm\n", name.c_str(), depth * 1e3);
+    }
+  }
+  if (over > 0)
+    std::printf("  %d takes above the %.2f mm tolerance\n", over, o.penetration_tolerance_m * 1e3);
   return 0;
 }

@@ -306,7 +306,8 @@ void PlanGrasp(const Scene& sc, Rng& rng, int object, int side, Plan* plan) {
     n = Vec3(-mx * std::cos(phi), 0, std::sin(phi));
     f = side == 1 ? n.cross(Vec3::UnitY()) : Vec3::UnitY().cross(n);
     // High enough that the little-finger side of the hand stays above the counter.
-    const double z = std::min(obj.height - 0.012, std::max(0.06, obj.height * rng.Uniform(0.35, 0.55)));
+    const double z =
+        std::min(obj.height - 0.012, std::max(0.06, obj.height * rng.Uniform(0.35, 0.55)));
     if (obj.box) yaw = std::atan2(n.x(), n.z());  // a face toward the palm
     // The mug's handle (its local +x) on the far side, away from the approaching palm.
     if (obj.cls == "mug") yaw = std::atan2(-n.z(), n.x()) + rng.Uniform(-0.4, 0.4);
@@ -529,8 +530,7 @@ void PlanGesture(const Scene& sc, Rng& rng, int side, Plan* plan) {
   const int n = 2 + rng.Int(4);
   for (int i = 0; i < n; ++i) {
     const double t = D * (0.15 + 0.7 * (i + rng.Uniform(0.2, 0.8)) / n);
-    const Vec3 p = shoulder + Vec3(-mx * rng.Uniform(-0.1, 0.25), rng.Uniform(-0.22, 0.05),
-                                   rng.Uniform(0.2, 0.4));
+    const Vec3 p = shoulder + Vec3(-mx * rng.Uniform(-0.12, 0.06), rng.Uniform(-0.18, 0.0), rng.Uniform(0.2, 0.36));
     const Vec3 f = Vec3(-mx * rng.Uniform(-0.3, 0.25), rng.Uniform(-0.1, 0.6), 1.0).normalized();
     const Vec3 palm =
         Vec3(-mx * rng.Uniform(0.3, 1.0), rng.Uniform(-1.0, 0.2), rng.Uniform(-0.3, 0.3));
@@ -653,11 +653,12 @@ TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
     PoseGlobals(rig, pose, &g);
     const Iso3 head = g[rig.head];
     std::array<HandShape, 2> shapes;
+    std::array<Iso3, 2> wrists;
     for (int s = 0; s < 2; ++s) {
-      Iso3 wrist;
+      Iso3& wrist = wrists[s];
       EvalArm(plan.arms[s], time, head, &wrist, &shapes[s]);
       const double miss = SolveArm(rig, s, wrist, plan.arms[s].pole, &pose);
-      if (miss > 0.001 && std::getenv("FS_DEBUG_DEMOCAP")) std::fprintf(stderr, "%s t=%d side %d MISS %.1f mm\n", plan.name.c_str(), t, s, miss * 1e3);
+      (void)miss;
     }
     PoseGlobals(rig, pose, &g);
     if (held.object >= 0) {
@@ -669,24 +670,34 @@ TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
       }
     }
     // Fingers: the keyed shape, opened where it would enter anything (approach, release,
-    // modulation).
+    // modulation). Where even the open hand would enter something (an arm path grazing the counter,
+    // two gesturing hands crossing), the hand backs off along the surface normal.
     for (int s = 0; s < 2; ++s) {
-      const Iso3 hand = g[rig.arms[s].hand];
-      const std::vector<PlacedCollider> colliders =
-          SceneColliders(sc, g, s, held.object, object_pose);
-      const HandShape safe =
-          OpenUntilClear(rig.hands[s], hand, shapes[s], Open(), colliders, 0.0002);
-      ApplyHandShape(rig, s, safe, &pose);
-      for (int f = 0; f < 5; ++f) {
-        const double d = FingerDepth(rig.hands[s], f, hand, safe, colliders);
-        r.max_penetration = std::max(r.max_penetration, d);
-        if (d > 0.001 && std::getenv("FS_DEBUG_DEMOCAP")) {
-          for (size_t c = 0; c < colliders.size(); ++c) {
-            const double dc = FingerDepth(rig.hands[s], f, hand, safe, std::span(&colliders[c], 1));
-            if (dc > 0.001) std::fprintf(stderr, "%s t=%d side %d finger %d collider %zu depth %.1f mm\n", plan.name.c_str(), t, s, f, c, dc * 1e3);
-          }
+      HandShape safe;
+      for (int attempt = 0;; ++attempt) {
+        const Iso3 hand = g[rig.arms[s].hand];
+        const std::vector<PlacedCollider> colliders =
+            SceneColliders(sc, g, s, held.object, object_pose);
+        safe = OpenUntilClear(rig.hands[s], hand, shapes[s], Open(), colliders, 0.0002);
+        const WorldPenetration worst = HandPenetration(rig.hands[s], hand, safe, colliders);
+        if (worst.depth <= 0.0002 || attempt == 4) break;
+        wrists[s].translation() += worst.normal * (worst.depth + 0.001);
+        SolveArm(rig, s, wrists[s], plan.arms[s].pole, &pose);
+        PoseGlobals(rig, pose, &g);
+        if (held.object >= 0 && held.side == s && time >= held.grasp_t && time <= held.release_t) {
+          object_pose = g[rig.arms[held.side].hand] * held.in_hand;
+          placed = object_pose;
         }
       }
+      ApplyHandShape(rig, s, safe, &pose);
+    }
+    PoseGlobals(rig, pose, &g);
+    for (int s = 0; s < 2; ++s) {
+      // The ground-truth check, on the final pose.
+      const std::vector<PlacedCollider> colliders =
+          SceneColliders(sc, g, s, held.object, object_pose);
+      const WorldPenetration worst = HandPenetrationOfPose(rig.hands[s], g, colliders);
+      r.max_penetration = std::max(r.max_penetration, worst.depth);
     }
     WritePose(rig, pose, t, &r.body);
     if (r.track) {
@@ -872,6 +883,7 @@ absl::StatusOr<SessionSummary> GenerateSession(const std::string& out_dir, const
   for (size_t i = 0; i < plans.size(); ++i) {
     summary.frames += frames[i];
     summary.max_penetration_m = std::max(summary.max_penetration_m, penetration[i]);
+    summary.penetration_by_take.emplace_back(plans[i].name, penetration[i]);
   }
   return summary;
 }

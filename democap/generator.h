@@ -22,6 +22,8 @@
 #include <cstdint>
 #include <functional>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "core/status.h"
 
@@ -45,6 +47,7 @@ struct SessionSummary {
   long frames = 0;
   int eval_takes = 0;
   double max_penetration_m = 0;  // over every finger capsule, collider and frame
+  std::vector<std::pair<std::string, double>> penetration_by_take;  // take name → its max (metres)
 };
 
 // Writes a whole session into out_dir (created if needed). progress(done, total) after each take.

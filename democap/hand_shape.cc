@@ -60,6 +60,35 @@ double FingerDepth(const HandModel& model, int f, const Iso3& hand_world, const 
   return depth;
 }
 
+WorldPenetration HandPenetration(const HandModel& model, const Iso3& hand_world,
+                                 const HandShape& shape,
+                                 std::span<const PlacedCollider> colliders) {
+  WorldPenetration worst;
+  std::vector<Capsule> caps;
+  for (int f = 0; f < 5; ++f) {
+    caps.clear();
+    model.FingerCapsules(
+        f, ChainPositions(model.chain(f), hand_world, FingerRotations(model, f, shape)), &caps);
+    for (const Capsule& c : caps) {
+      const WorldPenetration p = DeepestPenetration(c, colliders, {});
+      if (p.depth > worst.depth) worst = p;
+    }
+  }
+  return worst;
+}
+
+WorldPenetration HandPenetrationOfPose(const HandModel& model, const std::vector<Iso3>& globals,
+                                       std::span<const PlacedCollider> colliders) {
+  WorldPenetration worst;
+  std::vector<Capsule> caps;
+  model.Capsules(globals, &caps);
+  for (const Capsule& c : caps) {
+    const WorldPenetration p = DeepestPenetration(c, colliders, {});
+    if (p.depth > worst.depth) worst = p;
+  }
+  return worst;
+}
+
 namespace {
 
 // Largest t in [0, 1] with depth(blend(t)) ≤ tol, assuming blend(0) is clear (bisection; t = 1 if

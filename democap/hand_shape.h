@@ -37,6 +37,14 @@ void ApplyHandShape(const DemoRig& rig, int side, const HandShape& shape, Pose* 
 double FingerDepth(const HandModel& model, int finger, const Iso3& hand_world,
                    const HandShape& shape, std::span<const PlacedCollider> colliders);
 
+// The deepest finger-capsule penetration of a hand in `shape` (all fingers), with its world normal.
+WorldPenetration HandPenetration(const HandModel& model, const Iso3& hand_world,
+                                 const HandShape& shape, std::span<const PlacedCollider> colliders);
+// The same for a posed skeleton (global joint transforms), as an independent check of written
+// poses.
+WorldPenetration HandPenetrationOfPose(const HandModel& model, const std::vector<Iso3>& globals,
+                                       std::span<const PlacedCollider> colliders);
+
 // Closes `from` toward `to` finger by finger, stopping each at contact (see header comment).
 // Fingers that touch nothing reach `to`. `touching[f]` tells which stopped on contact.
 HandShape CloseOnto(const HandModel& model, const Iso3& hand_world, const HandShape& from,
