@@ -417,7 +417,8 @@ void PlanTable(const Scene& sc, Rng& rng, int side, bool tap, Plan* plan) {
   const Iso3 on_table = Pose3(palm_point - hand_q * PalmSkinPoint(side), hand_q);
   const std::vector<PlacedCollider> table = {
       PlacedCollider::At(sc.catalog->table.get(), Pose3(kTableCentre, kZUpToYUp))};
-  HandShape flat = Open();
+  HandShape flat = Open();  // fingers lift a little as the hand comes down onto the counter
+  flat.proximal = {-0.1, -0.15, -0.15, -0.15, -0.15};
   flat.spread = {0, -0.2, 0, 0.1, 0.2};
   flat = OpenUntilClear(rig.hands[side], on_table, flat, flat, table, 0.0002);
   HandShape target = Relaxed();
@@ -492,11 +493,14 @@ void PlanClap(const Scene& sc, Rng& rng, Plan* plan) {
     ArmTrack& arm = plan->arms[s];
     const Iso3 rest = RestWrist(rig, g0, s);
     arm.pole = Vec3(s == 0 ? 1 : -1, -1, -0.3);
-    arm.keys = {{0, rest, false, Relaxed()}, {0.2 * D, open[s], false, shape}};
+    HandShape loose = Relaxed();  // between claps the fingers relax; they straighten on contact
+    loose.proximal = {0.25, 0.4, 0.45, 0.5, 0.55};
+    loose.distal = {0.3, 0.35, 0.4, 0.45, 0.5};
+    arm.keys = {{0, rest, false, Relaxed()}, {0.2 * D, open[s], false, loose}};
     double t = 0.2 * D + period / 2;
     while (t + period < 0.85 * D) {
       arm.keys.push_back({t, shut[s], false, shape});
-      arm.keys.push_back({t + period / 2, open[s], false, shape});
+      arm.keys.push_back({t + period / 2, open[s], false, loose});
       t += period;
     }
     arm.keys.push_back({D, rest, false, Relaxed()});
