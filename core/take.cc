@@ -157,7 +157,7 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name,
     return absl::InvalidArgumentError(absl::StrCat(name, ": a take is a JSON object"));
   FS_RETURN_IF_ERROR(CheckKeys(ctx, root, "",
                                {"$schema", "name", "unit_scale", "motions", "hands", "colliders",
-                                "split", "tags", "description"}));
+                                "split", "tags", "description", "annotations"}));
   Take take;
   take.source = name;
   if (root.contains("name")) {

@@ -183,6 +183,13 @@ struct Plan {
   std::array<ArmTrack, 2> arms;
   Attachment held;
   bool eval = false;
+  // Ground-truth contact phases: which hand touches which collider (by take collider name), seconds.
+  struct Contact {
+    int side;
+    std::string collider;
+    double begin, end;
+  };
+  std::vector<Contact> contacts;
 };
 
 HandShape Relaxed() { return HandShape{}; }
@@ -342,6 +349,7 @@ void PlanGrasp(const Scene& sc, Rng& rng, int object, int side, Plan* plan) {
       {0.84 * D, Pose3(placed.translation() + away, Quat(grasp.linear())), false, Relaxed()},
       {D, rest, false, Relaxed()}};
   plan->held = {object, side, 0.38 * D, 0.66 * D, object_pose, grasp.inverse() * object_pose};
+  plan->contacts.push_back({side, obj.cls, 0.38 * D, 0.66 * D});
 }
 
 void PlanHead(const Scene& sc, Rng& rng, int side, bool scratch, Plan* plan) {
@@ -393,6 +401,7 @@ void PlanHead(const Scene& sc, Rng& rng, int side, bool scratch, Plan* plan) {
   arm.keys = {{0, rest, false, Relaxed()},           {0.22 * D, near, true, Open()},
               {t_contact, hand_local, true, closed}, {0.72 * D, hand_local, true, closed},
               {0.8 * D, near, true, Open()},         {D, rest, false, Relaxed()}};
+  plan->contacts.push_back({side, "head", t_contact, 0.72 * D});
   if (scratch) {
     arm.modulation.begin = t_contact;
     arm.modulation.end = 0.72 * D;
@@ -435,6 +444,7 @@ void PlanTable(const Scene& sc, Rng& rng, int side, bool tap, Plan* plan) {
               {0.75 * D, on_table, false, rest_shape},
               {0.83 * D, above, false, Relaxed()},
               {D, rest, false, Relaxed()}};
+  plan->contacts.push_back({side, "table", 0.35 * D, 0.75 * D});
   if (tap) {
     arm.modulation.begin = 0.35 * D;
     arm.modulation.end = 0.75 * D;
@@ -500,6 +510,7 @@ void PlanClap(const Scene& sc, Rng& rng, Plan* plan) {
     double t = 0.2 * D + period / 2;
     while (t + period < 0.85 * D) {
       arm.keys.push_back({t, shut[s], false, shape});
+      plan->contacts.push_back({s, s == 0 ? "right_palm" : "left_palm", t - 0.01, t + 0.01});
       arm.keys.push_back({t + period / 2, open[s], false, loose});
       t += period;
     }
@@ -772,6 +783,14 @@ json TakeJson(const Scene& sc, const Plan& plan, bool has_track) {
                         {"joint", s == 0 ? "mixamorig:LeftHand" : "mixamorig:RightHand"}},
                        c.palm_offset[s])}});
   }
+  json contacts = json::array();
+  for (const Plan::Contact& k : plan.contacts) {
+    contacts.push_back({{"hand", k.side == 0 ? "left" : "right"},
+                        {"collider", k.collider},
+                        {"begin_s", k.begin},
+                        {"end_s", k.end}});
+  }
+  j["annotations"] = {{"contacts", contacts}};
   if (has_track) {
     const ObjectSpec& obj = c.objects[plan.held.object];
     j["colliders"].push_back(

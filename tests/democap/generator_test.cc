@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/correction.h"
+#include "core/segmentation.h"
 #include "core/take.h"
 
 namespace fingersynth::democap {
@@ -88,7 +89,7 @@ TEST_F(GeneratorTest, ManifestListsEveryTakeWithASplit) {
 TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
   const auto manifest = nlohmann::json::parse(Slurp(*dir_ / "a" / "manifest.json"));
   MeshCache cache;
-  int interaction_takes = 0, moving = 0;
+  int interaction_takes = 0, moving = 0, contact_phases = 0;
   std::set<std::string> activities;
   double worst = 0;
   for (const auto& entry : manifest["takes"]) {
@@ -124,6 +125,30 @@ TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
         worst = std::max(worst, PosePenetration(*model, g, PlaceColliders(*take, static_cast<int>(h), t), whole));
       }
     }
+    // During every annotated contact phase the hand is within interaction distance of that collider.
+    const auto doc = nlohmann::json::parse(Slurp(*dir_ / "a" / entry["file"].get<std::string>()));
+    if (interaction) {
+      EXPECT_FALSE(doc["annotations"]["contacts"].empty()) << take->name;
+    }
+    const double reach = SegmentationOptions{}.hysteresis.exit_m;
+    for (const auto& c : doc["annotations"]["contacts"]) {
+      const int h = c["hand"] == "left" ? 0 : 1;
+      int collider = -1;
+      for (size_t k = 0; k < take->colliders.size(); ++k) {
+        if (take->colliders[k].name == c["collider"]) collider = static_cast<int>(k);
+      }
+      ASSERT_GE(collider, 0) << take->name << ": " << c.dump();
+      const TakeHand& hand = take->hands[h];
+      auto model = HandModel::Build(take->motion_of(hand).skeleton(), hand.resolved);
+      const ProximitySignal sig = ComputeProximity(*take, h, *model);
+      const int b = static_cast<int>(std::ceil(c["begin_s"].get<double>() / take->frame_time()));
+      const int e = std::min(take->num_frames() - 1,
+                             static_cast<int>(std::floor(c["end_s"].get<double>() / take->frame_time())));
+      int near = 0;
+      for (int t = b; t <= e; ++t) near += sig.per_collider(t, collider) <= reach;
+      EXPECT_GE(near, 0.95 * (e - b + 1)) << take->name << " " << c.dump();
+      ++contact_phases;
+    }
     if (interaction) {
       ++interaction_takes;
       moving += range_deg >= 20;
@@ -135,6 +160,7 @@ TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
   for (const auto& a : activities) std::printf(" %s", a.c_str());
   std::printf("\n");
   EXPECT_GE(activities.size(), 5u);
+  EXPECT_GE(contact_phases, interaction_takes);
   ASSERT_GT(interaction_takes, 10);
   EXPECT_GE(moving, 0.9 * interaction_takes);
   EXPECT_LE(worst, 0.001);
