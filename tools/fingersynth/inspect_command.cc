@@ -204,9 +204,71 @@ int RunCorrect(const std::string& path, const std::string& out_dir,
   return 0;
 }
 
+// Geometry of chosen frames as JSON, for plots and viewers: joint positions with parents, finger capsules
+// and the colliders' triangles in world coordinates (metres).
+int RunFrames(const std::string& path, const std::vector<int>& frames, const std::string& out) {
+  MeshCache cache;
+  auto lt = Load(path, &cache);
+  if (!lt.ok()) return Fail(lt.status());
+  const Take& take = lt->take;
+  nlohmann::json doc = {{"take", take.name}, {"units", "metres"}};
+  std::vector<Iso3> g;
+  for (int t : frames) {
+    if (t < 0 || t >= take.num_frames()) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(path, ": frame ", t, " outside [0, ", take.num_frames(), ")")));
+    }
+    nlohmann::json fj = {{"frame", t}};
+    for (const TakeMotion& m : take.motions) {
+      m.motion->GlobalTransforms(t, &g);
+      for (int j = 0; j < m.motion->skeleton().num_joints(); ++j) {
+        const Vec3 p = g[j].translation();
+        fj["joints"].push_back({{"name", m.motion->skeleton().joint(j).name},
+                                {"parent", m.motion->skeleton().joint(j).parent},
+                                {"p", {p.x(), p.y(), p.z()}},
+                                {"motion", m.id}});
+      }
+    }
+    for (size_t h = 0; h < take.hands.size(); ++h) {
+      take.motion_of(take.hands[h]).GlobalTransforms(t, &g);
+      std::vector<Capsule> caps;
+      lt->models[h].Capsules(g, &caps);
+      for (const Capsule& c : caps) {
+        fj["capsules"].push_back({{"a", {c.a.x(), c.a.y(), c.a.z()}},
+                                  {"b", {c.b.x(), c.b.y(), c.b.z()}},
+                                  {"r", c.radius},
+                                  {"hand", SideName(take.hands[h].side)}});
+      }
+    }
+    for (size_t c = 0; c < take.colliders.size(); ++c) {
+      const Iso3 pose = take.ColliderPose(static_cast<int>(c), t);
+      const TriangleMesh& mesh = take.colliders[c].geometry->mesh();
+      nlohmann::json v = nlohmann::json::array(), f = nlohmann::json::array();
+      for (const Vec3& x : mesh.vertices) {
+        const Vec3 w = pose * x;
+        v.push_back({w.x(), w.y(), w.z()});
+      }
+      for (const auto& tri : mesh.faces) f.push_back({tri[0], tri[1], tri[2]});
+      fj["colliders"].push_back({{"name", take.colliders[c].name}, {"class", take.colliders[c].class_name},
+                                 {"vertices", v}, {"faces", f}});
+    }
+    doc["frames"].push_back(fj);
+  }
+  absl::Status s = WriteFileAtomically(out, doc.dump() + "\n");
+  if (!s.ok()) return Fail(s);
+  return 0;
+}
+
 }  // namespace
 
 void RegisterCoreCommands(CLI::App& app) {
+  auto* frames = app.add_subcommand("frames", "Export the geometry of some frames as JSON (for plots)");
+  static std::string frames_take, frames_out;
+  static std::vector<int> frame_list;
+  frames->add_option("take", frames_take, "Take JSON file")->required();
+  frames->add_option("--frames", frame_list, "Frame indices")->required()->delimiter(',');
+  frames->add_option("--out", frames_out, "Output JSON file")->required();
+  frames->callback([&]() { std::exit(RunFrames(frames_take, frame_list, frames_out)); });
+
   auto* inspect = app.add_subcommand(
       "inspect", "Summarize a take: hands, colliders, segmentation, penetration");
   static std::string inspect_take, inspect_report;
