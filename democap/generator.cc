@@ -183,7 +183,8 @@ struct Plan {
   std::array<ArmTrack, 2> arms;
   Attachment held;
   bool eval = false;
-  // Ground-truth contact phases: which hand touches which collider (by take collider name), seconds.
+  // Ground-truth contact phases: which hand touches which collider (by take collider name),
+  // seconds.
   struct Contact {
     int side;
     std::string collider;
@@ -545,7 +546,8 @@ void PlanGesture(const Scene& sc, Rng& rng, int side, Plan* plan) {
   const int n = 2 + rng.Int(4);
   for (int i = 0; i < n; ++i) {
     const double t = D * (0.15 + 0.7 * (i + rng.Uniform(0.2, 0.8)) / n);
-    const Vec3 p = shoulder + Vec3(-mx * rng.Uniform(-0.12, 0.06), rng.Uniform(-0.18, 0.0), rng.Uniform(0.2, 0.36));
+    const Vec3 p = shoulder + Vec3(-mx * rng.Uniform(-0.12, 0.06), rng.Uniform(-0.18, 0.0),
+                                   rng.Uniform(0.2, 0.36));
     const Vec3 f = Vec3(-mx * rng.Uniform(-0.3, 0.25), rng.Uniform(-0.1, 0.6), 1.0).normalized();
     const Vec3 palm =
         Vec3(-mx * rng.Uniform(0.3, 1.0), rng.Uniform(-1.0, 0.2), rng.Uniform(-0.3, 0.3));

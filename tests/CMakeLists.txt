@@ -28,6 +28,7 @@ fingersynth_add_tests(core fingersynth::core nlohmann_json::nlohmann_json)
 
 # Schemas and shipped examples agree (Debian's python3-jsonschema).
 add_test(NAME schemas_validate_examples
-         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/schemas/validate_examples.py)
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/schemas/validate_examples.py
+                 $<TARGET_FILE:fingersynth-democap>)
 fingersynth_add_tests(democap fingersynth::democap nlohmann_json::nlohmann_json)
 fingersynth_add_tests(stack flann::flann_cpp HDF5::HDF5 gRPC::grpc++ protobuf::libprotobuf)

@@ -2,12 +2,12 @@
 // ground truth that penetrates nothing (measured independently with core's geometry on the files).
 #include "democap/generator.h"
 
+#include <gtest/gtest.h>
+
 #include <filesystem>
 #include <fstream>
-#include <sstream>
-
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "core/correction.h"
 #include "core/segmentation.h"
@@ -28,7 +28,8 @@ std::string Slurp(const fs::path& p) {
 class GeneratorTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() / ("fs_democap_test_" + std::to_string(::getpid())));
+    dir_ =
+        new fs::path(fs::temp_directory_path() / ("fs_democap_test_" + std::to_string(::getpid())));
     SessionOptions o;
     o.takes = 30;  // every activity appears (the mix is drawn per take)
     o.seed = 7;
@@ -84,8 +85,8 @@ TEST_F(GeneratorTest, ManifestListsEveryTakeWithASplit) {
 }
 
 // Reads every take back with core's readers and checks, independently of the generator's own
-// bookkeeping: the fingers move in interaction takes, and no finger capsule penetrates a collider by
-// more than 1 mm in any frame.
+// bookkeeping: the fingers move in interaction takes, and no finger capsule penetrates a collider
+// by more than 1 mm in any frame.
 TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
   const auto manifest = nlohmann::json::parse(Slurp(*dir_ / "a" / "manifest.json"));
   MeshCache cache;
@@ -93,7 +94,8 @@ TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
   std::set<std::string> activities;
   double worst = 0;
   for (const auto& entry : manifest["takes"]) {
-    auto take = LoadTake((*dir_ / "a" / entry["file"].get<std::string>()).string(), {.mesh_cache = &cache});
+    auto take =
+        LoadTake((*dir_ / "a" / entry["file"].get<std::string>()).string(), {.mesh_cache = &cache});
     ASSERT_TRUE(take.ok()) << take.status();
     ASSERT_EQ(take->hands.size(), 2u);
     EXPECT_EQ(take->hands[0].map.preset, "mixamo");
@@ -122,10 +124,13 @@ TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
         m.GlobalTransforms(t, &g);
         CorrectionOptions whole;  // count every part of every capsule
         whole.palm_fraction_of_first_bone = 0;
-        worst = std::max(worst, PosePenetration(*model, g, PlaceColliders(*take, static_cast<int>(h), t), whole));
+        worst = std::max(
+            worst,
+            PosePenetration(*model, g, PlaceColliders(*take, static_cast<int>(h), t), whole));
       }
     }
-    // During every annotated contact phase the hand is within interaction distance of that collider.
+    // During every annotated contact phase the hand is within interaction distance of that
+    // collider.
     const auto doc = nlohmann::json::parse(Slurp(*dir_ / "a" / entry["file"].get<std::string>()));
     if (interaction) {
       EXPECT_FALSE(doc["annotations"]["contacts"].empty()) << take->name;
@@ -142,8 +147,9 @@ TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
       auto model = HandModel::Build(take->motion_of(hand).skeleton(), hand.resolved);
       const ProximitySignal sig = ComputeProximity(*take, h, *model);
       const int b = static_cast<int>(std::ceil(c["begin_s"].get<double>() / take->frame_time()));
-      const int e = std::min(take->num_frames() - 1,
-                             static_cast<int>(std::floor(c["end_s"].get<double>() / take->frame_time())));
+      const int e =
+          std::min(take->num_frames() - 1,
+                   static_cast<int>(std::floor(c["end_s"].get<double>() / take->frame_time())));
       int near = 0;
       for (int t = b; t <= e; ++t) near += sig.per_collider(t, collider) <= reach;
       EXPECT_GE(near, 0.95 * (e - b + 1)) << take->name << " " << c.dump();
@@ -154,9 +160,10 @@ TEST_F(GeneratorTest, TakesReadBackWithMovingFingersAndNoPenetration) {
       moving += range_deg >= 20;
     }
   }
-  std::printf("[democap] %d interaction takes, %d with fingers moving ≥ 20°; worst penetration %.3f mm; "
-              "activities:",
-              interaction_takes, moving, worst * 1e3);
+  std::printf(
+      "[democap] %d interaction takes, %d with fingers moving ≥ 20°; worst penetration %.3f mm; "
+      "activities:",
+      interaction_takes, moving, worst * 1e3);
   for (const auto& a : activities) std::printf(" %s", a.c_str());
   std::printf("\n");
   EXPECT_GE(activities.size(), 5u);

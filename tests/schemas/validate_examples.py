@@ -8,7 +8,9 @@ Exit status 0 when all checks pass; prints 'N passed, M failed'.
 import copy
 import json
 import pathlib
+import subprocess
 import sys
+import tempfile
 
 import jsonschema
 
@@ -76,6 +78,21 @@ def main():
     check(hand_map.is_valid(good_map), "a complete hand map must validate")
     short = copy.deepcopy(good_map); short["fingers"]["ring"] = ["r1"]
     check(not hand_map.is_valid(short), "a one-joint chain must be rejected")
+
+    # A generated demo session (when the generator binary is given): its manifest and every take.
+    manifest = validator("manifest.schema.json")
+    if len(sys.argv) > 1:
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run([sys.argv[1], "--out", d, "--takes", "6", "--seed", "3"], check=True,
+                           stdout=subprocess.DEVNULL)
+            m = load(pathlib.Path(d) / "manifest.json")
+            errors = list(manifest.iter_errors(m))
+            check(not errors, f"democap manifest: {[e.message for e in errors]}")
+            for t in m["takes"]:
+                errors = list(take.iter_errors(load(pathlib.Path(d) / t["file"])))
+                check(not errors, f"democap {t['file']}: {[e.message for e in errors]}")
+    d = {"takes": [], "classes": {}}
+    check(not manifest.is_valid(d), "an empty manifest must be rejected")
 
     print(f"{passed} passed, {failed} failed")
     return 1 if failed else 0

@@ -204,8 +204,8 @@ int RunCorrect(const std::string& path, const std::string& out_dir,
   return 0;
 }
 
-// Geometry of chosen frames as JSON, for plots and viewers: joint positions with parents, finger capsules
-// and the colliders' triangles in world coordinates (metres).
+// Geometry of chosen frames as JSON, for plots and viewers: joint positions with parents, finger
+// capsules and the colliders' triangles in world coordinates (metres).
 int RunFrames(const std::string& path, const std::vector<int>& frames, const std::string& out) {
   MeshCache cache;
   auto lt = Load(path, &cache);
@@ -215,7 +215,8 @@ int RunFrames(const std::string& path, const std::vector<int>& frames, const std
   std::vector<Iso3> g;
   for (int t : frames) {
     if (t < 0 || t >= take.num_frames()) {
-      return Fail(absl::InvalidArgumentError(absl::StrCat(path, ": frame ", t, " outside [0, ", take.num_frames(), ")")));
+      return Fail(absl::InvalidArgumentError(
+          absl::StrCat(path, ": frame ", t, " outside [0, ", take.num_frames(), ")")));
     }
     nlohmann::json fj = {{"frame", t}};
     for (const TakeMotion& m : take.motions) {
@@ -248,8 +249,10 @@ int RunFrames(const std::string& path, const std::vector<int>& frames, const std
         v.push_back({w.x(), w.y(), w.z()});
       }
       for (const auto& tri : mesh.faces) f.push_back({tri[0], tri[1], tri[2]});
-      fj["colliders"].push_back({{"name", take.colliders[c].name}, {"class", take.colliders[c].class_name},
-                                 {"vertices", v}, {"faces", f}});
+      fj["colliders"].push_back({{"name", take.colliders[c].name},
+                                 {"class", take.colliders[c].class_name},
+                                 {"vertices", v},
+                                 {"faces", f}});
     }
     doc["frames"].push_back(fj);
   }
@@ -261,7 +264,8 @@ int RunFrames(const std::string& path, const std::vector<int>& frames, const std
 }  // namespace
 
 void RegisterCoreCommands(CLI::App& app) {
-  auto* frames = app.add_subcommand("frames", "Export the geometry of some frames as JSON (for plots)");
+  auto* frames =
+      app.add_subcommand("frames", "Export the geometry of some frames as JSON (for plots)");
   static std::string frames_take, frames_out;
   static std::vector<int> frame_list;
   frames->add_option("take", frames_take, "Take JSON file")->required();
