@@ -365,17 +365,15 @@ void PlanHead(const Scene& sc, Rng& rng, int side, bool scratch, Plan* plan) {
   const double up = rng.Uniform(0.35, 0.9), back = rng.Uniform(-0.3, 0.3);
   const Vec3 u = Vec3(mx, up, back).normalized();
   const Vec3 centre = sc.catalog->head_offset.translation();
-  const Vec3 surface = centre + Vec3(radii.x() * u.x(), radii.y() * u.y(), radii.z() * u.z()) /
-                                    Vec3(u.x() * u.x(), u.y() * u.y(), u.z() * u.z()).sum() * 1.0;
-  const Vec3 outward = Vec3(u.x() / radii.x(), u.y() / radii.y(), u.z() / radii.z()).normalized();
+  // The point of the ellipsoid in direction u from its centre, and the outward normal there.
+  const Vec3 on_surface = u / Vec3(u.x() / radii.x(), u.y() / radii.y(), u.z() / radii.z()).norm();
+  const Vec3 outward = on_surface.cwiseQuotient(radii.cwiseProduct(radii)).normalized();
   const Vec3 n = -outward;  // palm toward the head (head frame)
   Vec3 f = Vec3(0, 1, -0.4) - Vec3(0, 1, -0.4).dot(n) * n;
   f.normalize();
   const Quat hand_q = HandOrientation(side, f, n);
-  const Vec3 palm_target =
-      centre + (surface - centre).normalized() * (surface - centre).norm() + outward * 0.012;
+  const Vec3 palm_target = centre + on_surface + outward * 0.012;
   const Iso3 contact_local = Pose3(palm_target - hand_q * PalmSkinPoint(side), hand_q);
-  const Iso3 contact_world = head * contact_local;
   const std::vector<PlacedCollider> at_head = {
       PlacedCollider::At(sc.catalog->head.get(), head * sc.catalog->head_offset)};
   // Back off the hand until the open hand is clear, then close the fingers onto the head.
@@ -387,7 +385,6 @@ void PlanHead(const Scene& sc, Rng& rng, int side, bool scratch, Plan* plan) {
     if (d <= 0.0002) break;
     hand_local.translation() += outward * 0.002;
   }
-  (void)contact_world;
   HandShape closed_target = Closed();
   closed_target.proximal = {0.4, 0.7, 0.7, 0.7, 0.7};
   const HandShape closed =
@@ -674,8 +671,7 @@ TakeResult RunPlan(const Scene& sc, const Plan& plan, const SessionOptions& o) {
     for (int s = 0; s < 2; ++s) {
       Iso3& wrist = wrists[s];
       EvalArm(plan.arms[s], time, head, &wrist, &shapes[s]);
-      const double miss = SolveArm(rig, s, wrist, plan.arms[s].pole, &pose);
-      (void)miss;
+      SolveArm(rig, s, wrist, plan.arms[s].pole, &pose);  // a miss leaves the hand short
     }
     PoseGlobals(rig, pose, &g);
     if (held.object >= 0) {
