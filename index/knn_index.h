@@ -1,0 +1,122 @@
+// k-nearest-neighbour index over fixed-length float feature vectors (squared Euclidean distance).
+//
+// This is fingersynth's only kNN interface; FLANN (libflann 1.9.2) is an implementation detail that
+// appears only in knn_index.cc, so the backend can change without touching callers.
+//
+// Lifecycle: offline ingest calls Build() and Serialize(); the server calls Deserialize() with the
+// same data matrix (stored separately, e.g. in the HDF5 database) and then only queries. A KnnIndex
+// is immutable after Build/Deserialize; copies share the same immutable state.
+//
+// Thread safety: all const methods may be called concurrently from any number of threads. The exact
+// backend is a pure function of the data; FLANN's kd-tree and k-means-tree knnSearch are const and
+// allocate all scratch (branch heap, visited bitset, result set) per call, so no mutex is taken on
+// the query path. Serialize() takes an internal mutex (FLANN's save API is non-const).
+// Build() takes a process-wide mutex around FLANN's construction because FLANN seeds and draws
+// from the global std::rand() stream (KnnParams::seed).
+//
+// Search contract (like FAISS): queries are row-major n x dim floats, k is explicit, and outputs
+// are row-major n x k. Row i holds the neighbours of query i sorted by ascending squared distance,
+// ties broken by ascending id (an id is the row number in the data matrix). When fewer than k
+// points exist, the missing entries are id -1 with distance +infinity. Dimension mismatches and
+// non-finite query values are rejected before the backend sees any query.
+//
+// Serialized format (version 1, native little-endian, see kKnnFormatVersion):
+//   offset size field
+//   0      8    magic "FSKNN\0\0\0"
+//   8      4    format version (uint32, only grows)
+//   12     4    backend (uint32, KnnParams::Backend)
+//   16     8    rows (uint64)
+//   24     4    dim (uint32)
+//   28     4    trees (int32)
+//   32     4    checks (int32)
+//   36     4    seed (uint32)
+//   40     4    branching (int32)
+//   44     4    iterations (int32)
+//   48     8    FNV-1a 64 of the data matrix (rows, dim, then the float bytes)
+//   56     8    FNV-1a 64 of the backend blob
+//   64     8    blob length in bytes (uint64)
+//   72     8    FNV-1a 64 of bytes [0, 72) (the header itself)
+//   80     ...  backend blob (FLANN saveIndex output; empty for kExact). The blob does not contain
+//               the data matrix, which Deserialize() takes as an argument.
+// Deserialize() checks magic, version, header hash, sizes, the blob hash and the data hash before
+// FLANN reads a single byte: FLANN 1.9.2 loads mismatched data silently and can std::terminate on a
+// truncated blob. The hashes guard against corruption and mix-ups, not against forged files.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace fingersynth {
+
+// Current (newest) serialized format version. Only grows; older versions stay readable.
+inline constexpr uint32_t kKnnFormatVersion = 1;
+
+// Options for KnnIndex::Build. Fields not used by the chosen backend are ignored (but validated).
+struct KnnParams {
+  enum Backend : uint32_t {
+    kExact = 0,       // Brute force: exact results, O(rows * dim) per query. The oracle.
+    kKdTree = 1,      // FLANN randomized kd-trees: approximate, fast for dim up to ~30.
+    kKMeansTree = 2,  // FLANN hierarchical k-means tree: approximate.
+  };
+  Backend backend = kKdTree;
+  // kd-tree: number of randomized trees, in [1, 64]. More trees: better recall, more memory.
+  int trees = 4;
+  // kd-tree / k-means tree: maximum number of leaf points examined per query, in [1, 1<<30]; higher
+  // is more accurate and slower. The search still continues until k candidates are found.
+  // Default 256: recall@10 ~0.99 on 20k clustered 24-D points with 4 trees (128 gives ~0.89).
+  int checks = 256;
+  // Seed for FLANN's std::rand()-based choices (kd-tree split dimension, k-means centres).
+  // Builds are NOT reproducible anyway: Debian's FLANN 1.9.2 also shuffles with std::random_device
+  // (kd-tree point order, k-means UniqueRandom). Serialize() the index to get a fixed artefact.
+  uint32_t seed = 1;
+  // k-means tree: branching factor, in [2, 1024].
+  int branching = 32;
+  // k-means tree: maximum k-means iterations per node, in [1, 1000].
+  int iterations = 11;
+
+  // OK, or InvalidArgument naming the offending field.
+  absl::Status Validate() const;
+};
+
+class KnnIndex {
+ public:
+  // Builds an index over `data_row_major` (rows x dim floats, row-major; ids are row numbers).
+  // InvalidArgument for rows <= 0, dim <= 0, a size other than rows * dim, a non-finite value
+  // (the message names row and column) or invalid params. Internal if the backend throws.
+  static absl::StatusOr<KnnIndex> Build(std::vector<float> data_row_major, int rows, int dim,
+                                        const KnnParams& params);
+
+  // Restores an index written by Serialize(); `data` must be the same matrix that was indexed.
+  // DataLoss for bad magic, a corrupt header, a truncated or corrupt blob; InvalidArgument for a
+  // data matrix that does not match the one the index was built on; Unimplemented for an unknown
+  // (newer) format version.
+  static absl::StatusOr<KnnIndex> Deserialize(std::string_view bytes, std::vector<float> data,
+                                              int rows, int dim);
+
+  // k nearest neighbours of each of the n queries (see the contract above). `queries` holds
+  // n x dim floats. `ids` and `sq_dists` are resized to n x k. InvalidArgument for dim != dim(),
+  // k <= 0, n < 0, null pointers (queries may be null when n == 0) or a non-finite query value.
+  absl::Status Search(const float* queries, int n, int dim, int k, std::vector<int64_t>* ids,
+                      std::vector<float>* sq_dists) const;
+
+  // Header + backend blob, see the format above.
+  std::string Serialize() const;
+
+  int rows() const;
+  int dim() const;
+  const KnnParams& params() const;
+
+ private:
+  struct Impl;
+  explicit KnnIndex(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
+  std::shared_ptr<const Impl> impl_;
+};
+
+}  // namespace fingersynth
