@@ -91,6 +91,17 @@ WorldPenetration HandPenetrationOfPose(const HandModel& model, const std::vector
 
 namespace {
 
+// `base` with finger f's parameters (and the thumb's opposition) blended from a to b by t.
+HandShape BlendFinger(const HandShape& base, const HandShape& a, const HandShape& b, int f,
+                      double t) {
+  HandShape s = base;
+  s.proximal[f] = a.proximal[f] + t * (b.proximal[f] - a.proximal[f]);
+  s.distal[f] = a.distal[f] + t * (b.distal[f] - a.distal[f]);
+  s.spread[f] = a.spread[f] + t * (b.spread[f] - a.spread[f]);
+  if (f == 0) s.opposition = a.opposition + t * (b.opposition - a.opposition);
+  return s;
+}
+
 // Largest t in [0, 1] with depth(blend(t)) ≤ tol, assuming blend(0) is clear (bisection; t = 1 if
 // clear).
 template <typename Blend>
@@ -117,14 +128,7 @@ HandShape CloseOnto(const HandModel& model, const Iso3& hand, const HandShape& f
   HandShape out = from;
   for (int f = 0; f < 5; ++f) {
     // Stage 1: the whole finger closes together.
-    auto stage1 = [&](double t) {
-      HandShape s = out;
-      s.proximal[f] = from.proximal[f] + t * (to.proximal[f] - from.proximal[f]);
-      s.distal[f] = from.distal[f] + t * (to.distal[f] - from.distal[f]);
-      s.spread[f] = from.spread[f] + t * (to.spread[f] - from.spread[f]);
-      if (f == 0) s.opposition = from.opposition + t * (to.opposition - from.opposition);
-      return s;
-    };
+    auto stage1 = [&](double t) { return BlendFinger(out, from, to, f, t); };
     if (FingerDepth(model, f, hand, stage1(0), colliders) > tol) {
       if (touching) (*touching)[f] = true;
       continue;  // already in contact at the start: leave it (the caller opens it if needed)
@@ -153,14 +157,8 @@ HandShape OpenUntilClear(const HandModel& model, const Iso3& hand, const HandSha
   HandShape out = shape;
   for (int f = 0; f < 5; ++f) {
     if (FingerDepth(model, f, hand, out, colliders) <= tol) continue;
-    auto blend = [&](double t) {  // t = 0: fully open, 1: the given shape
-      HandShape s = out;
-      s.proximal[f] = open.proximal[f] + t * (shape.proximal[f] - open.proximal[f]);
-      s.distal[f] = open.distal[f] + t * (shape.distal[f] - open.distal[f]);
-      s.spread[f] = open.spread[f] + t * (shape.spread[f] - open.spread[f]);
-      if (f == 0) s.opposition = open.opposition + t * (shape.opposition - open.opposition);
-      return s;
-    };
+    // t = 0: fully open, 1: the given shape.
+    auto blend = [&](double t) { return BlendFinger(out, open, shape, f, t); };
     if (FingerDepth(model, f, hand, blend(0), colliders) > tol) {
       out = blend(0);  // even open it touches: the caller must move the hand
       continue;
