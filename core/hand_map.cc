@@ -5,6 +5,7 @@
 #include <set>
 
 #include "absl/strings/str_join.h"
+#include "core/json_util.h"
 
 namespace fingersynth {
 namespace {
@@ -210,8 +211,7 @@ absl::StatusOr<std::vector<HandMap>> DetectHandMaps(const Skeleton& sk,
 }
 
 absl::StatusOr<HandMap> ParseHandMapJson(std::string_view text, const std::string& name) {
-  nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) return absl::InvalidArgumentError(absl::StrCat(name, ": not valid JSON"));
+  FS_ASSIGN_OR_RETURN(nlohmann::json j, ParseJson(text, name));
   auto field_error = [&](const std::string& field, const std::string& what) {
     return absl::InvalidArgumentError(absl::StrCat(name, ": field '", field, "': ", what));
   };

@@ -5,6 +5,8 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "core/json_util.h"
+
 namespace fingersynth {
 namespace {
 
@@ -150,9 +152,7 @@ absl::Status Take::Validate() const {
 absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name,
                                const std::string& base_dir, const TakeLoadOptions& options) {
   const Ctx ctx{name};
-  json root = json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (root.is_discarded())
-    return absl::InvalidArgumentError(absl::StrCat(name, ": not valid JSON"));
+  FS_ASSIGN_OR_RETURN(json root, ParseJson(text, name));
   if (!root.is_object())
     return absl::InvalidArgumentError(absl::StrCat(name, ": a take is a JSON object"));
   FS_RETURN_IF_ERROR(CheckKeys(ctx, root, "",

@@ -128,6 +128,7 @@ TEST_F(TakeErrorTest, ErrorsNameFileAndField) {
     const char* expect;
   } cases[] = {
       {"{", "not valid JSON"},
+      {"{\n  \"motions\": [,]\n}", "take.json:2:"},
       {R"({"motions": []})", "motions"},
       {R"({"motions": [{"id": "r"}]})", "motions[0].file"},
       {R"({"motions": [{"id": "r", "file": "missing.bvh"}]})", "missing.bvh"},
