@@ -130,30 +130,28 @@ absl::StatusOr<HandModel> HandModel::Build(const Skeleton& sk, const ResolvedHan
       lim.flexion_axis = bone.cross(s).normalized();
       const bool hinge = i >= n - 2;
       lim.kind = hinge ? JointLimit::Kind::kHinge : JointLimit::Kind::kTwoAxis;
-      if (f == 0) {
-        if (!hinge) {
-          lim.flex_min = options.thumb_cmc_flex_min_deg * d2r;
-          lim.flex_max = options.thumb_cmc_flex_max_deg * d2r;
-          lim.abd_min = -options.thumb_cmc_abd_deg * d2r;
-          lim.abd_max = options.thumb_cmc_abd_deg * d2r;
-        } else if (i == n - 2) {
-          lim.flex_min = options.thumb_mcp_flex_min_deg * d2r;
-          lim.flex_max = options.thumb_mcp_flex_max_deg * d2r;
-        } else {
-          lim.flex_min = options.thumb_ip_flex_min_deg * d2r;
-          lim.flex_max = options.thumb_ip_flex_max_deg * d2r;
-        }
-      } else if (!hinge) {
-        lim.flex_min = options.mcp_flex_min_deg * d2r;
-        lim.flex_max = options.mcp_flex_max_deg * d2r;
-        lim.abd_min = -options.mcp_abd_deg * d2r;
-        lim.abd_max = options.mcp_abd_deg * d2r;
-      } else if (i == n - 2) {
-        lim.flex_min = options.pip_flex_min_deg * d2r;
-        lim.flex_max = options.pip_flex_max_deg * d2r;
-      } else {
-        lim.flex_min = options.dip_flex_min_deg * d2r;
-        lim.flex_max = options.dip_flex_max_deg * d2r;
+      // Ranges (degrees) for the two-axis base joint(s), the first hinge and the last hinge.
+      struct Range {
+        double lo, hi, abd;
+      };
+      const std::array<Range, 3> ranges =
+          f == 0
+              ? std::array<Range, 3>{{{options.thumb_cmc_flex_min_deg,
+                                       options.thumb_cmc_flex_max_deg, options.thumb_cmc_abd_deg},
+                                      {options.thumb_mcp_flex_min_deg,
+                                       options.thumb_mcp_flex_max_deg, 0},
+                                      {options.thumb_ip_flex_min_deg, options.thumb_ip_flex_max_deg,
+                                       0}}}
+              : std::array<Range, 3>{
+                    {{options.mcp_flex_min_deg, options.mcp_flex_max_deg, options.mcp_abd_deg},
+                     {options.pip_flex_min_deg, options.pip_flex_max_deg, 0},
+                     {options.dip_flex_min_deg, options.dip_flex_max_deg, 0}}};
+      const Range& r = ranges[!hinge ? 0 : (i == n - 2 ? 1 : 2)];
+      lim.flex_min = r.lo * d2r;
+      lim.flex_max = r.hi * d2r;
+      if (!hinge) {
+        lim.abd_min = -r.abd * d2r;
+        lim.abd_max = r.abd * d2r;
       }
     }
     // Radii aligned at the fingertip: the last bone takes the list's last radius.
