@@ -50,6 +50,7 @@ find_package(gRPC CONFIG REQUIRED)
 add_subdirectory(core)
 add_subdirectory(democap)
 add_subdirectory(index)
+add_subdirectory(ingest)
 add_subdirectory(tools)
 
 if(FINGERSYNTH_BUILD_TESTS)

@@ -37,4 +37,11 @@ inline absl::Status WithContext(const absl::Status& s, const std::string& contex
   return absl::Status(s.code(), absl::StrCat(context, ": ", s.message()));
 }
 
+// The same for a StatusOr: the value passes through, an error gets the context.
+template <typename T>
+absl::StatusOr<T> WithContext(absl::StatusOr<T> s, const std::string& context) {
+  if (s.ok()) return s;
+  return WithContext(s.status(), context);
+}
+
 }  // namespace fingersynth

@@ -5,4 +5,4 @@ add_library(fingersynth_index STATIC ${FINGERSYNTH_INDEX_SOURCES})
 add_library(fingersynth::index ALIAS fingersynth_index)
 target_link_libraries(fingersynth_index
   PUBLIC fingersynth::core
-  PRIVATE HDF5::HDF5 flann::flann_cpp fingersynth_warnings)
+  PRIVATE HDF5::HDF5 flann::flann_cpp nlohmann_json::nlohmann_json fingersynth_warnings)

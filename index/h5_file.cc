@@ -590,6 +590,62 @@ absl::StatusOr<std::vector<std::string>> H5Reader::ListGroup(const std::string& 
   return names;
 }
 
+namespace {
+struct AttrCollector {
+  std::vector<std::pair<std::string, std::string>> out;
+};
+herr_t CollectAttr(hid_t loc, const char* name, const H5A_info_t*, void* client) {
+  auto* c = static_cast<AttrCollector*>(client);
+  hid_t a = H5Aopen(loc, name, H5P_DEFAULT);
+  if (a < 0) return -1;
+  hid_t type = H5Aget_type(a);
+  hid_t space = H5Aget_space(a);
+  std::string t = type < 0 ? std::string("?") : DescribeType(type);
+  if (type >= 0 && H5Tget_class(type) == H5T_STRING) t = "string";
+  if (space >= 0 && H5Sget_simple_extent_ndims(space) == 1) t += "[]";
+  if (type >= 0) H5Tclose(type);
+  if (space >= 0) H5Sclose(space);
+  H5Aclose(a);
+  c->out.emplace_back(name, t);
+  return 0;
+}
+}  // namespace
+
+absl::StatusOr<ObjectInfo> H5Reader::Describe(const std::string& path) const {
+  if (!impl_) return absl::FailedPreconditionError("H5Reader: moved-from object");
+  Hdf5Lock lock;
+  const std::string p = Normalize(path);
+  if (!LinkPathExists(impl_->file.get(), p)) {
+    H5Eclear2(H5E_DEFAULT);
+    return absl::NotFoundError(absl::StrCat(Where(impl_->path, p), ": no such object"));
+  }
+  Hid o(H5Oopen(impl_->file.get(), p.c_str(), H5P_DEFAULT), H5Oclose);
+  if (!o.ok()) return Hdf5Error(absl::StatusCode::kDataLoss, impl_->path, p, "cannot open object");
+  ObjectInfo info;
+  const H5I_type_t kind = H5Iget_type(o.get());
+  info.is_group = kind == H5I_GROUP;
+  if (kind == H5I_DATASET) {
+    Hid type(H5Dget_type(o.get()), H5Tclose);
+    Hid space(H5Dget_space(o.get()), H5Sclose);
+    if (!type.ok() || !space.ok()) {
+      return Hdf5Error(absl::StatusCode::kDataLoss, impl_->path, p, "cannot read type / shape");
+    }
+    info.dtype = DescribeType(type.get());
+    const int rank = H5Sget_simple_extent_ndims(space.get());
+    if (rank < 0) return Hdf5Error(absl::StatusCode::kDataLoss, impl_->path, p, "cannot read rank");
+    std::vector<hsize_t> dims(static_cast<size_t>(rank));
+    if (rank > 0) H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
+    info.dims.assign(dims.begin(), dims.end());
+  }
+  AttrCollector collector;
+  hsize_t idx = 0;
+  if (H5Aiterate2(o.get(), H5_INDEX_NAME, H5_ITER_INC, &idx, CollectAttr, &collector) < 0) {
+    return Hdf5Error(absl::StatusCode::kDataLoss, impl_->path, p, "cannot list attributes");
+  }
+  info.attributes = std::move(collector.out);
+  return info;
+}
+
 absl::StatusOr<std::string> H5Reader::ReadAttributeString(const std::string& object_path,
                                                           const std::string& name) const {
   if (!impl_) return absl::FailedPreconditionError("H5Reader: moved-from object");

@@ -29,6 +29,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/status.h"
@@ -113,6 +114,15 @@ class H5Writer {
   std::unique_ptr<Impl> impl_;
 };
 
+// What an object is, for layout checks and inspection tools.
+struct ObjectInfo {
+  bool is_group = false;
+  std::string dtype;            // datasets: "float32", "int64", "uint8", ...; groups: ""
+  std::vector<uint64_t> dims;   // datasets
+  // Attribute name → type: "string", "int64", "float64", or "int64[]" / "float64[]" for 1-D.
+  std::vector<std::pair<std::string, std::string>> attributes;  // sorted by name
+};
+
 class H5Reader {
  public:
   // Opens `path` read-only.
@@ -126,6 +136,9 @@ class H5Reader {
   bool Exists(const std::string& path) const;
   // Names of the members of a group, sorted by name.
   absl::StatusOr<std::vector<std::string>> ListGroup(const std::string& path) const;
+
+  // Describes the group or dataset at `path`.
+  absl::StatusOr<ObjectInfo> Describe(const std::string& path) const;
 
   // Attribute readers check the stored class (string / integer / float) and element count (1 for
   // scalars; 1-D for vectors). Integer reads fail if the stored value does not fit int64.

@@ -1,5 +1,7 @@
 #include "index/knn_index.h"
 
+#include "core/hash.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -24,21 +26,8 @@ constexpr char kMagic[8] = {'F', 'S', 'K', 'N', 'N', '\0', '\0', '\0'};
 constexpr size_t kHeaderHashOffset = 72;
 constexpr size_t kHeaderSize = 80;
 
-uint64_t Fnv1a(const void* bytes, size_t size, uint64_t h = 14695981039346656037ull) {
-  const auto* p = static_cast<const unsigned char*>(bytes);
-  for (size_t i = 0; i < size; ++i) {
-    h ^= p[i];
-    h *= 1099511628211ull;
-  }
-  return h;
-}
-
 uint64_t DataHash(const std::vector<float>& data, int rows, int dim) {
-  const uint64_t r = static_cast<uint64_t>(rows);
-  const uint32_t d = static_cast<uint32_t>(dim);
-  uint64_t h = Fnv1a(&r, sizeof(r));
-  h = Fnv1a(&d, sizeof(d), h);
-  return Fnv1a(data.data(), data.size() * sizeof(float), h);
+  return HashFloatMatrix(data, rows, dim);
 }
 
 template <typename T>

@@ -8,7 +8,7 @@
 #include "core/stats.h"
 #include "core/take.h"
 #include "tools/fingersynth/commands.h"
-#include "tools/fingersynth/progress.h"
+#include "core/progress.h"
 
 namespace fingersynth::cli {
 namespace {

@@ -1,0 +1,179 @@
+// The fingersynth database: one immutable, self-describing HDF5 file with the segmented capture, the
+// corrected finger variants per collider class, the wrist-trajectory features and their kNN
+// indices. The layout (every group, dataset and attribute) is documented in
+// schemas/database_layout.md; tests/index/database_test.cc keeps that document and WriteDatabase()
+// in agreement.
+//
+// Writing: ingest fills a DatabaseContents, calls BuildPartitions() (PCA + kNN index per partition)
+// and WriteDatabase(), which writes a temporary file in the destination's folder, closes it,
+// reopens and verifies it with Database::Open, fsyncs it, renames it over the destination and
+// fsyncs the folder: a build killed at any moment leaves the previous file intact and no partial
+// file under the final name.
+//
+// Reading: Database::Open reads everything into memory (the file is small next to RAM: rotations
+// are float32) and verifies it: the format tag and major version, every dataset's dtype and shape
+// (Fletcher32 and HDF5's metadata checksums catch flipped bytes), the consistency of the segment
+// table with the per-frame arrays, finiteness, the feature hashes, and each kNN blob against its
+// header before FLANN reads it. The Database is then immutable; every const method is safe from
+// any number of threads.
+//
+// Partitions: one kNN index per (hand side, segment kind): left/right × free/interaction.
+// Interaction segments of every class share an index, because every interaction segment carries a
+// corrected variant for every class of the catalog (a mug grasp can serve a cup input through its
+// cup variant); the collider class enters the segment cost through the variant's correction
+// magnitude instead of restricting the candidates.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/hand_map.h"
+#include "core/status.h"
+#include "index/features.h"
+#include "index/knn_index.h"
+
+namespace fingersynth {
+
+inline constexpr char kDatabaseFormat[] = "fingersynth-db";
+// Major: incompatible layout changes (readers reject a newer major). Minor: additions only.
+inline constexpr int kDatabaseVersionMajor = 1;
+inline constexpr int kDatabaseVersionMinor = 0;
+
+enum class SegmentKind : int32_t { kFree = 0, kInteraction = 1 };
+const char* SegmentKindName(SegmentKind k);  // "free" / "interaction"
+
+// One segment of one hand of one take.
+struct DbSegment {
+  int32_t hand = 0;         // 0 = left, 1 = right (DatabaseContents::hands index)
+  int32_t take = 0;         // DatabaseContents::takes index
+  int32_t frame_begin = 0;  // frames [frame_begin, frame_end) of the take
+  int32_t frame_end = 0;
+  int32_t row_begin = 0;    // first row of the hand's per-frame arrays; length() rows follow
+  SegmentKind kind = SegmentKind::kFree;
+  int32_t class_id = -1;     // DatabaseContents::classes index of its collider (-1 when free)
+  int32_t variant_row = -1;  // first row of the hand's variant arrays (-1 when free)
+  int32_t previous = -1;     // the segment before it in the same take and hand (-1 if first)
+  int32_t next = -1;         // the segment after it (-1 if last)
+  int length() const { return frame_end - frame_begin; }
+  bool interaction() const { return kind == SegmentKind::kInteraction; }
+};
+
+// Corrected finger motion of the interaction frames of one hand against one class's canonical mesh.
+struct DbVariant {
+  std::vector<float> rotations;     // V × J × 4, corrected local rotations R* (w, x, y, z)
+  std::vector<float> change;        // V, Σ_j ‖R*_j − R_j‖ (Frobenius norms of matrix differences)
+  std::vector<float> depth_before;  // V, deepest capsule penetration before correction (m)
+  std::vector<float> depth_after;   // V, after (m)
+};
+
+// Per-hand data. J = finger joints (the chains of the hand map, thumb … pinky, base → last).
+struct DbHand {
+  bool present = false;
+  Side side = Side::kLeft;
+  std::string wrist;                                  // joint name
+  std::vector<std::string> joints;                    // J finger joint names
+  std::array<int, kNumFingers> chain_lengths = {};    // Σ = J
+  std::vector<float> rest_offsets;                    // J × 3, rest offsets of the joints (m)
+  // Per frame (F rows, all takes of this hand concatenated in take order).
+  std::vector<int32_t> frame_take;    // F
+  std::vector<int32_t> frame_index;   // F, the frame in its take
+  std::vector<int32_t> frame_segment; // F, the segment the frame belongs to
+  std::vector<float> rotations;       // F × J × 4, captured local finger rotations (w, x, y, z)
+  std::vector<float> wrist_position;  // F × 3, wrist in its segment's reference frame (m)
+  std::vector<float> wrist_rotation;  // F × 4, wrist rotation in that frame (w, x, y, z)
+  int num_variant_rows = 0;           // V
+  std::vector<DbVariant> variants;    // one per class (DatabaseContents::classes order)
+
+  int num_frames() const { return static_cast<int>(frame_take.size()); }
+  int num_joints() const { return static_cast<int>(joints.size()); }
+};
+
+struct DbTake {
+  std::string name;
+  std::string source;  // the take file as named by the manifest
+  int32_t frames = 0;
+  double frame_time = 0;  // seconds
+};
+
+struct DbClass {
+  std::string name;
+  std::string mesh;  // canonical mesh file as named by the manifest
+  std::array<double, 3> centre = {0, 0, 0};  // its bounds centre in its own frame (m)
+};
+
+// One kNN partition: the segments of one hand and kind, their projected features and the index.
+struct DbPartition {
+  int32_t hand = 0;
+  SegmentKind kind = SegmentKind::kFree;
+  std::vector<int32_t> segments;  // n segment ids; index row i = segments[i]
+  FeatureProjection projection;
+  std::vector<float> features;    // n × projection.dim
+  std::string knn_blob;           // KnnIndex::Serialize()
+  std::shared_ptr<const KnnIndex> index;
+  std::string name() const;       // e.g. "left_interaction"
+};
+
+struct DatabaseContents {
+  // Provenance (root attributes).
+  std::string build_id;     // unique per build
+  std::string build_time;   // UTC, ISO 8601
+  std::string generator;    // e.g. "fingersynth-ingest 0.1"
+  std::string manifest_hash;  // FNV-1a 64 (hex) of the manifest text
+  std::string manifest_json;  // the manifest text
+  std::string build_params_json;  // effective build parameters (all defaults filled in)
+  std::string hand_model_json;    // hand model options used for the corrections
+  FeatureSpec features;
+  KnnParams knn;
+
+  std::vector<DbTake> takes;
+  std::vector<DbClass> classes;
+  std::array<DbHand, 2> hands;  // [left, right]
+  std::vector<DbSegment> segments;
+  std::vector<float> raw_features;  // S × features.raw_dim()
+  std::vector<DbPartition> partitions;
+
+  int num_segments() const { return static_cast<int>(segments.size()); }
+  // Consistency of tables and arrays (what Open verifies after reading).
+  absl::Status Validate() const;
+};
+
+// Fits each partition's projection and builds its kNN index from contents->raw_features.
+absl::Status BuildPartitions(DatabaseContents* contents);
+
+// Writes the file atomically and verifies it (see above).
+absl::Status WriteDatabase(const DatabaseContents& contents, const std::string& path);
+
+struct DatabaseSearchResult {
+  std::vector<int64_t> segments;  // n × k segment ids (-1: fewer than k found)
+  std::vector<float> sq_dists;    // n × k squared feature distances (+inf for missing)
+};
+
+class Database {
+ public:
+  static absl::StatusOr<std::shared_ptr<const Database>> Open(const std::string& path);
+
+  const DatabaseContents& contents() const { return contents_; }
+  const std::string& path() const { return path_; }
+  const FeatureSpec& feature_spec() const { return contents_.features; }
+  int raw_dim() const { return contents_.features.raw_dim(); }
+  // The partition of a hand and kind, or -1 when the database has none (no such segments).
+  int FindPartition(Side side, SegmentKind kind) const;
+  // Row-major n × raw_dim() raw features (RawFeature()) of n queries → k nearest segments of the
+  // partition each (FAISS-like: sorted by distance, ties by id; -1 / +inf padding when the
+  // partition has fewer than k). InvalidArgument for a bad partition, dim != raw_dim(), k ≤ 0,
+  // n < 0, k or n above the limits, or non-finite query values (naming the row and column).
+  absl::Status Search(int partition, const float* raw_queries, int n, int dim, int k,
+                      DatabaseSearchResult* out) const;
+  static constexpr int kMaxQueries = 1 << 20;
+  static constexpr int kMaxK = 4096;
+
+ private:
+  Database() = default;
+  std::string path_;
+  DatabaseContents contents_;
+};
+
+}  // namespace fingersynth

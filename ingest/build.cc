@@ -1,0 +1,515 @@
+#include "ingest/build.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <ctime>
+#include <mutex>
+#include <random>
+#include <thread>
+
+#include "absl/strings/str_format.h"
+#include "core/hash.h"
+#include "core/progress.h"
+
+namespace fingersynth::ingest {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+void PutQuat(const Quat& q, float* out) {
+  out[0] = static_cast<float>(q.w());
+  out[1] = static_cast<float>(q.x());
+  out[2] = static_cast<float>(q.y());
+  out[3] = static_cast<float>(q.z());
+}
+
+struct ClassGeometry {
+  std::shared_ptr<const MeshGeometry> geometry;
+  Vec3 centre = Vec3::Zero();
+};
+
+// Everything one take contributes, per hand side (0 = left, 1 = right).
+struct HandResult {
+  bool present = false;
+  std::string wrist;
+  std::vector<std::string> joints;
+  std::array<int, kNumFingers> chain_lengths = {};
+  std::vector<float> rest_offsets;
+  std::vector<Segment> segments;
+  std::vector<int> segment_class;  // catalog index per segment (-1 free)
+  std::vector<float> rotations, wrist_position, wrist_rotation;  // per frame
+  std::vector<float> raw_features;                               // per segment
+  int variant_rows = 0;
+  std::vector<DbVariant> variants;  // per class
+};
+
+struct TakeResult {
+  DbTake take;
+  std::array<HandResult, 2> hands;
+  StageTimes times;
+  TakeSummary summary;
+};
+
+// Corrected variants of one interaction segment against every class, appended to `hand`.
+void CorrectSegment(const Take& take, int h, const HandModel& model, const Segment& seg,
+                    const std::vector<ClassGeometry>& classes, const BuildParams& params,
+                    HandResult* hand) {
+  const Motion& motion = take.motion_of(take.hands[h]);
+  const int len = seg.length();
+  const int num_joints = static_cast<int>(hand->joints.size());
+  std::vector<Iso3> globals;
+  // Frames corrected exactly: every stride-th and the last.
+  std::vector<int> exact;
+  for (int i = 0; i < len; i += params.variant_stride) exact.push_back(i);
+  if (exact.back() != len - 1) exact.push_back(len - 1);
+  for (size_t k = 0; k < classes.size(); ++k) {
+    DbVariant& var = hand->variants[k];
+    const size_t row0 = var.change.size();
+    var.rotations.resize((row0 + len) * num_joints * 4);
+    var.change.resize(row0 + len);
+    var.depth_before.resize(row0 + len);
+    var.depth_after.resize(row0 + len);
+    // Per exact frame: the correction delta per joint (R⁻¹ R*), for interpolation.
+    std::vector<std::vector<Quat>> delta(len);
+    for (int i : exact) {
+      const int t = seg.begin + i;
+      motion.GlobalTransforms(t, &globals);
+      const Iso3 ref =
+          SegmentReferenceFrame(take, h, seg.collider, seg.begin, t, params.features.up_axis);
+      Iso3 pose = ref;
+      pose.translate(-classes[k].centre);
+      const PlacedCollider placed = PlacedCollider::At(classes[k].geometry.get(), pose);
+      const HandCorrection hc =
+          CorrectHandPose(model, motion, t, globals, {&placed, 1}, params.correction);
+      var.change[row0 + i] = static_cast<float>(hc.magnitude);
+      var.depth_before[row0 + i] = static_cast<float>(hc.depth_before);
+      var.depth_after[row0 + i] = static_cast<float>(hc.depth_after);
+      int j = 0;
+      delta[i].resize(num_joints);
+      for (int f = 0; f < kNumFingers; ++f) {
+        const std::vector<int>& chain = model.joints(f);
+        for (size_t c = 0; c < chain.size(); ++c, ++j) {
+          const Quat& r_star = hc.fingers[f].rotations[c];
+          PutQuat(r_star, &var.rotations[((row0 + i) * num_joints + j) * 4]);
+          delta[i][j] = motion.LocalRotation(t, chain[c]).conjugate() * r_star;
+        }
+      }
+    }
+    // Frames in between: the correction delta interpolated from the neighbouring exact frames.
+    for (size_t e = 0; e + 1 < exact.size(); ++e) {
+      const int a = exact[e], b = exact[e + 1];
+      for (int i = a + 1; i < b; ++i) {
+        const int t = seg.begin + i;
+        const double u = static_cast<double>(i - a) / (b - a);
+        Motion scratch = motion.Slice(t, t + 1);
+        double change = 0;
+        int j = 0;
+        for (int f = 0; f < kNumFingers; ++f) {
+          const std::vector<int>& chain = model.joints(f);
+          for (size_t c = 0; c < chain.size(); ++c, ++j) {
+            const Quat r = motion.LocalRotation(t, chain[c]);
+            const Quat r_star = (r * delta[a][j].slerp(u, delta[b][j])).normalized();
+            PutQuat(r_star, &var.rotations[((row0 + i) * num_joints + j) * 4]);
+            scratch.SetLocalRotation(0, chain[c], r_star);
+            change += RotationDifferenceNorm(r_star, r);
+          }
+        }
+        const Iso3 ref =
+            SegmentReferenceFrame(take, h, seg.collider, seg.begin, t, params.features.up_axis);
+        Iso3 pose = ref;
+        pose.translate(-classes[k].centre);
+        const PlacedCollider placed = PlacedCollider::At(classes[k].geometry.get(), pose);
+        motion.GlobalTransforms(t, &globals);
+        var.depth_before[row0 + i] = static_cast<float>(
+            PosePenetration(model, globals, {&placed, 1}, params.correction));
+        scratch.GlobalTransforms(0, &globals);
+        var.depth_after[row0 + i] = static_cast<float>(
+            PosePenetration(model, globals, {&placed, 1}, params.correction));
+        var.change[row0 + i] = static_cast<float>(change);
+      }
+    }
+  }
+  hand->variant_rows += len;
+}
+
+absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestTake& mt,
+                                       const std::vector<ClassGeometry>& classes,
+                                       MeshCache* mesh_cache) {
+  const BuildParams& params = manifest.build;
+  TakeResult out;
+  auto t0 = Clock::now();
+  TakeLoadOptions load_options;
+  load_options.mesh_cache = mesh_cache;
+  absl::StatusOr<Take> loaded =
+      mt.inline_json.empty()
+          ? LoadTake(mt.file, load_options)
+          : ParseTake(mt.inline_json, mt.name, manifest.base_dir, load_options);
+  if (!loaded.ok()) return loaded.status();
+  const Take& take = *loaded;
+  if (take.num_frames() < 2) {
+    return absl::InvalidArgumentError(mt.name + ": a take needs at least 2 frames");
+  }
+  out.take = {take.name, mt.file.empty() ? mt.name : mt.file, take.num_frames(),
+              take.frame_time()};
+  std::vector<HandModel> models;
+  for (size_t h = 0; h < take.hands.size(); ++h) {
+    const TakeHand& th = take.hands[h];
+    FS_ASSIGN_OR_RETURN(HandModel model,
+                        WithContext(HandModel::Build(take.motion_of(th).skeleton(), th.resolved,
+                                                     params.hand_model),
+                                    absl::StrCat(mt.name, ": ", SideName(th.side), " hand")));
+    models.push_back(std::move(model));
+  }
+  out.times.load += Since(t0);
+
+  for (size_t h = 0; h < take.hands.size(); ++h) {
+    const TakeHand& th = take.hands[h];
+    const int side = th.side == Side::kLeft ? 0 : 1;
+    HandResult& hand = out.hands[side];
+    if (hand.present) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(mt.name, ": two ", SideName(th.side), " hands"));
+    }
+    hand.present = true;
+    const Motion& motion = take.motion_of(th);
+    const Skeleton& skel = motion.skeleton();
+    hand.wrist = skel.joint(th.resolved.wrist).name;
+    for (int f = 0; f < kNumFingers; ++f) {
+      hand.chain_lengths[f] = static_cast<int>(th.resolved.fingers[f].size());
+      for (int j : th.resolved.fingers[f]) {
+        hand.joints.push_back(skel.joint(j).name);
+        for (int d = 0; d < 3; ++d) hand.rest_offsets.push_back(static_cast<float>(skel.joint(j).offset[d]));
+      }
+    }
+    const int num_joints = static_cast<int>(hand.joints.size());
+
+    // Segmentation.
+    t0 = Clock::now();
+    FS_ASSIGN_OR_RETURN(hand.segments,
+                        WithContext(SegmentHand(take, static_cast<int>(h), models[h],
+                                                params.segmentation),
+                                    absl::StrCat(mt.name, ": ", SideName(th.side), " hand")));
+    for (const Segment& s : hand.segments) {
+      int cls = -1;
+      if (s.interaction()) {
+        const Collider& c = take.colliders[s.collider];
+        cls = manifest.FindClass(c.class_name);
+        if (cls < 0) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              mt.name, ": collider \"", c.name, "\" has class \"", c.class_name,
+              "\", which is not in the manifest's class catalog"));
+        }
+      }
+      hand.segment_class.push_back(cls);
+    }
+    out.times.segment += Since(t0);
+
+    // Per-frame finger rotations and wrist trajectories in the segments' reference frames.
+    t0 = Clock::now();
+    const int frames = take.num_frames();
+    hand.rotations.resize(static_cast<size_t>(frames) * num_joints * 4);
+    for (int t = 0; t < frames; ++t) {
+      int j = 0;
+      for (int f = 0; f < kNumFingers; ++f) {
+        for (int joint : th.resolved.fingers[f]) {
+          PutQuat(motion.LocalRotation(t, joint),
+                  &hand.rotations[(static_cast<size_t>(t) * num_joints + j++) * 4]);
+        }
+      }
+    }
+    for (const Segment& s : hand.segments) {
+      const WristTrajectory traj = SegmentWristTrajectory(take, static_cast<int>(h), s.collider,
+                                                          s.begin, s.end, params.features.up_axis);
+      for (int i = 0; i < traj.size(); ++i) {
+        for (int d = 0; d < 3; ++d) hand.wrist_position.push_back(static_cast<float>(traj.positions[i][d]));
+        float q[4];
+        PutQuat(traj.rotations[i], q);
+        hand.wrist_rotation.insert(hand.wrist_rotation.end(), q, q + 4);
+      }
+      const std::vector<float> feature = RawFeature(traj, params.features);
+      hand.raw_features.insert(hand.raw_features.end(), feature.begin(), feature.end());
+    }
+    out.times.features += Since(t0);
+
+    // Corrected variants.
+    t0 = Clock::now();
+    hand.variants.resize(classes.size());
+    for (const Segment& s : hand.segments) {
+      if (!s.interaction()) continue;
+      CorrectSegment(take, static_cast<int>(h), models[h], s, classes, params, &hand);
+    }
+    out.times.correct += Since(t0);
+
+    out.summary.segments += static_cast<int>(hand.segments.size());
+    for (const Segment& s : hand.segments) out.summary.interaction_segments += s.interaction();
+    out.summary.variant_frames += hand.variant_rows;
+  }
+  out.summary.name = take.name;
+  out.summary.frames = take.num_frames();
+  out.summary.seconds = out.times.load + out.times.segment + out.times.features + out.times.correct;
+  return out;
+}
+
+std::string UtcNow() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+// Appends one take's hand data to the database contents.
+absl::Status Append(const TakeResult& r, int take_index, const std::string& take_name,
+                    DatabaseContents* c) {
+  for (int side = 0; side < 2; ++side) {
+    const HandResult& hr = r.hands[side];
+    if (!hr.present) continue;
+    DbHand& h = c->hands[side];
+    if (!h.present) {
+      h.present = true;
+      h.side = side == 0 ? Side::kLeft : Side::kRight;
+      h.wrist = hr.wrist;
+      h.joints = hr.joints;
+      h.chain_lengths = hr.chain_lengths;
+      h.rest_offsets = hr.rest_offsets;
+      h.variants.resize(c->classes.size());
+    } else if (h.chain_lengths != hr.chain_lengths) {
+      auto text = [](const std::array<int, kNumFingers>& a) {
+        return absl::StrCat("[", a[0], ",", a[1], ",", a[2], ",", a[3], ",", a[4], "]");
+      };
+      return absl::InvalidArgumentError(absl::StrCat(
+          take_name, ": the ", SideName(h.side), " hand's finger chains have ",
+          text(hr.chain_lengths), " joints, the database's ", text(h.chain_lengths),
+          " (one joint layout per side; retarget the take first)"));
+    }
+    const int num_joints = h.num_joints();
+    const int row0 = h.num_frames();
+    const int variant0 = h.num_variant_rows;
+    const int first_segment = c->num_segments();
+    int row = row0, variant_row = variant0;
+    for (size_t i = 0; i < hr.segments.size(); ++i) {
+      const Segment& s = hr.segments[i];
+      DbSegment d;
+      d.hand = side;
+      d.take = take_index;
+      d.frame_begin = s.begin;
+      d.frame_end = s.end;
+      d.row_begin = row0 + s.begin;
+      d.kind = s.interaction() ? SegmentKind::kInteraction : SegmentKind::kFree;
+      d.class_id = hr.segment_class[i];
+      d.variant_row = s.interaction() ? variant_row : -1;
+      d.previous = i == 0 ? -1 : c->num_segments() - 1;
+      d.next = i + 1 == hr.segments.size() ? -1 : c->num_segments() + 1;
+      if (s.interaction()) variant_row += s.length();
+      row += s.length();
+      c->segments.push_back(d);
+    }
+    if (row - row0 != r.take.frames) {
+      return absl::InternalError(take_name + ": segments do not cover the take");
+    }
+    for (int t = 0; t < r.take.frames; ++t) {
+      h.frame_take.push_back(take_index);
+      h.frame_index.push_back(t);
+    }
+    for (size_t i = 0; i < hr.segments.size(); ++i) {
+      for (int t = hr.segments[i].begin; t < hr.segments[i].end; ++t) {
+        h.frame_segment.push_back(first_segment + static_cast<int>(i));
+      }
+    }
+    h.rotations.insert(h.rotations.end(), hr.rotations.begin(), hr.rotations.end());
+    h.wrist_position.insert(h.wrist_position.end(), hr.wrist_position.begin(),
+                            hr.wrist_position.end());
+    h.wrist_rotation.insert(h.wrist_rotation.end(), hr.wrist_rotation.begin(),
+                            hr.wrist_rotation.end());
+    for (size_t k = 0; k < c->classes.size(); ++k) {
+      const DbVariant& from = hr.variants[k];
+      DbVariant& to = h.variants[k];
+      to.rotations.insert(to.rotations.end(), from.rotations.begin(), from.rotations.end());
+      to.change.insert(to.change.end(), from.change.begin(), from.change.end());
+      to.depth_before.insert(to.depth_before.end(), from.depth_before.begin(),
+                             from.depth_before.end());
+      to.depth_after.insert(to.depth_after.end(), from.depth_after.begin(),
+                            from.depth_after.end());
+    }
+    h.num_variant_rows = variant_row;
+    (void)num_joints;
+    c->raw_features.insert(c->raw_features.end(), hr.raw_features.begin(), hr.raw_features.end());
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+std::string BuildReport::Summary() const {
+  std::string s;
+  absl::StrAppend(&s, "takes ", takes.size(), ", hand-frames ", hand_frames, ", segments ",
+                  segments, " (", interaction_segments, " interaction), corrected hand-frames ",
+                  variant_frames, " × ", classes, " classes, jobs ", jobs, "\n");
+  auto line = [&](const char* stage, double seconds, double frames, const char* unit) {
+    absl::StrAppend(&s, absl::StrFormat("  %-9s %8.2f s   %12.0f %s/s\n", stage, seconds,
+                                        seconds > 0 ? frames / seconds : 0.0, unit));
+  };
+  absl::StrAppend(&s, "stage        time      throughput (per thread for per-take stages)\n");
+  line("load", times.load, hand_frames, "hand-frames");
+  line("segment", times.segment, hand_frames, "hand-frames");
+  line("features", times.features, hand_frames, "hand-frames");
+  line("correct", times.correct, static_cast<double>(variant_frames) * classes,
+       "hand-frame×class");
+  line("index", times.index, segments, "segments");
+  line("write", times.write, hand_frames, "hand-frames");
+  absl::StrAppend(&s, absl::StrFormat("  wall      %8.2f s\n", wall_seconds));
+  return s;
+}
+
+absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
+                                               const BuildOptions& options, BuildReport* report) {
+  const auto wall0 = Clock::now();
+  BuildReport local_report;
+  BuildReport& rep = report != nullptr ? *report : local_report;
+  rep = BuildReport();
+  const BuildParams& params = manifest.build;
+  FS_RETURN_IF_ERROR(params.Validate());
+
+  DatabaseContents c;
+  c.generator = options.generator;
+  c.build_time = UtcNow();
+  c.manifest_json = manifest.text;
+  c.manifest_hash = HexHash(Fnv1a(manifest.text.data(), manifest.text.size()));
+  c.build_params_json = params.ToJson();
+  {
+    nlohmann::json j = nlohmann::json::parse(c.build_params_json);
+    c.hand_model_json = j["hand_model"].dump();
+  }
+  c.features = params.features;
+  c.knn = params.knn;
+  std::random_device rd;
+  c.build_id = HexHash(Fnv1a(c.build_time.data(), c.build_time.size(),
+                             Fnv1a(c.manifest_hash.data(), c.manifest_hash.size(),
+                                   (uint64_t{rd()} << 32) ^ rd())));
+
+  // Canonical meshes of the class catalog.
+  MeshCache mesh_cache;
+  std::vector<ClassGeometry> classes;
+  for (const ManifestClass& mc : manifest.classes) {
+    MeshLoadOptions mo;
+    mo.unit_scale = mc.unit_scale;
+    FS_ASSIGN_OR_RETURN(auto g, WithContext(mesh_cache.Get(mc.mesh, mo),
+                                            manifest.path + ": classes." + mc.name));
+    ClassGeometry cg{g, g->bounds().center()};
+    classes.push_back(cg);
+    c.classes.push_back({mc.name, mc.mesh_as_written, {cg.centre.x(), cg.centre.y(), cg.centre.z()}});
+  }
+
+  // The takes to build: the selected splits; exclusions are matched against take names after
+  // loading (a name is only known from the take file).
+  std::vector<const ManifestTake*> selected;
+  for (const ManifestTake& t : manifest.takes) {
+    if (std::find(params.splits.begin(), params.splits.end(), t.split) != params.splits.end()) {
+      selected.push_back(&t);
+    }
+  }
+  if (selected.empty()) {
+    return absl::InvalidArgumentError(manifest.path + ": no take is in the selected splits");
+  }
+  int jobs = options.jobs > 0 ? options.jobs : static_cast<int>(std::thread::hardware_concurrency());
+  jobs = std::clamp(jobs, 1, std::max(1, static_cast<int>(selected.size())));
+  rep.jobs = jobs;
+
+  std::vector<absl::StatusOr<TakeResult>> results(selected.size(),
+                                                  absl::UnknownError("not processed"));
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::atomic<long> done{0};
+  Progress progress("ingest", static_cast<long>(selected.size()));
+  auto worker = [&]() {
+    for (;;) {
+      const size_t i = next.fetch_add(1);
+      if (i >= selected.size() || failed.load()) return;
+      results[i] = ProcessTake(manifest, *selected[i], classes, &mesh_cache);
+      if (!results[i].ok()) {
+        failed.store(true);
+        continue;
+      }
+      const TakeSummary& s = results[i]->summary;
+      const long d = ++done;
+      if (options.progress) {
+        progress.Message(absl::StrFormat("  [%3d/%d] %-28s %6d frames %4d segments (%d interaction) %6.2f s",
+                                         d, selected.size(), s.name, s.frames, s.segments,
+                                         s.interaction_segments, s.seconds));
+        progress.Update(d, s.name);
+      }
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 0; j < jobs; ++j) threads.emplace_back(worker);
+  for (std::thread& t : threads) t.join();
+  progress.Finish();
+
+  for (size_t i = 0; i < results.size(); ++i) {
+    if (!results[i].ok() && !absl::IsUnknown(results[i].status())) return results[i].status();
+  }
+  // Assemble in manifest order.
+  std::vector<std::string> names;
+  for (size_t i = 0; i < results.size(); ++i) {
+    if (!results[i].ok()) return results[i].status();
+    const TakeResult& r = *results[i];
+    if (std::find(options.exclude_takes.begin(), options.exclude_takes.end(), r.take.name) !=
+        options.exclude_takes.end()) {
+      continue;
+    }
+    if (std::find(names.begin(), names.end(), r.take.name) != names.end()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(selected[i]->name, ": take name \"", r.take.name, "\" is used twice"));
+    }
+    names.push_back(r.take.name);
+    const int take_index = static_cast<int>(c.takes.size());
+    c.takes.push_back(r.take);
+    FS_RETURN_IF_ERROR(Append(r, take_index, selected[i]->name, &c));
+    rep.takes.push_back(r.summary);
+    rep.times.load += r.times.load;
+    rep.times.segment += r.times.segment;
+    rep.times.features += r.times.features;
+    rep.times.correct += r.times.correct;
+    for (const HandResult& h : r.hands) rep.hand_frames += h.present ? r.take.frames : 0;
+    rep.variant_frames += r.summary.variant_frames;
+  }
+  for (const std::string& x : options.exclude_takes) {
+    if (std::find(names.begin(), names.end(), x) == names.end()) {
+      bool found = false;
+      for (const auto& r : results) found = found || (r.ok() && r->take.name == x);
+      if (!found) return absl::InvalidArgumentError("--exclude: no take named \"" + x + "\"");
+    }
+  }
+  if (c.takes.empty()) return absl::InvalidArgumentError("every take was excluded");
+
+  const auto t0 = Clock::now();
+  FS_RETURN_IF_ERROR(BuildPartitions(&c));
+  rep.times.index = Since(t0);
+  rep.classes = static_cast<int>(c.classes.size());
+  rep.segments = c.num_segments();
+  for (const DbSegment& s : c.segments) rep.interaction_segments += s.interaction();
+  rep.wall_seconds = Since(wall0);
+  return c;
+}
+
+absl::Status BuildDatabase(const Manifest& manifest, const std::string& out_path,
+                           const BuildOptions& options, BuildReport* report) {
+  const auto wall0 = Clock::now();
+  BuildReport local_report;
+  BuildReport& rep = report != nullptr ? *report : local_report;
+  FS_ASSIGN_OR_RETURN(DatabaseContents c, BuildContents(manifest, options, &rep));
+  const auto t0 = Clock::now();
+  FS_RETURN_IF_ERROR(WriteDatabase(c, out_path));
+  rep.times.write = Since(t0);
+  rep.wall_seconds = Since(wall0);
+  return absl::OkStatus();
+}
+
+}  // namespace fingersynth::ingest

@@ -1,0 +1,72 @@
+// The database build (steps 1–2 of the pipeline, ../shared/DESIGN.md): every take of a manifest is
+// loaded, segmented per hand, its wrist trajectories are expressed in their segments' reference
+// frames and turned into features, and every interaction segment's finger motion is corrected
+// against the canonical mesh of every class of the catalog. Then each (hand, kind) partition gets
+// its projection and kNN index, and the file is written atomically (index/database.h).
+//
+// Parallel over takes (BuildOptions::jobs threads); each take is processed by one thread and the
+// results are assembled in manifest order, so the segment tables, features and corrected variants
+// are identical whatever the number of jobs. (The FLANN index itself is not reproducible: Debian's
+// FLANN shuffles with std::random_device; the file stores the built index.)
+//
+// Every hand of every take must have the same finger chain lengths per side as the first take that
+// has that side (the database stores one joint layout per side); a mismatch is an error naming the
+// take.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "index/database.h"
+#include "ingest/manifest.h"
+
+namespace fingersynth::ingest {
+
+struct BuildOptions {
+  int jobs = 0;                            // worker threads; 0 = all hardware threads
+  std::vector<std::string> exclude_takes;  // take names left out (leave-one-take-out evaluation)
+  bool progress = true;                    // progress display on a terminal (stderr)
+  std::string generator = "fingersynth-ingest";
+};
+
+// Time per stage, summed over worker threads for the per-take stages (seconds).
+struct StageTimes {
+  double load = 0;      // reading BVH / meshes, building hand models
+  double segment = 0;   // proximity, hysteresis, speed splitting
+  double features = 0;  // reference frames, wrist trajectories, raw features
+  double correct = 0;   // corrected variants for every class
+  double index = 0;     // PCA + kNN index (wall)
+  double write = 0;     // HDF5 write, reopen and verify, fsync, rename (wall)
+};
+
+struct TakeSummary {
+  std::string name;
+  int frames = 0;
+  int segments = 0, interaction_segments = 0;
+  int variant_frames = 0;  // interaction hand-frames (each corrected once per class)
+  double seconds = 0;      // thread time of this take
+};
+
+struct BuildReport {
+  std::vector<TakeSummary> takes;
+  long hand_frames = 0;      // Σ over takes and hands of frames
+  long variant_frames = 0;   // Σ interaction hand-frames
+  int classes = 0;
+  int segments = 0, interaction_segments = 0;
+  StageTimes times;
+  double wall_seconds = 0;
+  int jobs = 1;
+  // A readable summary (what the command prints at the end).
+  std::string Summary() const;
+};
+
+// Builds the in-memory contents (everything but the file).
+absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
+                                               const BuildOptions& options, BuildReport* report);
+
+// BuildContents + WriteDatabase(out_path).
+absl::Status BuildDatabase(const Manifest& manifest, const std::string& out_path,
+                           const BuildOptions& options, BuildReport* report);
+
+}  // namespace fingersynth::ingest

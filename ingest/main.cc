@@ -1,0 +1,131 @@
+// fingersynth-ingest: builds the database file from a manifest, and describes a database file.
+//
+//   fingersynth-ingest build --manifest M.json --out db.h5 [--jobs N] [--exclude TAKE]...
+//   fingersynth-ingest inspect db.h5
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <map>
+
+#include "absl/strings/str_format.h"
+#include "core/stats.h"
+#include "index/database.h"
+#include "ingest/build.h"
+
+namespace fingersynth::ingest {
+namespace {
+
+int RunBuild(const std::string& manifest_path, const std::string& out, int jobs,
+             const std::vector<std::string>& exclude, bool quiet) {
+  absl::StatusOr<Manifest> manifest = LoadManifest(manifest_path);
+  if (!manifest.ok()) {
+    std::fprintf(stderr, "fingersynth-ingest: %s\n", manifest.status().ToString().c_str());
+    return 2;
+  }
+  BuildOptions options;
+  options.jobs = jobs;
+  options.exclude_takes = exclude;
+  options.progress = !quiet;
+  BuildReport report;
+  const absl::Status s = BuildDatabase(*manifest, out, options, &report);
+  if (!s.ok()) {
+    std::fprintf(stderr, "fingersynth-ingest: %s\n", s.ToString().c_str());
+    return 1;
+  }
+  if (!quiet) std::printf("wrote %s\n%s", out.c_str(), report.Summary().c_str());
+  return 0;
+}
+
+std::string Describe(const Database& db) {
+  const DatabaseContents& c = db.contents();
+  std::string s;
+  absl::StrAppend(&s, db.path(), ": ", kDatabaseFormat, " ", kDatabaseVersionMajor, ".x\n");
+  absl::StrAppend(&s, "  build id ", c.build_id, ", built ", c.build_time, " by ", c.generator,
+                  "\n  manifest hash ", c.manifest_hash, "\n");
+  long frames = 0;
+  for (const DbTake& t : c.takes) frames += t.frames;
+  absl::StrAppend(&s, "  takes ", c.takes.size(), ", frames ", frames, "\n");
+  absl::StrAppend(&s, "  classes:");
+  for (const DbClass& k : c.classes) absl::StrAppend(&s, " ", k.name);
+  absl::StrAppend(&s, "\n");
+  for (const DbHand& h : c.hands) {
+    if (!h.present) continue;
+    absl::StrAppend(&s, "  ", SideName(h.side), " hand: wrist ", h.wrist, ", ", h.num_joints(),
+                    " finger joints, ", h.num_frames(), " frames, ", h.num_variant_rows,
+                    " interaction frames with variants\n");
+    // Segments per kind / class, and segment lengths.
+    std::map<std::string, int> count;
+    std::vector<double> lengths;
+    const int hand = h.side == Side::kLeft ? 0 : 1;
+    for (const DbSegment& seg : c.segments) {
+      if (seg.hand != hand) continue;
+      ++count[seg.interaction() ? c.classes[seg.class_id].name : std::string("(free)")];
+      lengths.push_back(seg.length());
+    }
+    absl::StrAppend(&s, "    segments:");
+    for (const auto& [k, n] : count) absl::StrAppend(&s, " ", k, " ", n);
+    const Summary l = Summarize(lengths);
+    absl::StrAppend(&s, absl::StrFormat("\n    segment length (frames): mean %.1f, median %.0f, max %.0f\n",
+                                        l.mean, l.p50, l.max));
+    for (size_t k = 0; k < c.classes.size(); ++k) {
+      const DbVariant& v = h.variants[k];
+      std::vector<double> change(v.change.begin(), v.change.end());
+      std::vector<double> before(v.depth_before.begin(), v.depth_before.end());
+      std::vector<double> after(v.depth_after.begin(), v.depth_after.end());
+      if (change.empty()) continue;
+      absl::StrAppend(
+          &s, absl::StrFormat("    variant %-10s change mean %.3f; depth p95 before %.1f mm, "
+                              "after %.1f mm\n",
+                              c.classes[k].name, Summarize(change).mean,
+                              1000 * Percentile(before, 95), 1000 * Percentile(after, 95)));
+    }
+  }
+  absl::StrAppend(&s, "  features: ", c.features.ToJson(), "\n  index: ");
+  absl::StrAppend(&s, "backend ", c.knn.backend == KnnParams::kExact    ? "exact"
+                                  : c.knn.backend == KnnParams::kKdTree ? "kdtree"
+                                                                        : "kmeans",
+                  ", trees ", c.knn.trees, ", checks ", c.knn.checks, "\n");
+  for (const DbPartition& p : c.partitions) {
+    absl::StrAppend(&s, absl::StrFormat("    %-18s %6d segments, %2d dims (%.1f%% of variance)\n",
+                                        p.name(), p.segments.size(), p.projection.dim,
+                                        100 * p.projection.kept_variance));
+  }
+  return s;
+}
+
+int RunInspect(const std::string& path) {
+  auto db = Database::Open(path);
+  if (!db.ok()) {
+    std::fprintf(stderr, "fingersynth-ingest: %s\n", db.status().ToString().c_str());
+    return 1;
+  }
+  std::printf("%s", Describe(**db).c_str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace fingersynth::ingest
+
+int main(int argc, char** argv) {
+  CLI::App app{"fingersynth-ingest: build the finger-motion database from a capture manifest"};
+  app.require_subcommand(1);
+  std::string manifest, out, inspect_path;
+  int jobs = 0;
+  bool quiet = false;
+  std::vector<std::string> exclude;
+  CLI::App* build = app.add_subcommand("build", "segment, correct per class, index, write db.h5");
+  build->add_option("--manifest", manifest, "manifest JSON (schemas/manifest.schema.json)")
+      ->required();
+  build->add_option("--out", out, "database file to write (atomically)")->required();
+  build->add_option("--jobs", jobs, "worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
+  build->add_option("--exclude", exclude, "leave a take out (by name; repeatable)");
+  build->add_flag("--quiet", quiet, "no progress and no summary");
+  CLI::App* inspect = app.add_subcommand("inspect", "describe a database file");
+  inspect->add_option("database", inspect_path, "db.h5")->required();
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  if (*build) return fingersynth::ingest::RunBuild(manifest, out, jobs, exclude, quiet);
+  return fingersynth::ingest::RunInspect(inspect_path);
+}
