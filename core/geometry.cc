@@ -468,7 +468,8 @@ MeshGeometry::MeshGeometry(TriangleMesh mesh)
 
 MeshGeometry::~MeshGeometry() = default;
 
-absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(TriangleMesh mesh) {
+absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
+    TriangleMesh mesh, const GeometryOptions& geometry_options) {
   const std::string name = mesh.source.empty() ? std::string("<mesh>") : mesh.source;
   if (mesh.faces.empty())
     return absl::InvalidArgumentError(absl::StrCat(name, ": mesh has no faces"));
@@ -482,8 +483,17 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(Triangle
   const int dropped_before = mesh.dropped_degenerate_faces;
   FS_RETURN_IF_ERROR(FinalizeMesh(&mesh, options));
   mesh.dropped_degenerate_faces += dropped_before;
+  if (geometry_options.distance_grid) {
+    FS_RETURN_IF_ERROR(WithContext(geometry_options.grid.Validate(), name));
+  }
   try {
-    return std::shared_ptr<const MeshGeometry>(new MeshGeometry(std::move(mesh)));
+    std::unique_ptr<MeshGeometry> g(new MeshGeometry(std::move(mesh)));
+    if (geometry_options.distance_grid) {
+      const MeshGeometry* raw = g.get();
+      g->grid_ = DistanceGrid::Build([raw](const Vec3& p) { return raw->SignedDistance(p); },
+                                     g->bounds_, geometry_options.grid);
+    }
+    return std::shared_ptr<const MeshGeometry>(std::move(g));
   } catch (const std::bad_alloc&) {
     return absl::ResourceExhaustedError(
         absl::StrCat(name, ": out of memory building the AABB tree"));
@@ -561,12 +571,26 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
   const int samples = point ? 1 : std::clamp(options.samples, 2, 1000);
   const int refine_steps = point ? 0 : std::clamp(options.refine_steps, 0, 200);
 
+  // Signed distance at an axis point: the grid far from the capsule's surface, else exact.
+  const DistanceGrid* grid = grid_.get();
+  const double band = grid != nullptr ? grid->error_bound() : 0.0;
+  int hint = -1;
+  auto sample = [&](const Vec3& p, SurfacePoint* sp) {
+    double v = 0;
+    if (grid != nullptr && grid->Lookup(p, &v) && std::abs(v - radius) > band) {
+      sp->signed_distance = v;
+      sp->face = -1;
+      return;
+    }
+    *sp = impl_->Query(p, mesh_, hint);
+    if (sp->face >= 0) hint = sp->face;
+  };
   SurfacePoint best, trial;
   double best_s = 0, best_sd = kInf;
   int best_i = 0;
   for (int i = 0; i < samples; ++i) {
     const double s = samples == 1 ? 0.0 : static_cast<double>(i) / (samples - 1);
-    trial = impl_->Query(a + s * axis, mesh_, trial.face);
+    sample(a + s * axis, &trial);
     if (trial.signed_distance < best_sd) {
       best_sd = trial.signed_distance;
       best = trial;
@@ -585,7 +609,7 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
     const double right = hi - mid, left = mid - lo;
     if (right <= 1e-12 && left <= 1e-12) break;
     const double x = right >= left ? mid + kGolden * right : mid - kGolden * left;
-    trial = impl_->Query(a + x * axis, mesh_, best.face);
+    sample(a + x * axis, &trial);
     if (trial.signed_distance < best_sd) {
       (x > mid ? lo : hi) = mid;
       mid = x;
@@ -594,6 +618,14 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
     } else {
       (x > mid ? hi : lo) = x;
     }
+  }
+  if (best.face < 0 && best_sd < radius) {
+    // A penetration found on the grid: the depth, closest point and normal come from the tree.
+    best = impl_->Query(a + mid * axis, mesh_, hint);
+    best_sd = best.signed_distance;
+  } else if (best.face < 0) {
+    best.closest = a + mid * axis;
+    best.normal = Vec3::UnitZ();
   }
   out.s = mid;
   out.axis_point = a + mid * axis;

@@ -30,6 +30,7 @@
 
 #include <memory>
 
+#include "core/distance_grid.h"
 #include "core/math.h"
 #include "core/mesh.h"
 #include "core/status.h"
@@ -66,10 +67,23 @@ struct CapsuleQueryOptions {
   absl::Status Validate() const;
 };
 
+struct GeometryOptions {
+  // Also build a signed-distance grid (core/distance_grid.h) that answers the far-field capsule
+  // samples: a sample whose grid value is farther than the grid's error bound from the capsule's
+  // surface (|sd − r| > h√3) takes the grid value, every other sample the exact tree query. Exact
+  // near contact, ~20× cheaper away from it; for meshes that take many capsule queries (the
+  // canonical meshes of ingest's corrected variants).
+  bool distance_grid = false;
+  DistanceGridOptions grid;
+};
+
 class MeshGeometry {
  public:
   // Builds the search structures. Fails on an empty or invalid mesh.
-  static absl::StatusOr<std::shared_ptr<const MeshGeometry>> Build(TriangleMesh mesh);
+  static absl::StatusOr<std::shared_ptr<const MeshGeometry>> Build(
+      TriangleMesh mesh, const GeometryOptions& options = {});
+  // The distance grid, when built (null otherwise).
+  const DistanceGrid* grid() const { return grid_.get(); }
   ~MeshGeometry();
   MeshGeometry(const MeshGeometry&) = delete;
   MeshGeometry& operator=(const MeshGeometry&) = delete;
@@ -83,7 +97,10 @@ class MeshGeometry {
   double SignedDistance(const Vec3& p) const { return Query(p).signed_distance; }
   // Inside test: exact for closed meshes, pseudo-normal sign for open ones.
   bool Inside(const Vec3& p) const;
-  // Capsule with axis a→b and radius r. Uses the bounding box to skip far capsules cheaply (then
+  // Capsule with axis a→b and radius r. With a distance grid, axis samples far from contact are
+  // answered by the grid (see GeometryOptions); when the deepest sample came from the grid and
+  // the capsule does not penetrate, surface.face is -1 and surface.closest / normal are not
+  // computed; a penetrating result is always re-queried exactly. Uses the bounding box to skip far capsules cheaply (then
   // depth = 0 and clearance is a lower bound: the distance to the box minus r; s and axis_point are
   // the axis point nearest the box and surface.face is -1). Options out of range are clamped
   // (samples to [2, 1000], refine_steps to [0, 200]). Non-finite a, b or r, or r < 0, give depth =
@@ -97,6 +114,7 @@ class MeshGeometry {
   TriangleMesh mesh_;
   Eigen::AlignedBox3d bounds_;
   std::unique_ptr<Impl> impl_;
+  std::unique_ptr<const DistanceGrid> grid_;
 };
 
 }  // namespace fingersynth

@@ -400,8 +400,11 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   for (const ManifestClass& mc : manifest.classes) {
     MeshLoadOptions mo;
     mo.unit_scale = mc.unit_scale;
-    FS_ASSIGN_OR_RETURN(auto g, WithContext(mesh_cache.Get(mc.mesh, mo),
-                                            manifest.path + ": classes." + mc.name));
+    const std::string where = manifest.path + ": classes." + mc.name;
+    FS_ASSIGN_OR_RETURN(TriangleMesh mesh, WithContext(LoadMesh(mc.mesh, mo), where));
+    GeometryOptions geo = params.canonical_geometry;
+    geo.grid.threads = options.jobs;
+    FS_ASSIGN_OR_RETURN(auto g, WithContext(MeshGeometry::Build(std::move(mesh), geo), where));
     ClassGeometry cg{g, g->bounds().center()};
     classes.push_back(cg);
     c.classes.push_back({mc.name, mc.mesh_as_written, {cg.centre.x(), cg.centre.y(), cg.centre.z()}});

@@ -35,6 +35,7 @@ absl::Status BuildParams::Validate() const {
   FS_RETURN_IF_ERROR(WithContext(hand_model.Validate(), "build.hand_model"));
   FS_RETURN_IF_ERROR(WithContext(features.Validate(), "build.features"));
   FS_RETURN_IF_ERROR(WithContext(knn.Validate(), "build.index"));
+  FS_RETURN_IF_ERROR(WithContext(canonical_geometry.grid.Validate(), "build.distance_grid"));
   if (variant_stride < 1 || variant_stride > 64) {
     return absl::InvalidArgumentError("build.variant_stride must be in [1, 64]");
   }
@@ -85,7 +86,12 @@ std::string BuildParams::ToJson() const {
         {"seed", knn.seed},
         {"branching", knn.branching},
         {"iterations", knn.iterations}}},
-      {"variant_stride", variant_stride}};
+      {"variant_stride", variant_stride},
+      {"distance_grid",
+       {{"enabled", canonical_geometry.distance_grid},
+        {"cell_m", canonical_geometry.grid.cell_m},
+        {"margin_m", canonical_geometry.grid.margin_m},
+        {"max_points", canonical_geometry.grid.max_points}}}};
   return j.dump(2);
 }
 
@@ -194,6 +200,18 @@ absl::StatusOr<BuildParams> ParseBuildParams(const nlohmann::json& build,
     }
   }
   FS_RETURN_IF_ERROR(f.Integer("variant_stride", &p.variant_stride, 1, 64));
+  {
+    FS_ASSIGN_OR_RETURN(const nlohmann::json* o, f.Object("distance_grid"));
+    if (o != nullptr) {
+      JsonFields g(*o, f.Context("distance_grid"));
+      GeometryOptions& geo = p.canonical_geometry;
+      FS_RETURN_IF_ERROR(g.Bool("enabled", &geo.distance_grid));
+      FS_RETURN_IF_ERROR(g.Number("cell_m", &geo.grid.cell_m, 1e-5, 1));
+      FS_RETURN_IF_ERROR(g.Number("margin_m", &geo.grid.margin_m, 0, 1));
+      FS_RETURN_IF_ERROR(g.Integer("max_points", &geo.grid.max_points, 8, 1 << 28));
+      FS_RETURN_IF_ERROR(g.Finish());
+    }
+  }
   FS_RETURN_IF_ERROR(f.Finish());
   FS_RETURN_IF_ERROR(WithContext(p.Validate(), context));
   return p;

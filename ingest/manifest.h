@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "core/correction.h"
+#include "core/geometry.h"
 #include "core/hand_model.h"
 #include "core/json_util.h"
 #include "core/segmentation.h"
@@ -41,6 +42,9 @@ struct BuildParams {
   // the rotations in between are interpolated (slerp) from the two neighbouring corrected frames;
   // 1 = every frame (exact). ≥ 1.
   int variant_stride = 1;
+  // The canonical meshes the variants are corrected against get a signed-distance grid (exact near
+  // contact, see GeometryOptions); distance_grid = false corrects with the exact tree alone.
+  GeometryOptions canonical_geometry = {true, {}};
 
   absl::Status Validate() const;
   // Effective parameters (all defaults filled in) as JSON, as stored in the database.

@@ -1,0 +1,108 @@
+#include "core/distance_grid.h"
+
+#include <algorithm>
+#include <cmath>
+#include <thread>
+
+namespace fingersynth {
+
+absl::Status DistanceGridOptions::Validate() const {
+  if (!(cell_m > 0) || !std::isfinite(cell_m)) {
+    return absl::InvalidArgumentError("distance grid cell_m must be > 0");
+  }
+  if (!(margin_m >= 0) || !std::isfinite(margin_m)) {
+    return absl::InvalidArgumentError("distance grid margin_m must be ≥ 0");
+  }
+  if (max_points < 8) return absl::InvalidArgumentError("distance grid max_points must be ≥ 8");
+  if (threads < 0) return absl::InvalidArgumentError("distance grid threads must be ≥ 0");
+  return absl::OkStatus();
+}
+
+std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
+    const std::function<double(const Vec3&)>& signed_distance, const Eigen::AlignedBox3d& bounds,
+    const DistanceGridOptions& options) {
+  std::unique_ptr<DistanceGrid> g(new DistanceGrid());
+  const Vec3 lo = bounds.min() - Vec3::Constant(options.margin_m);
+  const Vec3 extent = bounds.sizes() + Vec3::Constant(2 * options.margin_m);
+  // The finest cell that keeps the corner count within max_points.
+  double cell = options.cell_m;
+  for (;;) {
+    const Eigen::Vector3d n = (extent / cell).array().ceil() + 1;
+    if (n.prod() <= options.max_points) break;
+    cell *= 1.1;
+  }
+  g->cell_ = cell;
+  g->inv_cell_ = 1.0 / cell;
+  g->error_bound_ = cell * std::sqrt(3.0);
+  for (int d = 0; d < 3; ++d) g->n_[d] = static_cast<int>(std::ceil(extent[d] / cell)) + 1;
+  g->box_ = Eigen::AlignedBox3d(lo, lo + (g->n_.cast<double>() - Vec3::Ones()) * cell);
+  const int nx = g->n_.x(), ny = g->n_.y(), nz = g->n_.z();
+  g->values_.resize(static_cast<size_t>(nx) * ny * nz);
+  const int threads = std::max(
+      1, std::min(nz, options.threads > 0 ? options.threads
+                                          : static_cast<int>(std::thread::hardware_concurrency())));
+  auto fill = [&](int t) {
+    for (int z = t; z < nz; z += threads) {
+      for (int y = 0; y < ny; ++y) {
+        for (int x = 0; x < nx; ++x) {
+          const Vec3 p = lo + Vec3(x, y, z) * cell;
+          g->values_[(static_cast<size_t>(z) * ny + y) * nx + x] =
+              static_cast<float>(signed_distance(p));
+        }
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(fill, t);
+  fill(0);
+  for (std::thread& t : pool) t.join();
+  // Reliability per cell: corners pairwise Lipschitz (within the cell diagonal of each other) and
+  // finite.
+  const int cx = nx - 1, cy = ny - 1, cz = nz - 1;
+  g->reliable_.assign(static_cast<size_t>(std::max(cx, 0)) * std::max(cy, 0) * std::max(cz, 0), 0);
+  const double slack = g->error_bound_ * 1.0001 + 1e-7;
+  for (int z = 0; z < cz; ++z) {
+    for (int y = 0; y < cy; ++y) {
+      for (int x = 0; x < cx; ++x) {
+        float mn = INFINITY, mx = -INFINITY;
+        bool finite = true;
+        for (int c = 0; c < 8; ++c) {
+          const float v = g->values_[(static_cast<size_t>(z + (c >> 2)) * ny + y + ((c >> 1) & 1)) * nx +
+                                     x + (c & 1)];
+          finite = finite && std::isfinite(v);
+          mn = std::min(mn, v);
+          mx = std::max(mx, v);
+        }
+        g->reliable_[(static_cast<size_t>(z) * cy + y) * cx + x] = finite && (mx - mn) <= slack;
+      }
+    }
+  }
+  return g;
+}
+
+bool DistanceGrid::Lookup(const Vec3& p, double* value) const {
+  const Vec3 u = (p - box_.min()) * inv_cell_;
+  const int nx = n_.x(), ny = n_.y();
+  int i[3];
+  double f[3];
+  for (int d = 0; d < 3; ++d) {
+    if (!(u[d] >= 0) || u[d] > n_[d] - 1) return false;  // also rejects NaN
+    i[d] = std::min(static_cast<int>(u[d]), n_[d] - 2);
+    f[d] = u[d] - i[d];
+  }
+  const int cx = nx - 1, cy = ny - 1;
+  if (!reliable_[(static_cast<size_t>(i[2]) * cy + i[1]) * cx + i[0]]) return false;
+  const size_t base = (static_cast<size_t>(i[2]) * ny + i[1]) * nx + i[0];
+  const size_t sy = nx, sz = static_cast<size_t>(nx) * ny;
+  const double c00 = values_[base] + f[0] * (values_[base + 1] - values_[base]);
+  const double c10 = values_[base + sy] + f[0] * (values_[base + sy + 1] - values_[base + sy]);
+  const double c01 = values_[base + sz] + f[0] * (values_[base + sz + 1] - values_[base + sz]);
+  const double c11 =
+      values_[base + sy + sz] + f[0] * (values_[base + sy + sz + 1] - values_[base + sy + sz]);
+  const double c0 = c00 + f[1] * (c10 - c00);
+  const double c1 = c01 + f[1] * (c11 - c01);
+  *value = c0 + f[2] * (c1 - c0);
+  return true;
+}
+
+}  // namespace fingersynth

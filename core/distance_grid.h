@@ -1,0 +1,57 @@
+// A regular grid of signed distances over a mesh's bounding box (plus a margin), looked up by
+// trilinear interpolation: the cheap far-field of capsule queries (DESIGN: "a signed-distance grid
+// per collider ... with the tree as the exact reference").
+//
+// Error bound: signed distance to a closed surface is 1-Lipschitz, so the trilinear interpolant of
+// exact corner values differs from the exact value by at most the cell diagonal h√3
+// (error_bound()). Cells whose corners violate the Lipschitz condition (sign flips of an open
+// mesh's pseudo-normal sign, numerical trouble) are marked unreliable and Lookup() refuses them, as
+// it refuses points outside the grid; callers then fall back to the exact query.
+//
+// Built once per mesh (in parallel over slabs), immutable afterwards; Lookup is thread-safe.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <functional>
+#include <memory>
+#include <vector>
+
+#include "core/math.h"
+#include "core/status.h"
+
+namespace fingersynth {
+
+struct DistanceGridOptions {
+  double cell_m = 0.002;    // finest cell size (metres), > 0
+  double margin_m = 0.03;   // grid extends this far beyond the mesh's bounding box (metres), ≥ 0
+  // Upper bound on grid corners; coarser cells are used for large meshes (a table) to stay
+  // within it. ≥ 8.
+  int max_points = 1 << 19;
+  int threads = 0;  // build threads; 0 = hardware concurrency
+  absl::Status Validate() const;
+};
+
+class DistanceGrid {
+ public:
+  // `signed_distance` must be thread-safe (it is called from `threads` threads).
+  static std::unique_ptr<const DistanceGrid> Build(
+      const std::function<double(const Vec3&)>& signed_distance, const Eigen::AlignedBox3d& bounds,
+      const DistanceGridOptions& options);
+
+  // Trilinear signed distance at p; false outside the grid or in an unreliable cell.
+  bool Lookup(const Vec3& p, double* value) const;
+  double cell() const { return cell_; }
+  double error_bound() const { return error_bound_; }
+  const Eigen::AlignedBox3d& box() const { return box_; }
+  long num_points() const { return static_cast<long>(values_.size()); }
+
+ private:
+  DistanceGrid() = default;
+  Eigen::AlignedBox3d box_;
+  double cell_ = 0, inv_cell_ = 0, error_bound_ = 0;
+  Eigen::Vector3i n_ = Eigen::Vector3i::Zero();  // corners per axis
+  std::vector<float> values_;                    // n.x × n.y × n.z, x fastest
+  std::vector<uint8_t> reliable_;                // per cell (n−1 per axis), 1 = Lipschitz-consistent
+};
+
+}  // namespace fingersynth
