@@ -32,4 +32,4 @@ add_test(NAME schemas_validate_examples
                  $<TARGET_FILE:fingersynth-democap>)
 fingersynth_add_tests(democap fingersynth::democap nlohmann_json::nlohmann_json)
 fingersynth_add_tests(stack flann::flann_cpp HDF5::HDF5 gRPC::grpc++ protobuf::libprotobuf)
-fingersynth_add_tests(index fingersynth::index)
+fingersynth_add_tests(index fingersynth::index HDF5::HDF5)
