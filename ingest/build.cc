@@ -5,6 +5,7 @@
 #include <chrono>
 #include <ctime>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <thread>
 
@@ -138,12 +139,16 @@ void CorrectSegment(const Take& take, int h, const HandModel& model, const Segme
   hand->variant_rows += len;
 }
 
-absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestTake& mt,
-                                       const std::vector<ClassGeometry>& classes,
-                                       MeshCache* mesh_cache) {
-  const BuildParams& params = manifest.build;
-  TakeResult out;
-  auto t0 = Clock::now();
+struct LoadedTake {
+  std::unique_ptr<Take> take;
+  std::vector<HandModel> models;
+  double seconds = 0;
+};
+
+// Loads a take and builds its hand models; checks what can be checked before the expensive work.
+absl::StatusOr<LoadedTake> LoadForBuild(const Manifest& manifest, const ManifestTake& mt,
+                                        MeshCache* mesh_cache) {
+  const auto t0 = Clock::now();
   TakeLoadOptions load_options;
   load_options.mesh_cache = mesh_cache;
   absl::StatusOr<Take> loaded =
@@ -151,31 +156,62 @@ absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestT
           ? LoadTake(mt.file, load_options)
           : ParseTake(mt.inline_json, mt.name, manifest.base_dir, load_options);
   if (!loaded.ok()) return loaded.status();
-  const Take& take = *loaded;
+  LoadedTake out;
+  out.take = std::make_unique<Take>(*std::move(loaded));
+  const Take& take = *out.take;
   if (take.num_frames() < 2) {
     return absl::InvalidArgumentError(mt.name + ": a take needs at least 2 frames");
   }
-  out.take = {take.name, mt.file.empty() ? mt.name : mt.file, take.num_frames(),
-              take.frame_time()};
-  std::vector<HandModel> models;
-  for (size_t h = 0; h < take.hands.size(); ++h) {
-    const TakeHand& th = take.hands[h];
+  bool sides[2] = {false, false};
+  for (const TakeHand& th : take.hands) {
+    const int side = th.side == Side::kLeft ? 0 : 1;
+    if (sides[side]) {
+      return absl::InvalidArgumentError(absl::StrCat(mt.name, ": two ", SideName(th.side), " hands"));
+    }
+    sides[side] = true;
     FS_ASSIGN_OR_RETURN(HandModel model,
                         WithContext(HandModel::Build(take.motion_of(th).skeleton(), th.resolved,
-                                                     params.hand_model),
+                                                     manifest.build.hand_model),
                                     absl::StrCat(mt.name, ": ", SideName(th.side), " hand")));
-    models.push_back(std::move(model));
+    out.models.push_back(std::move(model));
   }
-  out.times.load += Since(t0);
+  for (const Collider& c : take.colliders) {
+    if (manifest.FindClass(c.class_name) < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(mt.name, ": collider \"", c.name, "\" has class \"", c.class_name,
+                       "\", which is not in the manifest's class catalog"));
+    }
+  }
+  out.seconds = Since(t0);
+  return out;
+}
+
+std::array<int, kNumFingers> ChainLengths(const TakeHand& th) {
+  std::array<int, kNumFingers> out{};
+  for (int f = 0; f < kNumFingers; ++f) out[f] = static_cast<int>(th.resolved.fingers[f].size());
+  return out;
+}
+
+std::string ChainText(const std::array<int, kNumFingers>& a) {
+  return absl::StrCat("[", a[0], ",", a[1], ",", a[2], ",", a[3], ",", a[4], "]");
+}
+
+absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestTake& mt,
+                                       const LoadedTake& loaded,
+                                       const std::vector<ClassGeometry>& classes) {
+  const BuildParams& params = manifest.build;
+  TakeResult out;
+  const Take& take = *loaded.take;
+  const std::vector<HandModel>& models = loaded.models;
+  out.take = {take.name, mt.file.empty() ? mt.name : mt.file, take.num_frames(),
+              take.frame_time()};
+  out.times.load = loaded.seconds;
+  auto t0 = Clock::now();
 
   for (size_t h = 0; h < take.hands.size(); ++h) {
     const TakeHand& th = take.hands[h];
     const int side = th.side == Side::kLeft ? 0 : 1;
     HandResult& hand = out.hands[side];
-    if (hand.present) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(mt.name, ": two ", SideName(th.side), " hands"));
-    }
     hand.present = true;
     const Motion& motion = take.motion_of(th);
     const Skeleton& skel = motion.skeleton();
@@ -196,17 +232,8 @@ absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestT
                                                 params.segmentation),
                                     absl::StrCat(mt.name, ": ", SideName(th.side), " hand")));
     for (const Segment& s : hand.segments) {
-      int cls = -1;
-      if (s.interaction()) {
-        const Collider& c = take.colliders[s.collider];
-        cls = manifest.FindClass(c.class_name);
-        if (cls < 0) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              mt.name, ": collider \"", c.name, "\" has class \"", c.class_name,
-              "\", which is not in the manifest's class catalog"));
-        }
-      }
-      hand.segment_class.push_back(cls);
+      hand.segment_class.push_back(
+          s.interaction() ? manifest.FindClass(take.colliders[s.collider].class_name) : -1);
     }
     out.times.segment += Since(t0);
 
@@ -281,13 +308,7 @@ absl::Status Append(const TakeResult& r, int take_index, const std::string& take
       h.rest_offsets = hr.rest_offsets;
       h.variants.resize(c->classes.size());
     } else if (h.chain_lengths != hr.chain_lengths) {
-      auto text = [](const std::array<int, kNumFingers>& a) {
-        return absl::StrCat("[", a[0], ",", a[1], ",", a[2], ",", a[3], ",", a[4], "]");
-      };
-      return absl::InvalidArgumentError(absl::StrCat(
-          take_name, ": the ", SideName(h.side), " hand's finger chains have ",
-          text(hr.chain_lengths), " joints, the database's ", text(h.chain_lengths),
-          " (one joint layout per side; retarget the take first)"));
+      return absl::InternalError(take_name + ": hand layout changed after the checks");
     }
     const int num_joints = h.num_joints();
     const int row0 = h.num_frames();
@@ -425,56 +446,105 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   jobs = std::clamp(jobs, 1, std::max(1, static_cast<int>(selected.size())));
   rep.jobs = jobs;
 
-  std::vector<absl::StatusOr<TakeResult>> results(selected.size(),
-                                                  absl::UnknownError("not processed"));
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
-  std::atomic<long> done{0};
-  Progress progress("ingest", static_cast<long>(selected.size()));
-  auto worker = [&]() {
-    for (;;) {
-      const size_t i = next.fetch_add(1);
-      if (i >= selected.size() || failed.load()) return;
-      results[i] = ProcessTake(manifest, *selected[i], classes, &mesh_cache);
-      if (!results[i].ok()) {
-        failed.store(true);
-        continue;
+  // Runs fn(i) for i in [0, n) on `jobs` threads; stops handing out work after a failure.
+  auto parallel = [jobs](size_t n, const std::function<bool(size_t)>& fn) {
+    std::atomic<size_t> next{0};
+    std::atomic<bool> failed{false};
+    auto worker = [&]() {
+      for (;;) {
+        const size_t i = next.fetch_add(1);
+        if (i >= n || failed.load()) return;
+        if (!fn(i)) failed.store(true);
       }
-      const TakeSummary& s = results[i]->summary;
-      const long d = ++done;
-      if (options.progress) {
-        progress.Message(absl::StrFormat("  [%3d/%d] %-28s %6d frames %4d segments (%d interaction) %6.2f s",
-                                         d, selected.size(), s.name, s.frames, s.segments,
-                                         s.interaction_segments, s.seconds));
-        progress.Update(d, s.name);
-      }
-    }
+    };
+    std::vector<std::thread> threads;
+    for (int j = 1; j < jobs; ++j) threads.emplace_back(worker);
+    worker();
+    for (std::thread& t : threads) t.join();
   };
-  std::vector<std::thread> threads;
-  for (int j = 0; j < jobs; ++j) threads.emplace_back(worker);
-  for (std::thread& t : threads) t.join();
-  progress.Finish();
 
-  for (size_t i = 0; i < results.size(); ++i) {
-    if (!results[i].ok() && !absl::IsUnknown(results[i].status())) return results[i].status();
+  // Phase 1: load every take and check what can be checked cheaply (in manifest order, so the
+  // first error reported does not depend on the number of jobs).
+  std::vector<absl::StatusOr<LoadedTake>> loaded;
+  loaded.reserve(selected.size());
+  for (size_t i = 0; i < selected.size(); ++i) loaded.emplace_back(absl::UnknownError("not loaded"));
+  parallel(selected.size(), [&](size_t i) {
+    loaded[i] = LoadForBuild(manifest, *selected[i], &mesh_cache);
+    return loaded[i].ok();
+  });
+  for (const auto& l : loaded) {
+    if (!l.ok() && !absl::IsUnknown(l.status())) return l.status();
   }
-  // Assemble in manifest order.
+  std::vector<size_t> included;
   std::vector<std::string> names;
-  for (size_t i = 0; i < results.size(); ++i) {
-    if (!results[i].ok()) return results[i].status();
-    const TakeResult& r = *results[i];
-    if (std::find(options.exclude_takes.begin(), options.exclude_takes.end(), r.take.name) !=
+  std::array<std::optional<std::array<int, kNumFingers>>, 2> layout;
+  std::array<std::string, 2> layout_from;
+  for (size_t i = 0; i < loaded.size(); ++i) {
+    const Take& take = *loaded[i]->take;
+    if (std::find(options.exclude_takes.begin(), options.exclude_takes.end(), take.name) !=
         options.exclude_takes.end()) {
+      names.push_back(take.name);
       continue;
     }
-    if (std::find(names.begin(), names.end(), r.take.name) != names.end()) {
+    if (std::find(names.begin(), names.end(), take.name) != names.end()) {
       return absl::InvalidArgumentError(
-          absl::StrCat(selected[i]->name, ": take name \"", r.take.name, "\" is used twice"));
+          absl::StrCat(selected[i]->name, ": take name \"", take.name, "\" is used twice"));
     }
-    names.push_back(r.take.name);
+    names.push_back(take.name);
+    for (const TakeHand& th : take.hands) {
+      const int side = th.side == Side::kLeft ? 0 : 1;
+      const auto chains = ChainLengths(th);
+      if (!layout[side]) {
+        layout[side] = chains;
+        layout_from[side] = selected[i]->name;
+      } else if (*layout[side] != chains) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            selected[i]->name, ": the ", SideName(th.side), " hand's finger chains have ",
+            ChainText(chains), " joints, those of ", layout_from[side], " ",
+            ChainText(*layout[side]), " (one joint layout per side; retarget the take first)"));
+      }
+    }
+    included.push_back(i);
+  }
+  for (const std::string& x : options.exclude_takes) {
+    if (std::find(names.begin(), names.end(), x) == names.end()) {
+      return absl::InvalidArgumentError("--exclude: no take named \"" + x + "\"");
+    }
+  }
+  if (included.empty()) return absl::InvalidArgumentError("every take was excluded");
+
+  // Phase 2: segment, features, corrected variants.
+  std::vector<absl::StatusOr<TakeResult>> results(included.size(),
+                                                  absl::UnknownError("not processed"));
+  std::atomic<long> done{0};
+  Progress progress("ingest", static_cast<long>(included.size()));
+  parallel(included.size(), [&](size_t n) {
+    const size_t i = included[n];
+    results[n] = ProcessTake(manifest, *selected[i], *loaded[i], classes);
+    loaded[i]->take.reset();  // the take's motions are no longer needed
+    if (!results[n].ok()) return false;
+    const TakeSummary& s = results[n]->summary;
+    const long d = ++done;
+    if (options.progress) {
+      progress.Message(
+          absl::StrFormat("  [%3d/%d] %-28s %6d frames %4d segments (%d interaction) %6.2f s", d,
+                          included.size(), s.name, s.frames, s.segments, s.interaction_segments,
+                          s.seconds));
+      progress.Update(d, s.name);
+    }
+    return true;
+  });
+  progress.Finish();
+  for (const auto& r : results) {
+    if (!r.ok() && !absl::IsUnknown(r.status())) return r.status();
+  }
+  // Assemble in manifest order.
+  for (size_t n = 0; n < results.size(); ++n) {
+    if (!results[n].ok()) return results[n].status();
+    const TakeResult& r = *results[n];
     const int take_index = static_cast<int>(c.takes.size());
     c.takes.push_back(r.take);
-    FS_RETURN_IF_ERROR(Append(r, take_index, selected[i]->name, &c));
+    FS_RETURN_IF_ERROR(Append(r, take_index, selected[included[n]]->name, &c));
     rep.takes.push_back(r.summary);
     rep.times.load += r.times.load;
     rep.times.segment += r.times.segment;
@@ -483,14 +553,6 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
     for (const HandResult& h : r.hands) rep.hand_frames += h.present ? r.take.frames : 0;
     rep.variant_frames += r.summary.variant_frames;
   }
-  for (const std::string& x : options.exclude_takes) {
-    if (std::find(names.begin(), names.end(), x) == names.end()) {
-      bool found = false;
-      for (const auto& r : results) found = found || (r.ok() && r->take.name == x);
-      if (!found) return absl::InvalidArgumentError("--exclude: no take named \"" + x + "\"");
-    }
-  }
-  if (c.takes.empty()) return absl::InvalidArgumentError("every take was excluded");
 
   const auto t0 = Clock::now();
   FS_RETURN_IF_ERROR(BuildPartitions(&c));

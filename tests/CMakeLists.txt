@@ -33,3 +33,7 @@ add_test(NAME schemas_validate_examples
 fingersynth_add_tests(democap fingersynth::democap nlohmann_json::nlohmann_json)
 fingersynth_add_tests(stack flann::flann_cpp HDF5::HDF5 gRPC::grpc++ protobuf::libprotobuf)
 fingersynth_add_tests(index fingersynth::index HDF5::HDF5)
+fingersynth_add_tests(ingest fingersynth::ingest fingersynth::democap nlohmann_json::nlohmann_json)
+target_compile_definitions(ingest_build_test PRIVATE
+  FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>")
+add_dependencies(ingest_build_test fingersynth-ingest)
