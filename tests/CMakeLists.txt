@@ -19,8 +19,10 @@ function(fingersynth_add_tests layer)
     set(target ${layer}_${name})
     add_executable(${target} ${src})
     target_link_libraries(${target} PRIVATE fingersynth_test_support ${ARGN})
+    # Extra test properties for one target: set <target>_PROPERTIES before the call.
     gtest_discover_tests(${target} DISCOVERY_MODE PRE_TEST
-                         PROPERTIES ENVIRONMENT "FINGERSYNTH_DATA_DIR=${FINGERSYNTH_DATA_DIR}")
+                         PROPERTIES ENVIRONMENT "FINGERSYNTH_DATA_DIR=${FINGERSYNTH_DATA_DIR}"
+                                    ${${target}_PROPERTIES})
   endforeach()
 endfunction()
 
@@ -33,6 +35,14 @@ add_test(NAME schemas_validate_examples
 fingersynth_add_tests(democap fingersynth::democap nlohmann_json::nlohmann_json)
 fingersynth_add_tests(stack flann::flann_cpp HDF5::HDF5 gRPC::grpc++ protobuf::libprotobuf)
 fingersynth_add_tests(index fingersynth::index HDF5::HDF5)
+# The full demo database (135 takes), built once by a ctest fixture for the tests that need it.
+set(FINGERSYNTH_DEMO_DIR "${PROJECT_BINARY_DIR}/test_out/democap")
+set(FINGERSYNTH_DEMO_DB "${PROJECT_BINARY_DIR}/test_out/democap.h5")
+add_test(NAME ingest_demo_db_build
+         COMMAND sh -c "\"$<TARGET_FILE:fingersynth-democap>\" --out \"${FINGERSYNTH_DEMO_DIR}\" >/dev/null && \"$<TARGET_FILE:fingersynth-ingest>\" build --manifest \"${FINGERSYNTH_DEMO_DIR}/manifest.json\" --out \"${FINGERSYNTH_DEMO_DB}\" --jobs 2")
+set_tests_properties(ingest_demo_db_build PROPERTIES FIXTURES_SETUP demo_db TIMEOUT 600)
+set(ingest_demo_db_test_PROPERTIES FIXTURES_REQUIRED demo_db
+    ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}")
 fingersynth_add_tests(ingest fingersynth::ingest fingersynth::democap nlohmann_json::nlohmann_json)
 target_compile_definitions(ingest_build_test PRIVATE
   FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>")

@@ -1,0 +1,92 @@
+// The signed-distance grid: error bound against the analytic sphere, refusal outside, and capsule
+// queries that agree with the exact tree near contact.
+#include "core/distance_grid.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/geometry.h"
+#include "tests/core/test_skeletons.h"
+
+namespace fingersynth {
+namespace {
+
+TEST(DistanceGrid, TrilinearValuesStayWithinTheBoundOfTheAnalyticDistance) {
+  const double r = 0.05;
+  DistanceGridOptions o;
+  o.cell_m = 0.004;
+  o.margin_m = 0.02;
+  auto grid = DistanceGrid::Build([r](const Vec3& p) { return p.norm() - r; },
+                                  Eigen::AlignedBox3d(Vec3::Constant(-r), Vec3::Constant(r)), o);
+  EXPECT_NEAR(grid->cell(), 0.004, 1e-12);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(-0.07, 0.07);
+  double worst = 0;
+  int looked = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const Vec3 p(u(rng), u(rng), u(rng));
+    double v = 0;
+    if (!grid->Lookup(p, &v)) continue;
+    ++looked;
+    worst = std::max(worst, std::abs(v - (p.norm() - r)));
+  }
+  EXPECT_GT(looked, 15000);
+  EXPECT_LE(worst, grid->error_bound());
+  EXPECT_LT(worst, 0.25 * grid->error_bound());  // smooth surface: far below the worst case
+  double v = 0;
+  EXPECT_FALSE(grid->Lookup(Vec3(0.2, 0, 0), &v));
+  EXPECT_FALSE(grid->Lookup(Vec3(std::nan(""), 0, 0), &v));
+}
+
+TEST(DistanceGrid, CoarsensToStayWithinMaxPointsAndMarksBrokenCells) {
+  DistanceGridOptions o;
+  o.cell_m = 0.001;
+  o.margin_m = 0;
+  o.max_points = 20000;
+  // A function that jumps (like an open mesh's sign flip) across x = 0.
+  auto grid = DistanceGrid::Build([](const Vec3& p) { return p.x() < 0 ? -0.1 : 0.1; },
+                                  Eigen::AlignedBox3d(Vec3::Constant(-0.1), Vec3::Constant(0.1)), o);
+  EXPECT_LE(grid->num_points(), 20000);
+  EXPECT_GT(grid->cell(), 0.001);
+  double v = 0;
+  EXPECT_FALSE(grid->Lookup(Vec3(1e-4, 0.01, 0.01), &v));  // the cell across the jump
+  EXPECT_TRUE(grid->Lookup(Vec3(0.05, 0.01, 0.01), &v));
+  EXPECT_NEAR(v, 0.1, 1e-6);
+}
+
+TEST(DistanceGrid, CapsuleQueriesAgreeWithTheExactTree) {
+  const double r = 0.04;
+  auto exact = MeshGeometry::Build(testing::MakeSphereMesh(r));
+  GeometryOptions go;
+  go.distance_grid = true;
+  auto fast = MeshGeometry::Build(testing::MakeSphereMesh(r), go);
+  ASSERT_TRUE(exact.ok() && fast.ok());
+  ASSERT_NE((*fast)->grid(), nullptr);
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<double> u(-0.06, 0.06), rad(0.005, 0.012);
+  int penetrating = 0, disagree = 0;
+  double worst_depth = 0;
+  for (int i = 0; i < 5000; ++i) {
+    const Vec3 a(u(rng), u(rng), u(rng));
+    const Vec3 b = a + Vec3(u(rng), u(rng), u(rng)) * 0.5;
+    const double radius = rad(rng);
+    const CapsulePenetration e = (*exact)->Capsule(a, b, radius);
+    const CapsulePenetration f = (*fast)->Capsule(a, b, radius);
+    if (e.depth > 0) ++penetrating;
+    // Near contact the answer is exact; a capsule only the grid answers is clear by more than the
+    // grid's error bound, so penetration is never missed by more than the sampling itself.
+    if ((e.depth > 1e-4) != (f.depth > 1e-4) && std::abs(e.depth - f.depth) > 1e-4) ++disagree;
+    worst_depth = std::max(worst_depth, std::abs(e.depth - f.depth));
+    if (f.depth > 0) {
+      EXPECT_GE(f.surface.face, 0);  // penetrations carry the exact surface point
+      EXPECT_NEAR(f.surface.closest.norm(), r, 2e-3);
+    }
+  }
+  EXPECT_GT(penetrating, 500);
+  EXPECT_EQ(disagree, 0);
+  EXPECT_LT(worst_depth, 5e-4);
+}
+
+}  // namespace
+}  // namespace fingersynth
