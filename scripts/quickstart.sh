@@ -2,10 +2,9 @@
 # Quick start, first command: installs what is missing, builds, and runs the main job.
 #
 # What the main job is grows with the project (see README "Status"). Today: the demo capture session is
-# generated (out/democap) and two of its takes inspected; then the core library runs on real capture:
-# each ManipNet take in ../shared/data is inspected (hands, colliders, segmentation, the
-# capture's own finger penetration) and its captured fingers are collision-corrected against the object,
-# writing corrected BVH files and a JSON report per take under out/quickstart/.
+# generated (out/democap), one take inspected, and the demo database built from it with fingersynth-ingest
+# (out/democap.h5: segmentation, corrected variants per class, features, kNN index) and described; then the
+# same for the real ManipNet capture in ../shared/data (out/manipnet.h5).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install_deps.sh
@@ -19,19 +18,22 @@ if [ ! -f out/democap/manifest.json ]; then
   echo "[quickstart] generating the demo capture session (135 takes) in out/democap"
   "$DEMOCAP" --out out/democap
 fi
-for take in out/democap/takes/000_*.take.json out/democap/takes/001_*.take.json; do
+INGEST=${BUILD_DIR:-build}/ingest/fingersynth-ingest
+for take in out/democap/takes/000_*.take.json; do
   echo "[quickstart] inspect $take"
   "$BIN" inspect "$take"
 done
+echo "[quickstart] build the demo database (135 takes) -> out/democap.h5"
+"$INGEST" build --manifest out/democap/manifest.json --out out/democap.h5 --jobs "${JOBS:-$(nproc)}"
+"$INGEST" inspect out/democap.h5
 DATA=../shared/data/manipnet
 if [ ! -d "$DATA" ]; then
-  echo "[quickstart] ../shared/data is missing: built only (the embedded demo capture arrives with issue 3)."
+  echo "[quickstart] ../shared/data is missing: the ManipNet database is not built."
   exit 0
 fi
-for take in cup1 mug1 cube_med2 cyl_med3; do
-  echo "[quickstart] inspect $take"
-  "$BIN" inspect "examples/manipnet/$take.take.json" --report "$OUT/$take.inspect.json"
-  echo "[quickstart] correct $take"
-  "$BIN" correct "examples/manipnet/$take.take.json" --out "$OUT/$take"
-done
-echo "[quickstart] done: reports and corrected BVH files are in $OUT/"
+echo "[quickstart] inspect the ManipNet take cup1"
+"$BIN" inspect examples/manipnet/cup1.take.json --report "$OUT/cup1.inspect.json"
+echo "[quickstart] build the ManipNet database (4 takes) -> out/manipnet.h5"
+"$INGEST" build --manifest examples/manipnet/manifest.json --out out/manipnet.h5 --jobs "${JOBS:-$(nproc)}"
+"$INGEST" inspect out/manipnet.h5
+echo "[quickstart] done: databases out/democap.h5 and out/manipnet.h5, reports in $OUT/"

@@ -93,6 +93,24 @@ def main():
                 check(not errors, f"democap {t['file']}: {[e.message for e in errors]}")
     d = {"takes": [], "classes": {}}
     check(not manifest.is_valid(d), "an empty manifest must be rejected")
+    manifests = sorted(ROOT.glob("examples/**/manifest.json"))
+    check(len(manifests) >= 1, "expected the ManipNet example manifest")
+    for p in manifests:
+        errors = list(manifest.iter_errors(load(p)))
+        check(not errors, f"{p.relative_to(ROOT)}: {[e.message for e in errors]}")
+    good = {"takes": [{"file": "a.take.json"}], "classes": {"cup": {"mesh": "c.obj"}},
+            "build": {"features": {"samples": 6}, "index": {"backend": "kmeans"}}}
+    check(manifest.is_valid(good), "a manifest with build parameters must validate")
+    for what, change in [("unknown build member", {"bogus": 1}),
+                         ("misspelt option", {"features": {"sample": 6}}),
+                         ("bad backend", {"index": {"backend": "hnsw"}}),
+                         ("bad split", {"splits": ["test"]})]:
+        d = copy.deepcopy(good); d["build"] = change
+        check(not manifest.is_valid(d), f"schema accepted a manifest with {what}")
+    d = copy.deepcopy(good); d["takes"] = [{"file": "a", "take": {"motions": []}}]
+    check(not manifest.is_valid(d), "a take with both file and take must be rejected")
+    d = copy.deepcopy(good); d["classes"] = {"cup/x": {"mesh": "c.obj"}}
+    check(not manifest.is_valid(d), "a class name with a slash must be rejected")
 
     print(f"{passed} passed, {failed} failed")
     return 1 if failed else 0
