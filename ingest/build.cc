@@ -162,6 +162,9 @@ absl::StatusOr<LoadedTake> LoadForBuild(const Manifest& manifest, const Manifest
   if (take.num_frames() < 2) {
     return absl::InvalidArgumentError(mt.name + ": a take needs at least 2 frames");
   }
+  if (take.hands.empty()) {
+    return absl::InvalidArgumentError(mt.name + ": the take has no hands");
+  }
   bool sides[2] = {false, false};
   for (const TakeHand& th : take.hands) {
     const int side = th.side == Side::kLeft ? 0 : 1;
@@ -196,19 +199,22 @@ std::string ChainText(const std::array<int, kNumFingers>& a) {
   return absl::StrCat("[", a[0], ",", a[1], ",", a[2], ",", a[3], ",", a[4], "]");
 }
 
+// Processes hand `only_hand` (an index into take.hands) of a loaded take; the result holds that
+// hand only (TakeResults of one take's hands are merged by MergeHands).
 absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestTake& mt,
                                        const LoadedTake& loaded,
-                                       const std::vector<ClassGeometry>& classes) {
+                                       const std::vector<ClassGeometry>& classes, int only_hand) {
   const BuildParams& params = manifest.build;
   TakeResult out;
   const Take& take = *loaded.take;
   const std::vector<HandModel>& models = loaded.models;
   out.take = {take.name, mt.file.empty() ? mt.name : mt.file, take.num_frames(),
               take.frame_time()};
-  out.times.load = loaded.seconds;
+  out.times.load = only_hand == 0 ? loaded.seconds : 0.0;
   auto t0 = Clock::now();
 
   for (size_t h = 0; h < take.hands.size(); ++h) {
+    if (static_cast<int>(h) != only_hand) continue;
     const TakeHand& th = take.hands[h];
     const int side = th.side == Side::kLeft ? 0 : 1;
     HandResult& hand = out.hands[side];
@@ -281,6 +287,23 @@ absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestT
   out.summary.frames = take.num_frames();
   out.summary.seconds = out.times.load + out.times.segment + out.times.features + out.times.correct;
   return out;
+}
+
+void MergeHands(TakeResult&& part, TakeResult* into) {
+  for (int side = 0; side < 2; ++side) {
+    if (part.hands[side].present) into->hands[side] = std::move(part.hands[side]);
+  }
+  into->take = part.take;
+  into->times.load += part.times.load;
+  into->times.segment += part.times.segment;
+  into->times.features += part.times.features;
+  into->times.correct += part.times.correct;
+  into->summary.name = part.summary.name;
+  into->summary.frames = part.summary.frames;
+  into->summary.segments += part.summary.segments;
+  into->summary.interaction_segments += part.summary.interaction_segments;
+  into->summary.variant_frames += part.summary.variant_frames;
+  into->summary.seconds += part.summary.seconds;
 }
 
 std::string UtcNow() {
@@ -513,30 +536,57 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   }
   if (included.empty()) return absl::InvalidArgumentError("every take was excluded");
 
-  // Phase 2: segment, features, corrected variants.
-  std::vector<absl::StatusOr<TakeResult>> results(included.size(),
-                                                  absl::UnknownError("not processed"));
+  // Phase 2: segment, features, corrected variants, one work unit per hand of a take, longest
+  // first (for balance; the assembly below is in manifest order whatever the schedule).
+  struct Unit {
+    size_t n;  // index into `included`
+    int hand;
+    int frames;
+  };
+  std::vector<Unit> units;
+  for (size_t n = 0; n < included.size(); ++n) {
+    const Take& take = *loaded[included[n]]->take;
+    for (size_t h = 0; h < take.hands.size(); ++h) {
+      units.push_back({n, static_cast<int>(h), take.num_frames()});
+    }
+  }
+  std::stable_sort(units.begin(), units.end(),
+                   [](const Unit& a, const Unit& b) { return a.frames > b.frames; });
+  std::vector<absl::StatusOr<TakeResult>> unit_results;
+  unit_results.reserve(units.size());
+  for (size_t u = 0; u < units.size(); ++u) unit_results.emplace_back(absl::UnknownError("not processed"));
+  std::vector<std::atomic<int>> remaining(included.size());
+  for (const Unit& u : units) remaining[u.n].fetch_add(1);
   std::atomic<long> done{0};
-  Progress progress("ingest", static_cast<long>(included.size()));
-  parallel(included.size(), [&](size_t n) {
-    const size_t i = included[n];
-    results[n] = ProcessTake(manifest, *selected[i], *loaded[i], classes);
-    loaded[i]->take.reset();  // the take's motions are no longer needed
-    if (!results[n].ok()) return false;
-    const TakeSummary& s = results[n]->summary;
+  Progress progress("ingest", static_cast<long>(units.size()));
+  parallel(units.size(), [&](size_t u) {
+    const Unit& unit = units[u];
+    const size_t i = included[unit.n];
+    unit_results[u] = ProcessTake(manifest, *selected[i], *loaded[i], classes, unit.hand);
+    const bool ok = unit_results[u].ok();
+    const std::string side = SideName(loaded[i]->take->hands[unit.hand].side);
+    if (remaining[unit.n].fetch_sub(1) == 1) loaded[i]->take.reset();  // no longer needed
+    if (!ok) return false;
+    const TakeSummary& s = unit_results[u]->summary;
     const long d = ++done;
     if (options.progress) {
-      progress.Message(
-          absl::StrFormat("  [%3d/%d] %-28s %6d frames %4d segments (%d interaction) %6.2f s", d,
-                          included.size(), s.name, s.frames, s.segments, s.interaction_segments,
-                          s.seconds));
+      progress.Message(absl::StrFormat(
+          "  [%3d/%d] %-28s %-5s %6d frames %4d segments (%d interaction) %6.2f s", d,
+          units.size(), s.name, side, s.frames, s.segments, s.interaction_segments, s.seconds));
       progress.Update(d, s.name);
     }
     return true;
   });
   progress.Finish();
-  for (const auto& r : results) {
+  for (const auto& r : unit_results) {
     if (!r.ok() && !absl::IsUnknown(r.status())) return r.status();
+  }
+  std::vector<absl::StatusOr<TakeResult>> results;
+  results.reserve(included.size());
+  for (size_t n = 0; n < included.size(); ++n) results.emplace_back(TakeResult());
+  for (size_t u = 0; u < units.size(); ++u) {
+    if (!unit_results[u].ok()) return unit_results[u].status();
+    MergeHands(*std::move(unit_results[u]), &*results[units[u].n]);
   }
   // Assemble in manifest order.
   for (size_t n = 0; n < results.size(); ++n) {
