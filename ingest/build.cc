@@ -401,6 +401,8 @@ std::string BuildReport::Summary() const {
                                         seconds > 0 ? frames / seconds : 0.0, unit));
   };
   absl::StrAppend(&s, "stage        time      throughput (per thread for per-take stages)\n");
+  absl::StrAppend(&s, absl::StrFormat("  %-9s %8.2f s   %12d classes (trees + distance grids)\n",
+                                      "classes", times.classes, classes));
   line("load", times.load, hand_frames, "hand-frames");
   line("segment", times.segment, hand_frames, "hand-frames");
   line("features", times.features, hand_frames, "hand-frames");
@@ -439,6 +441,7 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
                                    (uint64_t{rd()} << 32) ^ rd())));
 
   // Canonical meshes of the class catalog.
+  const auto classes0 = Clock::now();
   MeshCache mesh_cache;
   std::vector<ClassGeometry> classes;
   for (const ManifestClass& mc : manifest.classes) {
@@ -454,6 +457,7 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
     c.classes.push_back({mc.name, mc.mesh_as_written, {cg.centre.x(), cg.centre.y(), cg.centre.z()}});
   }
 
+  rep.times.classes = Since(classes0);
   // The takes to build: the selected splits; exclusions are matched against take names after
   // loading (a name is only known from the take file).
   std::vector<const ManifestTake*> selected;

@@ -32,6 +32,7 @@ struct BuildOptions {
 
 // Time per stage, summed over worker threads for the per-take stages (seconds).
 struct StageTimes {
+  double classes = 0;   // canonical meshes of the catalog: trees and distance grids (wall)
   double load = 0;      // reading BVH / meshes, building hand models
   double segment = 0;   // proximity, hysteresis, speed splitting
   double features = 0;  // reference frames, wrist trajectories, raw features

@@ -7,6 +7,7 @@
 #include <map>
 
 #include "absl/strings/str_format.h"
+#include "core/hash.h"
 #include "core/stats.h"
 #include "index/database.h"
 #include "ingest/build.h"
@@ -40,7 +41,9 @@ std::string Describe(const Database& db) {
   std::string s;
   absl::StrAppend(&s, db.path(), ": ", kDatabaseFormat, " ", kDatabaseVersionMajor, ".x\n");
   absl::StrAppend(&s, "  build id ", c.build_id, ", built ", c.build_time, " by ", c.generator,
-                  "\n  manifest hash ", c.manifest_hash, "\n");
+                  "\n  manifest hash ", c.manifest_hash, ", feature hash ",
+                  HexHash(HashFloatMatrix(c.raw_features, c.num_segments(), c.features.raw_dim())),
+                  "\n");
   long frames = 0;
   for (const DbTake& t : c.takes) frames += t.frames;
   absl::StrAppend(&s, "  takes ", c.takes.size(), ", frames ", frames, "\n");
@@ -85,9 +88,13 @@ std::string Describe(const Database& db) {
                                                                         : "kmeans",
                   ", trees ", c.knn.trees, ", checks ", c.knn.checks, "\n");
   for (const DbPartition& p : c.partitions) {
-    absl::StrAppend(&s, absl::StrFormat("    %-18s %6d segments, %2d dims (%.1f%% of variance)\n",
-                                        p.name(), p.segments.size(), p.projection.dim,
-                                        100 * p.projection.kept_variance));
+    absl::StrAppend(
+        &s, absl::StrFormat("    %-18s %6d segments, %2d dims (%.1f%% of variance), hash %s\n",
+                            p.name(), p.segments.size(), p.projection.dim,
+                            100 * p.projection.kept_variance,
+                            HexHash(HashFloatMatrix(p.features,
+                                                    static_cast<int64_t>(p.segments.size()),
+                                                    p.projection.dim))));
   }
   return s;
 }
