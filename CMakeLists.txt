@@ -51,6 +51,7 @@ add_subdirectory(core)
 add_subdirectory(democap)
 add_subdirectory(index)
 add_subdirectory(ingest)
+add_subdirectory(synth)
 add_subdirectory(tools)
 
 if(FINGERSYNTH_BUILD_TESTS)

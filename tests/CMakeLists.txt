@@ -47,3 +47,4 @@ fingersynth_add_tests(ingest fingersynth::ingest fingersynth::democap nlohmann_j
 target_compile_definitions(ingest_build_test PRIVATE
   FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>")
 add_dependencies(ingest_build_test fingersynth-ingest)
+fingersynth_add_tests(synth fingersynth::synth)

@@ -1,0 +1,94 @@
+#include "synth/motion_graph.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace fingersynth::synth {
+
+absl::Status CostWeights::Validate() const {
+  for (double w : {position, rotation, correction}) {
+    if (!(w >= 0) || !std::isfinite(w)) {
+      return absl::InvalidArgumentError("cost weights must be finite and ≥ 0");
+    }
+  }
+  return absl::OkStatus();
+}
+
+double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidate,
+                   std::span<const float> change, const CostWeights& weights) {
+  const int n = input.size(), m = candidate.size();
+  if (n == 0 || m == 0) return std::numeric_limits<double>::infinity();
+  double total = 0;
+  for (int t = 0; t < n; ++t) {
+    const double u = n == 1 ? 0.0 : static_cast<double>(t) * (m - 1) / (n - 1);
+    const int i0 = std::min(static_cast<int>(std::floor(u)), m - 1);
+    const int i1 = std::min(i0 + 1, m - 1);
+    const double a = u - i0;
+    const Vec3 p = (1 - a) * candidate.positions[i0] + a * candidate.positions[i1];
+    const Quat q = candidate.rotations[i0].slerp(a, candidate.rotations[i1]);
+    double term = weights.position * (input.positions[t] - p).norm() +
+                  weights.rotation *
+                      (input.rotations[t].toRotationMatrix() - q.toRotationMatrix()).norm();
+    if (!change.empty()) {
+      term += weights.correction * ((1 - a) * change[i0] + a * change[i1]);
+    }
+    total += term;
+  }
+  return total / n;
+}
+
+absl::StatusOr<GraphPath> ShortestPath(const std::vector<std::vector<double>>& unary,
+                                       const std::function<double(int, int, int)>& transition) {
+  GraphPath path;
+  if (unary.empty()) return path;
+  const int layers = static_cast<int>(unary.size());
+  for (int l = 0; l < layers; ++l) {
+    if (unary[l].empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("motion graph layer ", l, " has no candidates"));
+    }
+  }
+  for (int l = 0; l < layers; ++l) {
+    for (double c : unary[l]) {
+      if (!std::isfinite(c)) {
+        return absl::InvalidArgumentError(absl::StrCat("segment cost in layer ", l, " is not finite"));
+      }
+    }
+  }
+  // best[l][j]: cheapest cost of a path ending in candidate j of layer l; from[l][j]: its predecessor.
+  std::vector<std::vector<double>> best(layers);
+  std::vector<std::vector<int>> from(layers);
+  best[0] = unary[0];
+  from[0].assign(unary[0].size(), -1);
+  for (int l = 1; l < layers; ++l) {
+    const size_t k = unary[l].size();
+    best[l].assign(k, std::numeric_limits<double>::infinity());
+    from[l].assign(k, -1);
+    for (size_t j = 0; j < k; ++j) {
+      for (size_t i = 0; i < unary[l - 1].size(); ++i) {
+        const double t = transition(l, static_cast<int>(i), static_cast<int>(j));
+        if (!std::isfinite(t)) {
+          return absl::InvalidArgumentError(
+              absl::StrCat("transition cost ", l, ":", i, "→", j, " is not finite"));
+        }
+        const double c = best[l - 1][i] + t;
+        if (c < best[l][j]) {
+          best[l][j] = c;
+          from[l][j] = static_cast<int>(i);
+        }
+      }
+      best[l][j] += unary[l][j];
+    }
+  }
+  const auto& last = best[layers - 1];
+  int j = static_cast<int>(std::min_element(last.begin(), last.end()) - last.begin());
+  path.cost = last[j];
+  path.choice.assign(layers, -1);
+  for (int l = layers - 1; l >= 0; --l) {
+    path.choice[l] = j;
+    j = from[l][j];
+  }
+  return path;
+}
+
+}  // namespace fingersynth::synth

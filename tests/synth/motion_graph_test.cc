@@ -1,0 +1,108 @@
+// Segment cost against hand-computed cases; the motion graph's shortest path against brute force.
+#include "synth/motion_graph.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+namespace fingersynth::synth {
+namespace {
+
+WristTrajectory Line(int n, const Vec3& from, const Vec3& to, const Quat& q = Quat::Identity()) {
+  WristTrajectory t;
+  for (int i = 0; i < n; ++i) {
+    const double a = n == 1 ? 0.0 : static_cast<double>(i) / (n - 1);
+    t.positions.push_back((1 - a) * from + a * to);
+    t.rotations.push_back(q);
+  }
+  return t;
+}
+
+TEST(SegmentCost, HandComputedCases) {
+  CostWeights w;
+  w.position = 2.0;
+  w.rotation = 0.5;
+  w.correction = 0.1;
+  const WristTrajectory a = Line(10, Vec3(0, 0, 0), Vec3(0.3, 0, 0));
+  EXPECT_NEAR(SegmentCost(a, a, {}, w), 0.0, 1e-12);
+  // A constant offset of 5 cm costs w_p × 0.05.
+  const WristTrajectory b = Line(10, Vec3(0, 0.05, 0), Vec3(0.3, 0.05, 0));
+  EXPECT_NEAR(SegmentCost(a, b, {}, w), 2.0 * 0.05, 1e-12);
+  // Time normalisation: the same motion sampled at a different rate costs nothing.
+  const WristTrajectory c = Line(19, Vec3(0, 0, 0), Vec3(0.3, 0, 0));
+  EXPECT_NEAR(SegmentCost(a, c, {}, w), 0.0, 1e-12);
+  // A constant rotation difference θ costs w_r × 2√2 sin(θ/2).
+  const double theta = 0.6;
+  const WristTrajectory d =
+      Line(10, Vec3(0, 0, 0), Vec3(0.3, 0, 0), Quat(Eigen::AngleAxisd(theta, Vec3::UnitZ())));
+  EXPECT_NEAR(SegmentCost(a, d, {}, w), 0.5 * 2 * std::sqrt(2.0) * std::sin(theta / 2), 1e-12);
+  // The correction term: the mean of the (time-normalised) change, times w_c.
+  std::vector<float> change(19);
+  for (int i = 0; i < 19; ++i) change[i] = static_cast<float>(i);  // linear 0 … 18
+  EXPECT_NEAR(SegmentCost(a, c, change, w), 0.1 * 9.0, 1e-6);
+}
+
+TEST(ShortestPath, MatchesBruteForceEnumeration) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int layers = 1 + trial % 5;
+    std::vector<std::vector<double>> unary(layers);
+    for (auto& layer : unary) {
+      layer.resize(1 + rng() % 4);
+      for (double& c : layer) c = u(rng);
+    }
+    // A fixed random transition table.
+    std::vector<std::vector<std::vector<double>>> table(layers);
+    for (int l = 1; l < layers; ++l) {
+      table[l].assign(unary[l - 1].size(), std::vector<double>(unary[l].size()));
+      for (auto& row : table[l]) {
+        for (double& c : row) c = u(rng);
+      }
+    }
+    auto transition = [&](int l, int i, int j) { return table[l][i][j]; };
+    auto path = ShortestPath(unary, transition);
+    ASSERT_TRUE(path.ok());
+    // Brute force over every sequence.
+    double best = std::numeric_limits<double>::infinity();
+    std::vector<int> idx(layers, 0);
+    for (;;) {
+      double c = 0;
+      for (int l = 0; l < layers; ++l) {
+        c += unary[l][idx[l]];
+        if (l > 0) c += table[l][idx[l - 1]][idx[l]];
+      }
+      best = std::min(best, c);
+      int l = layers - 1;
+      while (l >= 0 && ++idx[l] == static_cast<int>(unary[l].size())) idx[l--] = 0;
+      if (l < 0) break;
+    }
+    EXPECT_NEAR(path->cost, best, 1e-12) << "trial " << trial;
+    // The reported choice has the reported cost.
+    double c = 0;
+    for (int l = 0; l < layers; ++l) {
+      c += unary[l][path->choice[l]];
+      if (l > 0) c += table[l][path->choice[l - 1]][path->choice[l]];
+    }
+    EXPECT_NEAR(c, path->cost, 1e-12);
+  }
+}
+
+TEST(ShortestPath, BadInput) {
+  auto zero = [](int, int, int) { return 0.0; };
+  EXPECT_FALSE(ShortestPath({{1.0}, {}}, zero).ok());
+  EXPECT_FALSE(ShortestPath({{1.0}, {std::nan("")}}, zero).ok());
+  EXPECT_FALSE(
+      ShortestPath({{1.0}, {1.0}}, [](int, int, int) { return std::numeric_limits<double>::infinity(); })
+          .ok());
+  auto empty = ShortestPath({}, zero);
+  ASSERT_TRUE(empty.ok());
+  EXPECT_TRUE(empty->choice.empty());
+  // Ties go to the lower index.
+  auto tie = ShortestPath({{1.0, 1.0}, {2.0, 2.0}}, zero);
+  ASSERT_TRUE(tie.ok());
+  EXPECT_EQ(tie->choice, (std::vector<int>{0, 0}));
+}
+
+}  // namespace
+}  // namespace fingersynth::synth
