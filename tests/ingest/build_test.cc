@@ -147,6 +147,43 @@ TEST(Build, VariantsRemovePenetrationAndRecordTheChange) {
               fixed[0], penetrating[0], fixed[1], penetrating[1]);
 }
 
+TEST(Build, VariantStrideCorrectsEveryNthFrameExactlyAndInterpolatesBetween) {
+  Manifest m = DemoManifest();
+  BuildOptions o;
+  o.progress = false;
+  auto exact = BuildContents(m, o, nullptr);
+  m.build.variant_stride = 3;
+  auto strided = BuildContents(m, o, nullptr);
+  ASSERT_TRUE(exact.ok() && strided.ok());
+  ASSERT_EQ(exact->num_segments(), strided->num_segments());
+  int same = 0, between = 0;
+  for (const DbSegment& seg : exact->segments) {
+    if (!seg.interaction()) continue;
+    const DbHand &a = exact->hands[seg.hand], &b = strided->hands[seg.hand];
+    const int j = a.num_joints();
+    for (size_t k = 0; k < a.variants.size(); ++k) {
+      for (int i = 0; i < seg.length(); ++i) {
+        const size_t row = seg.variant_row + i;
+        const bool on_stride = i % 3 == 0 || i == seg.length() - 1;
+        if (on_stride) {
+          ++same;
+          for (int x = 0; x < j * 4; ++x) {
+            ASSERT_EQ(a.variants[k].rotations[row * j * 4 + x], b.variants[k].rotations[row * j * 4 + x]);
+          }
+          EXPECT_EQ(a.variants[k].depth_after[row], b.variants[k].depth_after[row]);
+        } else {
+          ++between;
+          // In between: the capture's own depth, and a measured (not copied) depth after.
+          EXPECT_NEAR(a.variants[k].depth_before[row], b.variants[k].depth_before[row], 1e-6);
+          EXPECT_GE(b.variants[k].depth_after[row], 0.0f);
+        }
+      }
+    }
+  }
+  EXPECT_GT(same, 100);
+  EXPECT_GT(between, 100);
+}
+
 TEST(Build, ExcludeLeavesATakeOut) {
   const Manifest m = DemoManifest();
   BuildOptions o;
