@@ -34,7 +34,9 @@ absl::StatusOr<std::string> ReadText(const h5::H5Reader& r, const std::string& p
   return std::string(a.data.begin(), a.data.end());
 }
 
-std::string IndexParamsJson(const KnnParams& p) {
+}  // namespace
+
+std::string KnnParamsToJson(const KnnParams& p) {
   const char* backend = p.backend == KnnParams::kExact    ? "exact"
                         : p.backend == KnnParams::kKdTree ? "kdtree"
                                                           : "kmeans";
@@ -44,8 +46,7 @@ std::string IndexParamsJson(const KnnParams& p) {
   return j.dump();
 }
 
-absl::StatusOr<KnnParams> IndexParamsFromJson(const std::string& text, const std::string& name) {
-  FS_ASSIGN_OR_RETURN(nlohmann::json j, ParseJson(text, name));
+absl::StatusOr<KnnParams> KnnParamsFromJson(const nlohmann::json& j, const std::string& name) {
   KnnParams p;
   JsonFields f(j, name);
   std::string backend = "kdtree";
@@ -71,6 +72,8 @@ absl::StatusOr<KnnParams> IndexParamsFromJson(const std::string& text, const std
   FS_RETURN_IF_ERROR(WithContext(p.Validate(), name));
   return p;
 }
+
+namespace {
 
 // Segment table columns, in file order.
 struct SegmentColumn {
@@ -100,7 +103,7 @@ absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
   FS_RETURN_IF_ERROR(w.WriteAttribute("/", "generator", c.generator));
   FS_RETURN_IF_ERROR(w.WriteAttribute("/", "manifest_hash", c.manifest_hash));
   FS_RETURN_IF_ERROR(w.WriteAttribute("/", "feature_spec", c.features.ToJson()));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "index_params", IndexParamsJson(c.knn)));
+  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "index_params", KnnParamsToJson(c.knn)));
   FS_RETURN_IF_ERROR(w.WriteAttribute("/", "hand_model", c.hand_model_json));
   FS_RETURN_IF_ERROR(w.WriteAttribute(
       "/", "feature_hash",
@@ -245,7 +248,8 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
   FS_ASSIGN_OR_RETURN(const std::string spec_json, r.ReadAttributeString("/", "feature_spec"));
   FS_ASSIGN_OR_RETURN(c.features, FeatureSpec::FromJson(spec_json, path + ": @feature_spec"));
   FS_ASSIGN_OR_RETURN(const std::string knn_json, r.ReadAttributeString("/", "index_params"));
-  FS_ASSIGN_OR_RETURN(c.knn, IndexParamsFromJson(knn_json, path + ": @index_params"));
+  FS_ASSIGN_OR_RETURN(nlohmann::json knn, ParseJson(knn_json, path + ": @index_params"));
+  FS_ASSIGN_OR_RETURN(c.knn, KnnParamsFromJson(knn, path + ": @index_params"));
   FS_ASSIGN_OR_RETURN(const std::string feature_hash, r.ReadAttributeString("/", "feature_hash"));
   FS_ASSIGN_OR_RETURN(c.manifest_json, ReadText(r, "/build/manifest_json"));
   FS_ASSIGN_OR_RETURN(c.build_params_json, ReadText(r, "/build/params_json"));

@@ -140,6 +140,11 @@ struct DatabaseContents {
   absl::Status Validate() const;
 };
 
+// kNN parameters as JSON (the root @index_params, a manifest's build.index) and back; strict,
+// errors name `context` and the member.
+std::string KnnParamsToJson(const KnnParams& params);
+absl::StatusOr<KnnParams> KnnParamsFromJson(const nlohmann::json& j, const std::string& context);
+
 // Fits each partition's projection and builds its kNN index from contents->raw_features.
 absl::Status BuildPartitions(DatabaseContents* contents);
 

@@ -43,6 +43,11 @@ std::string FeatureSpec::ToJson() const {
 
 absl::StatusOr<FeatureSpec> FeatureSpec::FromJson(std::string_view json, const std::string& name) {
   FS_ASSIGN_OR_RETURN(nlohmann::json j, ParseJson(json, name));
+  return FromJsonObject(j, name);
+}
+
+absl::StatusOr<FeatureSpec> FeatureSpec::FromJsonObject(const nlohmann::json& j,
+                                                        const std::string& name) {
   FeatureSpec spec;
   JsonFields f(j, name);
   FS_RETURN_IF_ERROR(f.Integer("samples", &spec.samples, 2, 256));

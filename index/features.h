@@ -29,6 +29,7 @@
 
 #include "core/math.h"
 #include "core/motion.h"
+#include "core/json_util.h"
 #include "core/status.h"
 #include "core/take.h"
 
@@ -48,6 +49,9 @@ struct FeatureSpec {
   absl::Status Validate() const;
   std::string ToJson() const;
   static absl::StatusOr<FeatureSpec> FromJson(std::string_view json, const std::string& name);
+  // The same from a parsed object (a manifest's build.features); `context` names it in errors.
+  static absl::StatusOr<FeatureSpec> FromJsonObject(const nlohmann::json& j,
+                                                    const std::string& context);
 };
 
 // A wrist trajectory in its reference frame: one pose per frame.

@@ -5,6 +5,7 @@
 
 #include "core/file_io.h"
 #include "core/json_util.h"
+#include "index/database.h"
 
 namespace fingersynth::ingest {
 
@@ -17,8 +18,11 @@ bool ValidClassName(const std::string& s) {
   });
 }
 
-const char* BackendName(KnnParams::Backend b) {
-  return b == KnnParams::kExact ? "exact" : b == KnnParams::kKdTree ? "kdtree" : "kmeans";
+// The spec's options (without the descriptive "layout" member of FeatureSpec::ToJson).
+nlohmann::json FeatureJson(const FeatureSpec& spec) {
+  nlohmann::json j = nlohmann::json::parse(spec.ToJson());
+  j.erase("layout");
+  return j;
 }
 
 }  // namespace
@@ -72,20 +76,8 @@ std::string BuildParams::ToJson() const {
        {{"radius_scale", hand_model.radius_scale},
         {"tip_length_ratio", hand_model.tip_length_ratio},
         {"tip_length_m", hand_model.tip_length_m}}},
-      {"features",
-       {{"samples", features.samples},
-        {"position_weight", features.position_weight},
-        {"rotation_weight", features.rotation_weight},
-        {"up_axis", features.up_axis},
-        {"pca_variance", features.pca_variance},
-        {"max_dims", features.max_dims}}},
-      {"index",
-       {{"backend", BackendName(knn.backend)},
-        {"trees", knn.trees},
-        {"checks", knn.checks},
-        {"seed", knn.seed},
-        {"branching", knn.branching},
-        {"iterations", knn.iterations}}},
+      {"features", FeatureJson(features)},
+      {"index", nlohmann::json::parse(KnnParamsToJson(knn))},
       {"variant_stride", variant_stride},
       {"distance_grid",
        {{"enabled", canonical_geometry.distance_grid},
@@ -161,42 +153,13 @@ absl::StatusOr<BuildParams> ParseBuildParams(const nlohmann::json& build,
   {
     FS_ASSIGN_OR_RETURN(const nlohmann::json* o, f.Object("features"));
     if (o != nullptr) {
-      JsonFields g(*o, f.Context("features"));
-      FeatureSpec& s = p.features;
-      FS_RETURN_IF_ERROR(g.Integer("samples", &s.samples, 2, 256));
-      FS_RETURN_IF_ERROR(g.Number("position_weight", &s.position_weight, 0, 1e6));
-      FS_RETURN_IF_ERROR(g.Number("rotation_weight", &s.rotation_weight, 0, 1e6));
-      FS_RETURN_IF_ERROR(g.Integer("up_axis", &s.up_axis, 0, 2));
-      FS_RETURN_IF_ERROR(g.Number("pca_variance", &s.pca_variance, 1e-6, 1));
-      FS_RETURN_IF_ERROR(g.Integer("max_dims", &s.max_dims, 1, 1 << 16));
-      FS_RETURN_IF_ERROR(g.Finish());
+      FS_ASSIGN_OR_RETURN(p.features, FeatureSpec::FromJsonObject(*o, f.Context("features")));
     }
   }
   {
     FS_ASSIGN_OR_RETURN(const nlohmann::json* o, f.Object("index"));
     if (o != nullptr) {
-      JsonFields g(*o, f.Context("index"));
-      KnnParams& k = p.knn;
-      std::string backend = BackendName(k.backend);
-      FS_RETURN_IF_ERROR(g.String("backend", &backend));
-      if (backend == "exact") {
-        k.backend = KnnParams::kExact;
-      } else if (backend == "kdtree") {
-        k.backend = KnnParams::kKdTree;
-      } else if (backend == "kmeans") {
-        k.backend = KnnParams::kKMeansTree;
-      } else {
-        return absl::InvalidArgumentError(g.Context("backend") + ": \"" + backend +
-                                          "\" is not one of exact, kdtree, kmeans");
-      }
-      int seed = static_cast<int>(k.seed);
-      FS_RETURN_IF_ERROR(g.Integer("trees", &k.trees, 1, 64));
-      FS_RETURN_IF_ERROR(g.Integer("checks", &k.checks, 1, 1 << 30));
-      FS_RETURN_IF_ERROR(g.Integer("seed", &seed, 0, 1 << 30));
-      FS_RETURN_IF_ERROR(g.Integer("branching", &k.branching, 2, 1024));
-      FS_RETURN_IF_ERROR(g.Integer("iterations", &k.iterations, 1, 1000));
-      FS_RETURN_IF_ERROR(g.Finish());
-      k.seed = static_cast<uint32_t>(seed);
+      FS_ASSIGN_OR_RETURN(p.knn, KnnParamsFromJson(*o, f.Context("index")));
     }
   }
   FS_RETURN_IF_ERROR(f.Integer("variant_stride", &p.variant_stride, 1, 64));
