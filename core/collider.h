@@ -14,6 +14,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <tuple>
 
 #include "core/geometry.h"
 #include "core/motion.h"
@@ -39,16 +40,18 @@ struct Collider {
   ColliderPoseSource pose;
 };
 
-// Thread-safe cache of loaded meshes keyed by (path, unit scale).
+// Thread-safe cache of loaded meshes keyed by (path, unit scale, distance-grid settings).
 class MeshCache {
  public:
   absl::StatusOr<std::shared_ptr<const MeshGeometry>> Get(const std::string& path,
-                                                          const MeshLoadOptions& options);
+                                                          const MeshLoadOptions& options,
+                                                          const GeometryOptions& geometry = {});
   size_t size() const;
 
  private:
   mutable std::mutex mu_;
-  std::map<std::pair<std::string, double>, std::shared_ptr<const MeshGeometry>> meshes_;
+  using Key = std::tuple<std::string, double, bool, double, double, int>;
+  std::map<Key, std::shared_ptr<const MeshGeometry>> meshes_;
 };
 
 }  // namespace fingersynth

@@ -281,10 +281,11 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name,
       FS_ASSIGN_OR_RETURN(mo.unit_scale, GetScale(ctx, c, field, default_scale));
       absl::StatusOr<std::shared_ptr<const MeshGeometry>> geometry;
       if (options.mesh_cache) {
-        geometry = options.mesh_cache->Get(col.mesh_path, mo);
+        geometry = options.mesh_cache->Get(col.mesh_path, mo, options.geometry);
       } else {
         auto loaded = LoadMesh(col.mesh_path, mo);
-        geometry = loaded.ok() ? MeshGeometry::Build(*std::move(loaded)) : loaded.status();
+        geometry = loaded.ok() ? MeshGeometry::Build(*std::move(loaded), options.geometry)
+                             : loaded.status();
       }
       if (!geometry.ok())
         return WithContext(geometry.status(), absl::StrCat(name, ": ", field, ".mesh"));

@@ -69,6 +69,9 @@ struct TakeLoadOptions {
   MeshCache* mesh_cache = nullptr;
   BvhReadOptions bvh;    // limits; its unit_scale is overridden by the take's declarations
   MeshLoadOptions mesh;  // likewise
+  // Search structures of the collider meshes; a distance grid makes the many capsule queries of
+  // synthesis cheap (core/geometry.h). Default: exact tree only.
+  GeometryOptions geometry;
 };
 
 absl::StatusOr<Take> LoadTake(const std::string& path, const TakeLoadOptions& options = {});

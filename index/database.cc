@@ -570,6 +570,21 @@ absl::StatusOr<std::shared_ptr<const Database>> Database::Open(const std::string
   return std::shared_ptr<const Database>(std::move(db));
 }
 
+absl::StatusOr<std::shared_ptr<const Database>> Database::FromContents(DatabaseContents contents,
+                                                                       const std::string& name) {
+  FS_RETURN_IF_ERROR(WithContext(contents.Validate(), name));
+  for (const DbPartition& p : contents.partitions) {
+    if (p.index == nullptr) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, ": partition ", p.name(), " has no index (call BuildPartitions)"));
+    }
+  }
+  std::shared_ptr<Database> db(new Database());
+  db->path_ = name;
+  db->contents_ = std::move(contents);
+  return std::shared_ptr<const Database>(std::move(db));
+}
+
 int Database::FindPartition(Side side, SegmentKind kind) const {
   const int hand = side == Side::kLeft ? 0 : 1;
   for (size_t i = 0; i < contents_.partitions.size(); ++i) {

@@ -159,6 +159,10 @@ struct DatabaseSearchResult {
 class Database {
  public:
   static absl::StatusOr<std::shared_ptr<const Database>> Open(const std::string& path);
+  // An in-memory database (leave-one-take-out evaluation builds one per take without writing it):
+  // contents after BuildPartitions(), checked with Validate(). `name` stands in for the path.
+  static absl::StatusOr<std::shared_ptr<const Database>> FromContents(DatabaseContents contents,
+                                                                      const std::string& name);
 
   const DatabaseContents& contents() const { return contents_; }
   const std::string& path() const { return path_; }

@@ -38,6 +38,33 @@ double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidat
   return total / n;
 }
 
+absl::Status TransitionWeights::Validate() const {
+  for (double w : {pose, velocity}) {
+    if (!(w >= 0) || !std::isfinite(w)) {
+      return absl::InvalidArgumentError("transition weights must be finite and ≥ 0");
+    }
+  }
+  if (!(consecutive_factor >= 0 && consecutive_factor <= 1)) {
+    return absl::InvalidArgumentError("transition consecutive_factor must be in [0, 1]");
+  }
+  return absl::OkStatus();
+}
+
+double TransitionCost(const JoinState& a, const JoinState& b, bool consecutive,
+                      const TransitionWeights& weights) {
+  const size_t n = a.rotations.size();
+  if (n == 0 || b.rotations.size() != n || a.velocities.size() != n || b.velocities.size() != n) {
+    return std::numeric_limits<double>::infinity();
+  }
+  double pose = 0, velocity = 0;
+  for (size_t j = 0; j < n; ++j) {
+    pose += (a.rotations[j].toRotationMatrix() - b.rotations[j].toRotationMatrix()).norm();
+    velocity += (a.velocities[j] - b.velocities[j]).norm();
+  }
+  const double cost = (weights.pose * pose + weights.velocity * velocity) / static_cast<double>(n);
+  return consecutive ? weights.consecutive_factor * cost : cost;
+}
+
 absl::StatusOr<GraphPath> ShortestPath(const std::vector<std::vector<double>>& unary,
                                        const std::function<double(int, int, int)>& transition) {
   GraphPath path;

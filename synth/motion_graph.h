@@ -33,6 +33,30 @@ struct CostWeights {
 double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidate,
                    std::span<const float> change, const CostWeights& weights);
 
+// Transition cost between consecutive candidates (step 4): the finger pose and angular velocity of
+// the first candidate at its last frame against the second's at its first frame, both after time
+// warping to their input segments:
+//   T = f · ( w_pose · (1/J) Σ_j ‖R^a_j − R^b_j‖_F + w_vel · (1/J) Σ_j ‖ω^a_j − ω^b_j‖ ),
+// f = consecutive_factor when the second candidate directly follows the first in the database (same
+// take and hand: the capture itself joins them), else 1.
+struct TransitionWeights {
+  double pose = 0.1;       // per unit mean Frobenius norm of the joint rotation difference; ≥ 0
+  double velocity = 0.01;  // per rad/s of mean joint angular-velocity difference; ≥ 0
+  double consecutive_factor = 0.25;  // in [0, 1]
+  absl::Status Validate() const;
+};
+
+// Finger state at one end of a time-warped candidate: per joint, local rotation and angular
+// velocity (rad/s, in the joint's local frame, i.e. log(R_t⁻¹ R_{t+1}) / dt).
+struct JoinState {
+  std::vector<Quat> rotations;
+  std::vector<Vec3> velocities;
+};
+
+// Both states need the same number (≥ 1) of joints.
+double TransitionCost(const JoinState& end_of_previous, const JoinState& start_of_next,
+                      bool consecutive, const TransitionWeights& weights);
+
 struct GraphPath {
   std::vector<int> choice;  // per layer, the index of the chosen candidate
   double cost = 0;          // total: segment costs + transition costs

@@ -2,6 +2,10 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <string>
+
+#include "core/geometry.h"
+#include "synth/synthesize.h"
 
 namespace fingersynth::cli {
 
@@ -9,5 +13,21 @@ namespace fingersynth::cli {
 // capture's own finger penetration. `fingersynth correct TAKE.json --out DIR`: collision correction
 // of the captured fingers against the take's colliders; writes corrected BVH files and report.json.
 void RegisterCoreCommands(CLI::App& app);
+
+// `fingersynth synthesize --db DB --take TAKE --out DIR`.
+void RegisterSynthCommands(CLI::App& app);
+
+// `fingersynth eval --manifest M --leave-one-out --out DIR` and `--db DB --takes ...`.
+void RegisterEvalCommands(CLI::App& app);
+
+// Synthesis options shared by synthesize and eval.
+struct SynthesizeFlags {
+  std::string db, take, out;
+  synth::SynthesisOptions options;
+  double max_penetration_mm = 1.0;
+  double grid_cell_mm = 2.0;  // distance grid of the take's collider meshes
+  GeometryOptions geometry;
+};
+void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* flags);
 
 }  // namespace fingersynth::cli

@@ -8,6 +8,7 @@ int main(int argc, char** argv) {
   CLI::App app{"fingersynth: data-driven finger motion synthesis with interactions"};
   app.require_subcommand(1);
   fingersynth::cli::RegisterCoreCommands(app);
+  fingersynth::cli::RegisterSynthCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

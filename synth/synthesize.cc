@@ -1,0 +1,725 @@
+#include "synth/synthesize.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <numeric>
+
+#include "core/json_util.h"
+#include "core/options_json.h"
+
+namespace fingersynth::synth {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+Quat ReadQuat(const float* p) { return Quat(p[0], p[1], p[2], p[3]).normalized(); }
+
+int SideIndex(Side s) { return s == Side::kLeft ? 0 : 1; }
+
+// Where a candidate's finger rotations come from: a class's corrected variant or the capture.
+struct Source {
+  const DbHand* hand = nullptr;
+  const DbSegment* segment = nullptr;
+  int variant_class = -1;  // -1: captured rotations
+  const float* Row(int i) const {
+    const int j4 = hand->num_joints() * 4;
+    if (variant_class >= 0) {
+      return &hand->variants[variant_class].rotations[static_cast<size_t>(segment->variant_row + i) * j4];
+    }
+    return &hand->rotations[static_cast<size_t>(segment->row_begin + i) * j4];
+  }
+  int length() const { return segment->length(); }
+};
+
+// Rotations of a source time-warped onto n frames: frame i ↔ source position i (m−1)/(n−1).
+void WarpInto(const Source& src, int n, int num_joints, Quat* out /* n × J */) {
+  const int m = src.length();
+  for (int i = 0; i < n; ++i) {
+    const double u = n == 1 ? 0.0 : static_cast<double>(i) * (m - 1) / (n - 1);
+    const int i0 = std::min(static_cast<int>(std::floor(u)), m - 1);
+    const int i1 = std::min(i0 + 1, m - 1);
+    const double a = u - i0;
+    const float* r0 = src.Row(i0);
+    const float* r1 = src.Row(i1);
+    for (int j = 0; j < num_joints; ++j) {
+      const Quat q0 = ReadQuat(r0 + 4 * j);
+      const Quat q1 = ReadQuat(r1 + 4 * j);
+      out[static_cast<size_t>(i) * num_joints + j] = a == 0 ? q0 : q0.slerp(a, q1);
+    }
+  }
+}
+
+// Finger state at the first (start = true) or last frame of a source warped onto n frames of
+// spacing dt.
+JoinState EndState(const Source& src, int n, double dt, bool start) {
+  const int m = src.length();
+  const int J = src.hand->num_joints();
+  JoinState s;
+  s.rotations.resize(J);
+  s.velocities.assign(J, Vec3::Zero());
+  const int at = start ? 0 : m - 1;
+  const float* r = src.Row(at);
+  for (int j = 0; j < J; ++j) s.rotations[j] = ReadQuat(r + 4 * j);
+  if (m >= 2 && n >= 2) {
+    const float* a = src.Row(start ? 0 : m - 2);
+    const float* b = src.Row(start ? 1 : m - 1);
+    const double scale = static_cast<double>(m - 1) / ((n - 1) * dt);
+    for (int j = 0; j < J; ++j) {
+      s.velocities[j] = QuatLog(ReadQuat(a + 4 * j).conjugate() * ReadQuat(b + 4 * j)) * scale;
+    }
+  }
+  return s;
+}
+
+// A finger-joint track: F × J local rotations.
+struct Track {
+  int frames = 0, joints = 0;
+  std::vector<Quat> q;
+  Quat* Frame(int t) { return &q[static_cast<size_t>(t) * joints]; }
+};
+
+// Finger chains of a hand model laid out as the database's joints (thumb … pinky, base → last).
+std::vector<int> FlatJoints(const HandModel& model) {
+  std::vector<int> joints;
+  for (int f = 0; f < kNumFingers; ++f) {
+    for (int j : model.joints(f)) joints.push_back(j);
+  }
+  return joints;
+}
+
+struct CorrectionPass {
+  int changed = 0;
+  double max_after = 0;
+};
+
+// Corrects (or, with measure_only, just measures) every frame of a hand's track against the take's
+// colliders; per-frame deepest penetration before/after into the given vectors (when non-null).
+CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, const Motion& motion,
+                            const CorrectionOptions& options, bool measure_only, Track* track,
+                            std::vector<double>* before, std::vector<double>* after) {
+  CorrectionPass pass;
+  CorrectionOptions opt = options;
+  if (measure_only) opt.tolerance_m = std::numeric_limits<double>::infinity();
+  std::vector<Iso3> globals;
+  std::vector<Quat> rot;
+  for (int t = 0; t < track->frames; ++t) {
+    const std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
+    if (colliders.empty()) {
+      if (before) (*before)[t] = 0;
+      if (after) (*after)[t] = 0;
+      continue;
+    }
+    motion.GlobalTransforms(t, &globals);
+    Quat* q = track->Frame(t);
+    int j0 = 0;
+    double d_before = 0, d_after = 0;
+    bool changed = false;
+    for (int f = 0; f < kNumFingers; ++f) {
+      const int n = static_cast<int>(model.joints(f).size());
+      rot.assign(q + j0, q + j0 + n);
+      const FingerCorrection fc =
+          CorrectFinger(model, f, model.ChainBase(globals, f), rot, colliders, opt);
+      d_before = std::max(d_before, fc.depth_before);
+      if (fc.passes > 0) {
+        std::copy(fc.rotations.begin(), fc.rotations.end(), q + j0);
+        d_after = std::max(d_after, fc.depth_after);
+        changed = true;
+      } else {
+        d_after = std::max(d_after, fc.depth_before);
+      }
+      j0 += n;
+    }
+    if (before) (*before)[t] = d_before;
+    if (after) (*after)[t] = d_after;
+    pass.max_after = std::max(pass.max_after, d_after);
+    pass.changed += changed;
+  }
+  return pass;
+}
+
+void SmoothTrack(const RtsOptions& options, double dt, Track* track) {
+  std::vector<Quat> one(track->frames);
+  for (int j = 0; j < track->joints; ++j) {
+    for (int t = 0; t < track->frames; ++t) one[t] = track->q[static_cast<size_t>(t) * track->joints + j];
+    const std::vector<Quat> s = SmoothRotationTrack(one, dt, options);
+    for (int t = 0; t < track->frames; ++t) track->q[static_cast<size_t>(t) * track->joints + j] = s[t];
+  }
+}
+
+// Sets the finger joints of every frame of `motion` to `pose` (J rotations in FlatJoints order):
+// frame 0 through SetLocalRotation, then its channel values copied to every frame.
+void HoldPose(const std::vector<int>& joints, const std::vector<Quat>& pose, Motion* motion) {
+  if (motion->num_frames() == 0) return;
+  for (size_t j = 0; j < joints.size(); ++j) motion->SetLocalRotation(0, joints[j], pose[j]);
+  auto& ch = motion->mutable_channels();
+  for (int joint : joints) {
+    const Joint& jt = motion->skeleton().joint(joint);
+    for (int c : jt.RotationChannelIndices()) {
+      const int col = jt.first_channel + c;
+      ch.col(col).setConstant(ch(0, col));
+    }
+  }
+}
+
+void WriteTrack(const std::vector<int>& joints, const Track& track, Motion* motion) {
+  for (int t = 0; t < track.frames; ++t) {
+    const Quat* q = &track.q[static_cast<size_t>(t) * track.joints];
+    for (size_t j = 0; j < joints.size(); ++j) motion->SetLocalRotation(t, joints[j], q[j]);
+  }
+}
+
+absl::Status CheckFinite(const Take& take) {
+  for (const TakeMotion& m : take.motions) {
+    const Motion::ChannelMatrix& ch = m.motion->channels();
+    if (ch.allFinite()) continue;
+    for (int t = 0; t < ch.rows(); ++t) {
+      for (int c = 0; c < ch.cols(); ++c) {
+        if (!std::isfinite(ch(t, c))) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              m.path, ": frame ", t, ", channel ", c, " is not a finite number"));
+        }
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status SynthesisOptions::Validate() const {
+  if (segmentation) FS_RETURN_IF_ERROR(WithContext(segmentation->Validate(), "segmentation"));
+  if (correction) FS_RETURN_IF_ERROR(WithContext(correction->Validate(), "correction"));
+  if (hand_model) FS_RETURN_IF_ERROR(WithContext(hand_model->Validate(), "hand_model"));
+  if (search_k < 1 || search_k > Database::kMaxK) {
+    return absl::InvalidArgumentError(absl::StrCat("search_k must be in [1, ", Database::kMaxK, "]"));
+  }
+  if (keep_k < 1 || keep_k > search_k) {
+    return absl::InvalidArgumentError("keep_k must be in [1, search_k]");
+  }
+  FS_RETURN_IF_ERROR(WithContext(cost.Validate(), "cost"));
+  FS_RETURN_IF_ERROR(WithContext(transition.Validate(), "transition"));
+  if (query_correction_stride < 1 || query_correction_stride > 1000) {
+    return absl::InvalidArgumentError("query_correction_stride must be in [1, 1000]");
+  }
+  if (!(blend_s >= 0 && blend_s <= 10)) return absl::InvalidArgumentError("blend_s must be in [0, 10]");
+  FS_RETURN_IF_ERROR(WithContext(smoother.Validate(), "smoother"));
+  if (!(max_penetration_m > 0 && max_penetration_m < 1)) {
+    return absl::InvalidArgumentError("max_penetration_m must be in (0, 1)");
+  }
+  if (max_rounds < 0 || max_rounds > 100) return absl::InvalidArgumentError("max_rounds must be in [0, 100]");
+  if (!(rig_tolerance >= 0 && rig_tolerance <= 10)) {
+    return absl::InvalidArgumentError("rig_tolerance must be in [0, 10]");
+  }
+  if (!(rig_tolerance_min_m >= 0 && rig_tolerance_min_m <= 1)) {
+    return absl::InvalidArgumentError("rig_tolerance_min_m must be in [0, 1]");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
+    std::shared_ptr<const Database> db, const SynthesisOptions& options) {
+  if (db == nullptr) return absl::InvalidArgumentError("Synthesizer: no database");
+  FS_RETURN_IF_ERROR(options.Validate());
+  std::shared_ptr<Synthesizer> s(new Synthesizer());
+  s->db_ = db;
+  s->options_ = options;
+  const DatabaseContents& c = db->contents();
+  // The database's own parameters for whatever the caller left unset.
+  FS_ASSIGN_OR_RETURN(nlohmann::json params,
+                      ParseJson(c.build_params_json, db->path() + ": /build/params_json"));
+  const std::string ctx = db->path() + ": build parameters";
+  if (!s->options_.segmentation) {
+    SegmentationOptions seg;
+    if (params.contains("segmentation")) {
+      FS_RETURN_IF_ERROR(SegmentationOptionsFromJson(params["segmentation"], ctx + ".segmentation", &seg));
+    }
+    s->options_.segmentation = seg;
+  }
+  if (!s->options_.correction) {
+    CorrectionOptions cor;
+    if (params.contains("correction")) {
+      FS_RETURN_IF_ERROR(CorrectionOptionsFromJson(params["correction"], ctx + ".correction", &cor));
+    }
+    s->options_.correction = cor;
+  }
+  if (!s->options_.hand_model) {
+    HandModelOptions hm;
+    if (params.contains("hand_model")) {
+      FS_RETURN_IF_ERROR(HandModelOptionsFromJson(params["hand_model"], ctx + ".hand_model", &hm));
+    }
+    s->options_.hand_model = hm;
+  }
+  FS_RETURN_IF_ERROR(s->options_.Validate());
+  // Mean pose per side: hemisphere-aligned average of every captured frame, normalised.
+  for (int side = 0; side < 2; ++side) {
+    const DbHand& h = c.hands[side];
+    if (!h.present || h.num_frames() == 0) continue;
+    const int J = h.num_joints();
+    std::vector<Eigen::Vector4d> sum(J, Eigen::Vector4d::Zero());
+    std::vector<Quat> ref(J);
+    for (int j = 0; j < J; ++j) ref[j] = ReadQuat(&h.rotations[4 * j]);
+    for (int t = 0; t < h.num_frames(); ++t) {
+      for (int j = 0; j < J; ++j) {
+        const Quat q = SameHemisphere(ReadQuat(&h.rotations[(static_cast<size_t>(t) * J + j) * 4]), ref[j]);
+        sum[j] += Eigen::Vector4d(q.w(), q.x(), q.y(), q.z());
+      }
+    }
+    s->mean_pose_[side].resize(J);
+    for (int j = 0; j < J; ++j) {
+      const Eigen::Vector4d v = sum[j].normalized();
+      s->mean_pose_[side][j] = Quat(v[0], v[1], v[2], v[3]);
+    }
+  }
+  return std::shared_ptr<const Synthesizer>(std::move(s));
+}
+
+absl::Status Synthesizer::CheckRig(const Take& take, int hand) const {
+  const TakeHand& th = take.hands[hand];
+  const DbHand& dh = db_->contents().hands[SideIndex(th.side)];
+  const std::string who = absl::StrCat(take.source, ": ", SideName(th.side), " hand");
+  if (!dh.present) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        who, ": the database ", db_->path(), " has no ", SideName(th.side),
+        "-hand capture (mirroring / retargeting is not supported yet)"));
+  }
+  std::array<int, kNumFingers> lengths;
+  for (int f = 0; f < kNumFingers; ++f) lengths[f] = static_cast<int>(th.resolved.fingers[f].size());
+  if (lengths != dh.chain_lengths) {
+    auto list = [](const std::array<int, kNumFingers>& a) {
+      return absl::StrCat(a[0], "/", a[1], "/", a[2], "/", a[3], "/", a[4]);
+    };
+    return absl::FailedPreconditionError(absl::StrCat(
+        who, ": the rig differs from the database's: finger chains of ", list(lengths),
+        " joints (thumb/index/middle/ring/pinky) against ", list(dh.chain_lengths),
+        "; retargeting to another hand rig is not supported yet"));
+  }
+  const Skeleton& skel = take.motion_of(th).skeleton();
+  int j = 0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    for (int joint : th.resolved.fingers[f]) {
+      const double mine = skel.joint(joint).offset.norm();
+      const Vec3 theirs(dh.rest_offsets[3 * j], dh.rest_offsets[3 * j + 1], dh.rest_offsets[3 * j + 2]);
+      const double ref = theirs.norm();
+      const double diff = std::abs(mine - ref);
+      if (diff > options_.rig_tolerance * ref && diff > options_.rig_tolerance_min_m) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            who, ": the rig differs from the database's: bone to ", skel.joint(joint).name, " is ",
+            mine * 1e3, " mm long against the database's ", ref * 1e3, " mm (", dh.joints[j],
+            "; tolerance ", options_.rig_tolerance * 100,
+            " %); retargeting to another hand rig is not supported yet"));
+      }
+      ++j;
+    }
+  }
+  return absl::OkStatus();
+}
+
+namespace {
+
+absl::Status CheckTake(const Take& take) {
+  if (take.motions.empty() || take.num_frames() == 0) {
+    return absl::InvalidArgumentError(absl::StrCat(take.source, ": the take has no frames"));
+  }
+  if (take.hands.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(take.source, ": the take has no hands"));
+  }
+  FS_RETURN_IF_ERROR(take.Validate());
+  return CheckFinite(take);
+}
+
+}  // namespace
+
+absl::StatusOr<SynthesisResult> Synthesizer::HoldMeanPose(const Take& take) const {
+  FS_RETURN_IF_ERROR(CheckTake(take));
+  SynthesisResult result;
+  for (const TakeMotion& m : take.motions) result.motions.push_back(*m.motion);
+  for (int h = 0; h < static_cast<int>(take.hands.size()); ++h) {
+    FS_RETURN_IF_ERROR(CheckRig(take, h));
+    const TakeHand& th = take.hands[h];
+    HandSynthesis hs;
+    hs.take_hand = h;
+    hs.side = th.side;
+    for (int f = 0; f < kNumFingers; ++f) {
+      for (int j : th.resolved.fingers[f]) hs.joints.push_back(j);
+    }
+    hs.num_joints = static_cast<int>(hs.joints.size());
+    const std::vector<Quat>& pose = mean_pose(th.side);
+    HoldPose(hs.joints, pose, &result.motions[th.motion]);
+    hs.rotations.reserve(static_cast<size_t>(take.num_frames()) * hs.num_joints);
+    for (int t = 0; t < take.num_frames(); ++t) hs.rotations.insert(hs.rotations.end(), pose.begin(), pose.end());
+    result.hands.push_back(std::move(hs));
+  }
+  return result;
+}
+
+absl::StatusOr<SynthesisResult> Synthesizer::Run(
+    const Take& take, const std::function<void(const char*, double)>& progress) const {
+  const Clock::time_point t_all = Clock::now();
+  Clock::time_point t0 = t_all;
+  SynthesisResult result;
+  SynthesisTimes& times = result.times;
+  const SynthesisOptions& o = options_;
+  const DatabaseContents& db = db_->contents();
+  FS_RETURN_IF_ERROR(CheckTake(take));
+  const int F = take.num_frames();
+  const double dt = take.frame_time();
+  const int num_hands = static_cast<int>(take.hands.size());
+  for (int h = 0; h < num_hands; ++h) FS_RETURN_IF_ERROR(CheckRig(take, h));
+
+  // The input with its finger channels replaced by the database's mean pose: nothing below reads
+  // the input's own fingers.
+  Take input = take;
+  std::vector<HandModel> models;
+  std::vector<std::vector<int>> flat(num_hands);
+  {
+    std::vector<std::shared_ptr<Motion>> copies(take.motions.size());
+    for (int h = 0; h < num_hands; ++h) {
+      const TakeHand& th = take.hands[h];
+      FS_ASSIGN_OR_RETURN(HandModel model,
+                          WithContext(HandModel::Build(take.motion_of(th).skeleton(), th.resolved,
+                                                       *o.hand_model),
+                                      absl::StrCat(take.source, ": ", SideName(th.side), " hand")));
+      flat[h] = FlatJoints(model);
+      models.push_back(std::move(model));
+      if (!copies[th.motion]) copies[th.motion] = std::make_shared<Motion>(*take.motions[th.motion].motion);
+      HoldPose(flat[h], mean_pose(th.side), copies[th.motion].get());
+    }
+    for (size_t m = 0; m < copies.size(); ++m) {
+      if (copies[m]) input.motions[m].motion = copies[m];
+    }
+  }
+  for (const TakeMotion& m : take.motions) result.motions.push_back(*m.motion);
+  times.prepare = Seconds(t0);
+
+  for (int h = 0; h < num_hands; ++h) {
+    const TakeHand& th = input.hands[h];
+    const HandModel& model = models[h];
+    const Motion& motion = input.motion_of(th);
+    const int side = SideIndex(th.side);
+    const DbHand& dh = db.hands[side];
+    const int J = dh.num_joints();
+    auto report = [&](const char* stage, double within) {
+      if (progress) progress(stage, (h + within) / num_hands);
+    };
+    HandSynthesis hs;
+    hs.take_hand = h;
+    hs.side = th.side;
+    hs.num_joints = J;
+    hs.joints = flat[h];
+
+    // 1. Segmentation.
+    t0 = Clock::now();
+    report("segment", 0.0);
+    FS_ASSIGN_OR_RETURN(std::vector<Segment> segments,
+                        WithContext(SegmentHand(input, h, model, *o.segmentation),
+                                    absl::StrCat(take.source, ": ", SideName(th.side), " hand")));
+    times.segment += Seconds(t0);
+
+    // 3. Candidates: kNN on the wrist-trajectory feature, exact re-ranking.
+    const int L = static_cast<int>(segments.size());
+    std::vector<std::vector<int>> layer(L);        // db segment ids
+    std::vector<std::vector<double>> unary(L);
+    std::vector<int> layer_class(L, -1);            // variant class used (-1: captured)
+    hs.segments.resize(L);
+    const int up = db.features.up_axis;
+    DatabaseSearchResult found;
+    for (int l = 0; l < L; ++l) {
+      Segment& seg = segments[l];
+      SegmentChoice& choice = hs.segments[l];
+      t0 = Clock::now();
+      int partition = db_->FindPartition(th.side, seg.interaction() ? SegmentKind::kInteraction
+                                                                    : SegmentKind::kFree);
+      if (partition < 0) {  // no segments of that kind for this side: use the other kind
+        seg.collider = -1;
+        partition = db_->FindPartition(th.side, SegmentKind::kFree);
+        if (partition < 0) partition = db_->FindPartition(th.side, SegmentKind::kInteraction);
+      }
+      if (partition < 0) {
+        return absl::FailedPreconditionError(absl::StrCat(
+            db_->path(), ": no ", SideName(th.side), "-hand segments to synthesize from"));
+      }
+      const bool interaction_partition = db.partitions[partition].kind == SegmentKind::kInteraction;
+      const WristTrajectory traj =
+          SegmentWristTrajectory(input, h, interaction_partition ? seg.collider : -1, seg.begin,
+                                 seg.end, up);
+      const std::vector<float> raw = RawFeature(traj, db.features);
+      FS_RETURN_IF_ERROR(db_->Search(partition, raw.data(), 1, db_->raw_dim(), o.search_k, &found));
+      times.search += Seconds(t0);
+      t0 = Clock::now();
+      choice.input = seg;
+      int cls = -1;
+      if (seg.interaction()) {
+        choice.collider_class = input.colliders[seg.collider].class_name;
+        for (size_t k = 0; k < db.classes.size(); ++k) {
+          if (db.classes[k].name == choice.collider_class) cls = static_cast<int>(k);
+        }
+        choice.class_has_variants = cls >= 0;
+      }
+      const bool variants = interaction_partition && o.use_variants && cls >= 0;
+      layer_class[l] = variants ? cls : -1;
+      std::vector<std::pair<double, int>> ranked;
+      WristTrajectory cand;
+      for (int64_t id : found.segments) {
+        if (id < 0) continue;
+        const DbSegment& s = db.segments[id];
+        const int m = s.length();
+        cand.positions.resize(m);
+        cand.rotations.resize(m);
+        for (int i = 0; i < m; ++i) {
+          const size_t r = static_cast<size_t>(s.row_begin + i);
+          cand.positions[i] = Vec3(dh.wrist_position[3 * r], dh.wrist_position[3 * r + 1],
+                                   dh.wrist_position[3 * r + 2]);
+          cand.rotations[i] = ReadQuat(&dh.wrist_rotation[4 * r]);
+        }
+        std::span<const float> change;
+        if (variants) {
+          change = std::span<const float>(&dh.variants[cls].change[s.variant_row], m);
+        }
+        ranked.emplace_back(SegmentCost(traj, cand, change, o.cost), static_cast<int>(id));
+      }
+      if (ranked.empty()) {
+        return absl::InternalError(absl::StrCat(db_->path(), ": kNN returned no candidates"));
+      }
+      std::sort(ranked.begin(), ranked.end());
+      if (static_cast<int>(ranked.size()) > o.keep_k) ranked.resize(o.keep_k);
+      // A class without variants: the correction term measured at query time, by correcting the
+      // warped candidates against the actual collider every query_correction_stride frames.
+      if (interaction_partition && o.use_variants && cls < 0 && o.cost.correction > 0) {
+        const int n = seg.length();
+        std::vector<Quat> warped(static_cast<size_t>(n) * J);
+        std::vector<Iso3> globals;
+        std::vector<Quat> rot;
+        for (auto& [cost, id] : ranked) {
+          const Source src{&dh, &db.segments[id], -1};
+          WarpInto(src, n, J, warped.data());
+          double sum = 0;
+          int count = 0;
+          for (int i = 0; i < n; i += o.query_correction_stride, ++count) {
+            const int t = seg.begin + i;
+            motion.GlobalTransforms(t, &globals);
+            const std::vector<PlacedCollider> colliders = PlaceColliders(input, h, t);
+            int j0 = 0;
+            for (int f = 0; f < kNumFingers; ++f) {
+              const int nj = static_cast<int>(model.joints(f).size());
+              rot.assign(warped.begin() + static_cast<size_t>(i) * J + j0,
+                         warped.begin() + static_cast<size_t>(i) * J + j0 + nj);
+              const FingerCorrection fc = CorrectFinger(model, f, model.ChainBase(globals, f), rot,
+                                                        colliders, *o.correction);
+              for (double c : fc.change) sum += c;
+              j0 += nj;
+            }
+          }
+          cost += o.cost.correction * sum / std::max(count, 1);
+        }
+        std::sort(ranked.begin(), ranked.end());
+      }
+      for (const auto& [cost, id] : ranked) {
+        layer[l].push_back(id);
+        unary[l].push_back(cost);
+      }
+      choice.candidates = static_cast<int>(ranked.size());
+      choice.nearest_cost = ranked.front().first;
+      times.cost += Seconds(t0);
+      if (l % 16 == 0) report("search", 0.4 * l / std::max(L, 1));
+    }
+
+    // 4–5. Transitions and the shortest path.
+    t0 = Clock::now();
+    std::vector<int> choice(L, 0);
+    if (o.use_motion_graph && L > 1) {
+      std::vector<std::vector<JoinState>> starts(L), ends(L);
+      for (int l = 0; l < L; ++l) {
+        for (int id : layer[l]) {
+          const Source src{&dh, &db.segments[id], layer_class[l]};
+          starts[l].push_back(EndState(src, segments[l].length(), dt, true));
+          ends[l].push_back(EndState(src, segments[l].length(), dt, false));
+        }
+      }
+      auto transition = [&](int l, int i, int j) {
+        const DbSegment& a = db.segments[layer[l - 1][i]];
+        const bool consecutive = a.next == layer[l][j];
+        return TransitionCost(ends[l - 1][i], starts[l][j], consecutive, o.transition);
+      };
+      FS_ASSIGN_OR_RETURN(GraphPath path, ShortestPath(unary, transition));
+      choice = path.choice;
+      hs.path_cost = path.cost;
+      for (int l = 1; l < L; ++l) {
+        hs.segments[l].transition_cost = transition(l, choice[l - 1], choice[l]);
+      }
+    } else {
+      for (int l = 0; l < L; ++l) hs.path_cost += unary[l][0];
+    }
+    for (int l = 0; l < L; ++l) {
+      hs.segments[l].db_segment = layer[l][choice[l]];
+      hs.segments[l].segment_cost = unary[l][choice[l]];
+    }
+    times.graph += Seconds(t0);
+    report("combine", 0.5);
+
+    // 6. Combination: time warp, then spread each join's jump over the blend window.
+    t0 = Clock::now();
+    Track track;
+    track.frames = F;
+    track.joints = J;
+    track.q.resize(static_cast<size_t>(F) * J);
+    for (int l = 0; l < L; ++l) {
+      const Source src{&dh, &db.segments[hs.segments[l].db_segment], layer_class[l]};
+      WarpInto(src, segments[l].length(), J, track.Frame(segments[l].begin));
+    }
+    const int half = static_cast<int>(std::lround(0.5 * o.blend_s / dt));
+    for (int l = 1; l < L && half > 0; ++l) {
+      const int b = segments[l].begin;
+      const int w = std::min({half, segments[l - 1].length() / 2, segments[l].length() / 2});
+      if (w < 1) continue;
+      for (int j = 0; j < J; ++j) {
+        const Quat a = track.Frame(b - 1)[j];
+        const Quat c = SameHemisphere(track.Frame(b)[j], a);
+        const Quat mid = a.slerp(0.5, c);
+        const Quat da = a.conjugate() * mid, dc = c.conjugate() * mid;
+        for (int k = 0; k < w; ++k) {
+          const double x = 1.0 - (k + 0.5) / w;
+          const double s = x * x * (3 - 2 * x);  // smoothstep: 1 at the join, 0 at the window's end
+          Quat& qa = track.Frame(b - 1 - k)[j];
+          qa = (qa * Quat::Identity().slerp(s, da)).normalized();
+          Quat& qc = track.Frame(b + k)[j];
+          qc = (qc * Quat::Identity().slerp(s, dc)).normalized();
+        }
+      }
+    }
+    times.combine += Seconds(t0);
+
+    // 7. Final correction, smoother, correction again until within max_penetration_m.
+    report("correct", 0.6);
+    hs.depth_before.assign(F, 0);
+    hs.depth_after.assign(F, 0);
+    t0 = Clock::now();
+    std::vector<bool> touched(F, false);
+    if (o.final_correction) {
+      CorrectionPass pass = CorrectTrack(input, h, model, motion, *o.correction, false, &track,
+                                         &hs.depth_before, &hs.depth_after);
+      for (int t = 0; t < F; ++t) touched[t] = touched[t] || hs.depth_before[t] > o.correction->tolerance_m;
+      times.correct += Seconds(t0);
+      for (int r = 0; r < o.max_rounds && o.smooth; ++r) {
+        t0 = Clock::now();
+        SmoothTrack(o.smoother, dt, &track);
+        times.smooth += Seconds(t0);
+        t0 = Clock::now();
+        std::vector<double> before(F);
+        pass = CorrectTrack(input, h, model, motion, *o.correction, false, &track, &before,
+                            &hs.depth_after);
+        for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > o.correction->tolerance_m;
+        times.correct += Seconds(t0);
+        ++hs.rounds;
+        if (pass.max_after <= o.max_penetration_m) break;
+        report("correct", 0.6 + 0.4 * (r + 1) / (o.max_rounds + 1));
+      }
+    } else {
+      if (o.smooth) {
+        t0 = Clock::now();
+        SmoothTrack(o.smoother, dt, &track);
+        times.smooth += Seconds(t0);
+      }
+      t0 = Clock::now();
+      CorrectTrack(input, h, model, motion, *o.correction, true, &track, &hs.depth_before,
+                   &hs.depth_after);
+      times.correct += Seconds(t0);
+    }
+    hs.frames_corrected = static_cast<int>(std::count(touched.begin(), touched.end(), true));
+
+    t0 = Clock::now();
+    WriteTrack(hs.joints, track, &result.motions[th.motion]);
+    times.write += Seconds(t0);
+    hs.rotations = std::move(track.q);
+    result.hands.push_back(std::move(hs));
+  }
+  if (progress) progress("done", 1.0);
+  times.total = Seconds(t_all);
+  return result;
+}
+
+std::string SynthesisResult::ReportJson(const Take& take, const Database& database) const {
+  const DatabaseContents& db = database.contents();
+  nlohmann::json j;
+  j["take"] = take.name;
+  j["source"] = take.source;
+  j["database"] = database.path();
+  j["build_id"] = db.build_id;
+  j["frames"] = take.num_frames();
+  j["fps"] = 1.0 / take.frame_time();
+  nlohmann::json hands = nlohmann::json::array();
+  for (const HandSynthesis& h : this->hands) {
+    nlohmann::json hj;
+    hj["side"] = SideName(h.side);
+    hj["joints"] = h.num_joints;
+    hj["path_cost"] = h.path_cost;
+    hj["frames_corrected"] = h.frames_corrected;
+    hj["rounds"] = h.rounds;
+    auto depth = [](const std::vector<double>& d) {
+      nlohmann::json x;
+      double mx = 0, sum = 0;
+      int over = 0;
+      for (double v : d) {
+        mx = std::max(mx, v);
+        sum += v;
+        over += v > 0.001;
+      }
+      x["max_mm"] = mx * 1e3;
+      x["mean_mm"] = d.empty() ? 0.0 : sum / d.size() * 1e3;
+      x["frames_over_1mm"] = over;
+      return x;
+    };
+    hj["penetration_before_correction"] = depth(h.depth_before);
+    hj["penetration_after"] = depth(h.depth_after);
+    nlohmann::json segs = nlohmann::json::array();
+    for (const SegmentChoice& c : h.segments) {
+      nlohmann::json sj;
+      sj["frames"] = {c.input.begin, c.input.end};
+      sj["kind"] = c.input.interaction() ? "interaction" : "free";
+      if (c.input.interaction()) {
+        sj["collider"] = take.colliders[c.input.collider].name;
+        sj["class"] = c.collider_class;
+        sj["class_has_variants"] = c.class_has_variants;
+      }
+      sj["candidates"] = c.candidates;
+      sj["segment_cost"] = c.segment_cost;
+      sj["nearest_cost"] = c.nearest_cost;
+      sj["transition_cost"] = c.transition_cost;
+      if (c.db_segment >= 0) {
+        const DbSegment& s = db.segments[c.db_segment];
+        sj["chosen"] = {{"segment", c.db_segment},
+                        {"take", db.takes[s.take].name},
+                        {"frames", {s.frame_begin, s.frame_end}},
+                        {"kind", SegmentKindName(s.kind)},
+                        {"class", s.class_id >= 0 ? db.classes[s.class_id].name : ""}};
+      }
+      segs.push_back(std::move(sj));
+    }
+    hj["segments"] = std::move(segs);
+    hands.push_back(std::move(hj));
+  }
+  j["hands"] = std::move(hands);
+  j["seconds"] = {{"prepare", times.prepare}, {"segment", times.segment},
+                  {"search", times.search},   {"cost", times.cost},
+                  {"graph", times.graph},     {"combine", times.combine},
+                  {"correct", times.correct}, {"smooth", times.smooth},
+                  {"write", times.write},     {"total", times.total}};
+  j["realtime_factor"] =
+      times.total > 0 ? take.num_frames() * take.frame_time() / times.total : 0.0;
+  return j.dump(2);
+}
+
+absl::StatusOr<SynthesisResult> Synthesize(std::shared_ptr<const Database> db, const Take& take,
+                                           const SynthesisOptions& options) {
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const Synthesizer> s, Synthesizer::Create(std::move(db), options));
+  return s->Run(take);
+}
+
+}  // namespace fingersynth::synth

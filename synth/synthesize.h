@@ -1,0 +1,167 @@
+// The synthesis engine: finger motion for a take's hands from a database (steps 1 and 3–7 of the
+// pipeline, ../shared/DESIGN.md).
+//
+// Per hand of the input take:
+//  1. Segmentation. The input's finger channels are ignored: they are first replaced by the
+//     database's mean hand pose (so proximity is measured with a plausible, open-ish hand), then the
+//     hand is segmented exactly as ingest segments the capture (by default with the database's own
+//     segmentation parameters).
+//  3. Candidates. Each input segment's wrist trajectory, in its reference frame (index/features.h),
+//     queries the kNN index of the partition of its hand side and kind (search_k candidates); the
+//     exact segment cost re-ranks them (synth/motion_graph.h; for interaction segments the
+//     correction term uses the corrected variant of the input collider's class) and the keep_k
+//     best form the segment's layer. A class the database has no variants for takes candidates
+//     from all interaction segments; their correction term is measured at query time by correcting
+//     them against the actual mesh.
+//  4–5. Transition costs between consecutive layers and the shortest path through the graph.
+//  6. Combination: each chosen candidate's finger rotations (the variant R* of the input class
+//     when there is one, else the captured R) are time-warped onto their input segment; joins are
+//     blended by spreading the jump over blend_s on both sides.
+//  7. Final correction against the real input geometry (every collider of the take except those
+//     attached to the hand itself: objects, the body, the other hand), an RTS smoother, then
+//     correction of the frames the smoother pushed back in, repeated until no finger capsule
+//     penetrates deeper than max_penetration_m (or max_rounds).
+//
+// The input take's rig must match the database's: the same finger joints per chain and bone lengths
+// within rig_tolerance; otherwise Run() refuses it (retargeting is not implemented yet).
+//
+// A Synthesizer is immutable once created and Run() is const and thread-safe: one engine can serve
+// concurrent requests (the service keeps one per database).
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/correction.h"
+#include "core/hand_model.h"
+#include "core/segmentation.h"
+#include "core/smoothing.h"
+#include "core/take.h"
+#include "index/database.h"
+#include "synth/motion_graph.h"
+
+namespace fingersynth::synth {
+
+struct SynthesisOptions {
+  // Step 1 and 7 parameters. Unset: the database's own (the parameters it was built with, stored in
+  // the file), so that input and database are segmented and corrected alike.
+  std::optional<SegmentationOptions> segmentation;
+  std::optional<CorrectionOptions> correction;
+  std::optional<HandModelOptions> hand_model;
+
+  int search_k = 32;  // candidates per input segment from the kNN index; in [1, Database::kMaxK]
+  int keep_k = 8;     // candidates kept after exact re-ranking (the motion-graph layer); ≥ 1
+  CostWeights cost;
+  TransitionWeights transition;
+  // false: each segment takes its cheapest candidate alone (no transition costs, no graph).
+  bool use_motion_graph = true;
+  // Interaction candidates use their corrected variant for the input's collider class (R*); false:
+  // the captured rotations R (JHS12, which has no interaction terms).
+  bool use_variants = true;
+  // Query-time correction of candidates for classes without variants: every this many frames.
+  int query_correction_stride = 4;  // ≥ 1
+  double blend_s = 0.1;             // length of the blend at each join (seconds); ≥ 0
+
+  bool final_correction = true;  // step 7's collision correction
+  bool smooth = true;            // step 7's RTS smoother
+  RtsOptions smoother;
+  // Step 7 ends when no frame's deepest finger-capsule penetration exceeds this (metres); > 0. The
+  // correction itself pushes capsules out to CorrectionOptions::tolerance_m (smaller).
+  double max_penetration_m = 0.001;
+  int max_rounds = 4;  // smoother + correction rounds after the first correction; ≥ 0
+
+  // Refuse a take whose finger bone lengths differ from the database's by more than this fraction
+  // (of the database's length) and more than rig_tolerance_min_m. In [0, 10].
+  double rig_tolerance = 0.1;
+  double rig_tolerance_min_m = 0.002;
+
+  absl::Status Validate() const;
+};
+
+// What was chosen for one input segment.
+struct SegmentChoice {
+  Segment input;                 // frames and collider of the input segment
+  std::string collider_class;    // "" for a free segment
+  bool class_has_variants = false;
+  int candidates = 0;            // size of the layer
+  int db_segment = -1;           // chosen DatabaseContents::segments index
+  double segment_cost = 0;       // its exact segment cost
+  double transition_cost = 0;    // from the previous segment's choice (0 for the first)
+  double nearest_cost = 0;       // the cheapest segment cost of the layer
+};
+
+struct HandSynthesis {
+  int take_hand = 0;  // index into Take::hands
+  Side side = Side::kRight;
+  int num_joints = 0;  // J, the finger joints (chains thumb … pinky, base → last)
+  std::vector<int> joints;            // their joint indices in the hand's motion
+  std::vector<SegmentChoice> segments;
+  double path_cost = 0;
+  std::vector<Quat> rotations;  // F × J output local rotations
+  // Deepest finger-capsule penetration per frame (metres) of the combined motion before step 7 and
+  // of the output.
+  std::vector<double> depth_before, depth_after;
+  int frames_corrected = 0;  // frames step 7 changed
+  int rounds = 0;            // smoother + correction rounds run
+};
+
+struct SynthesisTimes {  // seconds
+  double prepare = 0;    // rig checks, input fingers replaced by the mean pose
+  double segment = 0;
+  double search = 0;     // features + kNN
+  double cost = 0;       // exact re-ranking (and query-time correction)
+  double graph = 0;      // transition costs + shortest path
+  double combine = 0;
+  double correct = 0;
+  double smooth = 0;
+  double write = 0;      // rotations into the output motions' channels
+  double total = 0;
+};
+
+struct SynthesisResult {
+  // One per take motion (Take::motions order): the input with every hand's finger channels
+  // written; every other channel unchanged.
+  std::vector<Motion> motions;
+  std::vector<HandSynthesis> hands;
+  SynthesisTimes times;
+  // The JSON report: segments, chosen candidates (take, frames), costs, penetration before/after,
+  // time per stage.
+  std::string ReportJson(const Take& take, const Database& db) const;
+};
+
+class Synthesizer {
+ public:
+  static absl::StatusOr<std::shared_ptr<const Synthesizer>> Create(
+      std::shared_ptr<const Database> db, const SynthesisOptions& options = {});
+
+  // Synthesizes every hand of the take. `progress(stage, fraction)` is called now and then.
+  absl::StatusOr<SynthesisResult> Run(
+      const Take& take, const std::function<void(const char*, double)>& progress = {}) const;
+
+  // Baseline: the database's mean hand pose held still (rig checks as in Run).
+  absl::StatusOr<SynthesisResult> HoldMeanPose(const Take& take) const;
+
+  // The effective options (database parameters filled in).
+  const SynthesisOptions& options() const { return options_; }
+  const Database& database() const { return *db_; }
+  // Mean local rotation per finger joint of a side (J quaternions), empty when absent.
+  const std::vector<Quat>& mean_pose(Side side) const { return mean_pose_[static_cast<int>(side)]; }
+
+  // Checks that the take's hand rig matches the database's (see SynthesisOptions::rig_tolerance).
+  absl::Status CheckRig(const Take& take, int hand) const;
+
+ private:
+  Synthesizer() = default;
+  std::shared_ptr<const Database> db_;
+  SynthesisOptions options_;
+  std::array<std::vector<Quat>, 2> mean_pose_;
+};
+
+// One-shot convenience: Create + Run.
+absl::StatusOr<SynthesisResult> Synthesize(std::shared_ptr<const Database> db, const Take& take,
+                                           const SynthesisOptions& options = {});
+
+}  // namespace fingersynth::synth
