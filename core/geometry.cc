@@ -577,7 +577,7 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
   int hint = -1;
   auto sample = [&](const Vec3& p, SurfacePoint* sp) {
     double v = 0;
-    if (grid != nullptr && grid->Lookup(p, &v) && std::abs(v - radius) > band) {
+    if (grid != nullptr && grid->Lookup(p, &v) && (options.approximate || std::abs(v - radius) > band)) {
       sp->signed_distance = v;
       sp->face = -1;
       return;
@@ -619,7 +619,7 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
       (x > mid ? hi : lo) = x;
     }
   }
-  if (best.face < 0 && best_sd < radius) {
+  if (best.face < 0 && best_sd < radius && !options.approximate) {
     // A penetration found on the grid: the depth, closest point and normal come from the tree.
     best = impl_->Query(a + mid * axis, mesh_, hint);
     best_sd = best.signed_distance;

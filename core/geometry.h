@@ -64,6 +64,11 @@ struct CapsuleQueryOptions {
   // Skip capsules whose axis is farther than the radius from the mesh's bounding box (see
   // Capsule()). Added for tests and callers that want the sampled clearance even for far capsules.
   bool cull_with_bounds = true;
+  // With a distance grid: answer every sample the grid covers from the grid (no exact query near
+  // the surface, no exact re-query of penetrations); depth and clearance are then within the
+  // grid's error bound and surface.face is -1. For cheap screening (synthesis' candidate geometry
+  // check), never for correction.
+  bool approximate = false;
   absl::Status Validate() const;
 };
 

@@ -151,10 +151,7 @@ absl::StatusOr<LoadedTake> LoadForBuild(const Manifest& manifest, const Manifest
   const auto t0 = Clock::now();
   TakeLoadOptions load_options;
   load_options.mesh_cache = mesh_cache;
-  absl::StatusOr<Take> loaded =
-      mt.inline_json.empty()
-          ? LoadTake(mt.file, load_options)
-          : ParseTake(mt.inline_json, mt.name, manifest.base_dir, load_options);
+  absl::StatusOr<Take> loaded = LoadManifestTake(manifest, mt, load_options);
   if (!loaded.ok()) return loaded.status();
   LoadedTake out;
   out.take = std::make_unique<Take>(*std::move(loaded));

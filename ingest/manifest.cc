@@ -137,6 +137,12 @@ int Manifest::FindClass(const std::string& name) const {
   return -1;
 }
 
+absl::StatusOr<Take> LoadManifestTake(const Manifest& manifest, const ManifestTake& take,
+                                      const TakeLoadOptions& options) {
+  return take.inline_json.empty() ? LoadTake(take.file, options)
+                                  : ParseTake(take.inline_json, take.name, manifest.base_dir, options);
+}
+
 absl::StatusOr<Manifest> LoadManifest(const std::string& path) {
   FS_ASSIGN_OR_RETURN(std::string text, ReadTextFile(path, size_t{64} << 20));
   return ParseManifest(text, path);

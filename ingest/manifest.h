@@ -24,6 +24,7 @@
 #include "core/hand_model.h"
 #include "core/json_util.h"
 #include "core/segmentation.h"
+#include "core/take.h"
 #include "core/status.h"
 #include "index/features.h"
 #include "index/knn_index.h"
@@ -80,6 +81,9 @@ struct Manifest {
 };
 
 absl::StatusOr<Manifest> LoadManifest(const std::string& path);
+// Loads one of the manifest's takes (a file or an inline take).
+absl::StatusOr<Take> LoadManifestTake(const Manifest& manifest, const ManifestTake& take,
+                                      const TakeLoadOptions& options = {});
 absl::StatusOr<Manifest> ParseManifest(std::string_view text, const std::string& path);
 
 }  // namespace fingersynth::ingest

@@ -98,18 +98,23 @@ std::vector<int> FlatJoints(const HandModel& model) {
 struct CorrectionPass {
   int changed = 0;
   double max_after = 0;
+  int fallbacks = 0;  // fingers replaced by a fallback pose
 };
 
 // Corrects (or, with measure_only, just measures) every frame of a hand's track against the take's
 // colliders; per-frame deepest penetration before/after into the given vectors (when non-null).
+// A finger the correction leaves deeper than `accept_m` is restarted from fallback poses, in order:
+// the same finger in the previous output frame (continuity), the mean pose, the rest pose (flat),
+// each corrected; the first within accept_m wins, else the shallowest.
 CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, const Motion& motion,
-                            const CorrectionOptions& options, bool measure_only, Track* track,
+                            const CorrectionOptions& options, bool measure_only, double accept_m,
+                            const std::vector<Quat>& mean_pose, Track* track,
                             std::vector<double>* before, std::vector<double>* after) {
   CorrectionPass pass;
   CorrectionOptions opt = options;
   if (measure_only) opt.tolerance_m = std::numeric_limits<double>::infinity();
   std::vector<Iso3> globals;
-  std::vector<Quat> rot;
+  std::vector<Quat> rot, start;
   for (int t = 0; t < track->frames; ++t) {
     const std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
     if (colliders.empty()) {
@@ -124,17 +129,38 @@ CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, con
     bool changed = false;
     for (int f = 0; f < kNumFingers; ++f) {
       const int n = static_cast<int>(model.joints(f).size());
+      const Iso3 base = model.ChainBase(globals, f);
       rot.assign(q + j0, q + j0 + n);
-      const FingerCorrection fc =
-          CorrectFinger(model, f, model.ChainBase(globals, f), rot, colliders, opt);
+      FingerCorrection fc = CorrectFinger(model, f, base, rot, colliders, opt);
       d_before = std::max(d_before, fc.depth_before);
-      if (fc.passes > 0) {
-        std::copy(fc.rotations.begin(), fc.rotations.end(), q + j0);
-        d_after = std::max(d_after, fc.depth_after);
-        changed = true;
-      } else {
-        d_after = std::max(d_after, fc.depth_before);
+      double depth = fc.passes > 0 ? fc.depth_after : fc.depth_before;
+      bool replace = fc.passes > 0;
+      if (!measure_only && depth > accept_m) {
+        for (int alt = 0; alt < 3 && depth > accept_m; ++alt) {
+          if (alt == 0) {
+            if (t == 0) continue;
+            const Quat* prev = track->Frame(t - 1) + j0;
+            start.assign(prev, prev + n);
+          } else if (alt == 1) {
+            start.assign(mean_pose.begin() + j0, mean_pose.begin() + j0 + n);
+          } else {
+            start.assign(n, Quat::Identity());
+          }
+          FingerCorrection alt_fc = CorrectFinger(model, f, base, start, colliders, opt);
+          const double alt_depth = alt_fc.passes > 0 ? alt_fc.depth_after : alt_fc.depth_before;
+          if (alt_depth < depth) {
+            fc = std::move(alt_fc);
+            depth = alt_depth;
+            replace = true;
+            ++pass.fallbacks;
+          }
+        }
       }
+      if (replace) {
+        std::copy(fc.rotations.begin(), fc.rotations.end(), q + j0);
+        changed = true;
+      }
+      d_after = std::max(d_after, depth);
       j0 += n;
     }
     if (before) (*before)[t] = d_before;
@@ -143,6 +169,43 @@ CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, con
     pass.changed += changed;
   }
   return pass;
+}
+
+// Spreads the corrections of a pass over the neighbouring frames so that they do not show as
+// spikes: per joint, d_t = log(S_t⁻¹ C_t) (S before the pass, C after); each frame takes the
+// neighbour's delta (within ±w frames) whose magnitude, scaled by a raised-cosine falloff, is
+// largest, so every corrected frame keeps at least its own correction and the ramps are smooth.
+void SpreadCorrections(const Track& before, int w, Track* after) {
+  if (w < 1) return;
+  const int F = after->frames, J = after->joints;
+  std::vector<Vec3> d(F), out(F);
+  std::vector<double> falloff(w + 1);
+  for (int k = 0; k <= w; ++k) falloff[k] = 0.5 * (1 + std::cos(kPi * k / (w + 1)));
+  for (int j = 0; j < J; ++j) {
+    bool any = false;
+    for (int t = 0; t < F; ++t) {
+      const size_t i = static_cast<size_t>(t) * J + j;
+      d[t] = QuatLog(before.q[i].conjugate() * after->q[i]);
+      any = any || d[t].squaredNorm() > 1e-12;
+    }
+    if (!any) continue;
+    for (int t = 0; t < F; ++t) {
+      double best = -1;
+      Vec3 v = Vec3::Zero();
+      for (int k = std::max(0, t - w); k <= std::min(F - 1, t + w); ++k) {
+        const double m = d[k].norm() * falloff[std::abs(t - k)];
+        if (m > best) {
+          best = m;
+          v = d[k] * falloff[std::abs(t - k)];
+        }
+      }
+      out[t] = v;
+    }
+    for (int t = 0; t < F; ++t) {
+      const size_t i = static_cast<size_t>(t) * J + j;
+      after->q[i] = (before.q[i] * QuatExp(out[t])).normalized();
+    }
+  }
 }
 
 void SmoothTrack(const RtsOptions& options, double dt, Track* track) {
@@ -206,13 +269,32 @@ absl::Status SynthesisOptions::Validate() const {
   }
   FS_RETURN_IF_ERROR(WithContext(cost.Validate(), "cost"));
   FS_RETURN_IF_ERROR(WithContext(transition.Validate(), "transition"));
+  if (!(penetration_weight >= 0 && std::isfinite(penetration_weight))) {
+    return absl::InvalidArgumentError("penetration_weight must be finite and ≥ 0");
+  }
+  if (probe_k < 1 || probe_k > search_k) return absl::InvalidArgumentError("probe_k must be in [1, search_k]");
+  if (penetration_probes < 1 || penetration_probes > 1000) {
+    return absl::InvalidArgumentError("penetration_probes must be in [1, 1000]");
+  }
   if (query_correction_stride < 1 || query_correction_stride > 1000) {
     return absl::InvalidArgumentError("query_correction_stride must be in [1, 1000]");
   }
   if (!(blend_s >= 0 && blend_s <= 10)) return absl::InvalidArgumentError("blend_s must be in [0, 10]");
+  if (average_candidates < 1 || average_candidates > keep_k) {
+    return absl::InvalidArgumentError("average_candidates must be in [1, keep_k]");
+  }
   FS_RETURN_IF_ERROR(WithContext(smoother.Validate(), "smoother"));
   if (!(max_penetration_m > 0 && max_penetration_m < 1)) {
     return absl::InvalidArgumentError("max_penetration_m must be in (0, 1)");
+  }
+  if (!(final_tolerance_m >= 0 && final_tolerance_m < max_penetration_m)) {
+    return absl::InvalidArgumentError("final_tolerance_m must be in [0, max_penetration_m)");
+  }
+  if (final_refine_steps < 0 || final_refine_steps > 200) {
+    return absl::InvalidArgumentError("final_refine_steps must be in [0, 200]");
+  }
+  if (!(correction_spread_s >= 0 && correction_spread_s <= 10)) {
+    return absl::InvalidArgumentError("correction_spread_s must be in [0, 10]");
   }
   if (max_rounds < 0 || max_rounds > 100) return absl::InvalidArgumentError("max_rounds must be in [0, 100]");
   if (!(rig_tolerance >= 0 && rig_tolerance <= 10)) {
@@ -418,8 +500,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     // 1. Segmentation.
     t0 = Clock::now();
     report("segment", 0.0);
+    SegmentationOptions seg_options = *o.segmentation;
+    if (!o.interaction_segmentation) seg_options.use_interactions = false;
     FS_ASSIGN_OR_RETURN(std::vector<Segment> segments,
-                        WithContext(SegmentHand(input, h, model, *o.segmentation),
+                        WithContext(SegmentHand(input, h, model, seg_options),
                                     absl::StrCat(take.source, ": ", SideName(th.side), " hand")));
     times.segment += Seconds(t0);
 
@@ -489,7 +573,9 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         return absl::InternalError(absl::StrCat(db_->path(), ": kNN returned no candidates"));
       }
       std::sort(ranked.begin(), ranked.end());
-      if (static_cast<int>(ranked.size()) > o.keep_k) ranked.resize(o.keep_k);
+      // The geometry check below looks at the probe_k cheapest; the layer keeps keep_k of them.
+      const int probe_k = o.penetration_weight > 0 ? std::max(o.keep_k, o.probe_k) : o.keep_k;
+      if (static_cast<int>(ranked.size()) > probe_k) ranked.resize(probe_k);
       // A class without variants: the correction term measured at query time, by correcting the
       // warped candidates against the actual collider every query_correction_stride frames.
       if (interaction_partition && o.use_variants && cls < 0 && o.cost.correction > 0) {
@@ -521,6 +607,52 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         }
         std::sort(ranked.begin(), ranked.end());
       }
+      // Geometry check against the input's actual colliders at a few frames.
+      if (o.penetration_weight > 0) {
+        const int n = seg.length();
+        const int probes = std::min(o.penetration_probes, n);
+        std::vector<Quat> warped(static_cast<size_t>(n) * J);
+        std::vector<Iso3> globals;
+        std::vector<Quat> rot;
+        CorrectionOptions measure = *o.correction;
+        measure.tolerance_m = std::numeric_limits<double>::infinity();
+        measure.capsule.approximate = true;  // screening: grid values suffice
+        measure.capsule.refine_steps = 0;
+        std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>> frames;
+        for (int p = 0; p < probes; ++p) {
+          const int i = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
+          motion.GlobalTransforms(seg.begin + i, &globals);
+          frames.emplace_back(PlaceColliders(input, h, seg.begin + i), globals);
+        }
+        bool any = false;
+        for (const auto& f : frames) any = any || !f.first.empty();
+        if (any) {
+          for (auto& [cost, id] : ranked) {
+            const Source src{&dh, &db.segments[id], layer_class[l]};
+            WarpInto(src, n, J, warped.data());
+            double depth = 0;
+            for (int p = 0; p < probes; ++p) {
+              const int i = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
+              if (frames[p].first.empty()) continue;
+              double d = 0;
+              int j0 = 0;
+              for (int f = 0; f < kNumFingers; ++f) {
+                const int nj = static_cast<int>(model.joints(f).size());
+                rot.assign(warped.begin() + static_cast<size_t>(i) * J + j0,
+                           warped.begin() + static_cast<size_t>(i) * J + j0 + nj);
+                const FingerCorrection fc = CorrectFinger(model, f, model.ChainBase(frames[p].second, f),
+                                                          rot, frames[p].first, measure);
+                d = std::max(d, fc.depth_before);
+                j0 += nj;
+              }
+              depth += d;
+            }
+            cost += o.penetration_weight * depth / probes;
+          }
+          std::sort(ranked.begin(), ranked.end());
+        }
+      }
+      if (static_cast<int>(ranked.size()) > o.keep_k) ranked.resize(o.keep_k);
       for (const auto& [cost, id] : ranked) {
         layer[l].push_back(id);
         unary[l].push_back(cost);
@@ -570,9 +702,33 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     track.frames = F;
     track.joints = J;
     track.q.resize(static_cast<size_t>(F) * J);
+    std::vector<Quat> extra;
     for (int l = 0; l < L; ++l) {
+      const int n = segments[l].length();
+      Quat* out = track.Frame(segments[l].begin);
       const Source src{&dh, &db.segments[hs.segments[l].db_segment], layer_class[l]};
-      WarpInto(src, segments[l].length(), J, track.Frame(segments[l].begin));
+      WarpInto(src, n, J, out);
+      // Averaging with the layer's next cheapest candidates (unary costs are sorted).
+      std::vector<int> others;
+      for (int i = 0; i < static_cast<int>(layer[l].size()) &&
+                      static_cast<int>(others.size()) + 1 < o.average_candidates;
+           ++i) {
+        if (i != choice[l]) others.push_back(i);
+      }
+      if (others.empty()) continue;
+      std::vector<Eigen::Vector4d> sum(static_cast<size_t>(n) * J);
+      for (size_t k = 0; k < sum.size(); ++k) sum[k] = out[k].coeffs();
+      extra.resize(static_cast<size_t>(n) * J);
+      for (int i : others) {
+        const Source other{&dh, &db.segments[layer[l][i]], layer_class[l]};
+        WarpInto(other, n, J, extra.data());
+        for (size_t k = 0; k < sum.size(); ++k) {
+          sum[k] += SameHemisphere(extra[k], out[k]).coeffs();
+        }
+      }
+      for (size_t k = 0; k < sum.size(); ++k) {
+        out[k].coeffs() = sum[k].normalized();
+      }
     }
     const int half = static_cast<int>(std::lround(0.5 * o.blend_s / dt));
     for (int l = 1; l < L && half > 0; ++l) {
@@ -602,10 +758,16 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     hs.depth_after.assign(F, 0);
     t0 = Clock::now();
     std::vector<bool> touched(F, false);
+    CorrectionOptions final_options = *o.correction;
+    final_options.tolerance_m = o.final_tolerance_m;
+    final_options.capsule.refine_steps = o.final_refine_steps;
+    // Fallbacks start a little inside the limit so that the loop's check has margin.
+    const double accept = 0.5 * (o.final_tolerance_m + o.max_penetration_m);
+    const int spread = static_cast<int>(std::lround(o.correction_spread_s / dt));
     if (o.final_correction) {
-      CorrectionPass pass = CorrectTrack(input, h, model, motion, *o.correction, false, &track,
+      CorrectionPass pass = CorrectTrack(input, h, model, motion, final_options, false, accept, mean_pose(th.side), &track,
                                          &hs.depth_before, &hs.depth_after);
-      for (int t = 0; t < F; ++t) touched[t] = touched[t] || hs.depth_before[t] > o.correction->tolerance_m;
+      for (int t = 0; t < F; ++t) touched[t] = touched[t] || hs.depth_before[t] > final_options.tolerance_m;
       times.correct += Seconds(t0);
       for (int r = 0; r < o.max_rounds && o.smooth; ++r) {
         t0 = Clock::now();
@@ -613,9 +775,16 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         times.smooth += Seconds(t0);
         t0 = Clock::now();
         std::vector<double> before(F);
-        pass = CorrectTrack(input, h, model, motion, *o.correction, false, &track, &before,
-                            &hs.depth_after);
-        for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > o.correction->tolerance_m;
+        const Track smoothed = track;
+        pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
+                            mean_pose(th.side), &track, &before, &hs.depth_after);
+        for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > final_options.tolerance_m;
+        if (pass.changed > 0 && spread > 0) {
+          // Ramp the corrections in and out, then correct what the ramps left (rare).
+          SpreadCorrections(smoothed, spread, &track);
+          pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
+                              mean_pose(th.side), &track, nullptr, &hs.depth_after);
+        }
         times.correct += Seconds(t0);
         ++hs.rounds;
         if (pass.max_after <= o.max_penetration_m) break;
@@ -628,7 +797,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         times.smooth += Seconds(t0);
       }
       t0 = Clock::now();
-      CorrectTrack(input, h, model, motion, *o.correction, true, &track, &hs.depth_before,
+      CorrectTrack(input, h, model, motion, final_options, true, accept, mean_pose(th.side), &track, &hs.depth_before,
                    &hs.depth_after);
       times.correct += Seconds(t0);
     }

@@ -51,10 +51,22 @@ struct SynthesisOptions {
   std::optional<SegmentationOptions> segmentation;
   std::optional<CorrectionOptions> correction;
   std::optional<HandModelOptions> hand_model;
+  // false: the input is segmented by wrist speed only, ignoring contact (JHS12); every segment is
+  // then a free one. Overrides segmentation->use_interactions.
+  bool interaction_segmentation = true;
 
   int search_k = 32;  // candidates per input segment from the kNN index; in [1, Database::kMaxK]
-  int keep_k = 8;     // candidates kept after exact re-ranking (the motion-graph layer); ≥ 1
+  int keep_k = 12;    // candidates kept after exact re-ranking (the motion-graph layer); ≥ 1
+                      // (the unknown-class correction term is measured on the probe_k)
   CostWeights cost;
+  // Geometry check of the re-ranked candidates (goes past Bitan et al., whose correction term only
+  // knows the canonical mesh at the database's own wrist pose): each candidate's fingers, warped
+  // onto the input segment, are placed on the input's wrist at penetration_probes evenly spaced
+  // frames and their deepest finger-capsule penetration into the input's actual colliders is
+  // measured; penetration_weight × the mean depth (metres) is added to the segment cost. 0 disables.
+  double penetration_weight = 100.0;  // ≥ 0
+  int penetration_probes = 3;        // ≥ 1
+  int probe_k = 32;  // candidates checked (the cheapest by segment cost); in [1, search_k]
   TransitionWeights transition;
   // false: each segment takes its cheapest candidate alone (no transition costs, no graph).
   bool use_motion_graph = true;
@@ -64,6 +76,11 @@ struct SynthesisOptions {
   // Query-time correction of candidates for classes without variants: every this many frames.
   int query_correction_stride = 4;  // ≥ 1
   double blend_s = 0.1;             // length of the blend at each join (seconds); ≥ 0
+  // Step 6 averages the finger motion of this many candidates per segment: the chosen one and the
+  // layer's next cheapest (time-warped, equal weights, per-joint quaternion mean). 1 = the chosen
+  // candidate alone (Bitan et al.); larger trades detail for robustness when the database holds
+  // nothing close to the input. In [1, keep_k].
+  int average_candidates = 6;
 
   bool final_correction = true;  // step 7's collision correction
   bool smooth = true;            // step 7's RTS smoother
@@ -71,7 +88,18 @@ struct SynthesisOptions {
   // Step 7 ends when no frame's deepest finger-capsule penetration exceeds this (metres); > 0. The
   // correction itself pushes capsules out to CorrectionOptions::tolerance_m (smaller).
   double max_penetration_m = 0.001;
+  // Step 7's correction pushes penetrating capsules out until they are at most this deep (metres;
+  // overrides correction->tolerance_m there); in [0, max_penetration_m).
+  double final_tolerance_m = 0.0005;
+  // Golden-section refinement steps of step 7's capsule queries (CapsuleQueryOptions; the database's
+  // own correction parameters keep theirs). Fewer is faster; the deepest point along each bone is
+  // then located less precisely. In [0, 200].
+  int final_refine_steps = 3;
   int max_rounds = 4;  // smoother + correction rounds after the first correction; ≥ 0
+  // After each round's correction, every corrected frame's change is ramped in and out over this
+  // long on either side (raised cosine; a frame keeps at least its own correction), then the frames
+  // the ramps left penetrating are corrected again. Avoids correction spikes (jerk). Seconds, ≥ 0.
+  double correction_spread_s = 0.02;
 
   // Refuse a take whose finger bone lengths differ from the database's by more than this fraction
   // (of the database's length) and more than rig_tolerance_min_m. In [0, 10].

@@ -25,6 +25,7 @@ struct SynthesizeFlags {
   std::string db, take, out;
   synth::SynthesisOptions options;
   double max_penetration_mm = 1.0;
+  double final_tolerance_mm = 0.5;
   double grid_cell_mm = 2.0;  // distance grid of the take's collider meshes
   GeometryOptions geometry;
 };

@@ -28,11 +28,17 @@ struct LoadedTake {
   std::vector<HandModel> models;
 };
 
+// Hand model of the inspect / correct commands (--radius-scale, --tip-length-ratio).
+HandModelOptions& CliHandModel() {
+  static HandModelOptions options;
+  return options;
+}
+
 absl::StatusOr<LoadedTake> Load(const std::string& path, MeshCache* cache) {
   LoadedTake lt;
   FS_ASSIGN_OR_RETURN(lt.take, LoadTake(path, {.mesh_cache = cache}));
   for (const TakeHand& h : lt.take.hands) {
-    auto model = HandModel::Build(lt.take.motion_of(h).skeleton(), h.resolved);
+    auto model = HandModel::Build(lt.take.motion_of(h).skeleton(), h.resolved, CliHandModel());
     if (!model.ok())
       return WithContext(model.status(), absl::StrCat(path, ": ", SideName(h.side), " hand"));
     lt.models.push_back(*std::move(model));
@@ -169,14 +175,22 @@ int RunCorrect(const std::string& path, const std::string& out_dir,
           out.channels().middleCols(joint.first_channel, joint.channels.size());
     }
     touched[hand.motion] = true;
+    // What the correction costs: mean geodesic angle between corrected and captured finger joints.
+    double angle = 0;
+    const std::vector<int> finger_joints = hand.resolved.FingerJoints();
+    const Motion& captured = take.motion_of(hand);
+    for (int t = 0; t < captured.num_frames(); ++t) {
+      for (int j : finger_joints) angle += GeodesicAngle(captured.LocalRotation(t, j), out.LocalRotation(t, j));
+    }
+    angle *= kRadToDeg / std::max<size_t>(1, finger_joints.size() * captured.num_frames());
     const Summary before = Summarize(stats->depth_before), after = Summarize(stats->depth_after);
     std::printf(
         "  %s hand: %d/%d frames changed; penetration max %.2f → %.2f mm, p95 %.2f → %.2f mm, "
-        "frames > 1 mm %.1f%% → %.1f%%; %.0f fps\n",
+        "frames > 1 mm %.1f%% → %.1f%%; mean joint angle change %.2f°; %.0f fps\n",
         SideName(hand.side), stats->frames_changed, stats->frames, before.max * 1e3,
         after.max * 1e3, before.p95 * 1e3, after.p95 * 1e3,
         100 * FractionAbove(stats->depth_before, 1e-3),
-        100 * FractionAbove(stats->depth_after, 1e-3), stats->frames / secs);
+        100 * FractionAbove(stats->depth_after, 1e-3), angle, stats->frames / secs);
     report["hands"].push_back({{"side", SideName(hand.side)},
                                {"frames_changed", stats->frames_changed},
                                {"penetration_before_mm", SummaryJson(before, 1e3)},
@@ -184,6 +198,7 @@ int RunCorrect(const std::string& path, const std::string& out_dir,
                                {"frames_over_1mm_before", FractionAbove(stats->depth_before, 1e-3)},
                                {"frames_over_1mm_after", FractionAbove(stats->depth_after, 1e-3)},
                                {"mean_correction_magnitude", Summarize(stats->magnitude).mean},
+                               {"mean_joint_angle_change_deg", angle},
                                {"ik_iterations", stats->ik_iterations},
                                {"seconds", secs}});
   }
@@ -278,6 +293,12 @@ void RegisterCoreCommands(CLI::App& app) {
   static std::string inspect_take, inspect_report;
   inspect->add_option("take", inspect_take, "Take JSON file")->required();
   inspect->add_option("--report", inspect_report, "Also write the summary as JSON here");
+  inspect->add_option("--radius-scale", CliHandModel().radius_scale,
+                      "Scale of the finger capsule radii (calibration to a capture)")
+      ->capture_default_str();
+  inspect->add_option("--tip-length-ratio", CliHandModel().tip_length_ratio,
+                      "Extrapolated fingertip length as a fraction of the last bone")
+      ->capture_default_str();
   inspect->callback([&]() { std::exit(RunInspect(inspect_take, inspect_report)); });
 
   auto* correct =
@@ -292,6 +313,12 @@ void RegisterCoreCommands(CLI::App& app) {
       ->check(CLI::Range(0.0, 100.0))
       ->capture_default_str();
   correct->add_option("--max-passes", options.max_passes_per_finger, "Push-out steps per finger")
+      ->capture_default_str();
+  correct->add_option("--radius-scale", CliHandModel().radius_scale,
+                      "Scale of the finger capsule radii (calibration to a capture)")
+      ->capture_default_str();
+  correct->add_option("--tip-length-ratio", CliHandModel().tip_length_ratio,
+                      "Extrapolated fingertip length as a fraction of the last bone")
       ->capture_default_str();
   correct->callback([&]() {
     options.tolerance_m = tolerance_mm * 1e-3;

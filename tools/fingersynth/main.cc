@@ -9,6 +9,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   fingersynth::cli::RegisterCoreCommands(app);
   fingersynth::cli::RegisterSynthCommands(app);
+  fingersynth::cli::RegisterEvalCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -100,6 +100,26 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
   cmd->add_option("--max-penetration-mm", f->max_penetration_mm,
                   "Final correction: accepted deepest penetration per frame (mm)")
       ->capture_default_str();
+  cmd->add_option("--final-tolerance-mm", f->final_tolerance_mm,
+                  "Final correction pushes capsules out to this depth (mm)")
+      ->capture_default_str();
+  cmd->add_option("--w-penetration", o.penetration_weight,
+                  "Segment cost: penetration of the candidate at the input's geometry (per m)")
+      ->capture_default_str();
+  cmd->add_option("--probe-k", o.probe_k, "Candidates given the geometry check")->capture_default_str();
+  cmd->add_option("--penetration-probes", o.penetration_probes, "Frames probed per candidate")
+      ->capture_default_str();
+  cmd->add_option("--average", o.average_candidates,
+                  "Candidates averaged per segment (1 = the chosen one alone)")
+      ->capture_default_str();
+  cmd->add_option("--correction-spread-s", o.correction_spread_s,
+                  "Ramp each final correction in and out over this long (seconds)")
+      ->capture_default_str();
+  cmd->add_option("--final-refine-steps", o.final_refine_steps,
+                  "Capsule-query refinement steps of the final correction")
+      ->capture_default_str();
+  cmd->add_option("--max-rounds", o.max_rounds, "Smoother + correction rounds after the first correction")
+      ->capture_default_str();
   cmd->add_flag("!--no-final-correction", o.final_correction, "Skip the final collision correction");
   cmd->add_flag("!--no-smooth", o.smooth, "Skip the RTS smoother");
   cmd->add_flag("!--no-graph", o.use_motion_graph, "Cheapest candidate per segment (no motion graph)");
@@ -109,6 +129,7 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
   cmd->preparse_callback([f](size_t) {});
   cmd->parse_complete_callback([f]() {
     f->options.max_penetration_m = f->max_penetration_mm * 1e-3;
+    f->options.final_tolerance_m = f->final_tolerance_mm * 1e-3;
     f->geometry.distance_grid = f->grid_cell_mm > 0;
     if (f->grid_cell_mm > 0) f->geometry.grid.cell_m = f->grid_cell_mm * 1e-3;
   });

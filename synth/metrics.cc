@@ -1,0 +1,166 @@
+#include "synth/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/stats.h"
+
+namespace fingersynth::synth {
+
+namespace {
+
+// Fingertips in contact (bit f) at a frame.
+unsigned Contacts(const HandModel& model, const std::vector<Iso3>& globals,
+                  const std::vector<PlacedCollider>& colliders, double distance) {
+  unsigned bits = 0;
+  const std::array<Vec3, kNumFingers> tips = model.Fingertips(globals);
+  for (int f = 0; f < kNumFingers; ++f) {
+    const double r = model.radius(f, model.num_bones(f) - 1);
+    for (const PlacedCollider& c : colliders) {
+      const Vec3 p = c.inverse * tips[f];
+      // Cheap reject: farther from the box than the threshold.
+      if (c.geometry->bounds().exteriorDistance(p) > r + distance) continue;
+      if (c.geometry->SignedDistance(p) - r <= distance) {
+        bits |= 1u << f;
+        break;
+      }
+    }
+  }
+  return bits;
+}
+
+// Mean angular jerk of joint tracks: third finite differences of the rotations as rotation vectors
+// (the second difference of the per-step angular velocity log(q_t⁻¹ q_{t+1}) / dt, over dt²).
+double MeanJerk(const Motion& m, const std::vector<int>& joints, long* samples) {
+  const int F = m.num_frames();
+  const double dt = m.frame_time();
+  if (F < 4) {
+    *samples = 0;
+    return 0;
+  }
+  double sum = 0;
+  long n = 0;
+  for (int j : joints) {
+    std::vector<Vec3> w(F - 1);
+    Quat prev = m.LocalRotation(0, j);
+    for (int t = 0; t + 1 < F; ++t) {
+      const Quat next = m.LocalRotation(t + 1, j);
+      w[t] = QuatLog(prev.conjugate() * next) / dt;
+      prev = next;
+    }
+    for (int t = 0; t + 2 < F - 1; ++t) {
+      sum += (w[t + 2] - 2 * w[t + 1] + w[t]).norm() / (dt * dt);
+      ++n;
+    }
+  }
+  *samples = n;
+  return n > 0 ? sum / n : 0;
+}
+
+}  // namespace
+
+absl::Status MetricOptions::Validate() const {
+  if (!(contact_distance_m >= 0 && contact_distance_m < 1)) {
+    return absl::InvalidArgumentError("contact_distance_m must be in [0, 1)");
+  }
+  if (!(penetration_report_m >= 0 && penetration_report_m < 1)) {
+    return absl::InvalidArgumentError("penetration_report_m must be in [0, 1)");
+  }
+  return counting.Validate();
+}
+
+absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const HandModel& model,
+                                        const Motion& output, const MetricOptions& options) {
+  FS_RETURN_IF_ERROR(options.Validate());
+  if (hand < 0 || hand >= static_cast<int>(capture.hands.size())) {
+    return absl::InvalidArgumentError(absl::StrCat(capture.source, ": no hand ", hand));
+  }
+  const TakeHand& th = capture.hands[hand];
+  const Motion& cap = capture.motion_of(th);
+  if (output.num_frames() != cap.num_frames() ||
+      output.skeleton().num_joints() != cap.skeleton().num_joints()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        capture.source, ": the output has ", output.num_frames(), " frames and ",
+        output.skeleton().num_joints(), " joints, the capture ", cap.num_frames(), " and ",
+        cap.skeleton().num_joints()));
+  }
+  std::vector<int> joints;
+  for (int f = 0; f < kNumFingers; ++f) {
+    for (int j : model.joints(f)) joints.push_back(j);
+  }
+  HandMetrics m;
+  m.frames = cap.num_frames();
+  m.angle_error_deg.resize(m.frames);
+  m.fingertip_error_mm.resize(m.frames);
+  m.penetration_m.resize(m.frames);
+  m.capture_penetration_m.resize(m.frames);
+  std::vector<Iso3> gc, go;
+  const int wrist = th.resolved.wrist;
+  for (int t = 0; t < m.frames; ++t) {
+    cap.GlobalTransforms(t, &gc);
+    output.GlobalTransforms(t, &go);
+    double angle = 0;
+    for (int j : joints) angle += GeodesicAngle(cap.LocalRotation(t, j), output.LocalRotation(t, j));
+    m.angle_error_deg[t] = angle / joints.size() * kRadToDeg;
+    const std::array<Vec3, kNumFingers> tc = model.Fingertips(gc), to = model.Fingertips(go);
+    const Iso3 wc = gc[wrist].inverse(), wo = go[wrist].inverse();
+    double tip = 0;
+    for (int f = 0; f < kNumFingers; ++f) tip += (wc * tc[f] - wo * to[f]).norm();
+    m.fingertip_error_mm[t] = tip / kNumFingers * 1e3;
+    const std::vector<PlacedCollider> colliders = PlaceColliders(capture, hand, t);
+    m.penetration_m[t] = PosePenetration(model, go, colliders, options.counting);
+    m.capture_penetration_m[t] = PosePenetration(model, gc, colliders, options.counting);
+    const unsigned a = Contacts(model, gc, colliders, options.contact_distance_m);
+    const unsigned b = Contacts(model, go, colliders, options.contact_distance_m);
+    m.contact_tp += __builtin_popcount(a & b);
+    m.contact_fp += __builtin_popcount(~a & b);
+    m.contact_fn += __builtin_popcount(a & ~b);
+  }
+  long n = 0;
+  m.jerk = MeanJerk(output, joints, &n);
+  m.capture_jerk = MeanJerk(cap, joints, &n);
+  m.jerk_samples = n;
+  return m;
+}
+
+MetricSummary Summarize(const std::vector<const HandMetrics*>& hands, const MetricOptions& options) {
+  MetricSummary s;
+  std::vector<double> pen, cap;
+  double angle = 0, tip = 0, jerk = 0, cjerk = 0;
+  long tp = 0, fp = 0, fn = 0, jn = 0;
+  for (const HandMetrics* h : hands) {
+    s.frames += h->frames;
+    for (double v : h->angle_error_deg) angle += v;
+    for (double v : h->fingertip_error_mm) tip += v;
+    pen.insert(pen.end(), h->penetration_m.begin(), h->penetration_m.end());
+    cap.insert(cap.end(), h->capture_penetration_m.begin(), h->capture_penetration_m.end());
+    tp += h->contact_tp;
+    fp += h->contact_fp;
+    fn += h->contact_fn;
+    jerk += h->jerk * h->jerk_samples;
+    cjerk += h->capture_jerk * h->jerk_samples;
+    jn += h->jerk_samples;
+  }
+  if (s.frames == 0) return s;
+  s.angle_error_deg = angle / s.frames;
+  s.fingertip_error_mm = tip / s.frames;
+  const fingersynth::Summary p = fingersynth::Summarize(pen), c = fingersynth::Summarize(cap);
+  s.penetration_mean_mm = p.mean * 1e3;
+  s.penetration_p95_mm = p.p95 * 1e3;
+  s.penetration_max_mm = p.max * 1e3;
+  s.frames_over_pct = 100 * FractionAbove(pen, options.penetration_report_m);
+  s.capture_penetration_mean_mm = c.mean * 1e3;
+  s.capture_penetration_p95_mm = c.p95 * 1e3;
+  s.capture_penetration_max_mm = c.max * 1e3;
+  s.contact_precision = tp + fp > 0 ? static_cast<double>(tp) / (tp + fp) : 1.0;
+  s.contact_recall = tp + fn > 0 ? static_cast<double>(tp) / (tp + fn) : 1.0;
+  if (jn > 0) {
+    s.jerk = jerk / jn;
+    s.capture_jerk = cjerk / jn;
+    s.jerk_ratio = s.capture_jerk > 0 ? s.jerk / s.capture_jerk : 0;
+  }
+  return s;
+}
+
+}  // namespace fingersynth::synth

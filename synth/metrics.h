@@ -1,0 +1,65 @@
+// Evaluation metrics (the protocol of ../shared/DESIGN.md): synthesized finger motion of one hand
+// against the captured fingers of the same take.
+//
+// Per frame:
+// - joint angle error: mean over the finger joints of the geodesic angle between the synthesized
+//   and captured local rotations (degrees);
+// - fingertip error: mean over the five fingertips of their distance in the wrist's frame (mm);
+// - penetration: the deepest finger-capsule penetration into the take's colliders (metres), counted
+//   as the collision correction counts it (the palm part of each finger's first bone excluded),
+//   for the output and, for reference, for the capture itself;
+// - contact: a fingertip is in contact when the sphere of its last bone's radius around it is within
+//   contact_distance_m of a collider surface; precision / recall of the output's contacts against
+//   the capture's, over all (frame, finger) pairs.
+// Over the take: angular jerk, the mean norm of the third finite difference of each joint's
+// rotation (rad/s³), for the output and the capture.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/correction.h"
+#include "core/hand_model.h"
+#include "core/take.h"
+
+namespace fingersynth::synth {
+
+struct MetricOptions {
+  double contact_distance_m = 0.005;    // fingertip contact threshold (metres); ≥ 0
+  double penetration_report_m = 0.001;  // frames deeper than this are counted (metres); ≥ 0
+  CorrectionOptions counting;           // palm_fraction_of_first_bone and the capsule queries
+  absl::Status Validate() const;
+};
+
+struct HandMetrics {
+  int frames = 0;
+  std::vector<double> angle_error_deg;  // per frame
+  std::vector<double> fingertip_error_mm;
+  std::vector<double> penetration_m;          // output, per frame
+  std::vector<double> capture_penetration_m;  // the capture's own, per frame
+  long contact_tp = 0, contact_fp = 0, contact_fn = 0;
+  double jerk = 0, capture_jerk = 0;  // mean angular jerk (rad/s³)
+  // Sums for pooling hands and takes (jerk pooled by its sample count).
+  long jerk_samples = 0;
+};
+
+// `output` is the synthesized motion of the hand's motion file (same skeleton and frames as the
+// capture's); `model` the hand's HandModel.
+absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const HandModel& model,
+                                        const Motion& output, const MetricOptions& options = {});
+
+// Pooled summary of several hands (and takes).
+struct MetricSummary {
+  int frames = 0;
+  double angle_error_deg = 0;     // mean over frames
+  double fingertip_error_mm = 0;  // mean over frames
+  double penetration_mean_mm = 0, penetration_p95_mm = 0, penetration_max_mm = 0;
+  double frames_over_pct = 0;     // % of frames deeper than penetration_report_m
+  double capture_penetration_mean_mm = 0, capture_penetration_p95_mm = 0,
+         capture_penetration_max_mm = 0;
+  double contact_precision = 0, contact_recall = 0;
+  double jerk = 0, capture_jerk = 0, jerk_ratio = 0;
+};
+MetricSummary Summarize(const std::vector<const HandMetrics*>& hands, const MetricOptions& options = {});
+
+}  // namespace fingersynth::synth

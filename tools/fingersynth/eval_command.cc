@@ -1,0 +1,365 @@
+// `fingersynth eval`: the evaluation protocol of ../shared/DESIGN.md (synth/evaluate.h) with its
+// outputs: results.json, results.csv, results.md and one SVG figure per take.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <algorithm>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "core/file_io.h"
+#include "core/progress.h"
+#include "ingest/build.h"
+#include "ingest/manifest.h"
+#include "synth/evaluate.h"
+#include "tools/fingersynth/commands.h"
+#include "tools/fingersynth/svg_plot.h"
+
+namespace fingersynth::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+
+struct EvalFlags {
+  SynthesizeFlags synth;
+  std::string manifest;
+  bool leave_one_out = false;
+  std::string split;  // with --manifest: build from the other takes, evaluate this split
+  std::vector<std::string> takes;
+  std::string out;
+  int jobs = 0;
+  double contact_mm = 5.0;
+  std::vector<std::string> methods;  // subset of StandardMethods (default all)
+};
+
+int Fail(const absl::Status& s) {
+  std::fprintf(stderr, "fingersynth: %s\n", std::string(s.message()).c_str());
+  return s.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
+}
+
+nlohmann::json SummaryJson(const synth::MetricSummary& s) {
+  return {{"frames", s.frames},
+          {"angle_error_deg", s.angle_error_deg},
+          {"fingertip_error_mm", s.fingertip_error_mm},
+          {"penetration_mean_mm", s.penetration_mean_mm},
+          {"penetration_p95_mm", s.penetration_p95_mm},
+          {"penetration_max_mm", s.penetration_max_mm},
+          {"frames_over_1mm_pct", s.frames_over_pct},
+          {"capture_penetration_mean_mm", s.capture_penetration_mean_mm},
+          {"capture_penetration_p95_mm", s.capture_penetration_p95_mm},
+          {"capture_penetration_max_mm", s.capture_penetration_max_mm},
+          {"contact_precision", s.contact_precision},
+          {"contact_recall", s.contact_recall},
+          {"jerk", s.jerk},
+          {"capture_jerk", s.capture_jerk},
+          {"jerk_ratio", s.jerk_ratio}};
+}
+
+nlohmann::json TimesJson(const synth::SynthesisTimes& t) {
+  return {{"prepare", t.prepare}, {"segment", t.segment}, {"search", t.search},
+          {"cost", t.cost},       {"graph", t.graph},     {"combine", t.combine},
+          {"correct", t.correct}, {"smooth", t.smooth},   {"write", t.write},
+          {"total", t.total}};
+}
+
+const char* Colour(const std::string& method) {
+  if (method == "full") return "#1f77b4";
+  if (method == "no_correction") return "#17becf";
+  if (method == "nearest") return "#ff7f0e";
+  if (method == "jhs12") return "#2ca02c";
+  if (method == "mean_pose") return "#7f7f7f";
+  return "#9467bd";
+}
+
+// Per-frame series of a method over its hands: mean angle error, deepest penetration (mm).
+void Series(const synth::MethodResult& m, std::vector<double>* angle, std::vector<double>* pen,
+            std::vector<double>* capture_pen) {
+  const int F = m.hands.empty() ? 0 : m.hands.front().frames;
+  angle->assign(F, 0);
+  pen->assign(F, 0);
+  if (capture_pen) capture_pen->assign(F, 0);
+  for (const synth::HandMetrics& h : m.hands) {
+    for (int t = 0; t < F && t < h.frames; ++t) {
+      (*angle)[t] += h.angle_error_deg[t] / m.hands.size();
+      (*pen)[t] = std::max((*pen)[t], h.penetration_m[t] * 1e3);
+      if (capture_pen) (*capture_pen)[t] = std::max((*capture_pen)[t], h.capture_penetration_m[t] * 1e3);
+    }
+  }
+}
+
+std::string TakePlot(const synth::TakeEvaluation& ev) {
+  PlotPanel angle{"finger joint angle error vs the capture", "degrees", {}, 0, -1};
+  PlotPanel pen{"deepest finger-capsule penetration", "mm", {}, 0, 1.0};
+  std::vector<double> cap;
+  for (const synth::MethodResult& m : ev.methods) {
+    std::vector<double> a, p;
+    Series(m, &a, &p, cap.empty() ? &cap : nullptr);
+    angle.series.push_back({m.method, Colour(m.method), a});
+    if (m.method == "full" || m.method == "no_correction") pen.series.push_back({m.method, Colour(m.method), p});
+  }
+  pen.series.push_back({"capture", "#d62728", cap});
+  return SvgPlot("fingersynth eval: " + ev.take, {angle, pen}, ev.frame_time);
+}
+
+
+struct Outputs {
+  std::vector<synth::TakeEvaluation> takes;
+};
+
+absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
+                          const std::vector<synth::TakeEvaluation>& takes, double wall) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  fs::create_directories(fs::path(flags.out) / "plots", ec);
+  if (ec) return absl::InternalError(absl::StrCat(flags.out, ": cannot create folder: ", ec.message()));
+  const auto overall = synth::PoolMethods(takes);
+  nlohmann::json j;
+  j["mode"] = mode;
+  j["wall_seconds"] = wall;
+  j["contact_distance_mm"] = flags.contact_mm;
+  j["takes"] = nlohmann::json::array();
+  std::string csv =
+      "take,method,frames,angle_error_deg,fingertip_error_mm,penetration_mean_mm,"
+      "penetration_p95_mm,penetration_max_mm,frames_over_1mm_pct,capture_penetration_p95_mm,"
+      "capture_penetration_max_mm,contact_precision,contact_recall,jerk_ratio,synthesis_s,"
+      "frames_per_s\n";
+  auto row = [&](const std::string& take, const std::string& method,
+                 const synth::MetricSummary& s, double secs) {
+    char b[512];
+    std::snprintf(b, sizeof b, "%s,%s,%d,%.4f,%.3f,%.4f,%.4f,%.4f,%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.1f\n",
+                  take.c_str(), method.c_str(), s.frames, s.angle_error_deg, s.fingertip_error_mm,
+                  s.penetration_mean_mm, s.penetration_p95_mm, s.penetration_max_mm,
+                  s.frames_over_pct, s.capture_penetration_p95_mm, s.capture_penetration_max_mm,
+                  s.contact_precision, s.contact_recall, s.jerk_ratio, secs,
+                  secs > 0 ? s.frames / secs : 0.0);
+    csv += b;
+  };
+  std::map<std::string, double> method_seconds;
+  for (const synth::TakeEvaluation& ev : takes) {
+    nlohmann::json tj{{"take", ev.take}, {"frames", ev.frames}, {"fps", 1.0 / ev.frame_time}};
+    tj["methods"] = nlohmann::json::array();
+    for (const synth::MethodResult& m : ev.methods) {
+      tj["methods"].push_back({{"method", m.method},
+                               {"summary", SummaryJson(m.summary)},
+                               {"seconds", TimesJson(m.times)}});
+      row(ev.take, m.method, m.summary, m.times.total);
+      method_seconds[m.method] += m.times.total;
+      if (m.method == "full" && !m.report_json.empty()) {
+        FS_RETURN_IF_ERROR(WriteFileAtomically(
+            (fs::path(flags.out) / "plots" / (ev.take + ".report.json")).string(), m.report_json));
+      }
+    }
+    j["takes"].push_back(std::move(tj));
+    FS_RETURN_IF_ERROR(WriteFileAtomically(
+        (fs::path(flags.out) / "plots" / (ev.take + ".svg")).string(), TakePlot(ev)));
+  }
+  j["overall"] = nlohmann::json::array();
+  for (const auto& [method, s] : overall) {
+    j["overall"].push_back({{"method", method}, {"summary", SummaryJson(s)},
+                            {"synthesis_seconds", method_seconds[method]}});
+    row("ALL", method, s, method_seconds[method]);
+  }
+  // The issue's acceptance checks, computed (not asserted) so the table says where we stand.
+  const synth::MetricSummary* full = nullptr;
+  const synth::MetricSummary* no_corr = nullptr;
+  for (const auto& [method, s] : overall) {
+    if (method == "full") full = &s;
+    if (method == "no_correction") no_corr = &s;
+  }
+  nlohmann::json checks = nlohmann::json::array();
+  std::string md = "# fingersynth eval (" + mode + ")\n\n";
+  md += "| method | angle error (°) | fingertip error (mm) | penetration mean / p95 / max (mm) | "
+        "frames > 1 mm | contact P / R | jerk ÷ capture | synthesis (s) |\n";
+  md += "|---|---:|---:|---:|---:|---:|---:|---:|\n";
+  char b[512];
+  for (const auto& [method, s] : overall) {
+    std::snprintf(b, sizeof b, "| %s | %.2f | %.1f | %.2f / %.2f / %.2f | %.2f %% | %.2f / %.2f | %.2f | %.1f |\n",
+                  method.c_str(), s.angle_error_deg, s.fingertip_error_mm, s.penetration_mean_mm,
+                  s.penetration_p95_mm, s.penetration_max_mm, s.frames_over_pct,
+                  s.contact_precision, s.contact_recall, s.jerk_ratio, method_seconds[method]);
+    md += b;
+  }
+  if (!overall.empty()) {
+    const synth::MetricSummary& c = overall.front().second;
+    std::snprintf(b, sizeof b, "| (capture itself) | 0 | 0 | %.2f / %.2f / %.2f | | 1 / 1 | 1 | |\n",
+                  c.capture_penetration_mean_mm, c.capture_penetration_p95_mm,
+                  c.capture_penetration_max_mm);
+    md += b;
+  }
+  if (full != nullptr) {
+    md += "\n## Checks\n\n";
+    auto check = [&](const std::string& what, bool ok, const std::string& detail) {
+      checks.push_back({{"check", what}, {"pass", ok}, {"detail", detail}});
+      md += absl::StrCat("- [", ok ? "x" : " ", "] ", what, ": ", detail, "\n");
+    };
+    for (const auto& [method, s] : overall) {
+      if (method == "full" || method == "no_correction") continue;
+      std::snprintf(b, sizeof b, "%.2f° vs %.2f°", full->angle_error_deg, s.angle_error_deg);
+      check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg, b);
+    }
+    if (no_corr != nullptr) {
+      const double cost = full->angle_error_deg - no_corr->angle_error_deg;
+      std::snprintf(b, sizeof b, "%+.2f° (%.2f° → %.2f°)", cost, no_corr->angle_error_deg,
+                    full->angle_error_deg);
+      check("final correction costs ≤ 1° of angle error", cost <= 1.0, b);
+    }
+    std::snprintf(b, sizeof b, "max %.3f mm", full->penetration_max_mm);
+    check("output max penetration ≤ 1 mm on every frame", full->penetration_max_mm <= 1.0 + 1e-9, b);
+    std::snprintf(b, sizeof b, "%.2f×", full->jerk_ratio);
+    check("jerk ≤ 1.5× the capture's", full->jerk_ratio <= 1.5, b);
+  }
+  j["checks"] = checks;
+  md += "\n## Per take (full method)\n\n| take | frames | angle error (°) | fingertip (mm) | max penetration (mm) | "
+        "capture max penetration (mm) | contact P / R | jerk ÷ capture | frames/s |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+  for (const synth::TakeEvaluation& ev : takes) {
+    for (const synth::MethodResult& m : ev.methods) {
+      if (m.method != "full") continue;
+      const synth::MetricSummary& s = m.summary;
+      std::snprintf(b, sizeof b, "| %s | %d | %.2f | %.1f | %.2f | %.2f | %.2f / %.2f | %.2f | %.0f |\n",
+                    ev.take.c_str(), ev.frames, s.angle_error_deg, s.fingertip_error_mm,
+                    s.penetration_max_mm, s.capture_penetration_max_mm, s.contact_precision,
+                    s.contact_recall, s.jerk_ratio, m.times.total > 0 ? ev.frames / m.times.total : 0.0);
+      md += b;
+    }
+  }
+  md += "\nPlots: `plots/<take>.svg`; reports of the full method: `plots/<take>.report.json`.\n";
+  FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.json").string(), j.dump(2)));
+  FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.csv").string(), csv));
+  FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.md").string(), md));
+  std::printf("%s", md.c_str());
+  std::printf("\nwrote %s/results.{json,csv,md} and %s/plots/\n", flags.out.c_str(), flags.out.c_str());
+  return absl::OkStatus();
+}
+
+absl::Status RunEval(EvalFlags flags) {
+  const auto t_start = Clock::now();
+  synth::MetricOptions metrics;
+  metrics.contact_distance_m = flags.contact_mm * 1e-3;
+  std::vector<synth::Method> methods;
+  for (synth::Method& m : synth::StandardMethods(flags.synth.options)) {
+    if (flags.methods.empty() ||
+        std::find(flags.methods.begin(), flags.methods.end(), m.name) != flags.methods.end()) {
+      methods.push_back(std::move(m));
+    }
+  }
+  if (methods.size() < std::max<size_t>(1, flags.methods.size())) {
+    return absl::InvalidArgumentError(
+        "eval --methods: known methods are full, no_correction, nearest, jhs12, mean_pose");
+  }
+  MeshCache cache;
+  TakeLoadOptions load;
+  load.mesh_cache = &cache;
+  load.geometry = flags.synth.geometry;
+  std::vector<synth::TakeEvaluation> results;
+  std::string mode;
+  auto evaluate = [&](std::shared_ptr<const Database> db, const Take& take, Progress* progress,
+                      long base) -> absl::Status {
+    FS_ASSIGN_OR_RETURN(synth::TakeEvaluation ev,
+                        synth::EvaluateTake(db, take, methods, metrics,
+                                            [&](const std::string& method, double f) {
+                                              progress->Update(base + static_cast<long>(f * 100),
+                                                               take.name + ": " + method);
+                                            }));
+    results.push_back(std::move(ev));
+    return absl::OkStatus();
+  };
+  if (!flags.manifest.empty()) {
+    FS_ASSIGN_OR_RETURN(ingest::Manifest manifest, ingest::LoadManifest(flags.manifest));
+    // The takes to evaluate (names are needed to exclude them from their database).
+    std::vector<Take> eval_takes;
+    for (const ingest::ManifestTake& mt : manifest.takes) {
+      if (!flags.leave_one_out && mt.split != flags.split) continue;
+      FS_ASSIGN_OR_RETURN(Take t, ingest::LoadManifestTake(manifest, mt, load));
+      eval_takes.push_back(std::move(t));
+    }
+    if (eval_takes.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat(flags.manifest, ": no takes in split \"",
+                                                     flags.split, "\""));
+    }
+    Progress progress("eval", static_cast<long>(eval_takes.size()) * 100);
+    ingest::BuildOptions build;
+    build.jobs = flags.jobs;
+    build.progress = false;
+    if (flags.leave_one_out) {
+      mode = "leave-one-take-out, " + manifest.name;
+      for (size_t i = 0; i < eval_takes.size(); ++i) {
+        progress.Update(static_cast<long>(i) * 100, eval_takes[i].name + ": database");
+        build.exclude_takes = {eval_takes[i].name};
+        ingest::BuildReport report;
+        FS_ASSIGN_OR_RETURN(DatabaseContents contents, ingest::BuildContents(manifest, build, &report));
+        FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db,
+                            Database::FromContents(std::move(contents),
+                                                   absl::StrCat(manifest.name, " without ", eval_takes[i].name)));
+        FS_RETURN_IF_ERROR(evaluate(db, eval_takes[i], &progress, static_cast<long>(i) * 100));
+      }
+    } else {
+      mode = "split " + flags.split + ", " + manifest.name;
+      for (const Take& t : eval_takes) build.exclude_takes.push_back(t.name);
+      progress.Update(0, "database");
+      ingest::BuildReport report;
+      FS_ASSIGN_OR_RETURN(DatabaseContents contents, ingest::BuildContents(manifest, build, &report));
+      FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db,
+                          Database::FromContents(std::move(contents), manifest.name + " without split " + flags.split));
+      for (size_t i = 0; i < eval_takes.size(); ++i) {
+        FS_RETURN_IF_ERROR(evaluate(db, eval_takes[i], &progress, static_cast<long>(i) * 100));
+      }
+    }
+    progress.Finish();
+  } else {
+    mode = "database " + flags.synth.db;
+    FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(flags.synth.db));
+    Progress progress("eval", static_cast<long>(flags.takes.size()) * 100);
+    for (size_t i = 0; i < flags.takes.size(); ++i) {
+      FS_ASSIGN_OR_RETURN(Take t, LoadTake(flags.takes[i], load));
+      for (const DbTake& dt : db->contents().takes) {
+        if (dt.name == t.name) {
+          progress.Message(absl::StrCat("warning: take ", t.name,
+                                        " is in the database: this measures recall, not synthesis"));
+        }
+      }
+      FS_RETURN_IF_ERROR(evaluate(db, t, &progress, static_cast<long>(i) * 100));
+    }
+    progress.Finish();
+  }
+  return WriteOutputs(flags, mode, results, Seconds(t_start));
+}
+
+}  // namespace
+
+void RegisterEvalCommands(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "eval", "Evaluate synthesis against captured fingers, with the baselines (DESIGN.md protocol)");
+  static EvalFlags flags;
+  cmd->add_option("--manifest", flags.manifest, "Database manifest (builds the databases itself)");
+  cmd->add_flag("--leave-one-out", flags.leave_one_out,
+                "With --manifest: each take against a database of all the others");
+  cmd->add_option("--split", flags.split,
+                  "With --manifest: evaluate this split's takes against a database of the rest");
+  cmd->add_option("--db", flags.synth.db, "A fixed database (with --takes)");
+  cmd->add_option("--takes", flags.takes, "Take JSON files to evaluate against --db");
+  cmd->add_option("--out", flags.out, "Output folder")->required();
+  cmd->add_option("--jobs", flags.jobs, "Database build threads (0 = all)")->capture_default_str();
+  cmd->add_option("--contact-mm", flags.contact_mm, "Fingertip contact distance (mm)")
+      ->capture_default_str();
+  cmd->add_option("--methods", flags.methods,
+                  "Methods to run (default all): full, no_correction, nearest, jhs12, mean_pose")
+      ->delimiter(',');
+  AddSynthesisOptions(cmd, &flags.synth);
+  cmd->callback([&]() {
+    absl::Status s;
+    const int modes = !flags.manifest.empty() + !flags.synth.db.empty();
+    if (modes != 1) {
+      s = absl::InvalidArgumentError("eval: give either --manifest (with --leave-one-out or --split) or --db with --takes");
+    } else if (!flags.manifest.empty() && flags.leave_one_out == !flags.split.empty()) {
+      s = absl::InvalidArgumentError("eval --manifest: give exactly one of --leave-one-out and --split");
+    } else if (!flags.synth.db.empty() && flags.takes.empty()) {
+      s = absl::InvalidArgumentError("eval --db: give the takes to evaluate with --takes");
+    } else {
+      s = RunEval(flags);
+    }
+    std::exit(s.ok() ? 0 : Fail(s));
+  });
+}
+
+}  // namespace fingersynth::cli
