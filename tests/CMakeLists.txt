@@ -47,4 +47,6 @@ fingersynth_add_tests(ingest fingersynth::ingest fingersynth::democap nlohmann_j
 target_compile_definitions(ingest_build_test PRIVATE
   FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>")
 add_dependencies(ingest_build_test fingersynth-ingest)
+set(synth_synthesize_test_PROPERTIES FIXTURES_REQUIRED demo_db
+    ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}")
 fingersynth_add_tests(synth fingersynth::synth)
