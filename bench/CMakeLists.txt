@@ -4,3 +4,8 @@ target_link_libraries(core_benchmark PRIVATE fingersynth::core fingersynth::demo
                       fingersynth_warnings)
 target_compile_definitions(core_benchmark PRIVATE FINGERSYNTH_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data"
                           FINGERSYNTH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# Synthesis speed on one core (a bench tool: one long run per configuration, median of repeats).
+add_executable(fingersynth-synth-bench synth_bench.cc)
+target_link_libraries(fingersynth-synth-bench PRIVATE fingersynth::synth fingersynth::ingest CLI11::CLI11
+                      nlohmann_json::nlohmann_json fingersynth_warnings)

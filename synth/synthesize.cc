@@ -108,11 +108,13 @@ struct CorrectionPass {
 // each corrected; the first within accept_m wins, else the shallowest.
 CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, const Motion& motion,
                             const CorrectionOptions& options, bool measure_only, double accept_m,
-                            const std::vector<Quat>& mean_pose, Track* track,
+                            const std::vector<Quat>& mean_pose, int shrink_steps, Track* track,
                             std::vector<double>* before, std::vector<double>* after) {
   CorrectionPass pass;
   CorrectionOptions opt = options;
   if (measure_only) opt.tolerance_m = std::numeric_limits<double>::infinity();
+  CorrectionOptions measure = options;
+  measure.tolerance_m = std::numeric_limits<double>::infinity();
   std::vector<Iso3> globals;
   std::vector<Quat> rot, start;
   for (int t = 0; t < track->frames; ++t) {
@@ -135,6 +137,31 @@ CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, con
       d_before = std::max(d_before, fc.depth_before);
       double depth = fc.passes > 0 ? fc.depth_after : fc.depth_before;
       bool replace = fc.passes > 0;
+      // Shrinking toward the mean pose: the smallest step along slerp(R, mean, s) that clears the
+      // surface (bisection), when the mean pose itself is clear. It ends at the surface (contact
+      // kept) and moves toward the database's most typical pose rather than wherever the push-out
+      // leads.
+      if (!measure_only && shrink_steps > 0 && fc.passes > 0) {
+        auto blend = [&](double u, std::vector<Quat>* out) {
+          out->resize(n);
+          for (int j = 0; j < n; ++j) (*out)[j] = rot[j].slerp(u, SameHemisphere(mean_pose[j0 + j], rot[j]));
+        };
+        auto clear = [&](const std::vector<Quat>& r) {
+          return CorrectFinger(model, f, base, r, colliders, measure).depth_before;
+        };
+        blend(1.0, &start);
+        if (clear(start) <= opt.tolerance_m) {
+          double lo = 0, hi = 1;
+          for (int k = 0; k < shrink_steps; ++k) {
+            const double mid = 0.5 * (lo + hi);
+            blend(mid, &start);
+            (clear(start) <= opt.tolerance_m ? hi : lo) = mid;
+          }
+          blend(hi, &start);
+          fc.rotations = start;
+          depth = clear(start);
+        }
+      }
       if (!measure_only && depth > accept_m) {
         for (int alt = 0; alt < 3 && depth > accept_m; ++alt) {
           if (alt == 0) {
@@ -290,6 +317,7 @@ absl::Status SynthesisOptions::Validate() const {
   if (!(final_tolerance_m >= 0 && final_tolerance_m < max_penetration_m)) {
     return absl::InvalidArgumentError("final_tolerance_m must be in [0, max_penetration_m)");
   }
+  if (shrink_steps < 0 || shrink_steps > 64) return absl::InvalidArgumentError("shrink_steps must be in [0, 64]");
   if (final_refine_steps < 0 || final_refine_steps > 200) {
     return absl::InvalidArgumentError("final_refine_steps must be in [0, 200]");
   }
@@ -765,8 +793,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     const double accept = 0.5 * (o.final_tolerance_m + o.max_penetration_m);
     const int spread = static_cast<int>(std::lround(o.correction_spread_s / dt));
     if (o.final_correction) {
-      CorrectionPass pass = CorrectTrack(input, h, model, motion, final_options, false, accept, mean_pose(th.side), &track,
-                                         &hs.depth_before, &hs.depth_after);
+      CorrectionPass pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
+                                         mean_pose(th.side), o.shrink_steps, &track, &hs.depth_before,
+                                         &hs.depth_after);
+      hs.fallbacks += pass.fallbacks;
       for (int t = 0; t < F; ++t) touched[t] = touched[t] || hs.depth_before[t] > final_options.tolerance_m;
       times.correct += Seconds(t0);
       for (int r = 0; r < o.max_rounds && o.smooth; ++r) {
@@ -777,13 +807,15 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         std::vector<double> before(F);
         const Track smoothed = track;
         pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
-                            mean_pose(th.side), &track, &before, &hs.depth_after);
+                            mean_pose(th.side), o.shrink_steps, &track, &before, &hs.depth_after);
+        hs.fallbacks += pass.fallbacks;
         for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > final_options.tolerance_m;
         if (pass.changed > 0 && spread > 0) {
           // Ramp the corrections in and out, then correct what the ramps left (rare).
           SpreadCorrections(smoothed, spread, &track);
           pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
-                              mean_pose(th.side), &track, nullptr, &hs.depth_after);
+                              mean_pose(th.side), o.shrink_steps, &track, nullptr, &hs.depth_after);
+          hs.fallbacks += pass.fallbacks;
         }
         times.correct += Seconds(t0);
         ++hs.rounds;
@@ -797,7 +829,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         times.smooth += Seconds(t0);
       }
       t0 = Clock::now();
-      CorrectTrack(input, h, model, motion, final_options, true, accept, mean_pose(th.side), &track, &hs.depth_before,
+      CorrectTrack(input, h, model, motion, final_options, true, accept, mean_pose(th.side), o.shrink_steps, &track, &hs.depth_before,
                    &hs.depth_after);
       times.correct += Seconds(t0);
     }
@@ -831,6 +863,7 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
     hj["path_cost"] = h.path_cost;
     hj["frames_corrected"] = h.frames_corrected;
     hj["rounds"] = h.rounds;
+    hj["fallback_fingers"] = h.fallbacks;
     auto depth = [](const std::vector<double>& d) {
       nlohmann::json x;
       double mx = 0, sum = 0;

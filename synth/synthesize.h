@@ -95,6 +95,11 @@ struct SynthesisOptions {
   // own correction parameters keep theirs). Fewer is faster; the deepest point along each bone is
   // then located less precisely. In [0, 200].
   int final_refine_steps = 3;
+  // Step 7 first tries to clear a penetrating finger by moving it toward the database's mean pose
+  // (bisection with this many steps on slerp(R, mean, s), when the mean pose itself is clear):
+  // the corrected finger ends at the surface, as close to the most typical pose as the contact
+  // allows. Otherwise (or with 0) the push-out correction of core/correction.h. In [0, 64].
+  int shrink_steps = 0;
   int max_rounds = 4;  // smoother + correction rounds after the first correction; ≥ 0
   // After each round's correction, every corrected frame's change is ramped in and out over this
   // long on either side (raised cosine; a frame keeps at least its own correction), then the frames
@@ -134,6 +139,7 @@ struct HandSynthesis {
   std::vector<double> depth_before, depth_after;
   int frames_corrected = 0;  // frames step 7 changed
   int rounds = 0;            // smoother + correction rounds run
+  int fallbacks = 0;         // (frame, finger) corrections restarted from a fallback pose
 };
 
 struct SynthesisTimes {  // seconds

@@ -118,6 +118,9 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
   cmd->add_option("--final-refine-steps", o.final_refine_steps,
                   "Capsule-query refinement steps of the final correction")
       ->capture_default_str();
+  cmd->add_option("--shrink-steps", o.shrink_steps,
+                  "Final correction: bisection steps toward the mean pose (0 = push-out only)")
+      ->capture_default_str();
   cmd->add_option("--max-rounds", o.max_rounds, "Smoother + correction rounds after the first correction")
       ->capture_default_str();
   cmd->add_flag("!--no-final-correction", o.final_correction, "Skip the final collision correction");

@@ -1,0 +1,147 @@
+// Synthesis speed on one core: a take synthesized in process, per stage, as a real-time factor.
+//
+//   fingersynth-synth-bench --manifest examples/manipnet/manifest.json --take cyl_med3 [--repeats 5]
+//   fingersynth-synth-bench --db db.h5 --take-file take.json
+//
+// With --manifest the database is built in memory without the take (leave-one-take-out, as in the
+// evaluation). The take's collider meshes are loaded once with their distance grids (timed apart:
+// a server keeps them in its mesh cache), then synthesis runs --repeats times on one thread; the
+// median run is reported. Baseline in the same run: the same synthesis with exact geometry queries
+// only (no distance grid), so the grid's effect is a ratio on the same machine at the same time.
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "core/file_io.h"
+#include "ingest/build.h"
+#include "ingest/manifest.h"
+#include "synth/synthesize.h"
+
+namespace fs = fingersynth;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+
+struct Run {
+  fs::synth::SynthesisTimes times;
+};
+
+fs::synth::SynthesisTimes Median(std::vector<fs::synth::SynthesisTimes> runs) {
+  std::sort(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.total < b.total; });
+  return runs[runs.size() / 2];
+}
+
+nlohmann::json TimesJson(const fs::synth::SynthesisTimes& t) {
+  return {{"prepare", t.prepare}, {"segment", t.segment}, {"search", t.search},
+          {"cost", t.cost},       {"graph", t.graph},     {"combine", t.combine},
+          {"correct", t.correct}, {"smooth", t.smooth},   {"write", t.write},
+          {"total", t.total}};
+}
+
+int Fail(const absl::Status& s) {
+  std::fprintf(stderr, "fingersynth-synth-bench: %s\n", std::string(s.message()).c_str());
+  return 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"fingersynth synthesis benchmark (one core)"};
+  std::string manifest_path, take_name, db_path, take_file, json_out;
+  int repeats = 5;
+  double grid_cell_mm = 2.0;
+  app.add_option("--manifest", manifest_path, "Manifest: build the database without --take");
+  app.add_option("--take", take_name, "Take name in the manifest");
+  app.add_option("--db", db_path, "Or: an existing database");
+  app.add_option("--take-file", take_file, "With --db: the take JSON");
+  app.add_option("--repeats", repeats, "Synthesis runs (median reported)")->check(CLI::Range(1, 100));
+  app.add_option("--grid-cell-mm", grid_cell_mm, "Distance-grid cell of the take's colliders (mm)");
+  app.add_option("--json", json_out, "Also write the figures as JSON here");
+  CLI11_PARSE(app, argc, argv);
+
+  std::shared_ptr<const fs::Database> db;
+  std::string take_json_path;
+  const fs::ingest::ManifestTake* manifest_take = nullptr;
+  fs::ingest::Manifest manifest;
+  double build_s = 0;
+  if (!manifest_path.empty()) {
+    auto m = fs::ingest::LoadManifest(manifest_path);
+    if (!m.ok()) return Fail(m.status());
+    manifest = *std::move(m);
+    for (const auto& mt : manifest.takes) {
+      auto t = fs::ingest::LoadManifestTake(manifest, mt);
+      if (t.ok() && t->name == take_name) manifest_take = &mt;
+    }
+    if (manifest_take == nullptr) return Fail(absl::NotFoundError("no take " + take_name + " in " + manifest_path));
+    fs::ingest::BuildOptions build;
+    build.exclude_takes = {take_name};
+    build.progress = false;
+    fs::ingest::BuildReport report;
+    const auto t0 = Clock::now();
+    auto contents = fs::ingest::BuildContents(manifest, build, &report);
+    if (!contents.ok()) return Fail(contents.status());
+    auto opened = fs::Database::FromContents(*std::move(contents), manifest.name + " without " + take_name);
+    if (!opened.ok()) return Fail(opened.status());
+    db = *opened;
+    build_s = Seconds(t0);
+  } else {
+    auto opened = fs::Database::Open(db_path);
+    if (!opened.ok()) return Fail(opened.status());
+    db = *opened;
+  }
+  auto load = [&](bool grid) -> absl::StatusOr<fs::Take> {
+    fs::TakeLoadOptions options;
+    options.geometry.distance_grid = grid;
+    options.geometry.grid.cell_m = grid_cell_mm * 1e-3;
+    options.geometry.grid.threads = 1;  // one core throughout
+    return manifest_take != nullptr ? fs::ingest::LoadManifestTake(manifest, *manifest_take, options)
+                                    : fs::LoadTake(take_file, options);
+  };
+  auto engine = fs::synth::Synthesizer::Create(db);
+  if (!engine.ok()) return Fail(engine.status());
+  nlohmann::json out;
+  out["database_build_s"] = build_s;
+  std::printf("database: %s (%d segments)%s\n", db->path().c_str(), db->contents().num_segments(),
+              build_s > 0 ? absl::StrCat(", built in memory in ", build_s, " s").c_str() : "");
+  double clip = 0;
+  for (bool grid : {true, false}) {
+    const auto t0 = Clock::now();
+    auto take = load(grid);
+    if (!take.ok()) return Fail(take.status());
+    const double load_s = Seconds(t0);
+    clip = take->num_frames() * take->frame_time();
+    std::vector<fs::synth::SynthesisTimes> runs;
+    for (int r = 0; r < (grid ? repeats : std::max(1, repeats / 2)); ++r) {
+      auto result = (*engine)->Run(*take);
+      if (!result.ok()) return Fail(result.status());
+      runs.push_back(result->times);
+    }
+    const fs::synth::SynthesisTimes m = Median(runs);
+    const char* name = grid ? "grid" : "exact";
+    std::printf(
+        "%-5s  load+geometry %.3f s | synthesis %.3f s = %.1f× real time for %d frames (%.1f s) | "
+        "segment %.3f search %.3f cost %.3f graph %.3f combine %.3f correct %.3f smooth %.3f "
+        "write %.3f\n",
+        name, load_s, m.total, clip / m.total, take->num_frames(), clip, m.segment, m.search,
+        m.cost, m.graph, m.combine, m.correct, m.smooth, m.write);
+    out[name] = {{"load_and_geometry_s", load_s},
+                 {"runs", runs.size()},
+                 {"median", TimesJson(m)},
+                 {"realtime_factor", clip / m.total},
+                 {"frames", take->num_frames()},
+                 {"clip_s", clip}};
+  }
+  const double ratio = out["exact"]["median"]["total"].get<double>() /
+                       out["grid"]["median"]["total"].get<double>();
+  std::printf("grid vs exact-only synthesis time: %.2f× faster\n", ratio);
+  out["grid_speedup"] = ratio;
+  if (!json_out.empty()) {
+    const absl::Status s = fs::WriteFileAtomically(json_out, out.dump(2));
+    if (!s.ok()) return Fail(s);
+  }
+  return 0;
+}
