@@ -326,7 +326,10 @@ struct MeshGeometry::Impl {
   }
 
   // Closest point, pseudo-normal and sign (MeshGeometry::Query with an optional hint face).
-  SurfacePoint Query(const Vec3& p, const TriangleMesh& mesh, int hint_face) const;
+  // `known_side` (kUnknown unless the caller knows it, e.g. from a distance-grid value farther from
+  // zero than the grid's error bound) skips the exact inside test.
+  SurfacePoint Query(const Vec3& p, const TriangleMesh& mesh, int hint_face,
+                     Side known_side = Side::kUnknown) const;
 
   // Exact inside test for a closed mesh: crossings of a segment to outside the box, counted as a
   // winding number (nonzero = inside) when the mesh is consistently oriented, else by parity.
@@ -502,8 +505,8 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
   }
 }
 
-SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh,
-                                       int hint_face) const {
+SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh, int hint_face,
+                                       Side known_side) const {
   if (!p.allFinite()) {
     SurfacePoint out;
     out.signed_distance = kNaN;
@@ -512,8 +515,8 @@ SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh,
   }
   SurfacePoint out = Closest(p, mesh, hint_face);
   bool inside = false;
-  Side side = Side::kUnknown;
-  if (closed) side = Parity(p);
+  Side side = known_side;
+  if (closed && side == Side::kUnknown) side = Parity(p);
   if (side == Side::kUnknown) {
     inside = (p - out.closest).dot(out.normal) < 0;
   } else {
@@ -575,14 +578,20 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
   const DistanceGrid* grid = grid_.get();
   const double band = grid != nullptr ? grid->error_bound() : 0.0;
   int hint = -1;
+  // The sign of a grid value farther from zero than the error bound is certain.
+  auto known = [&](bool looked_up, double v) {
+    if (!looked_up || std::abs(v) <= band) return Side::kUnknown;
+    return v < 0 ? Side::kInside : Side::kOutside;
+  };
   auto sample = [&](const Vec3& p, SurfacePoint* sp) {
     double v = 0;
-    if (grid != nullptr && grid->Lookup(p, &v) && (options.approximate || std::abs(v - radius) > band)) {
+    const bool looked_up = grid != nullptr && grid->Lookup(p, &v);
+    if (looked_up && (options.approximate || std::abs(v - radius) > band)) {
       sp->signed_distance = v;
       sp->face = -1;
       return;
     }
-    *sp = impl_->Query(p, mesh_, hint);
+    *sp = impl_->Query(p, mesh_, hint, known(looked_up, v));
     if (sp->face >= 0) hint = sp->face;
   };
   SurfacePoint best, trial;
@@ -621,7 +630,9 @@ CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double ra
   }
   if (best.face < 0 && best_sd < radius && !options.approximate) {
     // A penetration found on the grid: the depth, closest point and normal come from the tree.
-    best = impl_->Query(a + mid * axis, mesh_, hint);
+    double v = 0;
+    const bool looked_up = grid != nullptr && grid->Lookup(a + mid * axis, &v);
+    best = impl_->Query(a + mid * axis, mesh_, hint, known(looked_up, v));
     best_sd = best.signed_distance;
   } else if (best.face < 0) {
     best.closest = a + mid * axis;

@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Quick start, first command: installs what is missing, builds, and runs the main job.
 #
-# What the main job is grows with the project (see README "Status"). Today: the demo capture session is
-# generated (out/democap), one take inspected, and the demo database built from it with fingersynth-ingest
-# (out/democap.h5: segmentation, corrected variants per class, features, kNN index) and described; then the
-# same for the real ManipNet capture in ../shared/data (out/manipnet.h5).
+# The main job: the demo capture session is generated (out/democap), one take inspected, the demo database
+# built from it with fingersynth-ingest (out/democap.h5: segmentation, corrected variants per class,
+# features, kNN index) and described, one demo take's fingers synthesized from it, and the demo evaluation
+# split scored against the baselines (out/eval/democap: results.md, plots/*.svg). Then the same for the real
+# ManipNet capture in ../shared/data: its database (out/manipnet.h5) and the leave-one-take-out evaluation
+# (out/eval/manipnet).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install_deps.sh
@@ -26,6 +28,10 @@ done
 echo "[quickstart] build the demo database (135 takes) -> out/democap.h5"
 "$INGEST" build --manifest out/democap/manifest.json --out out/democap.h5 --jobs "${JOBS:-$(nproc)}"
 "$INGEST" inspect out/democap.h5
+echo "[quickstart] synthesize the fingers of a demo take from out/democap.h5 -> $OUT/synth_029_grasp_ball"
+"$BIN" synthesize --db out/democap.h5 --take out/democap/takes/029_grasp_ball.take.json --out "$OUT/synth_029_grasp_ball"
+echo "[quickstart] evaluate the demo eval split (database of the train split, 5 methods) -> out/eval/democap"
+"$BIN" eval --manifest out/democap/manifest.json --split eval --out out/eval/democap --jobs "${JOBS:-$(nproc)}"
 DATA=../shared/data/manipnet
 if [ ! -d "$DATA" ]; then
   echo "[quickstart] ../shared/data is missing: the ManipNet database is not built."
@@ -36,4 +42,6 @@ echo "[quickstart] inspect the ManipNet take cup1"
 echo "[quickstart] build the ManipNet database (4 takes) -> out/manipnet.h5"
 "$INGEST" build --manifest examples/manipnet/manifest.json --out out/manipnet.h5 --jobs "${JOBS:-$(nproc)}"
 "$INGEST" inspect out/manipnet.h5
-echo "[quickstart] done: databases out/democap.h5 and out/manipnet.h5, reports in $OUT/"
+echo "[quickstart] leave-one-take-out evaluation on the ManipNet capture -> out/eval/manipnet"
+"$BIN" eval --manifest examples/manipnet/manifest.json --leave-one-out --out out/eval/manipnet --jobs "${JOBS:-$(nproc)}"
+echo "[quickstart] done: databases out/democap.h5 and out/manipnet.h5, evaluations in out/eval/, reports in $OUT/"

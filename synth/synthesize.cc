@@ -39,22 +39,25 @@ struct Source {
   int length() const { return segment->length(); }
 };
 
-// Rotations of a source time-warped onto n frames: frame i ↔ source position i (m−1)/(n−1).
-void WarpInto(const Source& src, int n, int num_joints, Quat* out /* n × J */) {
+// Frame i of a source time-warped onto n frames (frame i ↔ source position i (m−1)/(n−1)): J
+// rotations into out.
+void WarpFrame(const Source& src, int n, int i, int num_joints, Quat* out) {
   const int m = src.length();
-  for (int i = 0; i < n; ++i) {
-    const double u = n == 1 ? 0.0 : static_cast<double>(i) * (m - 1) / (n - 1);
-    const int i0 = std::min(static_cast<int>(std::floor(u)), m - 1);
-    const int i1 = std::min(i0 + 1, m - 1);
-    const double a = u - i0;
-    const float* r0 = src.Row(i0);
-    const float* r1 = src.Row(i1);
-    for (int j = 0; j < num_joints; ++j) {
-      const Quat q0 = ReadQuat(r0 + 4 * j);
-      const Quat q1 = ReadQuat(r1 + 4 * j);
-      out[static_cast<size_t>(i) * num_joints + j] = a == 0 ? q0 : q0.slerp(a, q1);
-    }
+  const double u = n == 1 ? 0.0 : static_cast<double>(i) * (m - 1) / (n - 1);
+  const int i0 = std::min(static_cast<int>(std::floor(u)), m - 1);
+  const int i1 = std::min(i0 + 1, m - 1);
+  const double a = u - i0;
+  const float* r0 = src.Row(i0);
+  const float* r1 = src.Row(i1);
+  for (int j = 0; j < num_joints; ++j) {
+    const Quat q0 = ReadQuat(r0 + 4 * j);
+    out[j] = a == 0 ? q0 : q0.slerp(a, ReadQuat(r1 + 4 * j));
   }
+}
+
+// All n frames (n × J rotations).
+void WarpInto(const Source& src, int n, int num_joints, Quat* out) {
+  for (int i = 0; i < n; ++i) WarpFrame(src, n, i, num_joints, out + static_cast<size_t>(i) * num_joints);
 }
 
 // Finger state at the first (start = true) or last frame of a source warped onto n frames of
@@ -613,10 +616,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         std::vector<Quat> rot;
         for (auto& [cost, id] : ranked) {
           const Source src{&dh, &db.segments[id], -1};
-          WarpInto(src, n, J, warped.data());
           double sum = 0;
           int count = 0;
           for (int i = 0; i < n; i += o.query_correction_stride, ++count) {
+            WarpFrame(src, n, i, J, warped.data() + static_cast<size_t>(i) * J);
             const int t = seg.begin + i;
             motion.GlobalTransforms(t, &globals);
             const std::vector<PlacedCollider> colliders = PlaceColliders(input, h, t);
@@ -646,6 +649,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         measure.tolerance_m = std::numeric_limits<double>::infinity();
         measure.capsule.approximate = true;  // screening: grid values suffice
         measure.capsule.refine_steps = 0;
+        measure.capsule.samples = std::min(measure.capsule.samples, 3);
         std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>> frames;
         for (int p = 0; p < probes; ++p) {
           const int i = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
@@ -657,11 +661,11 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         if (any) {
           for (auto& [cost, id] : ranked) {
             const Source src{&dh, &db.segments[id], layer_class[l]};
-            WarpInto(src, n, J, warped.data());
             double depth = 0;
             for (int p = 0; p < probes; ++p) {
               const int i = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
               if (frames[p].first.empty()) continue;
+              WarpFrame(src, n, i, J, warped.data() + static_cast<size_t>(i) * J);
               double d = 0;
               int j0 = 0;
               for (int f = 0; f < kNumFingers; ++f) {

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
 #include <random>
 
 namespace fingersynth::synth {
@@ -102,6 +104,85 @@ TEST(ShortestPath, BadInput) {
   auto tie = ShortestPath({{1.0, 1.0}, {2.0, 2.0}}, zero);
   ASSERT_TRUE(tie.ok());
   EXPECT_EQ(tie->choice, (std::vector<int>{0, 0}));
+}
+
+JoinState State(std::vector<Quat> r, std::vector<Vec3> w) { return {std::move(r), std::move(w)}; }
+
+TEST(TransitionCost, HandComputedCases) {
+  TransitionWeights w;
+  w.pose = 0.5;
+  w.velocity = 0.25;
+  w.consecutive_factor = 0.2;
+  const Quat id = Quat::Identity();
+  const Quat x90(Eigen::AngleAxisd(kPi / 2, Vec3::UnitX()));
+  // Identical states cost nothing.
+  EXPECT_NEAR(TransitionCost(State({id, x90}, {Vec3(1, 0, 0), Vec3::Zero()}),
+                             State({id, x90}, {Vec3(1, 0, 0), Vec3::Zero()}), false, w),
+              0.0, 1e-12);
+  // One of two joints off by 90°: ‖R_a − R_b‖_F = 2√2 sin(45°) = 2, mean over joints 1, × w_pose.
+  EXPECT_NEAR(TransitionCost(State({id, id}, {Vec3::Zero(), Vec3::Zero()}),
+                             State({id, x90}, {Vec3::Zero(), Vec3::Zero()}), false, w),
+              0.5 * 1.0, 1e-12);
+  // Velocity: |Δω| = 3 rad/s on one of two joints → mean 1.5, × w_vel; consecutive × 0.2.
+  const JoinState a = State({id, id}, {Vec3::Zero(), Vec3(0, 3, 0)});
+  const JoinState b = State({id, id}, {Vec3::Zero(), Vec3::Zero()});
+  EXPECT_NEAR(TransitionCost(a, b, false, w), 0.25 * 1.5, 1e-12);
+  EXPECT_NEAR(TransitionCost(a, b, true, w), 0.2 * 0.25 * 1.5, 1e-12);
+  // q and −q are the same rotation.
+  EXPECT_NEAR(TransitionCost(State({x90}, {Vec3::Zero()}),
+                             State({Quat(-x90.w(), -x90.x(), -x90.y(), -x90.z())}, {Vec3::Zero()}),
+                             false, w),
+              0.0, 1e-12);
+  // Mismatched joint counts are infinitely expensive (ShortestPath then refuses them).
+  EXPECT_TRUE(std::isinf(TransitionCost(State({id}, {Vec3::Zero()}), b, false, w)));
+  TransitionWeights bad;
+  bad.consecutive_factor = 2;
+  EXPECT_FALSE(bad.Validate().ok());
+}
+
+TEST(TransitionCost, GraphOverRandomJoinStatesMatchesBruteForce) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 1);
+  auto random_state = [&](int joints) {
+    JoinState s;
+    for (int j = 0; j < joints; ++j) {
+      s.rotations.push_back(Quat(g(rng), g(rng), g(rng), g(rng)).normalized());
+      s.velocities.push_back(Vec3(g(rng), g(rng), g(rng)));
+    }
+    return s;
+  };
+  const TransitionWeights w;
+  for (int trial = 0; trial < 50; ++trial) {
+    const int layers = 2 + trial % 4, joints = 3;
+    std::vector<std::vector<double>> unary(layers);
+    std::vector<std::vector<JoinState>> starts(layers), ends(layers);
+    std::vector<std::vector<int>> next(layers);  // candidate i of layer l "continues" into next[l][i]
+    for (int l = 0; l < layers; ++l) {
+      const int k = 1 + (trial + l) % 4;
+      for (int i = 0; i < k; ++i) {
+        unary[l].push_back(std::abs(g(rng)));
+        starts[l].push_back(random_state(joints));
+        ends[l].push_back(random_state(joints));
+        next[l].push_back(static_cast<int>(rng() % 4));
+      }
+    }
+    auto transition = [&](int l, int i, int j) {
+      return TransitionCost(ends[l - 1][i], starts[l][j], next[l - 1][i] == j, w);
+    };
+    auto path = ShortestPath(unary, transition);
+    ASSERT_TRUE(path.ok());
+    double best = std::numeric_limits<double>::infinity();
+    std::vector<int> idx(layers, 0);
+    for (;;) {
+      double c = unary[0][idx[0]];
+      for (int l = 1; l < layers; ++l) c += unary[l][idx[l]] + transition(l, idx[l - 1], idx[l]);
+      best = std::min(best, c);
+      int l = 0;
+      while (l < layers && ++idx[l] == static_cast<int>(unary[l].size())) idx[l++] = 0;
+      if (l == layers) break;
+    }
+    EXPECT_NEAR(path->cost, best, 1e-9);
+  }
 }
 
 }  // namespace

@@ -1,0 +1,70 @@
+// Evaluation metrics against known answers: a capture compared with itself, a known rotation offset,
+// known contacts against an analytic box.
+#include "synth/metrics.h"
+
+#include <gtest/gtest.h>
+
+#include "../test_data.h"
+
+namespace fingersynth::synth {
+namespace {
+
+Take LoadCup1() {
+  auto take = LoadTake(testing::SourcePath("examples/manipnet/cup1.take.json"));
+  EXPECT_TRUE(take.ok()) << take.status();
+  return take.ok() ? *std::move(take) : Take{};
+}
+
+TEST(Metrics, ACaptureAgainstItselfIsPerfect) {
+  FS_REQUIRE_DATA("manipnet/cup1/rightHand.bvh");
+  const Take take = LoadCup1();
+  for (size_t h = 0; h < take.hands.size(); ++h) {
+    const TakeHand& th = take.hands[h];
+    auto model = HandModel::Build(take.motion_of(th).skeleton(), th.resolved);
+    ASSERT_TRUE(model.ok());
+    auto m = CompareHand(take, static_cast<int>(h), *model, take.motion_of(th));
+    ASSERT_TRUE(m.ok()) << m.status();
+    const MetricSummary s = Summarize({&*m});
+    EXPECT_NEAR(s.angle_error_deg, 0, 1e-9);
+    EXPECT_NEAR(s.fingertip_error_mm, 0, 1e-9);
+    EXPECT_NEAR(s.penetration_max_mm, s.capture_penetration_max_mm, 1e-12);
+    EXPECT_GT(m->contact_tp, 0);  // cup1 has contacts
+    EXPECT_EQ(m->contact_fp, 0);
+    EXPECT_EQ(m->contact_fn, 0);
+    EXPECT_NEAR(s.jerk_ratio, 1.0, 1e-12);
+  }
+}
+
+TEST(Metrics, AKnownRotationOffsetGivesItsAngle) {
+  FS_REQUIRE_DATA("manipnet/cup1/rightHand.bvh");
+  const Take take = LoadCup1();
+  const TakeHand& th = take.hands[1];
+  auto model = HandModel::Build(take.motion_of(th).skeleton(), th.resolved);
+  ASSERT_TRUE(model.ok());
+  Motion out = take.motion_of(th);
+  // One joint (the index PIP) turned by 12° about its x axis on every frame: mean over J joints.
+  const int joint = th.resolved.fingers[1][1];
+  const Quat turn(Eigen::AngleAxisd(12 * kDegToRad, Vec3::UnitX()));
+  for (int t = 0; t < out.num_frames(); ++t) out.SetLocalRotation(t, joint, out.LocalRotation(t, joint) * turn);
+  auto m = CompareHand(take, 1, *model, out);
+  ASSERT_TRUE(m.ok());
+  const int J = static_cast<int>(th.resolved.FingerJoints().size());
+  for (int t = 0; t < m->frames; t += 97) EXPECT_NEAR(m->angle_error_deg[t], 12.0 / J, 1e-6) << t;
+  // The fingertip moves, the other fingers' tips do not: error > 0 but bounded by the index tip's
+  // displacement (≤ 2 sin(6°) × its distance to the PIP) / 5.
+  EXPECT_GT(Summarize({&*m}).fingertip_error_mm, 0.1);
+  EXPECT_LT(Summarize({&*m}).fingertip_error_mm, 2 * std::sin(6 * kDegToRad) * 60 / 5);
+}
+
+TEST(Metrics, MismatchedOutputIsRefused) {
+  FS_REQUIRE_DATA("manipnet/cup1/rightHand.bvh");
+  const Take take = LoadCup1();
+  auto model = HandModel::Build(take.motion_of(take.hands[0]).skeleton(), take.hands[0].resolved);
+  ASSERT_TRUE(model.ok());
+  const Motion shorter = take.motion_of(take.hands[0]).Slice(0, 10);
+  EXPECT_FALSE(CompareHand(take, 0, *model, shorter).ok());
+  EXPECT_FALSE(CompareHand(take, 7, *model, take.motion_of(take.hands[0])).ok());
+}
+
+}  // namespace
+}  // namespace fingersynth::synth
