@@ -98,6 +98,39 @@ std::vector<int> FlatJoints(const HandModel& model) {
   return joints;
 }
 
+// Per frame: can any finger of the hand reach a collider at all? A finger's capsules lie within its
+// reach sphere (centred on its first joint, which the finger's own rotations do not move; radius the
+// chain's bone lengths plus the fingertip plus its thickest capsule); a frame where no sphere meets a
+// collider's bounding box can never penetrate, so the correction passes skip it.
+std::vector<char> ReachableFrames(const Take& take, int h, const HandModel& model, const Motion& motion) {
+  std::array<double, kNumFingers> reach{};
+  for (int f = 0; f < kNumFingers; ++f) {
+    const FingerChainModel& c = model.chain(f);
+    double r = c.tip_offset.norm();
+    for (int i = 1; i < c.size(); ++i) r += c.offsets[i].norm();
+    double thick = 0;
+    for (int b = 0; b < model.num_bones(f); ++b) thick = std::max(thick, model.radius(f, b));
+    reach[f] = r + thick + 1e-3;
+  }
+  std::vector<char> out(motion.num_frames(), 0);
+  std::vector<Iso3> globals;
+  for (int t = 0; t < motion.num_frames(); ++t) {
+    const std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
+    if (colliders.empty()) continue;
+    motion.GlobalTransforms(t, &globals);
+    for (int f = 0; f < kNumFingers && !out[t]; ++f) {
+      const Vec3 first = model.ChainBase(globals, f) * model.chain(f).offsets[0];
+      for (const PlacedCollider& c : colliders) {
+        if (c.geometry->bounds().exteriorDistance(c.inverse * first) <= reach[f]) {
+          out[t] = 1;
+          break;
+        }
+      }
+    }
+  }
+  return out;
+}
+
 struct CorrectionPass {
   int changed = 0;
   double max_after = 0;
@@ -111,7 +144,8 @@ struct CorrectionPass {
 // each corrected; the first within accept_m wins, else the shallowest.
 CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, const Motion& motion,
                             const CorrectionOptions& options, bool measure_only, double accept_m,
-                            const std::vector<Quat>& mean_pose, int shrink_steps, Track* track,
+                            const std::vector<Quat>& mean_pose, int shrink_steps,
+                            const std::vector<char>& reachable, Track* track,
                             std::vector<double>* before, std::vector<double>* after) {
   CorrectionPass pass;
   CorrectionOptions opt = options;
@@ -121,12 +155,12 @@ CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, con
   std::vector<Iso3> globals;
   std::vector<Quat> rot, start;
   for (int t = 0; t < track->frames; ++t) {
-    const std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
-    if (colliders.empty()) {
+    if (!reachable[t]) {
       if (before) (*before)[t] = 0;
       if (after) (*after)[t] = 0;
       continue;
     }
+    const std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
     motion.GlobalTransforms(t, &globals);
     Quat* q = track->Frame(t);
     int j0 = 0;
@@ -790,6 +824,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     hs.depth_after.assign(F, 0);
     t0 = Clock::now();
     std::vector<bool> touched(F, false);
+    const std::vector<char> reachable = ReachableFrames(input, h, model, motion);
     CorrectionOptions final_options = *o.correction;
     final_options.tolerance_m = o.final_tolerance_m;
     final_options.capsule.refine_steps = o.final_refine_steps;
@@ -798,7 +833,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     const int spread = static_cast<int>(std::lround(o.correction_spread_s / dt));
     if (o.final_correction) {
       CorrectionPass pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
-                                         mean_pose(th.side), o.shrink_steps, &track, &hs.depth_before,
+                                         mean_pose(th.side), o.shrink_steps, reachable, &track, &hs.depth_before,
                                          &hs.depth_after);
       hs.fallbacks += pass.fallbacks;
       for (int t = 0; t < F; ++t) touched[t] = touched[t] || hs.depth_before[t] > final_options.tolerance_m;
@@ -811,14 +846,14 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         std::vector<double> before(F);
         const Track smoothed = track;
         pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
-                            mean_pose(th.side), o.shrink_steps, &track, &before, &hs.depth_after);
+                            mean_pose(th.side), o.shrink_steps, reachable, &track, &before, &hs.depth_after);
         hs.fallbacks += pass.fallbacks;
         for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > final_options.tolerance_m;
         if (pass.changed > 0 && spread > 0) {
           // Ramp the corrections in and out, then correct what the ramps left (rare).
           SpreadCorrections(smoothed, spread, &track);
           pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
-                              mean_pose(th.side), o.shrink_steps, &track, nullptr, &hs.depth_after);
+                              mean_pose(th.side), o.shrink_steps, reachable, &track, nullptr, &hs.depth_after);
           hs.fallbacks += pass.fallbacks;
         }
         times.correct += Seconds(t0);
@@ -833,7 +868,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         times.smooth += Seconds(t0);
       }
       t0 = Clock::now();
-      CorrectTrack(input, h, model, motion, final_options, true, accept, mean_pose(th.side), o.shrink_steps, &track, &hs.depth_before,
+      CorrectTrack(input, h, model, motion, final_options, true, accept, mean_pose(th.side), o.shrink_steps, reachable, &track, &hs.depth_before,
                    &hs.depth_after);
       times.correct += Seconds(t0);
     }
