@@ -54,12 +54,14 @@ int main(int argc, char** argv) {
   std::string manifest_path, take_name, db_path, take_file, json_out;
   int repeats = 5;
   double grid_cell_mm = 2.0;
+  int grid_max_points = fs::DistanceGridOptions().max_points;
   app.add_option("--manifest", manifest_path, "Manifest: build the database without --take");
   app.add_option("--take", take_name, "Take name in the manifest");
   app.add_option("--db", db_path, "Or: an existing database");
   app.add_option("--take-file", take_file, "With --db: the take JSON");
   app.add_option("--repeats", repeats, "Synthesis runs (median reported)")->check(CLI::Range(1, 100));
   app.add_option("--grid-cell-mm", grid_cell_mm, "Distance-grid cell of the take's colliders (mm)");
+  app.add_option("--grid-max-points", grid_max_points, "Distance-grid corner budget per mesh");
   app.add_option("--json", json_out, "Also write the figures as JSON here");
   CLI11_PARSE(app, argc, argv);
 
@@ -98,6 +100,7 @@ int main(int argc, char** argv) {
     options.geometry.distance_grid = grid;
     options.geometry.grid.cell_m = grid_cell_mm * 1e-3;
     options.geometry.grid.threads = 1;  // one core throughout
+    options.geometry.grid.max_points = grid_max_points;
     return manifest_take != nullptr ? fs::ingest::LoadManifestTake(manifest, *manifest_take, options)
                                     : fs::LoadTake(take_file, options);
   };

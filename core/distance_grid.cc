@@ -33,7 +33,10 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
   }
   g->cell_ = cell;
   g->inv_cell_ = 1.0 / cell;
-  g->error_bound_ = cell * std::sqrt(3.0);
+  // Trilinear weights w_i sum to 1, so |Σ w_i f(c_i) − f(p)| ≤ Σ w_i |c_i − p| (f is 1-Lipschitz)
+  // ≤ sqrt(Σ w_i |c_i − p|²) (Jensen) = h sqrt(Σ_d u_d (1 − u_d)) ≤ h √3 / 2, at the cell centre;
+  // plus the float rounding of stored values.
+  g->error_bound_ = cell * std::sqrt(3.0) / 2 + 1e-6;
   for (int d = 0; d < 3; ++d) g->n_[d] = static_cast<int>(std::ceil(extent[d] / cell)) + 1;
   g->box_ = Eigen::AlignedBox3d(lo, lo + (g->n_.cast<double>() - Vec3::Ones()) * cell);
   const int nx = g->n_.x(), ny = g->n_.y(), nz = g->n_.z();
@@ -60,7 +63,7 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
   // finite.
   const int cx = nx - 1, cy = ny - 1, cz = nz - 1;
   g->reliable_.assign(static_cast<size_t>(std::max(cx, 0)) * std::max(cy, 0) * std::max(cz, 0), 0);
-  const double slack = g->error_bound_ * 1.0001 + 1e-7;
+  const double slack = cell * std::sqrt(3.0) * 1.0001 + 1e-7;  // the cell diagonal
   for (int z = 0; z < cz; ++z) {
     for (int y = 0; y < cy; ++y) {
       for (int x = 0; x < cx; ++x) {

@@ -3,7 +3,8 @@
 // per collider ... with the tree as the exact reference").
 //
 // Error bound: signed distance to a closed surface is 1-Lipschitz, so the trilinear interpolant of
-// exact corner values differs from the exact value by at most the cell diagonal h√3
+// exact corner values differs from the exact value by at most Σ w_i |c_i − p| ≤ h√3/2 (half the
+// cell diagonal, reached at the cell centre; proof in distance_grid.cc) plus float rounding
 // (error_bound()). Cells whose corners violate the Lipschitz condition (sign flips of an open
 // mesh's pseudo-normal sign, numerical trouble) are marked unreliable and Lookup() refuses them, as
 // it refuses points outside the grid; callers then fall back to the exact query.

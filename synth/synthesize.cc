@@ -133,6 +133,7 @@ std::vector<char> ReachableFrames(const Take& take, int h, const HandModel& mode
 
 struct CorrectionPass {
   int changed = 0;
+  std::vector<int> changed_frames;
   double max_after = 0;
   int fallbacks = 0;  // fingers replaced by a fallback pose
 };
@@ -231,6 +232,7 @@ CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, con
     if (after) (*after)[t] = d_after;
     pass.max_after = std::max(pass.max_after, d_after);
     pass.changed += changed;
+    if (changed) pass.changed_frames.push_back(t);
   }
   return pass;
 }
@@ -850,10 +852,25 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         hs.fallbacks += pass.fallbacks;
         for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > final_options.tolerance_m;
         if (pass.changed > 0 && spread > 0) {
-          // Ramp the corrections in and out, then correct what the ramps left (rare).
+          // Ramp the corrections in and out, then correct what the ramps left (rare). Only frames
+          // within the ramps of a corrected frame changed, so only those are checked again.
           SpreadCorrections(smoothed, spread, &track);
-          pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
-                              mean_pose(th.side), o.shrink_steps, reachable, &track, nullptr, &hs.depth_after);
+          std::vector<char> near(F, 0);
+          for (int t : pass.changed_frames) {
+            for (int k = std::max(0, t - spread); k <= std::min(F - 1, t + spread); ++k) {
+              near[k] = reachable[k];
+            }
+          }
+          std::vector<double> after = hs.depth_after;
+          const CorrectionPass verify =
+              CorrectTrack(input, h, model, motion, final_options, false, accept, mean_pose(th.side),
+                           o.shrink_steps, near, &track, nullptr, &after);
+          pass.max_after = 0;
+          for (int t = 0; t < F; ++t) {
+            if (near[t]) hs.depth_after[t] = after[t];
+            pass.max_after = std::max(pass.max_after, hs.depth_after[t]);
+          }
+          pass.fallbacks = verify.fallbacks;
           hs.fallbacks += pass.fallbacks;
         }
         times.correct += Seconds(t0);

@@ -12,6 +12,22 @@
 namespace fingersynth {
 namespace {
 
+TEST(DistanceGrid, TheErrorBoundIsTight) {
+  // Distance to a point at a cell centre (a cone): the interpolant there is the mean distance of
+  // the eight corners, h√3/2, against the exact 0: the bound is attained.
+  DistanceGridOptions o;
+  o.cell_m = 0.004;
+  o.margin_m = 0.0;
+  const Eigen::AlignedBox3d box(Vec3::Zero(), Vec3::Constant(0.04));
+  const Vec3 c = Vec3::Constant(0.002);  // centre of the first cell
+  auto grid = DistanceGrid::Build([&](const Vec3& p) { return (p - c).norm(); }, box, o);
+  double v = 0;
+  ASSERT_TRUE(grid->Lookup(c, &v));
+  EXPECT_NEAR(v, 0.004 * std::sqrt(3.0) / 2, 1e-6);
+  EXPECT_LE(v, grid->error_bound());
+  EXPECT_GT(v, 0.99 * grid->error_bound());
+}
+
 TEST(DistanceGrid, TrilinearValuesStayWithinTheBoundOfTheAnalyticDistance) {
   const double r = 0.05;
   DistanceGridOptions o;
@@ -33,7 +49,7 @@ TEST(DistanceGrid, TrilinearValuesStayWithinTheBoundOfTheAnalyticDistance) {
   }
   EXPECT_GT(looked, 15000);
   EXPECT_LE(worst, grid->error_bound());
-  EXPECT_LT(worst, 0.25 * grid->error_bound());  // smooth surface: far below the worst case
+  EXPECT_LT(worst, 0.5 * grid->error_bound());  // worst near the sphere's centre (a kink)
   double v = 0;
   EXPECT_FALSE(grid->Lookup(Vec3(0.2, 0, 0), &v));
   EXPECT_FALSE(grid->Lookup(Vec3(std::nan(""), 0, 0), &v));
