@@ -89,6 +89,7 @@ ProximitySignal ComputeProximity(const Take& take, int hand_index, const HandMod
   for (int c = 0; c < nc; ++c) ignored[c] = IgnoredForHand(take, hand, take.colliders[c]);
   std::vector<Iso3> globals;
   std::vector<HandSample> samples;
+  std::vector<std::pair<double, int>> order;
   for (int t = 0; t < frames; ++t) {
     motion.GlobalTransforms(t, &globals);
     HandSamples(model, globals, &samples);
@@ -106,10 +107,25 @@ ProximitySignal ComputeProximity(const Take& take, int hand_index, const HandMod
         best = box_min;
       } else {
         best = kInf;
-        for (const HandSample& s : samples) {
-          const Vec3 local = to_local * s.p;
-          if (g.bounds().exteriorDistance(local) - s.radius > best) continue;
-          best = std::min(best, g.SignedDistance(local) - s.radius);
+        // Lower bounds first (the box distance outside the box, and with a distance grid its value
+        // minus the error bound), then exact queries in increasing order of bound until no sample can lower the
+        // minimum: the signal is exactly what querying every sample gives.
+        const DistanceGrid* grid = g.grid();
+        order.clear();
+        for (size_t i = 0; i < samples.size(); ++i) {
+          const Vec3 local = to_local * samples[i].p;
+          // Outside the box its distance bounds the signed distance from below; inside the box
+          // (possibly inside the solid) only the grid does.
+          const double box = g.bounds().exteriorDistance(local);
+          double lb = box > 0 ? box : -kInf;
+          double v = 0;
+          if (grid != nullptr && grid->Lookup(local, &v)) lb = std::max(lb, v - grid->error_bound());
+          order.emplace_back(lb - samples[i].radius, static_cast<int>(i));
+        }
+        std::sort(order.begin(), order.end());
+        for (const auto& [lb, i] : order) {
+          if (lb > best) break;
+          best = std::min(best, g.SignedDistance(to_local * samples[i].p) - samples[i].radius);
         }
       }
       sig.per_collider(t, c) = best;

@@ -71,6 +71,33 @@ TEST(SegmentationTest, OptionsValidate) {
 
 // Real data: the frames where the captured fingertips touch the cup (within 5 mm of its surface)
 // must lie inside the interaction intervals found from the proximity signal.
+TEST(SegmentationTest, ProximityWithADistanceGridIsExactlyTheTreesProximity) {
+  // The grid only prunes exact queries that cannot lower the minimum: identical signals.
+  FS_REQUIRE_DATA("manipnet/cube_med2/rightHand.bvh");
+  const std::string path = testing::SourcePath("examples/manipnet/cube_med2.take.json");
+  auto exact = LoadTake(path);
+  TakeLoadOptions with_grid;
+  with_grid.geometry.distance_grid = true;
+  auto gridded = LoadTake(path, with_grid);
+  ASSERT_TRUE(exact.ok() && gridded.ok());
+  ASSERT_NE(gridded->colliders[0].geometry->grid(), nullptr);
+  for (int h = 0; h < 2; ++h) {
+    auto model = HandModel::Build(exact->motion_of(exact->hands[h]).skeleton(), exact->hands[h].resolved);
+    ASSERT_TRUE(model.ok());
+    const ProximitySignal a = ComputeProximity(*exact, h, *model);
+    const ProximitySignal b = ComputeProximity(*gridded, h, *model);
+    ASSERT_EQ(a.distance.size(), b.distance.size());
+    int near = 0, inside = 0;
+    for (size_t t = 0; t < a.distance.size(); ++t) {
+      ASSERT_EQ(a.distance[t], b.distance[t]) << "frame " << t;
+      near += a.distance[t] < 0.02;
+      inside += a.distance[t] < 0;
+    }
+    EXPECT_GT(near, 100);   // the comparison covers contact …
+    EXPECT_GT(inside, 10);  // … and penetration (the capture sinks into the cube)
+  }
+}
+
 TEST(SegmentationTest, ManipNetCup1ContactFramesLieInsideInteractions) {
   FS_REQUIRE_DATA("manipnet/cup1/cup1.bvh");
   auto take = LoadTake(testing::SourcePath("examples/manipnet/cup1.take.json"));
