@@ -55,6 +55,7 @@ int main(int argc, char** argv) {
   int repeats = 5;
   double grid_cell_mm = 2.0;
   int grid_max_points = fs::DistanceGridOptions().max_points;
+  fs::synth::SynthesisOptions synthesis;
   app.add_option("--manifest", manifest_path, "Manifest: build the database without --take");
   app.add_option("--take", take_name, "Take name in the manifest");
   app.add_option("--db", db_path, "Or: an existing database");
@@ -62,6 +63,8 @@ int main(int argc, char** argv) {
   app.add_option("--repeats", repeats, "Synthesis runs (median reported)")->check(CLI::Range(1, 100));
   app.add_option("--grid-cell-mm", grid_cell_mm, "Distance-grid cell of the take's colliders (mm)");
   app.add_option("--grid-max-points", grid_max_points, "Distance-grid corner budget per mesh");
+  app.add_option("--final-refine-steps", synthesis.final_refine_steps,
+                 "Capsule-query refinement steps of the final correction");
   app.add_option("--json", json_out, "Also write the figures as JSON here");
   CLI11_PARSE(app, argc, argv);
 
@@ -104,7 +107,7 @@ int main(int argc, char** argv) {
     return manifest_take != nullptr ? fs::ingest::LoadManifestTake(manifest, *manifest_take, options)
                                     : fs::LoadTake(take_file, options);
   };
-  auto engine = fs::synth::Synthesizer::Create(db);
+  auto engine = fs::synth::Synthesizer::Create(db, synthesis);
   if (!engine.ok()) return Fail(engine.status());
   nlohmann::json out;
   out["database_build_s"] = build_s;

@@ -98,11 +98,20 @@ std::vector<int> FlatJoints(const HandModel& model) {
   return joints;
 }
 
-// Per frame: can any finger of the hand reach a collider at all? A finger's capsules lie within its
-// reach sphere (centred on its first joint, which the finger's own rotations do not move; radius the
-// chain's bone lengths plus the fingertip plus its thickest capsule); a frame where no sphere meets a
-// collider's bounding box can never penetrate, so the correction passes skip it.
-std::vector<char> ReachableFrames(const Take& take, int h, const HandModel& model, const Motion& motion) {
+// What step 7 needs of the input at every frame, computed once for all its passes. `reachable`: can
+// any finger reach a collider at all? A finger's capsules lie within its reach sphere (centred on its
+// first joint, which the finger's own rotations do not move; radius the chain's bone lengths plus the
+// fingertip plus its thickest capsule); a frame where no sphere meets a collider's bounding box can
+// never penetrate, so the passes skip it. For reachable frames: the placed colliders and each
+// finger's chain base.
+struct FrameGeometry {
+  std::vector<char> reachable;
+  std::vector<std::vector<PlacedCollider>> colliders;
+  std::vector<std::array<Iso3, kNumFingers>> bases;
+};
+
+FrameGeometry ComputeFrameGeometry(const Take& take, int h, const HandModel& model,
+                                   const Motion& motion) {
   std::array<double, kNumFingers> reach{};
   for (int f = 0; f < kNumFingers; ++f) {
     const FingerChainModel& c = model.chain(f);
@@ -112,23 +121,29 @@ std::vector<char> ReachableFrames(const Take& take, int h, const HandModel& mode
     for (int b = 0; b < model.num_bones(f); ++b) thick = std::max(thick, model.radius(f, b));
     reach[f] = r + thick + 1e-3;
   }
-  std::vector<char> out(motion.num_frames(), 0);
+  const int F = motion.num_frames();
+  FrameGeometry g;
+  g.reachable.assign(F, 0);
+  g.colliders.resize(F);
+  g.bases.resize(F);
   std::vector<Iso3> globals;
-  for (int t = 0; t < motion.num_frames(); ++t) {
-    const std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
+  for (int t = 0; t < F; ++t) {
+    std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
     if (colliders.empty()) continue;
     motion.GlobalTransforms(t, &globals);
-    for (int f = 0; f < kNumFingers && !out[t]; ++f) {
-      const Vec3 first = model.ChainBase(globals, f) * model.chain(f).offsets[0];
+    for (int f = 0; f < kNumFingers; ++f) g.bases[t][f] = model.ChainBase(globals, f);
+    for (int f = 0; f < kNumFingers && !g.reachable[t]; ++f) {
+      const Vec3 first = g.bases[t][f] * model.chain(f).offsets[0];
       for (const PlacedCollider& c : colliders) {
         if (c.geometry->bounds().exteriorDistance(c.inverse * first) <= reach[f]) {
-          out[t] = 1;
+          g.reachable[t] = 1;
           break;
         }
       }
     }
+    if (g.reachable[t]) g.colliders[t] = std::move(colliders);
   }
-  return out;
+  return g;
 }
 
 struct CorrectionPass {
@@ -143,33 +158,33 @@ struct CorrectionPass {
 // A finger the correction leaves deeper than `accept_m` is restarted from fallback poses, in order:
 // the same finger in the previous output frame (continuity), the mean pose, the rest pose (flat),
 // each corrected; the first within accept_m wins, else the shallowest.
-CorrectionPass CorrectTrack(const Take& take, int h, const HandModel& model, const Motion& motion,
+// Only frames with mask[t] set are examined (the others get depth 0 in before/after); the mask must
+// be a subset of geo.reachable.
+CorrectionPass CorrectTrack(const HandModel& model, const FrameGeometry& geo,
                             const CorrectionOptions& options, bool measure_only, double accept_m,
                             const std::vector<Quat>& mean_pose, int shrink_steps,
-                            const std::vector<char>& reachable, Track* track,
+                            const std::vector<char>& mask, Track* track,
                             std::vector<double>* before, std::vector<double>* after) {
   CorrectionPass pass;
   CorrectionOptions opt = options;
   if (measure_only) opt.tolerance_m = std::numeric_limits<double>::infinity();
   CorrectionOptions measure = options;
   measure.tolerance_m = std::numeric_limits<double>::infinity();
-  std::vector<Iso3> globals;
   std::vector<Quat> rot, start;
   for (int t = 0; t < track->frames; ++t) {
-    if (!reachable[t]) {
+    if (!mask[t]) {
       if (before) (*before)[t] = 0;
       if (after) (*after)[t] = 0;
       continue;
     }
-    const std::vector<PlacedCollider> colliders = PlaceColliders(take, h, t);
-    motion.GlobalTransforms(t, &globals);
+    const std::vector<PlacedCollider>& colliders = geo.colliders[t];
     Quat* q = track->Frame(t);
     int j0 = 0;
     double d_before = 0, d_after = 0;
     bool changed = false;
     for (int f = 0; f < kNumFingers; ++f) {
       const int n = static_cast<int>(model.joints(f).size());
-      const Iso3 base = model.ChainBase(globals, f);
+      const Iso3& base = geo.bases[t][f];
       rot.assign(q + j0, q + j0 + n);
       FingerCorrection fc = CorrectFinger(model, f, base, rot, colliders, opt);
       d_before = std::max(d_before, fc.depth_before);
@@ -826,7 +841,8 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     hs.depth_after.assign(F, 0);
     t0 = Clock::now();
     std::vector<bool> touched(F, false);
-    const std::vector<char> reachable = ReachableFrames(input, h, model, motion);
+    const FrameGeometry geo = ComputeFrameGeometry(input, h, model, motion);
+    const std::vector<char>& reachable = geo.reachable;
     CorrectionOptions final_options = *o.correction;
     final_options.tolerance_m = o.final_tolerance_m;
     final_options.capsule.refine_steps = o.final_refine_steps;
@@ -834,7 +850,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     const double accept = 0.5 * (o.final_tolerance_m + o.max_penetration_m);
     const int spread = static_cast<int>(std::lround(o.correction_spread_s / dt));
     if (o.final_correction) {
-      CorrectionPass pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
+      CorrectionPass pass = CorrectTrack(model, geo, final_options, false, accept,
                                          mean_pose(th.side), o.shrink_steps, reachable, &track, &hs.depth_before,
                                          &hs.depth_after);
       hs.fallbacks += pass.fallbacks;
@@ -847,7 +863,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         t0 = Clock::now();
         std::vector<double> before(F);
         const Track smoothed = track;
-        pass = CorrectTrack(input, h, model, motion, final_options, false, accept,
+        pass = CorrectTrack(model, geo, final_options, false, accept,
                             mean_pose(th.side), o.shrink_steps, reachable, &track, &before, &hs.depth_after);
         hs.fallbacks += pass.fallbacks;
         for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > final_options.tolerance_m;
@@ -863,7 +879,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
           }
           std::vector<double> after = hs.depth_after;
           const CorrectionPass verify =
-              CorrectTrack(input, h, model, motion, final_options, false, accept, mean_pose(th.side),
+              CorrectTrack(model, geo, final_options, false, accept, mean_pose(th.side),
                            o.shrink_steps, near, &track, nullptr, &after);
           pass.max_after = 0;
           for (int t = 0; t < F; ++t) {
@@ -885,7 +901,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         times.smooth += Seconds(t0);
       }
       t0 = Clock::now();
-      CorrectTrack(input, h, model, motion, final_options, true, accept, mean_pose(th.side), o.shrink_steps, reachable, &track, &hs.depth_before,
+      CorrectTrack(model, geo, final_options, true, accept, mean_pose(th.side), o.shrink_steps, reachable, &track, &hs.depth_before,
                    &hs.depth_after);
       times.correct += Seconds(t0);
     }
