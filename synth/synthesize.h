@@ -9,18 +9,23 @@
 //  3. Candidates. Each input segment's wrist trajectory, in its reference frame (index/features.h),
 //     queries the kNN index of the partition of its hand side and kind (search_k candidates); the
 //     exact segment cost re-ranks them (synth/motion_graph.h; for interaction segments the
-//     correction term uses the corrected variant of the input collider's class) and the keep_k
-//     best form the segment's layer. A class the database has no variants for takes candidates
-//     from all interaction segments; their correction term is measured at query time by correcting
-//     them against the actual mesh.
+//     correction term uses the corrected variant of the input collider's class). The probe_k
+//     cheapest are then placed on the input's wrist at a few frames and their penetration into the
+//     input's real colliders is added to the cost (penetration_weight); the keep_k best form the
+//     segment's layer. A class the database has no variants for takes candidates from all
+//     interaction segments; their correction term is measured at query time by correcting them
+//     against the actual mesh.
 //  4–5. Transition costs between consecutive layers and the shortest path through the graph.
 //  6. Combination: each chosen candidate's finger rotations (the variant R* of the input class
-//     when there is one, else the captured R) are time-warped onto their input segment; joins are
-//     blended by spreading the jump over blend_s on both sides.
+//     when there is one, else the captured R) are time-warped onto their input segment and
+//     averaged with the layer's next cheapest (average_candidates); joins are blended by spreading
+//     the jump over blend_s on both sides.
 //  7. Final correction against the real input geometry (every collider of the take except those
 //     attached to the hand itself: objects, the body, the other hand), an RTS smoother, then
-//     correction of the frames the smoother pushed back in, repeated until no finger capsule
-//     penetrates deeper than max_penetration_m (or max_rounds).
+//     correction of the frames the smoother pushed back in with the corrections ramped in and out
+//     (correction_spread_s), repeated until no finger capsule penetrates deeper than
+//     max_penetration_m (or max_rounds). Fingers the push-out cannot clear restart from fallback
+//     poses (the previous frame, the mean pose, flat).
 //
 // The input take's rig must match the database's: the same finger joints per chain and bone lengths
 // within rig_tolerance; otherwise Run() refuses it (retargeting is not implemented yet).
