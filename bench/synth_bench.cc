@@ -26,20 +26,9 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
 
-struct Run {
-  fs::synth::SynthesisTimes times;
-};
-
 fs::synth::SynthesisTimes Median(std::vector<fs::synth::SynthesisTimes> runs) {
   std::sort(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.total < b.total; });
   return runs[runs.size() / 2];
-}
-
-nlohmann::json TimesJson(const fs::synth::SynthesisTimes& t) {
-  return {{"prepare", t.prepare}, {"segment", t.segment}, {"search", t.search},
-          {"cost", t.cost},       {"graph", t.graph},     {"combine", t.combine},
-          {"correct", t.correct}, {"smooth", t.smooth},   {"write", t.write},
-          {"total", t.total}};
 }
 
 int Fail(const absl::Status& s) {
@@ -136,7 +125,7 @@ int main(int argc, char** argv) {
         m.cost, m.graph, m.combine, m.correct, m.smooth, m.write);
     out[name] = {{"load_and_geometry_s", load_s},
                  {"runs", runs.size()},
-                 {"median", TimesJson(m)},
+                 {"median", fs::synth::SynthesisTimesJson(m)},
                  {"realtime_factor", clip / m.total},
                  {"frames", take->num_frames()},
                  {"clip_s", clip}};

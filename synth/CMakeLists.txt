@@ -4,4 +4,4 @@ file(GLOB FINGERSYNTH_SYNTH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR
 add_library(fingersynth_synth STATIC ${FINGERSYNTH_SYNTH_SOURCES})
 add_library(fingersynth::synth ALIAS fingersynth_synth)
 target_link_libraries(fingersynth_synth PUBLIC fingersynth::index fingersynth::core
-                      PRIVATE nlohmann_json::nlohmann_json fingersynth_warnings)
+                      nlohmann_json::nlohmann_json PRIVATE fingersynth_warnings)

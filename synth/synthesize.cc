@@ -146,6 +146,22 @@ FrameGeometry ComputeFrameGeometry(const Take& take, int h, const HandModel& mod
   return g;
 }
 
+// CorrectFinger on each finger of one frame's J rotations (FlatJoints order), given the hand's
+// global transforms; visit(result) per finger.
+template <class Visit>
+void ForEachFinger(const HandModel& model, const std::vector<Iso3>& globals, const Quat* q,
+                   std::span<const PlacedCollider> colliders, const CorrectionOptions& options,
+                   Visit visit) {
+  std::vector<Quat> rot;
+  int j0 = 0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    const int n = static_cast<int>(model.joints(f).size());
+    rot.assign(q + j0, q + j0 + n);
+    visit(CorrectFinger(model, f, model.ChainBase(globals, f), rot, colliders, options));
+    j0 += n;
+  }
+}
+
 struct CorrectionPass {
   int changed = 0;
   std::vector<int> changed_frames;
@@ -664,7 +680,6 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         const int n = seg.length();
         std::vector<Quat> warped(static_cast<size_t>(n) * J);
         std::vector<Iso3> globals;
-        std::vector<Quat> rot;
         for (auto& [cost, id] : ranked) {
           const Source src{&dh, &db.segments[id], -1};
           double sum = 0;
@@ -674,16 +689,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
             const int t = seg.begin + i;
             motion.GlobalTransforms(t, &globals);
             const std::vector<PlacedCollider> colliders = PlaceColliders(input, h, t);
-            int j0 = 0;
-            for (int f = 0; f < kNumFingers; ++f) {
-              const int nj = static_cast<int>(model.joints(f).size());
-              rot.assign(warped.begin() + static_cast<size_t>(i) * J + j0,
-                         warped.begin() + static_cast<size_t>(i) * J + j0 + nj);
-              const FingerCorrection fc = CorrectFinger(model, f, model.ChainBase(globals, f), rot,
-                                                        colliders, *o.correction);
-              for (double c : fc.change) sum += c;
-              j0 += nj;
-            }
+            ForEachFinger(model, globals, &warped[static_cast<size_t>(i) * J], colliders,
+                          *o.correction, [&](const FingerCorrection& fc) {
+                            for (double c : fc.change) sum += c;
+                          });
           }
           cost += o.cost.correction * sum / std::max(count, 1);
         }
@@ -695,15 +704,16 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         const int probes = std::min(o.penetration_probes, n);
         std::vector<Quat> warped(static_cast<size_t>(n) * J);
         std::vector<Iso3> globals;
-        std::vector<Quat> rot;
         CorrectionOptions measure = *o.correction;
         measure.tolerance_m = std::numeric_limits<double>::infinity();
         measure.capsule.approximate = true;  // screening: grid values suffice
         measure.capsule.refine_steps = 0;
         measure.capsule.samples = std::min(measure.capsule.samples, 3);
         std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>> frames;
+        std::vector<int> at(probes);  // probed frames of the segment, evenly spaced
         for (int p = 0; p < probes; ++p) {
-          const int i = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
+          at[p] = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
+          const int i = at[p];
           motion.GlobalTransforms(seg.begin + i, &globals);
           frames.emplace_back(PlaceColliders(input, h, seg.begin + i), globals);
         }
@@ -714,20 +724,13 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
             const Source src{&dh, &db.segments[id], layer_class[l]};
             double depth = 0;
             for (int p = 0; p < probes; ++p) {
-              const int i = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
+              const int i = at[p];
               if (frames[p].first.empty()) continue;
               WarpFrame(src, n, i, J, warped.data() + static_cast<size_t>(i) * J);
               double d = 0;
-              int j0 = 0;
-              for (int f = 0; f < kNumFingers; ++f) {
-                const int nj = static_cast<int>(model.joints(f).size());
-                rot.assign(warped.begin() + static_cast<size_t>(i) * J + j0,
-                           warped.begin() + static_cast<size_t>(i) * J + j0 + nj);
-                const FingerCorrection fc = CorrectFinger(model, f, model.ChainBase(frames[p].second, f),
-                                                          rot, frames[p].first, measure);
-                d = std::max(d, fc.depth_before);
-                j0 += nj;
-              }
+              ForEachFinger(model, frames[p].second, &warped[static_cast<size_t>(i) * J],
+                            frames[p].first, measure,
+                            [&](const FingerCorrection& fc) { d = std::max(d, fc.depth_before); });
               depth += d;
             }
             cost += o.penetration_weight * depth / probes;
@@ -918,6 +921,13 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
   return result;
 }
 
+nlohmann::json SynthesisTimesJson(const SynthesisTimes& t) {
+  return {{"prepare", t.prepare}, {"segment", t.segment}, {"search", t.search},
+          {"cost", t.cost},       {"graph", t.graph},     {"combine", t.combine},
+          {"correct", t.correct}, {"smooth", t.smooth},   {"write", t.write},
+          {"total", t.total}};
+}
+
 std::string SynthesisResult::ReportJson(const Take& take, const Database& database) const {
   const DatabaseContents& db = database.contents();
   nlohmann::json j;
@@ -980,11 +990,7 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
     hands.push_back(std::move(hj));
   }
   j["hands"] = std::move(hands);
-  j["seconds"] = {{"prepare", times.prepare}, {"segment", times.segment},
-                  {"search", times.search},   {"cost", times.cost},
-                  {"graph", times.graph},     {"combine", times.combine},
-                  {"correct", times.correct}, {"smooth", times.smooth},
-                  {"write", times.write},     {"total", times.total}};
+  j["seconds"] = SynthesisTimesJson(times);
   j["realtime_factor"] =
       times.total > 0 ? take.num_frames() * take.frame_time() / times.total : 0.0;
   return j.dump(2);

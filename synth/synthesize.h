@@ -35,6 +35,7 @@
 #pragma once
 
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <memory>
 #include <optional>
 #include <string>
@@ -159,6 +160,9 @@ struct SynthesisTimes {  // seconds
   double write = 0;      // rotations into the output motions' channels
   double total = 0;
 };
+
+// The stage times as JSON ({"prepare": s, …, "total": s}), as the report, eval and bench print them.
+nlohmann::json SynthesisTimesJson(const SynthesisTimes& times);
 
 struct SynthesisResult {
   // One per take motion (Take::motions order): the input with every hand's finger channels

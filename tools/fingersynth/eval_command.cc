@@ -56,13 +56,6 @@ nlohmann::json SummaryJson(const synth::MetricSummary& s) {
           {"jerk_ratio", s.jerk_ratio}};
 }
 
-nlohmann::json TimesJson(const synth::SynthesisTimes& t) {
-  return {{"prepare", t.prepare}, {"segment", t.segment}, {"search", t.search},
-          {"cost", t.cost},       {"graph", t.graph},     {"combine", t.combine},
-          {"correct", t.correct}, {"smooth", t.smooth},   {"write", t.write},
-          {"total", t.total}};
-}
-
 const char* Colour(const std::string& method) {
   if (method == "full") return "#1f77b4";
   if (method == "no_correction") return "#17becf";
@@ -103,10 +96,6 @@ std::string TakePlot(const synth::TakeEvaluation& ev) {
 }
 
 
-struct Outputs {
-  std::vector<synth::TakeEvaluation> takes;
-};
-
 absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
                           const std::vector<synth::TakeEvaluation>& takes, double wall) {
   namespace fs = std::filesystem;
@@ -142,7 +131,7 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
     for (const synth::MethodResult& m : ev.methods) {
       tj["methods"].push_back({{"method", m.method},
                                {"summary", SummaryJson(m.summary)},
-                               {"seconds", TimesJson(m.times)}});
+                               {"seconds", synth::SynthesisTimesJson(m.times)}});
       row(ev.take, m.method, m.summary, m.times.total);
       method_seconds[m.method] += m.times.total;
       if (m.method == "full" && !m.report_json.empty()) {

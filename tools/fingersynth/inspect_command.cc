@@ -34,6 +34,15 @@ HandModelOptions& CliHandModel() {
   return options;
 }
 
+void AddHandModelOptions(CLI::App* cmd) {
+  cmd->add_option("--radius-scale", CliHandModel().radius_scale,
+                  "Scale of the finger capsule radii (calibration to a capture)")
+      ->capture_default_str();
+  cmd->add_option("--tip-length-ratio", CliHandModel().tip_length_ratio,
+                  "Extrapolated fingertip length as a fraction of the last bone")
+      ->capture_default_str();
+}
+
 absl::StatusOr<LoadedTake> Load(const std::string& path, MeshCache* cache) {
   LoadedTake lt;
   FS_ASSIGN_OR_RETURN(lt.take, LoadTake(path, {.mesh_cache = cache}));
@@ -293,12 +302,7 @@ void RegisterCoreCommands(CLI::App& app) {
   static std::string inspect_take, inspect_report;
   inspect->add_option("take", inspect_take, "Take JSON file")->required();
   inspect->add_option("--report", inspect_report, "Also write the summary as JSON here");
-  inspect->add_option("--radius-scale", CliHandModel().radius_scale,
-                      "Scale of the finger capsule radii (calibration to a capture)")
-      ->capture_default_str();
-  inspect->add_option("--tip-length-ratio", CliHandModel().tip_length_ratio,
-                      "Extrapolated fingertip length as a fraction of the last bone")
-      ->capture_default_str();
+  AddHandModelOptions(inspect);
   inspect->callback([&]() { std::exit(RunInspect(inspect_take, inspect_report)); });
 
   auto* correct =
@@ -314,12 +318,7 @@ void RegisterCoreCommands(CLI::App& app) {
       ->capture_default_str();
   correct->add_option("--max-passes", options.max_passes_per_finger, "Push-out steps per finger")
       ->capture_default_str();
-  correct->add_option("--radius-scale", CliHandModel().radius_scale,
-                      "Scale of the finger capsule radii (calibration to a capture)")
-      ->capture_default_str();
-  correct->add_option("--tip-length-ratio", CliHandModel().tip_length_ratio,
-                      "Extrapolated fingertip length as a fraction of the last bone")
-      ->capture_default_str();
+  AddHandModelOptions(correct);
   correct->callback([&]() {
     options.tolerance_m = tolerance_mm * 1e-3;
     std::exit(RunCorrect(correct_take, correct_out, options));

@@ -129,7 +129,6 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
   cmd->add_option("--grid-cell-mm", f->grid_cell_mm,
                   "Signed-distance grid cell for the take's colliders (mm); 0 = exact queries only")
       ->capture_default_str();
-  cmd->preparse_callback([f](size_t) {});
   cmd->parse_complete_callback([f]() {
     f->options.max_penetration_m = f->max_penetration_mm * 1e-3;
     f->options.final_tolerance_m = f->final_tolerance_mm * 1e-3;
