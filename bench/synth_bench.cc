@@ -55,6 +55,8 @@ int main(int argc, char** argv) {
   app.add_option("--final-refine-steps", synthesis.final_refine_steps,
                  "Capsule-query refinement steps of the final correction");
   app.add_option("--json", json_out, "Also write the figures as JSON here");
+  bool grid_only = false;
+  app.add_flag("--grid-only", grid_only, "Skip the exact-query baseline (for profiling)");
   CLI11_PARSE(app, argc, argv);
 
   std::shared_ptr<const fs::Database> db;
@@ -104,6 +106,7 @@ int main(int argc, char** argv) {
               build_s > 0 ? absl::StrCat(", built in memory in ", build_s, " s").c_str() : "");
   double clip = 0;
   for (bool grid : {true, false}) {
+    if (!grid && grid_only) break;
     const auto t0 = Clock::now();
     auto take = load(grid);
     if (!take.ok()) return Fail(take.status());
@@ -130,10 +133,12 @@ int main(int argc, char** argv) {
                  {"frames", take->num_frames()},
                  {"clip_s", clip}};
   }
-  const double ratio = out["exact"]["median"]["total"].get<double>() /
-                       out["grid"]["median"]["total"].get<double>();
-  std::printf("grid vs exact-only synthesis time: %.2f× faster\n", ratio);
-  out["grid_speedup"] = ratio;
+  if (!grid_only) {
+    const double ratio = out["exact"]["median"]["total"].get<double>() /
+                         out["grid"]["median"]["total"].get<double>();
+    std::printf("grid vs exact-only synthesis time: %.2f× faster\n", ratio);
+    out["grid_speedup"] = ratio;
+  }
   if (!json_out.empty()) {
     const absl::Status s = fs::WriteFileAtomically(json_out, out.dump(2));
     if (!s.ok()) return Fail(s);

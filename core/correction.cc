@@ -86,9 +86,15 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
   FingerCorrection out;
   out.rotations = rotations;
   std::vector<Capsule> scratch;
-  std::vector<Vec3> points = ChainPositions(chain, base, out.rotations);
-  FingerDeepest deepest = FindDeepest(model, finger, points, colliders, options, &scratch);
+  FingerDeepest deepest =
+      FindDeepest(model, finger, ChainPositions(chain, base, out.rotations), colliders, options,
+                  &scratch);
   out.depth_before = deepest.pen.depth;
+  if (!(deepest.pen.depth > options.tolerance_m)) {  // nothing to do (the common case)
+    out.depth_after = deepest.pen.depth;
+    out.change.assign(rotations.size(), 0.0);
+    return out;
+  }
   std::vector<Quat> best_rotations = out.rotations;
   double best_depth = deepest.pen.depth;
   const int n = chain.size();
@@ -141,14 +147,14 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
       }
       // Innermost first: stop at the first sub-chain that solves the penetration or makes real
       // progress (later passes finish the job); longer chains move more of the finger than needed.
-      if (best_after.pen.depth <=
-          std::max(options.tolerance_m, options.accept_ratio * deepest.pen.depth))
+      const bool progress = best_after.pen.depth < deepest.pen.depth - 1e-7;
+      if (progress && best_after.pen.depth <=
+                          std::max(options.tolerance_m, options.accept_ratio * deepest.pen.depth))
         break;
     }
     if (best_after.pen.depth >= deepest.pen.depth - 1e-7) break;  // no sub-chain helps: stop
     out.rotations = best_pose;
-    points = ChainPositions(chain, base, out.rotations);
-    deepest = FindDeepest(model, finger, points, colliders, options, &scratch);
+    deepest = best_after;  // FindDeepest of best_pose, computed when it was a candidate
     if (deepest.pen.depth < best_depth) {
       best_depth = deepest.pen.depth;
       best_rotations = out.rotations;

@@ -40,12 +40,18 @@ struct CorrectionOptions {
   double palm_fraction_of_first_bone = 0.3;
   // A push-out bends the penetrating bone's own joint first and adds proximal joints only while the
   // finger's deepest penetration stays above accept_ratio × its depth before the step. (0, 1].
-  double accept_ratio = 0.5;
+  // The default 1 adds them only when the own joint makes no progress at all (later passes finish
+  // the job): the smallest change of pose, and on the ManipNet leave-one-take-out evaluation the
+  // lowest angle error (13.44° vs 13.62° at 0.5; docs/quality.md).
+  double accept_ratio = 1.0;
   // When the push-outs leave the finger deeper than the tolerance, the finger is opened from its
   // original pose (flexion scaled toward flat) by bisection with this many steps; 0 disables the
   // fallback.
   int opening_steps = 16;
-  IkOptions ik;
+  // The push-out's IK. A one- to three-joint sub-chain usually cannot reach its 3-D target exactly
+  // and each candidate is judged by the penetration it leaves, so the IK's restarts (which chase
+  // an exact solution) are off: they cost ~4.5× the iterations and do not change what clears.
+  IkOptions ik = {.max_restarts = 0};
   CapsuleQueryOptions capsule;
   absl::Status Validate() const;
 };

@@ -45,7 +45,7 @@
 //   are left out; steps are clamped to the limits; a step that does not reduce the residual is
 //   rejected (it still counts as an iteration) and the damping raised.
 // - Restarts. kStallIterations iterations without progress mean a local minimum of the distance
-//   within the limits (or an unreachable target). Up to kMaxRestarts times, from the best pose so
+//   within the limits (or an unreachable target). Up to options.max_restarts times, from the best pose so
 //   far: first the coordinates sitting at a limit are pushed back into the range (the usual trap: a
 //   hinge stretched against its lower limit while the solution needs it bent), then the best seeds
 //   of a coarse scan (every coordinate at its minimum, middle or maximum: 3^m poses, at most
@@ -84,8 +84,6 @@ constexpr double kRefineBelow = 4;
 // progress; this many in a row is a stall (local minimum or unreachable target).
 constexpr double kStillFraction = 1e-3;
 constexpr int kStallIterations = 3;
-// Escapes from a stall (then the best pose is returned).
-constexpr int kMaxRestarts = 3;
 // Seed scan: levels per coordinate, seeds evaluated at most, seeds kept.
 constexpr int kSeedLevels = 3;
 constexpr int kMaxSeeds = 81;
@@ -856,7 +854,7 @@ void Solve(const Chain& ch, Pose pose, const Vec3& target, const IkOptions& opti
       // A local minimum of the distance (or an unreachable target). First push the coordinates that
       // sit at a limit back into the range (the usual trap: a hinge stretched against its limit
       // while the solution needs it bent); then start from the best seeds of a coarse scan.
-      if (restarts >= kMaxRestarts) break;
+      if (restarts >= options.max_restarts) break;
       pose = best;
       const int seed = restarts - 1;
       if (seed >= 0 && !scanned) {
@@ -977,6 +975,10 @@ absl::Status IkOptions::Validate() const {
   if (max_iterations < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("max_iterations = ", max_iterations, "; must be >= 1"));
+  }
+  if (max_restarts < 0 || max_restarts > 10) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_restarts = ", max_restarts, "; must be in [0, 10]"));
   }
   if (!(tolerance_m > 0) || !std::isfinite(tolerance_m)) {
     return absl::InvalidArgumentError(

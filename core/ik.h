@@ -54,6 +54,10 @@ struct IkOptions {
   int max_iterations =
       50;  // FABRIK iterations (one backward + forward pass + projection each); ≥ 1
   double tolerance_m = 1e-4;  // stop when the tip is this close to the target (metres); > 0
+  // Restarts after a stall (a local minimum or an unreachable target; see ik.cc): limit push-back,
+  // then the best seeds of a coarse scan. They find the exact solution of hard reachable targets
+  // and cost most of the iterations of unreachable ones. In [0, 10].
+  int max_restarts = 3;
   absl::Status Validate() const;
 };
 

@@ -111,4 +111,13 @@ Quat QuatExp(const Vec3& v) {
   return Quat(Eigen::AngleAxisd(angle, v / angle));
 }
 
+Quat SlerpNear(const Quat& a, const Quat& b, double t) {
+  const double d = a.dot(b);
+  if (std::abs(d) < kNlerpAbove) return a.slerp(t, b);
+  const double sb = d < 0 ? -t : t;
+  Quat q(Eigen::Vector4d((1 - t) * a.coeffs() + sb * b.coeffs()));
+  q.normalize();
+  return q;
+}
+
 }  // namespace fingersynth

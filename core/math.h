@@ -59,6 +59,13 @@ inline Quat SameHemisphere(const Quat& q, const Quat& reference) {
 // Wraps an angle in radians into (-π, π].
 double WrapAngle(double a);
 
+// Slerp from unit a to unit b by t ∈ [0, 1] along the shorter arc, as Eigen's slerp, but for
+// nearby rotations (|a·b| ≥ kNlerpAbove, i.e. less than 3.6° apart) the normalized linear
+// interpolation, which differs from the slerp there by less than 1e-4° (tested) and needs no
+// acos/sin: the time warps interpolate adjacent captured frames, which are that close.
+inline constexpr double kNlerpAbove = 0.9995;
+Quat SlerpNear(const Quat& a, const Quat& b, double t);
+
 inline bool AllFinite(const Vec3& v) { return v.allFinite(); }
 
 }  // namespace fingersynth

@@ -1,5 +1,7 @@
 #include "core/motion.h"
 
+#include <array>
+
 namespace fingersynth {
 
 Motion::Motion(Skeleton skeleton, double frame_time_s, ChannelMatrix channels)
@@ -29,13 +31,20 @@ Vec3 Motion::LocalTranslation(int frame, int joint) const {
 
 void Motion::SetLocalRotation(int frame, int joint, const Quat& q) {
   const Joint& j = skeleton_.joint(joint);
-  const std::vector<int> idx = j.RotationChannelIndices();
-  if (idx.empty()) return;
-  const std::vector<Axis> axes = j.RotationAxes();
+  // The rotation channels (at most three are written, as RotationAxes/RotationChannelIndices
+  // list them), without allocating: this runs for every finger joint of every synthesized frame.
+  std::array<int, 3> idx{};
+  std::array<Axis, 3> axes{};
+  size_t n = 0;
+  for (size_t c = 0; c < j.channels.size() && n < 3; ++c) {
+    if (!IsRotation(j.channels[c])) continue;
+    idx[n] = static_cast<int>(c);
+    axes[n++] = ChannelAxis(j.channels[c]);
+  }
+  if (n == 0) return;
   double* row = channels_.row(frame).data() + j.first_channel;
   std::array<double, 3> hint{}, out{};
-  for (size_t i = 0; i < idx.size() && i < 3; ++i) hint[i] = row[idx[i]] * kDegToRad;
-  const size_t n = std::min<size_t>(idx.size(), 3);
+  for (size_t i = 0; i < n; ++i) hint[i] = row[idx[i]] * kDegToRad;
   QuatToEuler(q, std::span(axes.data(), n), std::span(hint.data(), n), std::span(out.data(), n));
   for (size_t i = 0; i < n; ++i) row[idx[i]] = out[i] * kRadToDeg;
 }

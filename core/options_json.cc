@@ -39,7 +39,8 @@ nlohmann::json CorrectionOptionsToJson(const CorrectionOptions& c) {
           {"capsule_samples", c.capsule.samples},
           {"capsule_refine_steps", c.capsule.refine_steps},
           {"ik_max_iterations", c.ik.max_iterations},
-          {"ik_tolerance_m", c.ik.tolerance_m}};
+          {"ik_tolerance_m", c.ik.tolerance_m},
+          {"ik_max_restarts", c.ik.max_restarts}};
 }
 
 absl::Status CorrectionOptionsFromJson(const nlohmann::json& j, const std::string& context,
@@ -56,6 +57,7 @@ absl::Status CorrectionOptionsFromJson(const nlohmann::json& j, const std::strin
   FS_RETURN_IF_ERROR(g.Integer("capsule_refine_steps", &c->capsule.refine_steps, 0, 200));
   FS_RETURN_IF_ERROR(g.Integer("ik_max_iterations", &c->ik.max_iterations, 1, 10000));
   FS_RETURN_IF_ERROR(g.Number("ik_tolerance_m", &c->ik.tolerance_m, 1e-9, 1));
+  FS_RETURN_IF_ERROR(g.Integer("ik_max_restarts", &c->ik.max_restarts, 0, 10));
   return g.Finish();
 }
 

@@ -85,12 +85,15 @@ absl::StatusOr<GraphPath> ShortestPath(const std::vector<std::vector<double>>& u
   // best[l][j]: cheapest cost of a path ending in candidate j of layer l; from[l][j]: its predecessor.
   std::vector<std::vector<double>> best(layers);
   std::vector<std::vector<int>> from(layers);
+  // table[l][i * k + j]: transition(l, i, j), evaluated once for both passes.
+  std::vector<std::vector<double>> table(layers);
   best[0] = unary[0];
   from[0].assign(unary[0].size(), -1);
   for (int l = 1; l < layers; ++l) {
     const size_t k = unary[l].size();
     best[l].assign(k, std::numeric_limits<double>::infinity());
     from[l].assign(k, -1);
+    table[l].resize(unary[l - 1].size() * k);
     for (size_t j = 0; j < k; ++j) {
       for (size_t i = 0; i < unary[l - 1].size(); ++i) {
         const double t = transition(l, static_cast<int>(i), static_cast<int>(j));
@@ -98,6 +101,7 @@ absl::StatusOr<GraphPath> ShortestPath(const std::vector<std::vector<double>>& u
           return absl::InvalidArgumentError(
               absl::StrCat("transition cost ", l, ":", i, "→", j, " is not finite"));
         }
+        table[l][i * k + j] = t;
         const double c = best[l - 1][i] + t;
         if (c < best[l][j]) {
           best[l][j] = c;
@@ -114,6 +118,22 @@ absl::StatusOr<GraphPath> ShortestPath(const std::vector<std::vector<double>>& u
   for (int l = layers - 1; l >= 0; --l) {
     path.choice[l] = j;
     j = from[l][j];
+  }
+  // Backward pass: rest[i] = cheapest cost of the layers after l given candidate i of layer l.
+  path.through.resize(layers);
+  std::vector<double> rest(unary[layers - 1].size(), 0.0), prev_rest;
+  for (int l = layers - 1; l >= 0; --l) {
+    path.through[l].resize(unary[l].size());
+    for (size_t i = 0; i < unary[l].size(); ++i) path.through[l][i] = best[l][i] + rest[i];
+    if (l == 0) break;
+    const size_t k = unary[l].size();
+    prev_rest.assign(unary[l - 1].size(), std::numeric_limits<double>::infinity());
+    for (size_t i = 0; i < unary[l - 1].size(); ++i) {
+      for (size_t jj = 0; jj < k; ++jj) {
+        prev_rest[i] = std::min(prev_rest[i], table[l][i * k + jj] + unary[l][jj] + rest[jj]);
+      }
+    }
+    rest.swap(prev_rest);
   }
   return path;
 }

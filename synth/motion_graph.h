@@ -60,6 +60,10 @@ double TransitionCost(const JoinState& end_of_previous, const JoinState& start_o
 struct GraphPath {
   std::vector<int> choice;  // per layer, the index of the chosen candidate
   double cost = 0;          // total: segment costs + transition costs
+  // through[l][i]: cost of the cheapest complete path that passes through candidate i of layer l
+  // (the min-marginal; through[l][choice[l]] == cost). Ranks a layer's candidates by how well they
+  // fit the whole sequence, not only their own segment.
+  std::vector<std::vector<double>> through;
 };
 
 // `unary[l][i]`: segment cost of candidate i of layer l (every layer needs ≥ 1 candidate);

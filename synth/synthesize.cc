@@ -51,7 +51,7 @@ void WarpFrame(const Source& src, int n, int i, int num_joints, Quat* out) {
   const float* r1 = src.Row(i1);
   for (int j = 0; j < num_joints; ++j) {
     const Quat q0 = ReadQuat(r0 + 4 * j);
-    out[j] = a == 0 ? q0 : q0.slerp(a, ReadQuat(r1 + 4 * j));
+    out[j] = a == 0 ? q0 : SlerpNear(q0, ReadQuat(r1 + 4 * j), a);
   }
 }
 
@@ -180,7 +180,8 @@ CorrectionPass CorrectTrack(const HandModel& model, const FrameGeometry& geo,
                             const CorrectionOptions& options, bool measure_only, double accept_m,
                             const std::vector<Quat>& mean_pose, int shrink_steps,
                             const std::vector<char>& mask, Track* track,
-                            std::vector<double>* before, std::vector<double>* after) {
+                            std::vector<double>* before, std::vector<double>* after,
+                            const std::function<bool()>& cancelled) {
   CorrectionPass pass;
   CorrectionOptions opt = options;
   if (measure_only) opt.tolerance_m = std::numeric_limits<double>::infinity();
@@ -188,6 +189,9 @@ CorrectionPass CorrectTrack(const HandModel& model, const FrameGeometry& geo,
   measure.tolerance_m = std::numeric_limits<double>::infinity();
   std::vector<Quat> rot, start;
   for (int t = 0; t < track->frames; ++t) {
+    // Cancellation (a deadline, a client gone) is looked at every 64 frames; the caller then
+    // returns CANCELLED without using the partial pass.
+    if (cancelled && t % 64 == 0 && cancelled()) break;
     if (!mask[t]) {
       if (before) (*before)[t] = 0;
       if (after) (*after)[t] = 0;
@@ -541,7 +545,8 @@ absl::StatusOr<SynthesisResult> Synthesizer::HoldMeanPose(const Take& take) cons
 }
 
 absl::StatusOr<SynthesisResult> Synthesizer::Run(
-    const Take& take, const std::function<void(const char*, double)>& progress) const {
+    const Take& take, const std::function<void(const char*, double)>& progress,
+    const std::function<bool()>& cancelled) const {
   const Clock::time_point t_all = Clock::now();
   Clock::time_point t0 = t_all;
   SynthesisResult result;
@@ -589,6 +594,11 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     auto report = [&](const char* stage, double within) {
       if (progress) progress(stage, (h + within) / num_hands);
     };
+    auto stop = [&](const char* stage) {
+      return cancelled && cancelled()
+                 ? absl::CancelledError(absl::StrCat("synthesis cancelled during ", stage))
+                 : absl::OkStatus();
+    };
     HandSynthesis hs;
     hs.take_hand = h;
     hs.side = th.side;
@@ -598,6 +608,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     // 1. Segmentation.
     t0 = Clock::now();
     report("segment", 0.0);
+    FS_RETURN_IF_ERROR(stop("segment"));
     SegmentationOptions seg_options = *o.segmentation;
     if (!o.interaction_segmentation) seg_options.use_interactions = false;
     FS_ASSIGN_OR_RETURN(std::vector<Segment> segments,
@@ -746,12 +757,16 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
       choice.candidates = static_cast<int>(ranked.size());
       choice.nearest_cost = ranked.front().first;
       times.cost += Seconds(t0);
-      if (l % 16 == 0) report("search", 0.4 * l / std::max(L, 1));
+      if (l % 16 == 0) {
+        report("search", 0.4 * l / std::max(L, 1));
+        FS_RETURN_IF_ERROR(stop("search"));
+      }
     }
 
     // 4–5. Transitions and the shortest path.
     t0 = Clock::now();
     std::vector<int> choice(L, 0);
+    std::vector<std::vector<double>> rank_cost = unary;  // ranks the candidates averaged in step 6
     if (o.use_motion_graph && L > 1) {
       std::vector<std::vector<JoinState>> starts(L), ends(L);
       for (int l = 0; l < L; ++l) {
@@ -768,6 +783,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
       };
       FS_ASSIGN_OR_RETURN(GraphPath path, ShortestPath(unary, transition));
       choice = path.choice;
+      if (o.average_by_path) rank_cost = std::move(path.through);
       hs.path_cost = path.cost;
       for (int l = 1; l < L; ++l) {
         hs.segments[l].transition_cost = transition(l, choice[l - 1], choice[l]);
@@ -781,6 +797,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     }
     times.graph += Seconds(t0);
     report("combine", 0.5);
+    FS_RETURN_IF_ERROR(stop("graph"));
 
     // 6. Combination: time warp, then spread each join's jump over the blend window.
     t0 = Clock::now();
@@ -794,13 +811,15 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
       Quat* out = track.Frame(segments[l].begin);
       const Source src{&dh, &db.segments[hs.segments[l].db_segment], layer_class[l]};
       WarpInto(src, n, J, out);
-      // Averaging with the layer's next cheapest candidates (unary costs are sorted).
+      // Averaging with the layer's next best candidates: ranked by their own segment cost, or with
+      // average_by_path by the cheapest whole path through them (the graph's min-marginals).
+      const std::vector<double>& rank = rank_cost[l];
       std::vector<int> others;
-      for (int i = 0; i < static_cast<int>(layer[l].size()) &&
-                      static_cast<int>(others.size()) + 1 < o.average_candidates;
-           ++i) {
+      for (int i = 0; i < static_cast<int>(layer[l].size()); ++i) {
         if (i != choice[l]) others.push_back(i);
       }
+      std::stable_sort(others.begin(), others.end(), [&](int x, int y) { return rank[x] < rank[y]; });
+      others.resize(std::min<size_t>(others.size(), std::max(0, o.average_candidates - 1)));
       if (others.empty()) continue;
       std::vector<Eigen::Vector4d> sum(static_cast<size_t>(n) * J);
       for (size_t k = 0; k < sum.size(); ++k) sum[k] = out[k].coeffs();
@@ -840,6 +859,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
 
     // 7. Final correction, smoother, correction again until within max_penetration_m.
     report("correct", 0.6);
+    FS_RETURN_IF_ERROR(stop("combine"));
     hs.depth_before.assign(F, 0);
     hs.depth_after.assign(F, 0);
     t0 = Clock::now();
@@ -855,7 +875,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
     if (o.final_correction) {
       CorrectionPass pass = CorrectTrack(model, geo, final_options, false, accept,
                                          mean_pose(th.side), o.shrink_steps, reachable, &track, &hs.depth_before,
-                                         &hs.depth_after);
+                                         &hs.depth_after, cancelled);
       hs.fallbacks += pass.fallbacks;
       for (int t = 0; t < F; ++t) touched[t] = touched[t] || hs.depth_before[t] > final_options.tolerance_m;
       times.correct += Seconds(t0);
@@ -867,7 +887,8 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         std::vector<double> before(F);
         const Track smoothed = track;
         pass = CorrectTrack(model, geo, final_options, false, accept,
-                            mean_pose(th.side), o.shrink_steps, reachable, &track, &before, &hs.depth_after);
+                            mean_pose(th.side), o.shrink_steps, reachable, &track, &before, &hs.depth_after,
+                            cancelled);
         hs.fallbacks += pass.fallbacks;
         for (int t = 0; t < F; ++t) touched[t] = touched[t] || before[t] > final_options.tolerance_m;
         if (pass.changed > 0 && spread > 0) {
@@ -883,7 +904,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
           std::vector<double> after = hs.depth_after;
           const CorrectionPass verify =
               CorrectTrack(model, geo, final_options, false, accept, mean_pose(th.side),
-                           o.shrink_steps, near, &track, nullptr, &after);
+                           o.shrink_steps, near, &track, nullptr, &after, cancelled);
           pass.max_after = 0;
           for (int t = 0; t < F; ++t) {
             if (near[t]) hs.depth_after[t] = after[t];
@@ -896,6 +917,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
         ++hs.rounds;
         if (pass.max_after <= o.max_penetration_m) break;
         report("correct", 0.6 + 0.4 * (r + 1) / (o.max_rounds + 1));
+        FS_RETURN_IF_ERROR(stop("correct"));
       }
     } else {
       if (o.smooth) {
@@ -905,9 +927,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::Run(
       }
       t0 = Clock::now();
       CorrectTrack(model, geo, final_options, true, accept, mean_pose(th.side), o.shrink_steps, reachable, &track, &hs.depth_before,
-                   &hs.depth_after);
+                   &hs.depth_after, cancelled);
       times.correct += Seconds(t0);
     }
+    FS_RETURN_IF_ERROR(stop("correct"));
     hs.frames_corrected = static_cast<int>(std::count(touched.begin(), touched.end(), true));
 
     t0 = Clock::now();

@@ -18,8 +18,8 @@
 //  4–5. Transition costs between consecutive layers and the shortest path through the graph.
 //  6. Combination: each chosen candidate's finger rotations (the variant R* of the input class
 //     when there is one, else the captured R) are time-warped onto their input segment and
-//     averaged with the layer's next cheapest (average_candidates); joins are blended by spreading
-//     the jump over blend_s on both sides.
+//     averaged with the layer's next cheapest (average_candidates, average_by_path); joins are
+//     blended by spreading the jump over blend_s on both sides.
 //  7. Final correction against the real input geometry (every collider of the take except those
 //     attached to the hand itself: objects, the body, the other hand), an RTS smoother, then
 //     correction of the frames the smoother pushed back in with the corrections ramped in and out
@@ -87,6 +87,12 @@ struct SynthesisOptions {
   // candidate alone (Bitan et al.); larger trades detail for robustness when the database holds
   // nothing close to the input. In [1, keep_k].
   int average_candidates = 6;
+  // Which of the layer's other candidates are averaged: false = the cheapest by segment cost;
+  // true = the cheapest by the whole path through them (the motion graph's min-marginals, so the
+  // graph decides every averaged candidate, not only the chosen one). Measured in docs/quality.md:
+  // on the demo evaluation split it lowers the angle error from 5.74° to 4.96°, on ManipNet
+  // leave-one-take-out it raises it from 13.48° to 13.57°, so it is off by default.
+  bool average_by_path = false;
 
   bool final_correction = true;  // step 7's collision correction
   bool smooth = true;            // step 7's RTS smoother
@@ -99,8 +105,9 @@ struct SynthesisOptions {
   double final_tolerance_m = 0.0005;
   // Golden-section refinement steps of step 7's capsule queries (CapsuleQueryOptions; the database's
   // own correction parameters keep theirs). Fewer is faster; the deepest point along each bone is
-  // then located less precisely. In [0, 200].
-  int final_refine_steps = 3;
+  // then located less precisely (2 and 3 measure the same quality on both evaluations, 2 is 3 %
+  // cheaper; docs/performance.md). In [0, 200].
+  int final_refine_steps = 2;
   // Step 7 first tries to clear a penetrating finger by moving it toward the database's mean pose
   // (bisection with this many steps on slerp(R, mean, s), when the mean pose itself is clear):
   // the corrected finger ends at the surface, as close to the most typical pose as the contact
@@ -181,8 +188,11 @@ class Synthesizer {
       std::shared_ptr<const Database> db, const SynthesisOptions& options = {});
 
   // Synthesizes every hand of the take. `progress(stage, fraction)` is called now and then.
+  // `cancelled` (optional) is polled between stages and every 64 frames of step 7's passes; once it
+  // returns true, Run returns CANCELLED (the service maps deadlines and client cancellation to it).
   absl::StatusOr<SynthesisResult> Run(
-      const Take& take, const std::function<void(const char*, double)>& progress = {}) const;
+      const Take& take, const std::function<void(const char*, double)>& progress = {},
+      const std::function<bool()>& cancelled = {}) const;
 
   // Baseline: the database's mean hand pose held still (rig checks as in Run).
   absl::StatusOr<SynthesisResult> HoldMeanPose(const Take& take) const;

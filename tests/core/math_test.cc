@@ -68,5 +68,37 @@ TEST(QuatTest, LogExpAndGeodesic) {
   EXPECT_NEAR(WrapAngle(-kPi / 2 - 4 * kPi), -kPi / 2, 1e-12);
 }
 
+TEST(QuatTest, SlerpNearMatchesSlerp) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 1);
+  std::uniform_real_distribution<double> u(0, 1);
+  double worst_near = 0;
+  int near = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const Quat a = Quat(Eigen::Vector4d(g(rng), g(rng), g(rng), g(rng))).normalized();
+    // Relative rotations from 0 to ~8°, about random axes, on either hemisphere.
+    const double angle = 0.14 * u(rng);
+    const Vec3 axis = Vec3(g(rng), g(rng), g(rng)).normalized();
+    Quat b = a * Quat(Eigen::AngleAxisd(angle, axis));
+    if (i % 2) b.coeffs() = -b.coeffs();
+    const double t = u(rng);
+    const Quat fast = SlerpNear(a, b, t), ref = a.slerp(t, b);
+    EXPECT_NEAR(fast.norm(), 1.0, 1e-12);
+    const double diff = GeodesicAngle(fast, ref) * kRadToDeg;
+    if (std::abs(a.dot(b)) >= kNlerpAbove) {
+      ++near;
+      worst_near = std::max(worst_near, diff);
+    } else {
+      EXPECT_EQ(fast.coeffs(), ref.coeffs()) << "far pairs are Eigen's slerp itself";
+    }
+  }
+  EXPECT_GT(near, 5000);
+  EXPECT_LT(worst_near, 1e-4) << "degrees";
+  // The endpoints are exact (as rotations).
+  const Quat a(Eigen::AngleAxisd(0.3, Vec3::UnitX())), b(Eigen::AngleAxisd(0.31, Vec3::UnitX()));
+  EXPECT_LT(GeodesicAngle(SlerpNear(a, b, 0), a), 1e-12);
+  EXPECT_LT(GeodesicAngle(SlerpNear(a, b, 1), b), 1e-12);
+}
+
 }  // namespace
 }  // namespace fingersynth

@@ -65,8 +65,10 @@ TEST(ShortestPath, MatchesBruteForceEnumeration) {
     auto transition = [&](int l, int i, int j) { return table[l][i][j]; };
     auto path = ShortestPath(unary, transition);
     ASSERT_TRUE(path.ok());
-    // Brute force over every sequence.
+    // Brute force over every sequence; also the cheapest sequence through each candidate.
     double best = std::numeric_limits<double>::infinity();
+    std::vector<std::vector<double>> through(layers);
+    for (int l = 0; l < layers; ++l) through[l].assign(unary[l].size(), best);
     std::vector<int> idx(layers, 0);
     for (;;) {
       double c = 0;
@@ -75,11 +77,20 @@ TEST(ShortestPath, MatchesBruteForceEnumeration) {
         if (l > 0) c += table[l][idx[l - 1]][idx[l]];
       }
       best = std::min(best, c);
+      for (int l = 0; l < layers; ++l) through[l][idx[l]] = std::min(through[l][idx[l]], c);
       int l = layers - 1;
       while (l >= 0 && ++idx[l] == static_cast<int>(unary[l].size())) idx[l--] = 0;
       if (l < 0) break;
     }
     EXPECT_NEAR(path->cost, best, 1e-12) << "trial " << trial;
+    ASSERT_EQ(path->through.size(), static_cast<size_t>(layers));
+    for (int l = 0; l < layers; ++l) {
+      ASSERT_EQ(path->through[l].size(), unary[l].size());
+      for (size_t i = 0; i < unary[l].size(); ++i) {
+        EXPECT_NEAR(path->through[l][i], through[l][i], 1e-12) << "trial " << trial << " layer " << l;
+      }
+      EXPECT_NEAR(path->through[l][path->choice[l]], path->cost, 1e-12);
+    }
     // The reported choice has the reported cost.
     double c = 0;
     for (int l = 0; l < layers; ++l) {

@@ -124,6 +124,26 @@ TEST_F(DemoSynthesis, CorrectionLoopEndsWithinTheToleranceOnEveryFrame) {
   }
 }
 
+TEST_F(DemoSynthesis, CancellationStopsTheRunAtEveryStage) {
+  const Take take = LoadDemoTake("029_grasp_ball");
+  auto engine = Synthesizer::Create(db_);
+  ASSERT_TRUE(engine.ok());
+  // Cancel after the n-th poll, for n up to the number of polls of a whole run: every stage's
+  // check returns CANCELLED, and a run that is never cancelled polls more than a few times.
+  int polls = 0;
+  auto full = (*engine)->Run(take, {}, [&] { ++polls; return false; });
+  ASSERT_TRUE(full.ok()) << full.status();
+  ASSERT_GT(polls, 5);
+  for (int n : {1, 2, polls / 2, polls - 1, polls}) {
+    SCOPED_TRACE(n);
+    int seen = 0;
+    auto r = (*engine)->Run(take, {}, [&] { return ++seen >= n; });
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled) << r.status();
+    EXPECT_NE(std::string(r.status().message()).find("cancelled during"), std::string::npos);
+  }
+}
+
 TEST_F(DemoSynthesis, OutputChangesOnlyFingerChannels) {
   const Take take = LoadDemoTake("009_gesture");
   auto result = Synthesize(db_, take);

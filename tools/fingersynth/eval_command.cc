@@ -95,6 +95,27 @@ std::string TakePlot(const synth::TakeEvaluation& ev) {
   return SvgPlot("fingersynth eval: " + ev.take, {angle, pen}, ev.frame_time);
 }
 
+// Per-frame figures of every method and hand, long format (one row per frame × hand × method),
+// for analysis beyond the plots.
+std::string FramesCsv(const synth::TakeEvaluation& ev) {
+  std::string csv =
+      "frame,time_s,hand,side,method,angle_error_deg,fingertip_error_mm,penetration_mm,"
+      "capture_penetration_mm\n";
+  char b[256];
+  for (const synth::MethodResult& m : ev.methods) {
+    for (size_t h = 0; h < m.hands.size(); ++h) {
+      const synth::HandMetrics& hm = m.hands[h];
+      const char* side = h < m.sides.size() ? SideName(m.sides[h]) : "";
+      for (int t = 0; t < hm.frames; ++t) {
+        std::snprintf(b, sizeof b, "%d,%.5f,%zu,%s,%s,%.4f,%.3f,%.4f,%.4f\n", t, t * ev.frame_time, h,
+                      side, m.method.c_str(), hm.angle_error_deg[t], hm.fingertip_error_mm[t],
+                      hm.penetration_m[t] * 1e3, hm.capture_penetration_m[t] * 1e3);
+        csv += b;
+      }
+    }
+  }
+  return csv;
+}
 
 absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
                           const std::vector<synth::TakeEvaluation>& takes, double wall) {
@@ -142,6 +163,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
     j["takes"].push_back(std::move(tj));
     FS_RETURN_IF_ERROR(WriteFileAtomically(
         (fs::path(flags.out) / "plots" / (ev.take + ".svg")).string(), TakePlot(ev)));
+    FS_RETURN_IF_ERROR(WriteFileAtomically(
+        (fs::path(flags.out) / "plots" / (ev.take + ".frames.csv")).string(), FramesCsv(ev)));
   }
   j["overall"] = nlohmann::json::array();
   for (const auto& [method, s] : overall) {
@@ -212,7 +235,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
       md += b;
     }
   }
-  md += "\nPlots: `plots/<take>.svg`; reports of the full method: `plots/<take>.report.json`.\n";
+  md += "\nPlots: `plots/<take>.svg`; per-frame figures: `plots/<take>.frames.csv`; reports of the "
+        "full method: `plots/<take>.report.json`.\n";
   FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.json").string(), j.dump(2)));
   FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.csv").string(), csv));
   FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.md").string(), md));

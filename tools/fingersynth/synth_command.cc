@@ -112,6 +112,8 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
   cmd->add_option("--average", o.average_candidates,
                   "Candidates averaged per segment (1 = the chosen one alone)")
       ->capture_default_str();
+  cmd->add_flag("--average-by-path", o.average_by_path,
+                "Average the candidates with the cheapest paths through them (graph min-marginals)");
   cmd->add_option("--correction-spread-s", o.correction_spread_s,
                   "Ramp each final correction in and out over this long (seconds)")
       ->capture_default_str();
