@@ -50,3 +50,14 @@ add_dependencies(ingest_build_test fingersynth-ingest)
 set(synth_synthesize_test_PROPERTIES FIXTURES_REQUIRED demo_db
     ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}")
 fingersynth_add_tests(synth fingersynth::synth)
+
+# Integration tests against the real server binary (tests/service): the demo database fixture, the
+# ingest tool (ManipNet database), the Python client built in build/clients/python.
+set(service_server_test_PROPERTIES FIXTURES_REQUIRED demo_db
+    ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}" TIMEOUT 900)
+fingersynth_add_tests(service fingersynth::client fingersynth::synth nlohmann_json::nlohmann_json)
+target_compile_definitions(service_server_test PRIVATE
+  FINGERSYNTH_SERVER_BIN="$<TARGET_FILE:fingersynth-server>"
+  FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
+  FINGERSYNTH_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
+add_dependencies(service_server_test fingersynth-server fingersynth-ingest fingersynth_python_client)

@@ -1,6 +1,7 @@
 # The `fingersynth` command line. Subcommands grow with the layers: inspect and correct (core) now;
-# synthesize/eval (synth) and the remote commands (clients) later.
+# synthesize/eval (synth); health/info/query and synthesize --server (clients).
 add_executable(fingersynth fingersynth/main.cc fingersynth/inspect_command.cc
-               fingersynth/synth_command.cc fingersynth/eval_command.cc fingersynth/svg_plot.cc)
-target_link_libraries(fingersynth PRIVATE fingersynth::synth fingersynth::ingest fingersynth::core CLI11::CLI11 nlohmann_json::nlohmann_json
+               fingersynth/synth_command.cc fingersynth/eval_command.cc fingersynth/svg_plot.cc
+               fingersynth/remote_command.cc)
+target_link_libraries(fingersynth PRIVATE fingersynth::client fingersynth::synth fingersynth::ingest fingersynth::core CLI11::CLI11 nlohmann_json::nlohmann_json
                       fingersynth_warnings)

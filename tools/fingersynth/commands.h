@@ -20,6 +20,9 @@ void RegisterSynthCommands(CLI::App& app);
 // `fingersynth eval --manifest M --leave-one-out --out DIR` and `--db DB --takes ...`.
 void RegisterEvalCommands(CLI::App& app);
 
+// `fingersynth health|info|query --server ADDR`.
+void RegisterRemoteCommands(CLI::App& app);
+
 // Synthesis options shared by synthesize and eval.
 struct SynthesizeFlags {
   std::string db, take, out;
@@ -30,5 +33,8 @@ struct SynthesizeFlags {
   GeometryOptions geometry;
 };
 void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* flags);
+
+// `synthesize --server ADDR`: the take over RPC (SynthesizeStream), outputs as in process. Exit code.
+int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s);
 
 }  // namespace fingersynth::cli

@@ -207,7 +207,7 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
     };
     for (const auto& [method, s] : overall) {
       if (method == "full" || method == "no_correction") continue;
-      std::snprintf(b, sizeof b, "%.2f° vs %.2f°", full->angle_error_deg, s.angle_error_deg);
+      std::snprintf(b, sizeof b, "%.3f° vs %.3f°", full->angle_error_deg, s.angle_error_deg);
       check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg, b);
     }
     if (no_corr != nullptr) {

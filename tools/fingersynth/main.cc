@@ -10,6 +10,7 @@ int main(int argc, char** argv) {
   fingersynth::cli::RegisterCoreCommands(app);
   fingersynth::cli::RegisterSynthCommands(app);
   fingersynth::cli::RegisterEvalCommands(app);
+  fingersynth::cli::RegisterRemoteCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -69,13 +69,21 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
 void RegisterSynthCommands(CLI::App& app) {
   auto* cmd = app.add_subcommand("synthesize", "Synthesize a take's finger motion from a database");
   static SynthesizeFlags flags;
+  static std::string server;
+  static double deadline_s = 600;
   flags.geometry.distance_grid = true;
-  cmd->add_option("--db", flags.db, "Database (fingersynth-ingest build)")->required();
+  auto* db = cmd->add_option("--db", flags.db, "Database (fingersynth-ingest build): synthesize in process");
+  auto* srv = cmd->add_option("--server", server,
+                              "Or: a fingersynth-server (HOST:PORT, several comma-separated, or dns:///NAME:PORT)");
+  db->excludes(srv);
+  cmd->add_option("--deadline-s", deadline_s, "With --server: the call's deadline (seconds)")->capture_default_str();
   cmd->add_option("--take", flags.take, "Take JSON file (its finger channels are ignored)")->required();
   cmd->add_option("--out", flags.out, "Output folder: one BVH per hand motion file + report.json")
       ->required();
   AddSynthesisOptions(cmd, &flags);
   cmd->callback([&]() {
+    if (!server.empty()) std::exit(RunRemoteSynthesize(flags, server, deadline_s));
+    if (flags.db.empty()) std::exit(Fail(absl::InvalidArgumentError("synthesize needs --db or --server")));
     const absl::Status s = RunSynthesize(flags);
     std::exit(s.ok() ? 0 : Fail(s));
   });

@@ -1,0 +1,22 @@
+# clients: the C++ client library (cpp/, used by the `fingersynth` remote commands and the
+# integration tests) and the Python package (python/; its stubs are generated here at build time
+# with protoc and grpc_python_plugin into ${CMAKE_CURRENT_BINARY_DIR}/python).
+add_library(fingersynth_client STATIC cpp/client.cc)
+add_library(fingersynth::client ALIAS fingersynth_client)
+target_link_libraries(fingersynth_client PUBLIC fingersynth::proto_convert gRPC::grpc++ PRIVATE fingersynth_warnings)
+
+find_program(FS_GRPC_PYTHON_PLUGIN grpc_python_plugin REQUIRED)
+set(FS_PY_OUT ${CMAKE_CURRENT_BINARY_DIR}/python)
+set(FS_PY_STUBS ${FS_PY_OUT}/fingersynth/v1/fingersynth_pb2.py ${FS_PY_OUT}/fingersynth/v1/fingersynth_pb2_grpc.py)
+file(GLOB FS_PY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/fingersynth_client/*.py)
+add_custom_command(
+  OUTPUT ${FS_PY_STUBS} ${FS_PY_OUT}/fingersynth_client/__init__.py
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${FS_PY_OUT}/fingersynth_client
+  COMMAND protobuf::protoc --proto_path=${PROJECT_SOURCE_DIR}/proto --python_out=${FS_PY_OUT}
+          --grpc_python_out=${FS_PY_OUT} --plugin=protoc-gen-grpc_python=${FS_GRPC_PYTHON_PLUGIN}
+          ${PROJECT_SOURCE_DIR}/proto/fingersynth/v1/fingersynth.proto
+  COMMAND ${CMAKE_COMMAND} -E touch ${FS_PY_OUT}/fingersynth/__init__.py ${FS_PY_OUT}/fingersynth/v1/__init__.py
+  COMMAND ${CMAKE_COMMAND} -E copy ${FS_PY_SOURCES} ${FS_PY_OUT}/fingersynth_client/
+  DEPENDS ${PROJECT_SOURCE_DIR}/proto/fingersynth/v1/fingersynth.proto ${FS_PY_SOURCES}
+  COMMENT "Python client: stubs (protoc, grpc_python_plugin) and package")
+add_custom_target(fingersynth_python_client ALL DEPENDS ${FS_PY_STUBS} ${FS_PY_OUT}/fingersynth_client/__init__.py)

@@ -1,0 +1,66 @@
+// C++ client of fingersynth-server: a channel over one or more addresses and typed calls.
+//
+// Targets: "HOST:PORT"; several comma-separated "HOST:PORT,HOST:PORT" (stateless replicas that all
+// load the same database file) or "dns:///name:port" use gRPC's own round_robin policy with
+// client-side health checking (grpc.health.v1): a replica that says NOT_SERVING (loading, draining)
+// gets no new calls.
+#pragma once
+
+#include <grpcpp/grpcpp.h>
+
+#include <chrono>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/take.h"
+#include "fingersynth/v1/fingersynth.grpc.pb.h"
+
+namespace fingersynth::client {
+
+namespace pb = ::fingersynth::v1;
+
+struct ClientOptions {
+  // Per-call deadline (seconds); 0 = none.
+  double deadline_s = 600;
+  // Largest response accepted (bytes); synthesis of a long take returns every channel.
+  int max_receive_bytes = 1 << 30;
+  int max_send_bytes = 1 << 30;
+};
+
+// The channel target gRPC is given for `target` (see above): "ipv4:a,b" for an address list.
+std::string ChannelTarget(const std::string& target);
+
+class Client {
+ public:
+  Client(const std::string& target, ClientOptions options = {});
+
+  // grpc.health.v1 Check of the whole server ("" service): SERVING → OK, else UNAVAILABLE.
+  grpc::Status Health(std::string* status_name = nullptr);
+  // Waits until the channel is connected and a health check says SERVING, or the timeout.
+  bool WaitUntilServing(double timeout_s);
+  grpc::Status Info(pb::DatabaseInfo* out);
+  grpc::Status Query(const pb::QueryNearestSegmentsRequest& request,
+                     pb::QueryNearestSegmentsResponse* out);
+  grpc::Status Synthesize(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
+                          std::optional<double> deadline_s = std::nullopt);
+  // Streaming: progress(stage, fraction) per progress message; chunks reassembled into `out`.
+  grpc::Status SynthesizeStream(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
+                                const std::function<void(const std::string&, double)>& progress = {},
+                                std::optional<double> deadline_s = std::nullopt);
+
+  const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
+
+ private:
+  void SetDeadline(grpc::ClientContext* context, std::optional<double> deadline_s) const;
+  ClientOptions options_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<pb::FingerSynthesis::Stub> stub_;
+};
+
+// The motions of `take` with the response's channels written (the synthesized output, as the
+// in-process engine returns it). InvalidArgument when the response does not fit the take.
+absl::StatusOr<std::vector<Motion>> OutputMotions(const Take& take, const pb::SynthesizeResponse& response);
+
+}  // namespace fingersynth::client

@@ -1,0 +1,68 @@
+"""python3 -m fingersynth_client {info,synthesize} --server HOST:PORT ...
+
+  synthesize --server ADDR --take TAKE.json --hand-map SIDE=MAP.json [...] --out DIR
+      BVH in, BVH out: one BVH per motion that carries a hand, plus report.json.
+"""
+import argparse
+import json
+import os
+import sys
+
+import grpc
+
+from .client import Client, bvh_take_request, write_bvh
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="fingersynth_client")
+    sub = ap.add_subparsers(dest="command", required=True)
+    info = sub.add_parser("info", help="what the server serves")
+    info.add_argument("--server", required=True)
+    syn = sub.add_parser("synthesize", help="finger motion for a take (BVH in, BVH out)")
+    syn.add_argument("--server", required=True)
+    syn.add_argument("--take", required=True)
+    syn.add_argument("--hand-map", action="append", default=[],
+                     help="SIDE=FILE.json: hand map JSON (wrist, thumb, index, middle, ring, pinky, tips)")
+    syn.add_argument("--out", required=True)
+    syn.add_argument("--timeout", type=float, default=600)
+    a = ap.parse_args(argv)
+    client = Client(a.server)
+    try:
+        if a.command == "info":
+            print(client.info())
+            return 0
+        maps = {}
+        for spec in a.hand_map:
+            side, path = spec.split("=", 1)
+            with open(path, encoding="utf-8") as f:
+                maps[side] = json.load(f)
+        req, bvh = bvh_take_request(a.take, maps)
+        resp = client.synthesize(req, timeout=a.timeout,
+                                 progress=lambda s, f: print(f"\r{s} {f * 100:5.1f} %", end="", file=sys.stderr))
+        print(file=sys.stderr)
+        os.makedirs(a.out, exist_ok=True)
+        hand_motions = {h.motion for h in req.take.hands}
+        for om in resp.motions:
+            if om.id not in hand_motions:
+                continue
+            joints, frame_time, frames, _ = bvh[om.id]
+            cols = sum(len(j["channels"]) for j in joints)
+            rows = [list(om.channels[r * cols:(r + 1) * cols]) for r in range(frames)]
+            path = os.path.join(a.out, om.id + ".bvh")
+            write_bvh(path, joints, frame_time, rows)
+            print("wrote", path)
+        report = os.path.join(a.out, "report.json")
+        with open(report + ".tmp", "w", encoding="utf-8") as f:
+            f.write(resp.report_json)
+        os.replace(report + ".tmp", report)
+        print("wrote", report)
+        return 0
+    except grpc.RpcError as e:
+        print(f"fingersynth_client: {e.code().name}: {e.details()}", file=sys.stderr)
+        return 1
+    finally:
+        client.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

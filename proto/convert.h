@@ -1,0 +1,65 @@
+// Conversions between core types and the fingersynth.v1 messages. Exact: doubles are copied bit for
+// bit and transforms travel as matrices, so a take loaded by a client, sent and rebuilt by the server
+// is the take the client loaded (the integration tests compare synthesis results for identity).
+//
+// The message → core direction is the server's input validation: every error is InvalidArgument and
+// names the field path and, for bulk arrays, the frame ("take.motions[1].channels: frame 12, channel 3
+// (Yrotation of joint 'LeftHand') is not a finite number"); limits give ResourceExhausted.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "core/take.h"
+#include "fingersynth/v1/fingersynth.pb.h"
+#include "index/features.h"
+
+namespace fingersynth::proto {
+
+namespace pb = ::fingersynth::v1;
+
+// --- core → message (clients) ---
+void TransformToProto(const Iso3& t, pb::Transform* out);
+void MotionToProto(const Motion& motion, const std::string& id, pb::Motion* out);
+void MeshToProto(const TriangleMesh& mesh, pb::Mesh* out);
+// Every motion, hand map and collider (meshes inline).
+void TakeToProto(const Take& take, pb::Take* out);
+
+// --- message → core (the server) ---
+struct TakeLimits {
+  int max_frames = 200000;        // per motion (and track)
+  int max_joints = 1024;          // per skeleton
+  int max_motions = 16;
+  int max_colliders = 64;
+  int max_mesh_vertices = 2000000;  // per inline mesh
+  int max_mesh_faces = 4000000;
+};
+
+struct TakeFromProtoOptions {
+  TakeLimits limits;
+  GeometryOptions geometry;  // search structures built for inline meshes
+  // Builds an inline mesh's geometry (the server's content cache); default: MeshGeometry::Build
+  // with `geometry`.
+  std::function<absl::StatusOr<std::shared_ptr<const MeshGeometry>>(TriangleMesh)> build_mesh;
+  // Resolves ColliderSpec.catalog_class (NotFound / FailedPrecondition when unknown). Optional:
+  // without it a catalog class is a FailedPrecondition.
+  std::function<absl::StatusOr<std::shared_ptr<const MeshGeometry>>(const std::string&)> catalog;
+};
+
+absl::StatusOr<Iso3> TransformFromProto(const pb::Transform& t, const std::string& field);
+absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& field,
+                                       const TakeLimits& limits);
+absl::StatusOr<TriangleMesh> MeshFromProto(const pb::Mesh& m, const std::string& field,
+                                           const TakeLimits& limits);
+absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptions& options);
+
+// A wrist trajectory of QueryNearestSegments (positions 3 per frame, unit quaternions 4 per frame).
+void TrajectoryToProto(const WristTrajectory& t, pb::WristTrajectory* out);
+absl::StatusOr<WristTrajectory> TrajectoryFromProto(const pb::WristTrajectory& t,
+                                                    const std::string& field, int max_frames);
+
+// Side names of the protocol: "left" / "right".
+absl::StatusOr<Side> SideFromProto(const std::string& side, const std::string& field);
+
+}  // namespace fingersynth::proto

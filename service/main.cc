@@ -1,0 +1,127 @@
+// fingersynth-server: serves one database over gRPC (service/README.md).
+//
+//   fingersynth-server --db db.h5 --listen 127.0.0.1:50051 [--threads N] [--max-frames N] ...
+//
+// Starts listening at once (grpc.health.v1 says NOT_SERVING and every call is UNAVAILABLE), loads and
+// verifies the database, then reports SERVING. It prints "listening on HOST:PORT" on stdout when the
+// port is bound (with port 0 the kernel picks one: tests read it from there or from --port-file).
+// SIGTERM / SIGINT: health NOT_SERVING, new calls UNAVAILABLE, in-flight calls drain for up to
+// --grace-s seconds, exit 0.
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <chrono>
+#include <cstdio>
+#include <thread>
+
+#include "absl/strings/str_cat.h"
+#include "core/file_io.h"
+#include "service/service.h"
+
+namespace fs = fingersynth;
+
+int main(int argc, char** argv) {
+  CLI::App app{"fingersynth-server: finger motion synthesis over gRPC"};
+  std::string db_path, listen = "127.0.0.1:50051", port_file;
+  int threads = 0;
+  double grace_s = 10.0;
+  fs::service::ServiceOptions o;
+  app.add_option("--db", db_path, "Database file (fingersynth-ingest build)")->required();
+  app.add_option("--listen", listen, "Address to listen on (port 0: any free port)")->capture_default_str();
+  app.add_option("--port-file", port_file, "Write the bound port here once listening");
+  app.add_option("--threads", threads, "Polling threads of the server (0 = number of cores)")->capture_default_str();
+  app.add_option("--max-frames", o.max_frames, "Frames per motion of a request")->capture_default_str();
+  app.add_option("--max-channels", o.max_channels, "Channel values per frame of a request")->capture_default_str();
+  app.add_option("--max-work", o.max_work, "Per-request budget: frames × hands × colliders")->capture_default_str();
+  app.add_option("--max-in-flight", o.max_in_flight, "Concurrent synthesis calls")->capture_default_str();
+  app.add_option("--max-mesh-vertices", o.max_mesh_vertices, "Vertices per inline mesh")->capture_default_str();
+  app.add_option("--max-mesh-faces", o.max_mesh_faces, "Triangles per inline mesh")->capture_default_str();
+  app.add_option("--grid-cell-mm", o.grid_cell_m, "Distance-grid cell of request meshes (mm)")
+      ->capture_default_str()
+      ->transform([](std::string s) { return std::to_string(std::stod(s) * 1e-3); });
+  app.add_option("--catalog-root", o.catalog_root,
+                 "Folder the database's class meshes are named relative to (enables catalog_class)");
+  app.add_option("--grace-s", grace_s, "Drain time for in-flight calls on SIGTERM")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  if (absl::Status s = o.Validate(); !s.ok()) {
+    std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());
+    return 2;
+  }
+
+  // Signals are taken by a dedicated thread (sigwait): block them before gRPC starts its threads.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  fs::service::FingerSynthesisService service(o);
+  grpc::ServerBuilder builder;
+  int port = 0;
+  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  builder.RegisterService(&service);
+  builder.SetMaxReceiveMessageSize(o.ReceiveLimitBytes());
+  builder.SetMaxSendMessageSize(INT_MAX);
+  const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, n);
+  // gRPC's sync server refuses calls ("Server Threadpool Exhausted") beyond its thread budget: make
+  // room for every admitted synthesis call plus the pollers and the cheap calls (health, info,
+  // queries), so that the in-flight limit is what a busy client meets, with its clear message.
+  builder.SetResourceQuota(
+      grpc::ResourceQuota("fingersynth").SetMaxThreads(o.max_in_flight + 2 * n + 8));
+  std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
+  if (!server || port == 0) {
+    std::fprintf(stderr, "fingersynth-server: cannot listen on %s\n", listen.c_str());
+    return 1;
+  }
+  grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
+  health->SetServingStatus(false);
+  const std::string host = listen.substr(0, listen.rfind(':'));
+  service.instance = absl::StrCat(host, ":", port, " pid ", getpid());
+  std::printf("listening on %s:%d\n", host.c_str(), port);
+  std::fflush(stdout);
+  if (!port_file.empty()) {
+    if (absl::Status s = fs::WriteFileAtomically(port_file, absl::StrCat(port, "\n")); !s.ok()) {
+      std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());
+    }
+  }
+
+  // Signals during loading count too: the waiter runs from here on.
+  std::atomic<bool> stop{false};
+  std::thread waiter([&] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    std::fprintf(stderr, "fingersynth-server: signal %d: draining (grace %.1f s)\n", sig, grace_s);
+    stop.store(true);
+    health->SetServingStatus(false);
+    service.StartDraining();
+    server->Shutdown(std::chrono::system_clock::now() +
+                     std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
+  });
+
+  const auto t0 = std::chrono::steady_clock::now();
+  if (absl::Status s = service.Load(db_path); !s.ok()) {
+    std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());
+    // Stop the waiter and the server.
+    pthread_kill(waiter.native_handle(), SIGTERM);
+    waiter.join();
+    server->Wait();
+    return 1;
+  }
+  if (!stop.load()) {
+    health->SetServingStatus(true);
+    std::fprintf(stderr, "fingersynth-server: %s loaded in %.2f s; SERVING on %s:%d\n", db_path.c_str(),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), host.c_str(),
+                 port);
+  }
+  server->Wait();
+  waiter.join();
+  std::fprintf(stderr, "fingersynth-server: stopped\n");
+  return 0;
+}

@@ -1,0 +1,412 @@
+#include "service/service.h"
+
+#include <chrono>
+#include <cstdio>
+#include <climits>
+#include <cstring>
+#include <filesystem>
+
+#include "absl/strings/str_cat.h"
+#include "core/hash.h"
+#include "index/features.h"
+
+namespace fingersynth::service {
+namespace pb = ::fingersynth::v1;
+namespace {
+
+const char* StatusName(grpc::StatusCode c) {
+  static const char* const kNames[] = {"OK", "CANCELLED", "UNKNOWN", "INVALID_ARGUMENT", "DEADLINE_EXCEEDED",
+                                       "NOT_FOUND", "ALREADY_EXISTS", "PERMISSION_DENIED", "RESOURCE_EXHAUSTED",
+                                       "FAILED_PRECONDITION", "ABORTED", "OUT_OF_RANGE", "UNIMPLEMENTED",
+                                       "INTERNAL", "UNAVAILABLE", "DATA_LOSS", "UNAUTHENTICATED"};
+  const int i = static_cast<int>(c);
+  return i >= 0 && i < 17 ? kNames[i] : "UNKNOWN";
+}
+
+// Counts a call against the in-flight limit for its lifetime.
+class InFlight {
+ public:
+  InFlight(std::atomic<int>* counter, int limit) : counter_(counter) {
+    admitted_ = counter_->fetch_add(1) < limit;
+  }
+  ~InFlight() { counter_->fetch_sub(1); }
+  bool admitted() const { return admitted_; }
+
+ private:
+  std::atomic<int>* counter_;
+  bool admitted_;
+};
+
+std::string MeshKey(const TriangleMesh& m) {
+  const uint64_t hv = Fnv1a(m.vertices.data(), m.vertices.size() * sizeof(Vec3));
+  const uint64_t hf = Fnv1a(m.faces.data(), m.faces.size() * sizeof(Eigen::Vector3i), hv);
+  return absl::StrCat(m.vertices.size(), ":", m.faces.size(), ":", hv, ":", hf);
+}
+
+bool SameMesh(const TriangleMesh& a, const TriangleMesh& b) {
+  return a.vertices.size() == b.vertices.size() && a.faces.size() == b.faces.size() &&
+         std::memcmp(a.vertices.data(), b.vertices.data(), a.vertices.size() * sizeof(Vec3)) == 0 &&
+         std::memcmp(a.faces.data(), b.faces.data(), a.faces.size() * sizeof(Eigen::Vector3i)) == 0;
+}
+
+// Deadline passed → DEADLINE_EXCEEDED, client gone → CANCELLED.
+grpc::Status Stopped(grpc::ServerContext* context) {
+  if (context->deadline() <= std::chrono::system_clock::now()) {
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded during synthesis");
+  }
+  return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled by the client");
+}
+
+}  // namespace
+
+grpc::Status ToGrpc(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+absl::Status ServiceOptions::Validate() const {
+  if (max_frames < 1) return absl::InvalidArgumentError("max_frames must be ≥ 1");
+  if (max_channels < 1) return absl::InvalidArgumentError("max_channels must be ≥ 1");
+  if (max_work < 1) return absl::InvalidArgumentError("max_work must be ≥ 1");
+  if (max_in_flight < 1) return absl::InvalidArgumentError("max_in_flight must be ≥ 1");
+  if (max_queries < 1 || max_query_k < 1 || max_query_k > Database::kMaxK) {
+    return absl::InvalidArgumentError(absl::StrCat("max_queries ≥ 1, max_query_k in [1, ", Database::kMaxK, "]"));
+  }
+  if (max_mesh_vertices < 3 || max_mesh_faces < 1) return absl::InvalidArgumentError("mesh limits too small");
+  if (!(grid_cell_m > 0)) return absl::InvalidArgumentError("grid_cell_m must be > 0");
+  if (mesh_cache_entries < 0) return absl::InvalidArgumentError("mesh_cache_entries must be ≥ 0");
+  if (stream_chunk_bytes < 1024) return absl::InvalidArgumentError("stream_chunk_bytes must be ≥ 1024");
+  return absl::OkStatus();
+}
+
+int ServiceOptions::ReceiveLimitBytes() const {
+  const double bytes = 9.0 * max_frames * max_channels + 9.0 * 3 * max_mesh_vertices +
+                       6.0 * 3 * max_mesh_faces + 16.0 * (1 << 20);
+  return bytes >= INT_MAX ? INT_MAX : static_cast<int>(bytes);
+}
+
+absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(TriangleMesh mesh) {
+  const std::string key = MeshKey(mesh);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = meshes_.find(key);
+    if (it != meshes_.end() && SameMesh(it->second.first->mesh(), mesh)) {
+      order_.splice(order_.begin(), order_, it->second.second);
+      return it->second.first;
+    }
+  }
+  // Built outside the lock (a distance grid takes a while); two requests with the same new mesh
+  // may both build it, and the second insert is dropped.
+  const std::string source = mesh.source;
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> g, MeshGeometry::Build(std::move(mesh), geometry_));
+  if (capacity_ == 0) return g;
+  std::lock_guard<std::mutex> lock(mu_);
+  if (meshes_.count(key) == 0) {
+    order_.push_front(key);
+    meshes_[key] = {g, order_.begin()};
+    while (static_cast<int>(meshes_.size()) > capacity_) {
+      meshes_.erase(order_.back());
+      order_.pop_back();
+    }
+  }
+  return g;
+}
+
+size_t MeshContentCache::size() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return meshes_.size();
+}
+
+FingerSynthesisService::FingerSynthesisService(ServiceOptions options) : options_(std::move(options)) {
+  GeometryOptions geometry;
+  geometry.distance_grid = true;
+  geometry.grid.cell_m = options_.grid_cell_m;
+  meshes_ = std::make_unique<MeshContentCache>(geometry, options_.mesh_cache_entries);
+  catalog_ = std::make_unique<MeshCache>();
+}
+
+absl::Status FingerSynthesisService::Load(const std::string& db_path) {
+  FS_RETURN_IF_ERROR(options_.Validate());
+  FS_ASSIGN_OR_RETURN(db_, Database::Open(db_path));
+  FS_ASSIGN_OR_RETURN(engine_, synth::Synthesizer::Create(db_));
+  ready_.store(true);
+  return absl::OkStatus();
+}
+
+grpc::Status FingerSynthesisService::Available() const {
+  if (draining_.load()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server is shutting down");
+  if (!ready_.load()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the database is still loading");
+  return grpc::Status::OK;
+}
+
+grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext*, const pb::GetDatabaseInfoRequest*,
+                                                     pb::DatabaseInfo* out) {
+  const Clock::time_point t0 = Clock::now();
+  grpc::Status s = Info(out);
+  Log("GetDatabaseInfo", 0, s, t0);
+  return s;
+}
+
+grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
+  if (grpc::Status s = Available(); !s.ok()) return s;
+  const DatabaseContents& c = db_->contents();
+  out->set_name(db_->path());
+  out->set_path(db_->path());
+  out->set_build_id(c.build_id);
+  out->set_num_segments(c.num_segments());
+  out->set_num_takes(static_cast<int>(c.takes.size()));
+  out->set_frame_time_s(c.takes.empty() ? 0 : c.takes.front().frame_time);
+  for (const DbHand& h : c.hands) {
+    if (!h.present) continue;
+    pb::HandInfo* hi = out->add_hands();
+    hi->set_side(SideName(h.side));
+    hi->set_num_joints(h.num_joints());
+    int segments = 0;
+    for (const DbSegment& s : c.segments) segments += s.hand == static_cast<int>(h.side);
+    hi->set_num_segments(segments);
+    for (int f = 0; f < kNumFingers; ++f) hi->add_joints_per_finger(h.chain_lengths[f]);
+  }
+  for (const DbClass& k : c.classes) {
+    out->add_collider_classes(k.name);
+    if (!options_.catalog_root.empty()) out->add_catalog_classes(k.name);
+  }
+  out->set_feature_samples(c.features.samples);
+  out->set_feature_up_axis(c.features.up_axis);
+  out->set_max_frames(options_.max_frames);
+  out->set_max_work(options_.max_work);
+  out->set_max_in_flight(options_.max_in_flight);
+  out->set_max_receive_bytes(options_.ReceiveLimitBytes());
+  out->set_server_version("fingersynth-server 0.1");
+  out->set_server_instance(instance);
+  return grpc::Status::OK;
+}
+
+grpc::Status FingerSynthesisService::QueryNearestSegments(grpc::ServerContext*,
+                                                          const pb::QueryNearestSegmentsRequest* req,
+                                                          pb::QueryNearestSegmentsResponse* out) {
+  const Clock::time_point t0 = Clock::now();
+  grpc::Status s = Query(*req, out);
+  Log("QueryNearestSegments", 0, s, t0);
+  return s;
+}
+
+grpc::Status FingerSynthesisService::Query(const pb::QueryNearestSegmentsRequest& request,
+                                           pb::QueryNearestSegmentsResponse* out) const {
+  const pb::QueryNearestSegmentsRequest* req = &request;
+  if (grpc::Status s = Available(); !s.ok()) return s;
+  auto side = proto::SideFromProto(req->side(), "side");
+  if (!side.ok()) return ToGrpc(side.status());
+  if (req->kind().empty()) return ToGrpc(absl::InvalidArgumentError("kind: \"free\" or a collider class"));
+  const SegmentKind kind = req->kind() == "free" ? SegmentKind::kFree : SegmentKind::kInteraction;
+  if (req->k() < 1 || req->k() > options_.max_query_k) {
+    return ToGrpc(absl::InvalidArgumentError(absl::StrCat("k: ", req->k(), " must be in [1, ", options_.max_query_k, "]")));
+  }
+  if (req->queries_size() == 0) return ToGrpc(absl::InvalidArgumentError("queries: none"));
+  if (req->queries_size() > options_.max_queries) {
+    return ToGrpc(absl::ResourceExhaustedError(absl::StrCat("queries: ", req->queries_size(),
+                                                            " trajectories, above the limit of ", options_.max_queries)));
+  }
+  const int partition = db_->FindPartition(*side, kind);
+  if (partition < 0) {
+    return ToGrpc(absl::FailedPreconditionError(absl::StrCat("the database has no ", req->side(), " ",
+                                                             SegmentKindName(kind), " segments")));
+  }
+  const FeatureSpec& spec = db_->feature_spec();
+  const int dim = db_->raw_dim();
+  std::vector<float> raw(static_cast<size_t>(req->queries_size()) * dim);
+  for (int q = 0; q < req->queries_size(); ++q) {
+    auto t = proto::TrajectoryFromProto(req->queries(q), absl::StrCat("queries[", q, "]"), options_.max_frames);
+    if (!t.ok()) return ToGrpc(t.status());
+    const std::vector<float> f = RawFeature(*t, spec);
+    std::copy(f.begin(), f.end(), raw.begin() + static_cast<size_t>(q) * dim);
+  }
+  DatabaseSearchResult result;
+  if (absl::Status s = db_->Search(partition, raw.data(), req->queries_size(), dim, req->k(), &result); !s.ok()) {
+    return ToGrpc(s);
+  }
+  const DatabaseContents& c = db_->contents();
+  for (int q = 0; q < req->queries_size(); ++q) {
+    pb::QueryResult* r = out->add_results();
+    for (int i = 0; i < req->k(); ++i) {
+      const int64_t id = result.segments[static_cast<size_t>(q) * req->k() + i];
+      if (id < 0) continue;
+      const DbSegment& seg = c.segments[id];
+      pb::SegmentMatch* m = r->add_matches();
+      m->set_segment_id(static_cast<int>(id));
+      m->set_distance(result.sq_dists[static_cast<size_t>(q) * req->k() + i]);
+      m->set_take(c.takes[seg.take].name);
+      m->set_frame_begin(seg.frame_begin);
+      m->set_frame_end(seg.frame_end);
+    }
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb::SynthesizeRequest& req,
+                                         const std::function<void(const char*, double)>& progress,
+                                         pb::SynthesizeResponse* out, int* frames) {
+  if (grpc::Status s = Available(); !s.ok()) return s;
+  InFlight slot(&in_flight_, options_.max_in_flight);
+  if (!slot.admitted()) {
+    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                        absl::StrCat("more than ", options_.max_in_flight, " synthesis calls in flight"));
+  }
+  // Cheap limits first (before any mesh is built).
+  const pb::Take& t = req.take();
+  int64_t channels = 0;
+  int num_frames = 0;
+  for (const pb::Motion& m : t.motions()) {
+    num_frames = std::max(num_frames, m.num_frames());
+    for (const pb::Joint& j : m.skeleton().joints()) channels += j.channels_size();
+  }
+  for (const pb::ColliderSpec& c : t.colliders()) {
+    if (c.pose().has_track()) {
+      for (const pb::Joint& j : c.pose().track().motion().skeleton().joints()) channels += j.channels_size();
+    }
+  }
+  *frames = num_frames;
+  if (num_frames > options_.max_frames) {
+    return ToGrpc(absl::ResourceExhaustedError(
+        absl::StrCat("take: ", num_frames, " frames, above the server's limit of ", options_.max_frames)));
+  }
+  if (channels > options_.max_channels) {
+    return ToGrpc(absl::ResourceExhaustedError(
+        absl::StrCat("take: ", channels, " channels per frame, above the server's limit of ", options_.max_channels)));
+  }
+  const int64_t work = static_cast<int64_t>(num_frames) * std::max(1, t.hands_size()) * std::max(1, t.colliders_size());
+  if (work > options_.max_work) {
+    return ToGrpc(absl::ResourceExhaustedError(absl::StrCat(
+        "take: work frames × hands × colliders = ", work, ", above the server's budget of ", options_.max_work)));
+  }
+  proto::TakeFromProtoOptions conv;
+  conv.limits.max_frames = options_.max_frames;
+  conv.limits.max_mesh_vertices = options_.max_mesh_vertices;
+  conv.limits.max_mesh_faces = options_.max_mesh_faces;
+  conv.build_mesh = [this](TriangleMesh mesh) { return meshes_->Get(std::move(mesh)); };
+  if (!options_.catalog_root.empty()) {
+    conv.catalog = [this](const std::string& cls) -> absl::StatusOr<std::shared_ptr<const MeshGeometry>> {
+      for (const DbClass& k : db_->contents().classes) {
+        if (k.name != cls) continue;
+        GeometryOptions geometry;
+        geometry.distance_grid = true;
+        geometry.grid.cell_m = options_.grid_cell_m;
+        return catalog_->Get((std::filesystem::path(options_.catalog_root) / k.mesh).string(), MeshLoadOptions{}, geometry);
+      }
+      return absl::NotFoundError("no class '" + cls + "' in the database's catalog");
+    };
+  }
+  auto take = proto::TakeFromProto(t, conv);
+  if (!take.ok()) return ToGrpc(take.status());
+  const synth::Synthesizer* engine = engine_.get();
+  std::shared_ptr<const synth::Synthesizer> custom;
+  if (req.has_options()) {
+    synth::SynthesisOptions o;
+    const pb::SynthesisOptions& po = req.options();
+    if (po.has_search_k()) o.search_k = po.search_k();
+    if (po.has_keep_k()) o.keep_k = po.keep_k();
+    if (po.has_average_candidates()) o.average_candidates = po.average_candidates();
+    if (po.has_use_motion_graph()) o.use_motion_graph = po.use_motion_graph();
+    if (po.has_final_correction()) o.final_correction = po.final_correction();
+    if (po.has_smooth()) o.smooth = po.smooth();
+    if (po.has_max_penetration_m()) o.max_penetration_m = po.max_penetration_m();
+    if (po.has_blend_s()) o.blend_s = po.blend_s();
+    if (po.has_average_by_path()) o.average_by_path = po.average_by_path();
+    auto e = synth::Synthesizer::Create(db_, o);
+    if (!e.ok()) return ToGrpc(absl::InvalidArgumentError(absl::StrCat("options: ", e.status().message())));
+    custom = *e;
+    engine = custom.get();
+  }
+  auto cancelled = [context]() { return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now(); };
+  auto result = engine->Run(*take, progress, cancelled);
+  if (!result.ok()) {
+    if (result.status().code() == absl::StatusCode::kCancelled) return Stopped(context);
+    return ToGrpc(result.status());
+  }
+  for (const synth::HandSynthesis& h : result->hands) {
+    pb::FingerTrack* ft = out->add_tracks();
+    const TakeHand& th = take->hands[h.take_hand];
+    ft->set_side(SideName(th.side));
+    ft->set_motion(take->motions[th.motion].id);
+    const Motion& m = result->motions[th.motion];
+    for (int j : h.joints) ft->add_joints(m.skeleton().joint(j).name);
+    ft->set_num_frames(m.num_frames());
+    ft->mutable_rotations()->Reserve(4 * m.num_frames() * static_cast<int>(h.joints.size()));
+    for (int f = 0; f < m.num_frames(); ++f) {
+      for (int j : h.joints) {
+        const Quat q = m.LocalRotation(f, j);
+        ft->add_rotations(q.w());
+        ft->add_rotations(q.x());
+        ft->add_rotations(q.y());
+        ft->add_rotations(q.z());
+      }
+    }
+  }
+  for (size_t i = 0; i < result->motions.size(); ++i) {
+    pb::OutputMotion* om = out->add_motions();
+    om->set_id(take->motions[i].id);
+    const Motion::ChannelMatrix& ch = result->motions[i].channels();
+    om->mutable_channels()->Reserve(static_cast<int>(ch.size()));
+    for (Eigen::Index k = 0; k < ch.size(); ++k) om->add_channels(ch.data()[k]);
+    if (req.return_bvh()) om->set_bvh(FormatBvh(result->motions[i]));
+  }
+  out->set_report_json(result->ReportJson(*take, *db_));
+  return grpc::Status::OK;
+}
+
+void FingerSynthesisService::Log(const char* method, int frames, const grpc::Status& s,
+                                 Clock::time_point t0) const {
+  const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  std::lock_guard<std::mutex> lock(log_mu_);
+  std::fprintf(stderr, "fingersynth-server: method=%s frames=%d status=%s ms=%.1f%s%s\n", method, frames,
+               StatusName(s.error_code()), ms, s.ok() ? "" : " error=", s.ok() ? "" : s.error_message().c_str());
+}
+
+grpc::Status FingerSynthesisService::Synthesize(grpc::ServerContext* context, const pb::SynthesizeRequest* req,
+                                                pb::SynthesizeResponse* out) {
+  const Clock::time_point t0 = Clock::now();
+  int frames = 0;
+  grpc::Status s = Run(context, *req, {}, out, &frames);
+  Log("Synthesize", frames, s, t0);
+  return s;
+}
+
+grpc::Status FingerSynthesisService::SynthesizeStream(grpc::ServerContext* context, const pb::SynthesizeRequest* req,
+                                                      grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer) {
+  const Clock::time_point t0 = Clock::now();
+  int frames = 0;
+  grpc::Status s = Stream(context, *req, writer, &frames);
+  Log("SynthesizeStream", frames, s, t0);
+  return s;
+}
+
+grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context, const pb::SynthesizeRequest& request,
+                                            grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer, int* frames) {
+  const pb::SynthesizeRequest* req = &request;
+  pb::SynthesizeResponse response;
+  Clock::time_point last = Clock::now() - std::chrono::seconds(1);
+  auto progress = [&](const char* stage, double fraction) {
+    // At most ten progress messages a second.
+    if (Clock::now() - last < std::chrono::milliseconds(100)) return;
+    last = Clock::now();
+    pb::SynthesizeStreamMessage msg;
+    msg.mutable_progress()->set_stage(stage);
+    msg.mutable_progress()->set_fraction(fraction);
+    writer->Write(msg);
+  };
+  grpc::Status s = Run(context, *req, progress, &response, frames);
+  if (!s.ok()) return s;
+  const std::string data = response.SerializeAsString();
+  const size_t chunk = options_.stream_chunk_bytes;
+  const int count = static_cast<int>((data.size() + chunk - 1) / chunk);
+  for (int i = 0; i < std::max(count, 1); ++i) {
+    if (context->IsCancelled()) return Stopped(context);
+    pb::SynthesizeStreamMessage msg;
+    msg.mutable_chunk()->set_index(i);
+    msg.mutable_chunk()->set_count(std::max(count, 1));
+    msg.mutable_chunk()->set_data(data.substr(static_cast<size_t>(i) * chunk, chunk));
+    if (!writer->Write(msg)) return Stopped(context);
+  }
+  return grpc::Status::OK;
+}
+
+}  // namespace fingersynth::service

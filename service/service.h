@@ -1,0 +1,116 @@
+// The gRPC service: a thin, strict adapter over the synthesis engine (synth/) and the database's
+// index (index/). Validation happens before any work (proto/convert.h names the field and frame);
+// the database, its engine and the meshes of previous requests are shared read-only by all handler
+// threads.
+//
+// Status codes: INVALID_ARGUMENT (malformed input), FAILED_PRECONDITION (a rig or class the database
+// cannot serve), RESOURCE_EXHAUSTED (over max_frames, the per-request work budget or the in-flight
+// limit), UNAVAILABLE (before the database is loaded, and while draining), DEADLINE_EXCEEDED /
+// CANCELLED (checked between stages and inside step 7's loops).
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <list>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "fingersynth/v1/fingersynth.grpc.pb.h"
+#include "proto/convert.h"
+#include "synth/synthesize.h"
+
+namespace fingersynth::service {
+
+struct ServiceOptions {
+  int max_frames = 100000;  // per motion of a request (≈ 14 min at 120 fps)
+  // Channel values per frame summed over a request's motions and tracks; with max_frames it sets
+  // the receive limit (ReceiveLimitBytes).
+  int max_channels = 600;
+  // Per-request work budget: frames × hands × colliders (a take with no colliders counts 1).
+  int64_t max_work = 2000000;
+  int max_in_flight = 16;  // concurrent Synthesize/SynthesizeStream calls
+  int max_queries = 4096;  // trajectories per QueryNearestSegments call
+  int max_query_k = 1024;
+  int max_mesh_vertices = 1000000;  // per inline mesh
+  int max_mesh_faces = 2000000;
+  double grid_cell_m = 0.002;       // distance-grid cell of the colliders (as `fingersynth synthesize`)
+  int mesh_cache_entries = 32;      // meshes kept between requests (by content)
+  size_t stream_chunk_bytes = 1 << 20;  // SynthesizeStream result chunk size
+  std::string catalog_root;  // folder the database's class meshes are named relative to ("" = none)
+  absl::Status Validate() const;
+  // What the largest allowed request needs: max_frames × max_channels doubles (8 bytes + framing)
+  // plus the largest inline meshes, plus 16 MiB; clamped to gRPC's int limit.
+  int ReceiveLimitBytes() const;
+};
+
+// A bounded cache of mesh geometries by content (vertices and faces), so that the meshes of a
+// studio's props are built (tree + distance grid) once for all requests.
+class MeshContentCache {
+ public:
+  MeshContentCache(GeometryOptions geometry, int capacity) : geometry_(geometry), capacity_(capacity) {}
+  absl::StatusOr<std::shared_ptr<const MeshGeometry>> Get(TriangleMesh mesh);
+  size_t size() const;
+
+ private:
+  mutable std::mutex mu_;
+  GeometryOptions geometry_;
+  int capacity_;
+  std::list<std::string> order_;  // most recent first
+  std::map<std::string, std::pair<std::shared_ptr<const MeshGeometry>, std::list<std::string>::iterator>> meshes_;
+};
+
+class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::Service {
+ public:
+  explicit FingerSynthesisService(ServiceOptions options);
+
+  // Loads and verifies the database and creates the engine; until then every call is UNAVAILABLE.
+  absl::Status Load(const std::string& db_path);
+  bool ready() const { return ready_.load(); }
+  // While draining, new calls are UNAVAILABLE (in-flight ones finish).
+  void StartDraining() { draining_.store(true); }
+  std::string instance;  // reported in DatabaseInfo.server_instance (host:port, pid)
+
+  grpc::Status GetDatabaseInfo(grpc::ServerContext* context, const v1::GetDatabaseInfoRequest* request,
+                               v1::DatabaseInfo* response) override;
+  grpc::Status QueryNearestSegments(grpc::ServerContext* context,
+                                    const v1::QueryNearestSegmentsRequest* request,
+                                    v1::QueryNearestSegmentsResponse* response) override;
+  grpc::Status Synthesize(grpc::ServerContext* context, const v1::SynthesizeRequest* request,
+                          v1::SynthesizeResponse* response) override;
+  grpc::Status SynthesizeStream(grpc::ServerContext* context, const v1::SynthesizeRequest* request,
+                                grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer) override;
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  grpc::Status Available() const;
+  grpc::Status Info(v1::DatabaseInfo* out) const;
+  grpc::Status Query(const v1::QueryNearestSegmentsRequest& request,
+                     v1::QueryNearestSegmentsResponse* out) const;
+  grpc::Status Stream(grpc::ServerContext* context, const v1::SynthesizeRequest& request,
+                      grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer, int* frames);
+  // One line per request on stderr: method, frames, status, milliseconds.
+  void Log(const char* method, int frames, const grpc::Status& s, Clock::time_point t0) const;
+  mutable std::mutex log_mu_;
+  // Validation, conversion and the run itself, shared by both synthesis calls.
+  grpc::Status Run(grpc::ServerContext* context, const v1::SynthesizeRequest& request,
+                   const std::function<void(const char*, double)>& progress,
+                   v1::SynthesizeResponse* response, int* frames);
+
+  ServiceOptions options_;
+  std::atomic<bool> ready_{false};
+  std::atomic<bool> draining_{false};
+  std::atomic<int> in_flight_{0};
+  std::shared_ptr<const Database> db_;
+  std::shared_ptr<const synth::Synthesizer> engine_;
+  std::unique_ptr<MeshContentCache> meshes_;
+  std::unique_ptr<MeshCache> catalog_;
+  std::string content_hash_;
+};
+
+// absl::Status → grpc::Status (same code and message).
+grpc::Status ToGrpc(const absl::Status& s);
+
+}  // namespace fingersynth::service

@@ -1,0 +1,507 @@
+// Integration tests against the real fingersynth-server binary on ephemeral loopback ports.
+// The demo database comes from the ctest fixture (FINGERSYNTH_DEMO_DB); the ManipNet database is
+// built here from ../shared/data by fingersynth-ingest (fails under CI=true when the data is missing).
+#include <fcntl.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <mutex>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "clients/cpp/client.h"
+#include "core/bvh.h"
+#include "index/database.h"
+#include "index/features.h"
+#include "proto/convert.h"
+#include "synth/synthesize.h"
+#include "tests/test_data.h"
+
+namespace fingersynth {
+namespace {
+
+namespace pb = ::fingersynth::v1;
+namespace fsys = std::filesystem;
+
+std::string Env(const char* name) {
+  const char* v = std::getenv(name);
+  return v ? v : "";
+}
+
+std::string TempDir(const std::string& name) {
+  const fsys::path p = fsys::temp_directory_path() / ("fingersynth_service_test_" + std::to_string(getpid())) / name;
+  fsys::create_directories(p);
+  return p.string();
+}
+
+// A server process: started with its arguments, stopped with SIGTERM (exit code checked by the
+// tests that care).
+class ServerProcess {
+ public:
+  ServerProcess(const std::string& db, std::vector<std::string> extra = {}) {
+    log_ = TempDir("logs") + "/server_" + std::to_string(counter_++) + ".log";
+    int out[2];
+    if (pipe(out) != 0) return;
+    pid_ = fork();
+    if (pid_ == 0) {
+      dup2(out[1], 1);
+      const int err = open(log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      dup2(err, 2);
+      close(out[0]);
+      std::vector<std::string> args = {FINGERSYNTH_SERVER_BIN, "--db", db, "--listen", "127.0.0.1:0", "--threads", "4"};
+      args.insert(args.end(), extra.begin(), extra.end());
+      std::vector<char*> argv;
+      for (std::string& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+    close(out[1]);
+    // "listening on 127.0.0.1:PORT" (bounded wait: 60 s).
+    FILE* f = fdopen(out[0], "r");
+    char line[256] = {0};
+    const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (std::chrono::steady_clock::now() < end && fgets(line, sizeof line, f) != nullptr) {
+      const std::string s(line);
+      const size_t at = s.rfind(':');
+      if (s.rfind("listening on ", 0) == 0 && at != std::string::npos) {
+        port_ = std::stoi(s.substr(at + 1));
+        break;
+      }
+    }
+    fclose(f);
+  }
+  ~ServerProcess() {
+    if (pid_ > 0 && !reaped_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
+  int port() const { return port_; }
+  pid_t pid() const { return pid_; }
+  // SIGTERM, then the exit status (or -1 when it did not exit within the timeout).
+  int Terminate(double timeout_s = 30) {
+    kill(pid_, SIGTERM);
+    const auto end = std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(timeout_s * 1e6));
+    while (std::chrono::steady_clock::now() < end) {
+      int status = 0;
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        reaped_ = true;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return -1;
+  }
+  std::string Log() const {
+    std::ifstream f(log_);
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+  }
+
+ private:
+  static inline int counter_ = 0;
+  pid_t pid_ = -1;
+  int port_ = 0;
+  bool reaped_ = false;
+  std::string log_;
+};
+
+std::string DemoDb() { return Env("FINGERSYNTH_DEMO_DB"); }
+std::string DemoTakePath(const std::string& name) {
+  std::string dir = DemoDb();
+  dir = dir.substr(0, dir.size() - 3);  // "<dir>.h5" → "<dir>"
+  return dir + "/takes/" + name + ".take.json";
+}
+
+// The in-process engine's output for a take, loaded as `fingersynth synthesize` loads it.
+std::vector<Motion> InProcess(const std::string& db_path, const std::string& take_path) {
+  auto db = Database::Open(db_path);
+  EXPECT_TRUE(db.ok()) << db.status();
+  auto engine = synth::Synthesizer::Create(*db);
+  EXPECT_TRUE(engine.ok());
+  TakeLoadOptions load;
+  load.geometry.distance_grid = true;
+  load.geometry.grid.cell_m = 0.002;
+  auto take = LoadTake(take_path, load);
+  EXPECT_TRUE(take.ok()) << take.status();
+  auto result = (*engine)->Run(*take);
+  EXPECT_TRUE(result.ok()) << result.status();
+  return result.ok() ? result->motions : std::vector<Motion>{};
+}
+
+pb::SynthesizeRequest RequestFor(const Take& take) {
+  pb::SynthesizeRequest r;
+  proto::TakeToProto(take, r.mutable_take());
+  return r;
+}
+
+// The first `frames` frames of a take (motions and tracks cut).
+Take Trim(Take take, int frames) {
+  for (TakeMotion& m : take.motions) {
+    auto cut = std::make_shared<Motion>(*m.motion);
+    cut->mutable_channels().conservativeResize(frames, Eigen::NoChange);
+    m.motion = cut;
+  }
+  for (Collider& c : take.colliders) {
+    if (c.pose.track) {
+      auto cut = std::make_shared<Motion>(*c.pose.track);
+      cut->mutable_channels().conservativeResize(frames, Eigen::NoChange);
+      c.pose.track = cut;
+    }
+  }
+  return take;
+}
+
+void ExpectSameMotions(const std::vector<Motion>& a, const std::vector<Motion>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i].channels().rows(), b[i].channels().rows());
+    ASSERT_EQ(a[i].channels().cols(), b[i].channels().cols());
+    EXPECT_TRUE(a[i].channels() == b[i].channels()) << "motion " << i << " differs; max |Δ| = "
+                                                    << (a[i].channels() - b[i].channels()).cwiseAbs().maxCoeff();
+  }
+}
+
+class DemoServer : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (DemoDb().empty()) return;
+    server_ = new ServerProcess(DemoDb());
+  }
+  static void TearDownTestSuite() {
+    delete server_;
+    server_ = nullptr;
+  }
+  void SetUp() override {
+    ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+    ASSERT_NE(server_, nullptr);
+    ASSERT_GT(server_->port(), 0) << server_->Log();
+    client::Client c(server_->address());
+    ASSERT_TRUE(c.WaitUntilServing(60)) << server_->Log();
+  }
+  static ServerProcess* server_;
+};
+ServerProcess* DemoServer::server_ = nullptr;
+
+TEST_F(DemoServer, SynthesisOverRpcIsIdenticalToInProcess) {
+  const std::string path = DemoTakePath("029_grasp_ball");
+  const std::vector<Motion> expected = InProcess(DemoDb(), path);
+  auto take = LoadTake(path);
+  ASSERT_TRUE(take.ok());
+  client::Client c(server_->address());
+  pb::SynthesizeResponse unary, streamed;
+  ASSERT_TRUE(c.Synthesize(RequestFor(*take), &unary).ok());
+  int progress = 0;
+  ASSERT_TRUE(c.SynthesizeStream(RequestFor(*take), &streamed, [&](const std::string&, double) { ++progress; }).ok());
+  auto a = client::OutputMotions(*take, unary);
+  auto b = client::OutputMotions(*take, streamed);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ExpectSameMotions(*a, expected);
+  ExpectSameMotions(*b, expected);
+  EXPECT_GT(progress, 0);
+  // The finger tracks agree with the written channels, and the report parses.
+  ASSERT_EQ(unary.tracks_size(), static_cast<int>(take->hands.size()));
+  EXPECT_EQ(unary.tracks(0).rotations_size(), 4 * unary.tracks(0).num_frames() * unary.tracks(0).joints_size());
+  EXPECT_TRUE(nlohmann::json::accept(unary.report_json()));
+}
+
+TEST_F(DemoServer, QueryNearestSegmentsEqualsTheDatabase) {
+  auto db = Database::Open(DemoDb());
+  ASSERT_TRUE(db.ok());
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(take.ok());
+  client::Client c(server_->address());
+  for (int collider : {-1, 0}) {
+    pb::QueryNearestSegmentsRequest req;
+    req.set_side(SideName(take->hands[0].side));
+    req.set_kind(collider < 0 ? "free" : take->colliders[0].class_name);
+    req.set_k(7);
+    std::vector<float> raw;
+    const int n = 6;
+    for (int q = 0; q < n; ++q) {
+      const int begin = q * 20, end = begin + 30;
+      const WristTrajectory t = SegmentWristTrajectory(*take, 0, collider, begin, end, (*db)->feature_spec().up_axis);
+      proto::TrajectoryToProto(t, req.add_queries());
+      // What the server computes from the message (the trajectory as it arrives).
+      auto back = proto::TrajectoryFromProto(req.queries(q), "q", 1000);
+      ASSERT_TRUE(back.ok());
+      const std::vector<float> f = RawFeature(*back, (*db)->feature_spec());
+      raw.insert(raw.end(), f.begin(), f.end());
+    }
+    pb::QueryNearestSegmentsResponse resp;
+    ASSERT_TRUE(c.Query(req, &resp).ok());
+    const int part = (*db)->FindPartition(take->hands[0].side, collider < 0 ? SegmentKind::kFree : SegmentKind::kInteraction);
+    ASSERT_GE(part, 0);
+    DatabaseSearchResult expected;
+    ASSERT_TRUE((*db)->Search(part, raw.data(), n, (*db)->raw_dim(), 7, &expected).ok());
+    ASSERT_EQ(resp.results_size(), n);
+    for (int q = 0; q < n; ++q) {
+      ASSERT_EQ(resp.results(q).matches_size(), 7);
+      for (int i = 0; i < 7; ++i) {
+        EXPECT_EQ(resp.results(q).matches(i).segment_id(), expected.segments[q * 7 + i]);
+        EXPECT_EQ(static_cast<float>(resp.results(q).matches(i).distance()), expected.sq_dists[q * 7 + i]);
+      }
+    }
+  }
+}
+
+TEST_F(DemoServer, EightConcurrentClientsGetTheSequentialResults) {
+  auto full = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(full.ok());
+  const Take take = Trim(*full, 90);
+  const pb::SynthesizeRequest request = RequestFor(take);
+  client::Client seq(server_->address());
+  pb::SynthesizeResponse reference;
+  ASSERT_TRUE(seq.Synthesize(request, &reference).ok());
+  std::atomic<int> ok{0}, same{0};
+  std::mutex mu;
+  std::vector<std::string> errors;
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 8; ++t) {
+    threads.emplace_back([&] {
+      client::Client c(server_->address());  // a channel per client
+      for (int i = 0; i < 25; ++i) {
+        pb::SynthesizeResponse r;
+        const grpc::Status st = c.Synthesize(request, &r);
+        if (!st.ok()) {
+          std::lock_guard<std::mutex> lock(mu);
+          errors.push_back(std::to_string(st.error_code()) + " " + st.error_message());
+          continue;
+        }
+        ++ok;
+        bool eq = r.motions_size() == reference.motions_size();
+        for (int m = 0; eq && m < r.motions_size(); ++m) {
+          eq = std::equal(r.motions(m).channels().begin(), r.motions(m).channels().end(),
+                          reference.motions(m).channels().begin(), reference.motions(m).channels().end());
+        }
+        same += eq;
+      }
+    });
+  }
+  for (std::thread& t : threads) t.join();
+  EXPECT_EQ(ok.load(), 200) << (errors.empty() ? "" : errors.front());
+  EXPECT_EQ(same.load(), 200);
+}
+
+TEST_F(DemoServer, TinyDeadlineIsDeadlineExceededAndTheServerStaysServing) {
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(take.ok());
+  client::Client c(server_->address());
+  pb::SynthesizeResponse r;
+  const grpc::Status s = c.Synthesize(RequestFor(*take), &r, 0.05);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+  EXPECT_TRUE(c.Health().ok());
+  pb::DatabaseInfo info;
+  EXPECT_TRUE(c.Info(&info).ok());
+}
+
+TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
+  auto loaded = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(loaded.ok());
+  const Take take = Trim(*loaded, 60);
+  client::Client c(server_->address());
+  auto expect = [&](pb::SynthesizeRequest req, grpc::StatusCode code, const std::string& mention) {
+    pb::SynthesizeResponse r;
+    const grpc::Status s = c.Synthesize(req, &r);
+    EXPECT_EQ(s.error_code(), code) << s.error_message();
+    EXPECT_NE(s.error_message().find(mention), std::string::npos) << s.error_message();
+  };
+  {  // A NaN channel value: the field and the frame.
+    pb::SynthesizeRequest req = RequestFor(take);
+    const int cols = static_cast<int>(req.take().motions(0).channels_size() / req.take().motions(0).num_frames());
+    req.mutable_take()->mutable_motions(0)->set_channels(17 * cols + 4, std::nan(""));
+    expect(req, grpc::StatusCode::INVALID_ARGUMENT, "take.motions[0].channels: frame 17");
+  }
+  {  // Zero frames.
+    pb::SynthesizeRequest req = RequestFor(take);
+    req.mutable_take()->mutable_motions(0)->set_num_frames(0);
+    req.mutable_take()->mutable_motions(0)->clear_channels();
+    expect(req, grpc::StatusCode::INVALID_ARGUMENT, "at least one frame");
+  }
+  {  // A mesh index out of range.
+    pb::SynthesizeRequest req = RequestFor(take);
+    ASSERT_GT(req.take().colliders_size(), 0);
+    req.mutable_take()->mutable_colliders(0)->mutable_mesh()->set_faces(5, 1 << 30);
+    expect(req, grpc::StatusCode::INVALID_ARGUMENT, "take.colliders[0].mesh.faces: triangle 1");
+  }
+  {  // A hand map naming a joint the skeleton does not have.
+    pb::SynthesizeRequest req = RequestFor(take);
+    req.mutable_take()->mutable_hands(0)->set_index(1, "NoSuchJoint");
+    expect(req, grpc::StatusCode::INVALID_ARGUMENT, "NoSuchJoint");
+  }
+  {  // A rotation that is not one.
+    pb::SynthesizeRequest req = RequestFor(take);
+    pb::Transform* t = req.mutable_take()->mutable_colliders(0)->mutable_pose()->mutable_static_pose();
+    t->clear_m();
+    for (int i = 0; i < 12; ++i) t->add_m(i % 5 == 0 ? 2.0 : 0.0);
+    expect(req, grpc::StatusCode::INVALID_ARGUMENT, "not a rotation");
+  }
+  {  // A rig the database cannot serve: 30 % longer finger bones.
+    pb::SynthesizeRequest req = RequestFor(take);
+    pb::Skeleton* sk = req.mutable_take()->mutable_motions(0)->mutable_skeleton();
+    for (pb::Joint& j : *sk->mutable_joints()) {
+      if (j.name().find("Index") != std::string::npos) {
+        j.mutable_offset()->set_x(j.offset().x() * 1.3);
+        j.mutable_offset()->set_y(j.offset().y() * 1.3);
+        j.mutable_offset()->set_z(j.offset().z() * 1.3);
+      }
+    }
+    expect(req, grpc::StatusCode::FAILED_PRECONDITION, "retargeting");
+  }
+  {  // A zero-norm quaternion in a query.
+    pb::QueryNearestSegmentsRequest q;
+    q.set_side("right");
+    q.set_kind("free");
+    q.set_k(3);
+    pb::WristTrajectory* t = q.add_queries();
+    for (int i = 0; i < 3; ++i) t->add_positions(0.1);
+    for (int i = 0; i < 4; ++i) t->add_rotations(0.0);
+    pb::QueryNearestSegmentsResponse r;
+    const grpc::Status s = c.Query(q, &r);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(s.error_message().find("queries[0].rotations: frame 0 is a zero-norm quaternion"), std::string::npos)
+        << s.error_message();
+  }
+  EXPECT_TRUE(c.Health().ok());
+}
+
+TEST(Server, OversizedRequestsAreResourceExhausted) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--max-frames", "100", "--max-work", "150"});
+  client::Client c(server.address());
+  ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(take.ok());
+  pb::SynthesizeResponse r;
+  grpc::Status s = c.Synthesize(RequestFor(Trim(*take, 101)), &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+  EXPECT_NE(s.error_message().find("limit of 100"), std::string::npos) << s.error_message();
+  // Within the frame limit but over the work budget (frames × hands × colliders).
+  s = c.Synthesize(RequestFor(Trim(*take, 100)), &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+  EXPECT_NE(s.error_message().find("budget"), std::string::npos) << s.error_message();
+  EXPECT_EQ(server.Terminate(), 0);
+}
+
+TEST(Server, SigtermDuringACallDrainsItAndExitsZero) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb());
+  client::Client c(server.address());
+  ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(take.ok());
+  grpc::Status s;
+  std::thread call([&] {
+    pb::SynthesizeResponse r;
+    s = c.Synthesize(RequestFor(*take), &r);
+  });
+  // Wait until the server has the call (its log shows no line yet; the take takes ~1 s).
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  EXPECT_EQ(server.Terminate(), 0) << server.Log();
+  call.join();
+  EXPECT_TRUE(s.ok()) << "the in-flight call should drain: " << s.error_message();
+  EXPECT_NE(server.Log().find("draining"), std::string::npos);
+}
+
+TEST(Server, RoundRobinSpreadsCallsOverTwoReplicas) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess a(DemoDb()), b(DemoDb());
+  ASSERT_TRUE(client::Client(a.address()).WaitUntilServing(60));
+  ASSERT_TRUE(client::Client(b.address()).WaitUntilServing(60));
+  client::Client c(a.address() + "," + b.address());
+  std::set<std::string> seen;
+  for (int i = 0; i < 20; ++i) {
+    pb::DatabaseInfo info;
+    ASSERT_TRUE(c.Info(&info).ok());
+    seen.insert(info.server_instance());
+  }
+  EXPECT_EQ(seen.size(), 2u);
+  // Replicas of the same file report the same build.
+  pb::DatabaseInfo ia, ib;
+  ASSERT_TRUE(client::Client(a.address()).Info(&ia).ok());
+  ASSERT_TRUE(client::Client(b.address()).Info(&ib).ok());
+  EXPECT_EQ(ia.build_id(), ib.build_id());
+  EXPECT_NE(ia.server_instance(), ib.server_instance());
+}
+
+TEST(Server, ManipNetTakeOverRpcIsIdenticalToInProcess) {
+  FS_REQUIRE_DATA("manipnet/cyl_med3");
+  const std::string dir = TempDir("manipnet");
+  const std::string db = dir + "/manipnet_no_cyl_med3.h5";
+  const std::string manifest = std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/manifest.json";
+  const std::string cmd = std::string(FINGERSYNTH_INGEST_BIN) + " build --manifest " + manifest + " --out " + db +
+                          " --exclude cyl_med3 --quiet --jobs 2";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::string take_path = std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/cyl_med3.take.json";
+  const std::vector<Motion> expected = InProcess(db, take_path);
+  ServerProcess server(db);
+  client::Client c(server.address());
+  ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
+  auto take = LoadTake(take_path);
+  ASSERT_TRUE(take.ok());
+  pb::SynthesizeResponse r;
+  const grpc::Status s = c.SynthesizeStream(RequestFor(*take), &r);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+  auto got = client::OutputMotions(*take, r);
+  ASSERT_TRUE(got.ok());
+  ExpectSameMotions(*got, expected);
+  EXPECT_EQ(server.Terminate(), 0);
+}
+
+TEST(Server, PythonClientRoundTrips) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb());
+  ASSERT_TRUE(client::Client(server.address()).WaitUntilServing(60));
+  const std::string take_path = DemoTakePath("029_grasp_ball");
+  auto take = LoadTake(take_path);
+  ASSERT_TRUE(take.ok());
+  const std::string dir = TempDir("python");
+  // Hand maps as the C++ loader resolved them.
+  std::string maps;
+  for (const TakeHand& h : take->hands) {
+    nlohmann::json j;
+    j["wrist"] = h.map.wrist;
+    const char* names[] = {"thumb", "index", "middle", "ring", "pinky"};
+    for (int f = 0; f < kNumFingers; ++f) j[names[f]] = h.map.fingers[f];
+    std::vector<std::string> tips(h.map.tips.begin(), h.map.tips.end());
+    bool any = false;
+    for (const std::string& t : tips) any = any || !t.empty();
+    if (any) j["tips"] = tips;
+    const std::string path = dir + "/" + SideName(h.side) + ".json";
+    std::ofstream(path) << j.dump();
+    maps += std::string(" --hand-map ") + SideName(h.side) + "=" + path;
+  }
+  const std::string cmd = "PYTHONPATH=" + std::string(FINGERSYNTH_PYTHON_DIR) +
+                          " /usr/bin/python3 -m fingersynth_client synthesize --server " + server.address() +
+                          " --take " + take_path + maps + " --out " + dir + "/out 2>" + dir + "/py.log";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::vector<Motion> expected = InProcess(DemoDb(), take_path);
+  for (size_t m = 0; m < take->motions.size(); ++m) {
+    const std::string out = dir + "/out/" + take->motions[m].id + ".bvh";
+    if (!fsys::exists(out)) continue;
+    auto got = ReadBvh(out);
+    ASSERT_TRUE(got.ok()) << got.status();
+    ASSERT_EQ(got->channels().rows(), expected[m].channels().rows());
+    // The Python client writes repr() of every double: the file holds the server's exact values.
+    EXPECT_LT((got->channels() - expected[m].channels()).cwiseAbs().maxCoeff(), 1e-9);
+  }
+  EXPECT_TRUE(fsys::exists(dir + "/out/report.json"));
+}
+
+}  // namespace
+}  // namespace fingersynth

@@ -1,0 +1,162 @@
+// Remote commands: `fingersynth health|info|query --server ADDR` and `synthesize --server ADDR`
+// (clients/cpp/client.h; ADDR may list several replicas, comma-separated, or be a dns: target).
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+
+#include "clients/cpp/client.h"
+#include "core/bvh.h"
+#include "core/file_io.h"
+#include "core/progress.h"
+#include "index/features.h"
+#include "proto/convert.h"
+#include "tools/fingersynth/commands.h"
+
+namespace fingersynth::cli {
+namespace {
+
+namespace pb = ::fingersynth::v1;
+
+int Fail(const std::string& what) {
+  std::fprintf(stderr, "fingersynth: %s\n", what.c_str());
+  return 1;
+}
+
+int FailRpc(const grpc::Status& s) {
+  return Fail(absl::StrCat("server: ", s.error_code(), " ", s.error_message()));
+}
+
+// Only the options that differ from the engine's defaults travel (the server then keeps its
+// shared engine for requests without overrides).
+pb::SynthesisOptions RemoteOptions(const synth::SynthesisOptions& o) {
+  const synth::SynthesisOptions d;
+  pb::SynthesisOptions p;
+  if (o.search_k != d.search_k) p.set_search_k(o.search_k);
+  if (o.keep_k != d.keep_k) p.set_keep_k(o.keep_k);
+  if (o.average_candidates != d.average_candidates) p.set_average_candidates(o.average_candidates);
+  if (o.use_motion_graph != d.use_motion_graph) p.set_use_motion_graph(o.use_motion_graph);
+  if (o.final_correction != d.final_correction) p.set_final_correction(o.final_correction);
+  if (o.smooth != d.smooth) p.set_smooth(o.smooth);
+  if (o.max_penetration_m != d.max_penetration_m) p.set_max_penetration_m(o.max_penetration_m);
+  if (o.blend_s != d.blend_s) p.set_blend_s(o.blend_s);
+  if (o.average_by_path != d.average_by_path) p.set_average_by_path(o.average_by_path);
+  return p;
+}
+
+}  // namespace
+
+int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s) {
+  auto take = LoadTake(flags.take);
+  if (!take.ok()) return Fail(std::string(take.status().message()));
+  pb::SynthesizeRequest request;
+  proto::TakeToProto(*take, request.mutable_take());
+  const pb::SynthesisOptions options = RemoteOptions(flags.options);
+  if (options.ByteSizeLong() > 0) *request.mutable_options() = options;
+  client::ClientOptions co;
+  co.deadline_s = deadline_s;
+  client::Client c(server, co);
+  pb::SynthesizeResponse response;
+  const auto t0 = std::chrono::steady_clock::now();
+  grpc::Status s;
+  {
+    Progress progress(absl::StrCat("synthesize ", take->name, " on ", server), 1000);
+    s = c.SynthesizeStream(request, &response, [&](const std::string& stage, double fraction) {
+      progress.Update(static_cast<long>(fraction * 1000), stage);
+    });
+    progress.Finish();
+  }
+  if (!s.ok()) return FailRpc(s);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  auto motions = client::OutputMotions(*take, response);
+  if (!motions.ok()) return Fail(std::string(motions.status().message()));
+  std::error_code ec;
+  std::filesystem::create_directories(flags.out, ec);
+  if (ec) return Fail(absl::StrCat(flags.out, ": cannot create folder: ", ec.message()));
+  for (size_t m = 0; m < take->motions.size(); ++m) {
+    bool has_hand = false;
+    for (const TakeHand& h : take->hands) has_hand = has_hand || h.motion == static_cast<int>(m);
+    if (!has_hand) continue;
+    const std::string path = (std::filesystem::path(flags.out) / (take->motions[m].id + ".bvh")).string();
+    if (absl::Status w = WriteBvh((*motions)[m], path); !w.ok()) return Fail(std::string(w.message()));
+    std::printf("wrote %s\n", path.c_str());
+  }
+  const std::string report = (std::filesystem::path(flags.out) / "report.json").string();
+  if (absl::Status w = WriteFileAtomically(report, response.report_json()); !w.ok()) return Fail(std::string(w.message()));
+  std::printf("wrote %s\n", report.c_str());
+  const double clip = take->num_frames() * take->frame_time();
+  std::printf("%d frames (%.1f s) in %.3f s over RPC: %.1f× real time\n", take->num_frames(), clip, wall, clip / wall);
+  return 0;
+}
+
+void RegisterRemoteCommands(CLI::App& app) {
+  static std::string server;
+  static double deadline_s = 60;
+  {
+    auto* cmd = app.add_subcommand("health", "Ask a server (grpc.health.v1) whether it is SERVING");
+    cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
+    cmd->callback([&]() {
+      client::Client c(server);
+      std::string status = "UNREACHABLE";
+      const grpc::Status s = c.Health(&status);
+      std::printf("%s: %s\n", server.c_str(), s.ok() ? "SERVING" : (status == "UNREACHABLE" ? s.error_message().c_str() : status.c_str()));
+      std::exit(s.ok() ? 0 : 1);
+    });
+  }
+  {
+    auto* cmd = app.add_subcommand("info", "What a server serves (database, rig, classes, limits)");
+    cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
+    cmd->callback([&]() {
+      client::Client c(server);
+      pb::DatabaseInfo info;
+      const grpc::Status s = c.Info(&info);
+      if (!s.ok()) std::exit(FailRpc(s));
+      std::printf("%s", info.DebugString().c_str());
+      std::exit(0);
+    });
+  }
+  {
+    auto* cmd = app.add_subcommand("query", "k nearest database segments of a stretch of a take's wrist motion");
+    static std::string take_path, side = "right", collider;
+    static int begin = 0, end = -1, k = 5;
+    cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
+    cmd->add_option("--take", take_path, "Take JSON file")->required();
+    cmd->add_option("--side", side, "Hand: left or right")->capture_default_str();
+    cmd->add_option("--begin", begin, "First frame")->capture_default_str();
+    cmd->add_option("--end", end, "One past the last frame (-1: begin + 60)")->capture_default_str();
+    cmd->add_option("--collider", collider, "Collider name: an interaction query in its frame (default: free)");
+    cmd->add_option("--k", k, "Matches")->capture_default_str();
+    cmd->callback([&]() {
+      auto take = LoadTake(take_path);
+      if (!take.ok()) std::exit(Fail(std::string(take.status().message())));
+      int hand = -1, col = -1;
+      for (size_t h = 0; h < take->hands.size(); ++h) {
+        if (side == SideName(take->hands[h].side)) hand = static_cast<int>(h);
+      }
+      if (hand < 0) std::exit(Fail("no " + side + " hand in " + take_path));
+      for (size_t c = 0; c < take->colliders.size(); ++c) {
+        if (take->colliders[c].name == collider) col = static_cast<int>(c);
+      }
+      if (!collider.empty() && col < 0) std::exit(Fail("no collider '" + collider + "' in " + take_path));
+      const int e = end < 0 ? std::min(take->num_frames(), begin + 60) : end;
+      if (begin < 0 || e <= begin || e > take->num_frames()) std::exit(Fail("frames out of range"));
+      client::Client c(server);
+      pb::DatabaseInfo info;
+      if (grpc::Status s = c.Info(&info); !s.ok()) std::exit(FailRpc(s));
+      pb::QueryNearestSegmentsRequest req;
+      req.set_side(side);
+      req.set_kind(col < 0 ? "free" : take->colliders[col].class_name);
+      req.set_k(k);
+      proto::TrajectoryToProto(SegmentWristTrajectory(*take, hand, col, begin, e, info.feature_up_axis()),
+                               req.add_queries());
+      pb::QueryNearestSegmentsResponse resp;
+      if (grpc::Status s = c.Query(req, &resp); !s.ok()) std::exit(FailRpc(s));
+      for (const pb::SegmentMatch& m : resp.results(0).matches()) {
+        std::printf("segment %6d  distance %.6f  %s [%d, %d)\n", m.segment_id(), m.distance(), m.take().c_str(),
+                    m.frame_begin(), m.frame_end());
+      }
+      std::exit(0);
+    });
+  }
+}
+
+}  // namespace fingersynth::cli
