@@ -9,3 +9,10 @@ target_compile_definitions(core_benchmark PRIVATE FINGERSYNTH_DATA_DIR="${PROJEC
 add_executable(fingersynth-synth-bench synth_bench.cc)
 target_link_libraries(fingersynth-synth-bench PRIVATE fingersynth::synth fingersynth::ingest CLI11::CLI11
                       nlohmann_json::nlohmann_json fingersynth_warnings)
+
+# RPC figures on loopback against a real server (started by the bench itself).
+add_executable(fingersynth-rpc-bench rpc_bench.cc)
+target_link_libraries(fingersynth-rpc-bench PRIVATE fingersynth::client fingersynth::synth CLI11::CLI11
+                      nlohmann_json::nlohmann_json fingersynth_warnings)
+target_compile_definitions(fingersynth-rpc-bench PRIVATE FINGERSYNTH_SERVER_BIN="$<TARGET_FILE:fingersynth-server>")
+add_dependencies(fingersynth-rpc-bench fingersynth-server)

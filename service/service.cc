@@ -143,7 +143,7 @@ grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext*, const
                                                      pb::DatabaseInfo* out) {
   const Clock::time_point t0 = Clock::now();
   grpc::Status s = Info(out);
-  Log("GetDatabaseInfo", 0, s, t0);
+  Log("GetDatabaseInfo", {}, s, t0);
   return s;
 }
 
@@ -186,7 +186,7 @@ grpc::Status FingerSynthesisService::QueryNearestSegments(grpc::ServerContext*,
                                                           pb::QueryNearestSegmentsResponse* out) {
   const Clock::time_point t0 = Clock::now();
   grpc::Status s = Query(*req, out);
-  Log("QueryNearestSegments", 0, s, t0);
+  Log("QueryNearestSegments", {}, s, t0);
   return s;
 }
 
@@ -244,7 +244,7 @@ grpc::Status FingerSynthesisService::Query(const pb::QueryNearestSegmentsRequest
 
 grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb::SynthesizeRequest& req,
                                          const std::function<void(const char*, double)>& progress,
-                                         pb::SynthesizeResponse* out, int* frames) {
+                                         pb::SynthesizeResponse* out, CallStats* stats) {
   if (grpc::Status s = Available(); !s.ok()) return s;
   InFlight slot(&in_flight_, options_.max_in_flight);
   if (!slot.admitted()) {
@@ -264,7 +264,8 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
       for (const pb::Joint& j : c.pose().track().motion().skeleton().joints()) channels += j.channels_size();
     }
   }
-  *frames = num_frames;
+  stats->frames = num_frames;
+  const Clock::time_point t_convert = Clock::now();
   if (num_frames > options_.max_frames) {
     return ToGrpc(absl::ResourceExhaustedError(
         absl::StrCat("take: ", num_frames, " frames, above the server's limit of ", options_.max_frames)));
@@ -297,6 +298,7 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
   }
   auto take = proto::TakeFromProto(t, conv);
   if (!take.ok()) return ToGrpc(take.status());
+  stats->convert_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_convert).count();
   const synth::Synthesizer* engine = engine_.get();
   std::shared_ptr<const synth::Synthesizer> custom;
   if (req.has_options()) {
@@ -317,12 +319,16 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
     engine = custom.get();
   }
   auto cancelled = [context]() { return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now(); };
+  const Clock::time_point t_engine = Clock::now();
   auto result = engine->Run(*take, progress, cancelled);
+  stats->engine_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_engine).count();
+  const Clock::time_point t_response = Clock::now();
   if (!result.ok()) {
     if (result.status().code() == absl::StatusCode::kCancelled) return Stopped(context);
     return ToGrpc(result.status());
   }
   for (const synth::HandSynthesis& h : result->hands) {
+    if (req.skip_tracks()) break;
     pb::FingerTrack* ft = out->add_tracks();
     const TakeHand& th = take->hands[h.take_hand];
     ft->set_side(SideName(th.side));
@@ -345,42 +351,51 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
     pb::OutputMotion* om = out->add_motions();
     om->set_id(take->motions[i].id);
     const Motion::ChannelMatrix& ch = result->motions[i].channels();
-    om->mutable_channels()->Reserve(static_cast<int>(ch.size()));
-    for (Eigen::Index k = 0; k < ch.size(); ++k) om->add_channels(ch.data()[k]);
+    if (!req.skip_channels()) {
+      om->mutable_channels()->Resize(static_cast<int>(ch.size()), 0.0);
+      std::copy(ch.data(), ch.data() + ch.size(), om->mutable_channels()->mutable_data());
+    }
     if (req.return_bvh()) om->set_bvh(FormatBvh(result->motions[i]));
   }
   out->set_report_json(result->ReportJson(*take, *db_));
+  stats->response_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_response).count();
   return grpc::Status::OK;
 }
 
-void FingerSynthesisService::Log(const char* method, int frames, const grpc::Status& s,
+void FingerSynthesisService::Log(const char* method, const CallStats& st, const grpc::Status& s,
                                  Clock::time_point t0) const {
   const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  std::string stages;
+  if (st.frames > 0) {
+    stages = absl::StrCat(" convert_ms=", static_cast<int>(st.convert_ms), " engine_ms=", static_cast<int>(st.engine_ms),
+                          " response_ms=", static_cast<int>(st.response_ms));
+  }
   std::lock_guard<std::mutex> lock(log_mu_);
-  std::fprintf(stderr, "fingersynth-server: method=%s frames=%d status=%s ms=%.1f%s%s\n", method, frames,
-               StatusName(s.error_code()), ms, s.ok() ? "" : " error=", s.ok() ? "" : s.error_message().c_str());
+  std::fprintf(stderr, "fingersynth-server: method=%s frames=%d status=%s ms=%.1f%s%s%s\n", method, st.frames,
+               StatusName(s.error_code()), ms, stages.c_str(), s.ok() ? "" : " error=",
+               s.ok() ? "" : s.error_message().c_str());
 }
 
 grpc::Status FingerSynthesisService::Synthesize(grpc::ServerContext* context, const pb::SynthesizeRequest* req,
                                                 pb::SynthesizeResponse* out) {
   const Clock::time_point t0 = Clock::now();
-  int frames = 0;
-  grpc::Status s = Run(context, *req, {}, out, &frames);
-  Log("Synthesize", frames, s, t0);
+  CallStats stats;
+  grpc::Status s = Run(context, *req, {}, out, &stats);
+  Log("Synthesize", stats, s, t0);
   return s;
 }
 
 grpc::Status FingerSynthesisService::SynthesizeStream(grpc::ServerContext* context, const pb::SynthesizeRequest* req,
                                                       grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer) {
   const Clock::time_point t0 = Clock::now();
-  int frames = 0;
-  grpc::Status s = Stream(context, *req, writer, &frames);
-  Log("SynthesizeStream", frames, s, t0);
+  CallStats stats;
+  grpc::Status s = Stream(context, *req, writer, &stats);
+  Log("SynthesizeStream", stats, s, t0);
   return s;
 }
 
 grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context, const pb::SynthesizeRequest& request,
-                                            grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer, int* frames) {
+                                            grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer, CallStats* stats) {
   const pb::SynthesizeRequest* req = &request;
   pb::SynthesizeResponse response;
   Clock::time_point last = Clock::now() - std::chrono::seconds(1);
@@ -393,7 +408,7 @@ grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context, const 
     msg.mutable_progress()->set_fraction(fraction);
     writer->Write(msg);
   };
-  grpc::Status s = Run(context, *req, progress, &response, frames);
+  grpc::Status s = Run(context, *req, progress, &response, stats);
   if (!s.ok()) return s;
   const std::string data = response.SerializeAsString();
   const size_t chunk = options_.stream_chunk_bytes;

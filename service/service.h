@@ -85,19 +85,24 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
 
  private:
   using Clock = std::chrono::steady_clock;
+  // What the log line of a synthesis call reports besides method, status and total time.
+  struct CallStats {
+    int frames = 0;
+    double convert_ms = 0, engine_ms = 0, response_ms = 0;
+  };
   grpc::Status Available() const;
   grpc::Status Info(v1::DatabaseInfo* out) const;
   grpc::Status Query(const v1::QueryNearestSegmentsRequest& request,
                      v1::QueryNearestSegmentsResponse* out) const;
   grpc::Status Stream(grpc::ServerContext* context, const v1::SynthesizeRequest& request,
-                      grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer, int* frames);
+                      grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer, CallStats* stats);
   // One line per request on stderr: method, frames, status, milliseconds.
-  void Log(const char* method, int frames, const grpc::Status& s, Clock::time_point t0) const;
+  void Log(const char* method, const CallStats& stats, const grpc::Status& s, Clock::time_point t0) const;
   mutable std::mutex log_mu_;
   // Validation, conversion and the run itself, shared by both synthesis calls.
   grpc::Status Run(grpc::ServerContext* context, const v1::SynthesizeRequest& request,
                    const std::function<void(const char*, double)>& progress,
-                   v1::SynthesizeResponse* response, int* frames);
+                   v1::SynthesizeResponse* response, CallStats* stats);
 
   ServiceOptions options_;
   std::atomic<bool> ready_{false};

@@ -18,6 +18,8 @@ Client::Client(const std::string& target, ClientOptions options) : options_(opti
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options_.max_receive_bytes);
   args.SetMaxSendMessageSize(options_.max_send_bytes);
+  // Takes are megabytes: let HTTP/2 flow control open the window wide at once instead of growing it.
+  args.SetInt("grpc.http2.lookahead_bytes", 16 << 20);
   // round_robin over every resolved address, skipping replicas whose health check fails.
   args.SetServiceConfigJSON(
       R"({"loadBalancingConfig": [{"round_robin": {}}], "healthCheckConfig": {"serviceName": ""}})");

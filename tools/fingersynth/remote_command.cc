@@ -50,6 +50,7 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
   if (!take.ok()) return Fail(std::string(take.status().message()));
   pb::SynthesizeRequest request;
   proto::TakeToProto(*take, request.mutable_take());
+  request.set_skip_tracks(true);  // the BVH files are written from the channels
   const pb::SynthesisOptions options = RemoteOptions(flags.options);
   if (options.ByteSizeLong() > 0) *request.mutable_options() = options;
   client::ClientOptions co;
@@ -90,7 +91,6 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
 
 void RegisterRemoteCommands(CLI::App& app) {
   static std::string server;
-  static double deadline_s = 60;
   {
     auto* cmd = app.add_subcommand("health", "Ask a server (grpc.health.v1) whether it is SERVING");
     cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();

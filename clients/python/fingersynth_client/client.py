@@ -169,7 +169,7 @@ def bvh_take_request(take_path, hand_maps):
         spec = json.load(f)
     base = os.path.dirname(os.path.abspath(take_path))
     scale = spec.get("unit_scale", 1.0)
-    req = pb.SynthesizeRequest()
+    req = pb.SynthesizeRequest(skip_tracks=True)
     req.take.name = spec.get("name", os.path.splitext(os.path.basename(take_path))[0])
     bvh = {}
     for m in spec["motions"]:
