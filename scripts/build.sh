@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Configures and builds fingersynth with CMake + Ninja + ccache.
 #   BUILD_DIR (default build), BUILD_TYPE (default RelWithDebInfo), JOBS (default: nproc),
-#   extra CMake arguments are passed through.
+#   BUILD_TARGETS (default: all), extra CMake arguments are passed through.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD_DIR=${BUILD_DIR:-build}
@@ -14,4 +14,5 @@ export CCACHE_MAXSIZE=${CCACHE_MAXSIZE:-5G}
 export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$PWD}
 export CCACHE_NOHASHDIR=${CCACHE_NOHASHDIR:-true}
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE="$BUILD_TYPE" "$@" >/dev/null
-cmake --build "$BUILD_DIR" -j "$JOBS"
+# shellcheck disable=SC2086
+cmake --build "$BUILD_DIR" -j "$JOBS" ${BUILD_TARGETS:+--target $BUILD_TARGETS}

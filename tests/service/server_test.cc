@@ -398,9 +398,42 @@ TEST(Server, OversizedRequestsAreResourceExhausted) {
   EXPECT_EQ(server.Terminate(), 0);
 }
 
+TEST(Server, OverTheInFlightLimitIsResourceExhausted) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--max-in-flight", "1"});
+  client::Client c(server.address());
+  ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(take.ok());
+  const pb::SynthesizeRequest request = RequestFor(*take);
+  // Two calls at once, repeated until they overlapped (bounded): one of an overlapping pair is refused.
+  bool refused = false;
+  for (int round = 0; round < 10 && !refused; ++round) {
+    grpc::Status a, b;
+    std::thread first([&] {
+      pb::SynthesizeResponse r;
+      a = client::Client(server.address()).Synthesize(request, &r);
+    });
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    pb::SynthesizeResponse r;
+    b = c.Synthesize(request, &r);
+    first.join();
+    for (const grpc::Status& s : {a, b}) {
+      if (s.ok()) continue;
+      EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+      EXPECT_NE(s.error_message().find("in flight"), std::string::npos) << s.error_message();
+      refused = true;
+    }
+  }
+  EXPECT_TRUE(refused);
+  EXPECT_EQ(server.Terminate(), 0);
+}
+
 TEST(Server, SigtermDuringACallDrainsItAndExitsZero) {
   ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
-  ServerProcess server(DemoDb());
+  // A grace period longer than the call takes even under ThreadSanitizer (calls still running when
+  // it ends are cancelled: "Cancelling all calls").
+  ServerProcess server(DemoDb(), {"--grace-s", "300"});
   client::Client c(server.address());
   ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
   auto take = LoadTake(DemoTakePath("029_grasp_ball"));
