@@ -6,6 +6,8 @@
 #include <cstring>
 #include <filesystem>
 
+#include <nlohmann/json.hpp>
+
 #include "absl/strings/str_cat.h"
 #include "core/hash.h"
 #include "index/features.h"
@@ -150,7 +152,10 @@ grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext*, const
 grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
   if (grpc::Status s = Available(); !s.ok()) return s;
   const DatabaseContents& c = db_->contents();
-  out->set_name(db_->path());
+  const nlohmann::json manifest = nlohmann::json::parse(c.manifest_json, nullptr, /*allow_exceptions=*/false);
+  out->set_name(manifest.is_object() && manifest.contains("name") && manifest["name"].is_string()
+                    ? manifest["name"].get<std::string>()
+                    : db_->path());
   out->set_path(db_->path());
   out->set_build_id(c.build_id);
   out->set_num_segments(c.num_segments());
@@ -164,7 +169,16 @@ grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
     int segments = 0;
     for (const DbSegment& s : c.segments) segments += s.hand == static_cast<int>(h.side);
     hi->set_num_segments(segments);
-    for (int f = 0; f < kNumFingers; ++f) hi->add_joints_per_finger(h.chain_lengths[f]);
+    int j0 = 0;
+    for (int f = 0; f < kNumFingers; ++f) {
+      hi->add_joints_per_finger(h.chain_lengths[f]);
+      double length = 0;  // base joint → last joint: the rest offsets of joints 1 … n−1
+      for (int j = j0 + 1; j < j0 + h.chain_lengths[f]; ++j) {
+        length += Vec3(h.rest_offsets[3 * j], h.rest_offsets[3 * j + 1], h.rest_offsets[3 * j + 2]).norm();
+      }
+      hi->add_chain_lengths_m(length);
+      j0 += h.chain_lengths[f];
+    }
   }
   for (const DbClass& k : c.classes) {
     out->add_collider_classes(k.name);

@@ -220,6 +220,33 @@ TEST_F(DemoServer, SynthesisOverRpcIsIdenticalToInProcess) {
   EXPECT_TRUE(nlohmann::json::accept(unary.report_json()));
 }
 
+TEST_F(DemoServer, InfoDescribesTheDatabase) {
+  auto db = Database::Open(DemoDb());
+  ASSERT_TRUE(db.ok());
+  const DatabaseContents& c = (*db)->contents();
+  client::Client cl(server_->address());
+  pb::DatabaseInfo info;
+  ASSERT_TRUE(cl.Info(&info).ok());
+  EXPECT_EQ(info.build_id(), c.build_id);
+  EXPECT_EQ(info.num_segments(), c.num_segments());
+  EXPECT_EQ(info.num_takes(), static_cast<int>(c.takes.size()));
+  EXPECT_EQ(info.collider_classes_size(), static_cast<int>(c.classes.size()));
+  EXPECT_EQ(info.feature_samples(), c.features.samples);
+  int segments = 0;
+  for (const pb::HandInfo& h : info.hands()) {
+    segments += h.num_segments();
+    ASSERT_EQ(h.joints_per_finger_size(), kNumFingers);
+    ASSERT_EQ(h.chain_lengths_m_size(), kNumFingers);
+    for (double l : h.chain_lengths_m()) {
+      EXPECT_GT(l, 0.01);  // adult fingers: centimetres, not metres or millimetres
+      EXPECT_LT(l, 0.2);
+    }
+  }
+  EXPECT_EQ(segments, c.num_segments());
+  EXPECT_GT(info.max_receive_bytes(), 4 << 20) << "above gRPC's default 4 MiB";
+  EXPECT_FALSE(info.name().empty());
+}
+
 TEST_F(DemoServer, QueryNearestSegmentsEqualsTheDatabase) {
   auto db = Database::Open(DemoDb());
   ASSERT_TRUE(db.ok());
