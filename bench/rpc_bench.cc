@@ -179,7 +179,7 @@ int main(int argc, char** argv) {
     grpc::Status s = probe.SynthesizeStream(request, &warm);
     if (!s.ok()) return fail("warm-up call: " + s.error_message());
   }
-  std::vector<double> local, remote;
+  std::vector<double> local, remote, within;  // within: (call − the engine's own time in it) / engine
   for (int r = 0; r < repeats; ++r) {  // alternate, so that machine noise hits both alike
     auto t0 = Clock::now();
     auto result = (*engine)->Run(*take);
@@ -196,6 +196,11 @@ int main(int argc, char** argv) {
     auto motions = fs::client::OutputMotions(*plain, resp);
     if (!motions.ok()) return fail(std::string(motions.status().message()));
     remote.push_back(Seconds(t0));
+    // The same call's engine time, from its report: what the RPC adds around the engine, measured
+    // inside one call (immune to this machine's slow phases, which hit both alike).
+    const nlohmann::json report = nlohmann::json::parse(resp.report_json());
+    const double engine_s = report["seconds"]["total"].get<double>();
+    within.push_back(remote.back() / engine_s - 1);
   }
   {
     pb::SynthesizeResponse resp;
@@ -212,12 +217,14 @@ int main(int argc, char** argv) {
   for (size_t i = 0; i < local.size(); ++i) ratios.push_back(remote[i] / local[i]);
   const double paired = Median(ratios);
   const double clip = take->num_frames() * take->frame_time();
+  const double added = Median(within);
   std::printf("synthesize %s (%d frames): in process %.3f s (%.1f× real time), RPC %.3f s (%.1f×): "
-              "overhead %+.1f %% (median of paired ratios %+.1f %%)\n",
+              "overhead %+.1f %% (median of paired ratios %+.1f %%; around the engine within each call %+.1f %%)\n",
               take->name.c_str(), take->num_frames(), l, clip / l, rm, clip / rm, (rm / l - 1) * 100,
-              (paired - 1) * 100);
+              (paired - 1) * 100, added * 100);
   out["synthesize"] = {{"take", take->name}, {"frames", take->num_frames()}, {"in_process_s", l},
-                       {"rpc_s", rm}, {"overhead", rm / l - 1}, {"paired_overhead", paired - 1}, {"runs", repeats}};
+                       {"rpc_s", rm}, {"overhead", rm / l - 1}, {"paired_overhead", paired - 1},
+                       {"overhead_within_call", added}, {"runs", repeats}};
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);

@@ -75,9 +75,9 @@ void MotionToProto(const Motion& motion, const std::string& id, pb::Motion* out)
     for (ChannelType c : j.channels) pj->add_channels(ChannelName(c));
     if (j.end_site) Vec3ToProto(*j.end_site, pj->mutable_end_site());
   }
-  const Motion::ChannelMatrix& ch = motion.channels();
-  out->mutable_channels()->Reserve(static_cast<int>(ch.size()));
-  for (Eigen::Index i = 0; i < ch.size(); ++i) out->add_channels(ch.data()[i]);  // row-major
+  const Motion::ChannelMatrix& ch = motion.channels();  // row-major, as the message
+  out->mutable_channels()->Resize(static_cast<int>(ch.size()), 0.0);
+  std::copy(ch.data(), ch.data() + ch.size(), out->mutable_channels()->mutable_data());
 }
 
 absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& field,
@@ -133,9 +133,11 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
                                                      m.num_frames(), " frames × ", cols, " channels = ", expected));
   }
   Motion::ChannelMatrix ch(m.num_frames(), cols);
+  std::copy(m.channels().begin(), m.channels().end(), ch.data());
+  if (!ch.allFinite()) {
   for (int t = 0; t < m.num_frames(); ++t) {
     for (int c = 0; c < cols; ++c) {
-      const double v = m.channels(static_cast<int>(static_cast<int64_t>(t) * cols + c));
+      const double v = ch(t, c);
       if (!std::isfinite(v)) {
         // Name the joint and channel.
         std::string what = absl::StrCat("channel ", c);
@@ -147,8 +149,8 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
         }
         return Invalid(field + ".channels", absl::StrCat("frame ", t, ", ", what, " is not a finite number"));
       }
-      ch(t, c) = v;
     }
+  }
   }
   return Motion(std::move(skeleton), m.frame_time_s(), std::move(ch));
 }

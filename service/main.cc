@@ -70,6 +70,7 @@ int main(int argc, char** argv) {
   builder.SetMaxSendMessageSize(INT_MAX);
   // Takes are megabytes: let HTTP/2 flow control open the window wide at once instead of growing it.
   builder.AddChannelArgument("grpc.http2.lookahead_bytes", 16 << 20);
+  builder.AddChannelArgument("grpc.http2.max_frame_size", 4 << 20);
   const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, n);
   // gRPC's sync server refuses calls ("Server Threadpool Exhausted") beyond its thread budget: make

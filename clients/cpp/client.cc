@@ -20,6 +20,7 @@ Client::Client(const std::string& target, ClientOptions options) : options_(opti
   args.SetMaxSendMessageSize(options_.max_send_bytes);
   // Takes are megabytes: let HTTP/2 flow control open the window wide at once instead of growing it.
   args.SetInt("grpc.http2.lookahead_bytes", 16 << 20);
+  args.SetInt("grpc.http2.max_frame_size", 4 << 20);
   // round_robin over every resolved address, skipping replicas whose health check fails.
   args.SetServiceConfigJSON(
       R"({"loadBalancingConfig": [{"round_robin": {}}], "healthCheckConfig": {"serviceName": ""}})");
