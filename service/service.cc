@@ -16,15 +16,6 @@ namespace fingersynth::service {
 namespace pb = ::fingersynth::v1;
 namespace {
 
-const char* StatusName(grpc::StatusCode c) {
-  static const char* const kNames[] = {"OK", "CANCELLED", "UNKNOWN", "INVALID_ARGUMENT", "DEADLINE_EXCEEDED",
-                                       "NOT_FOUND", "ALREADY_EXISTS", "PERMISSION_DENIED", "RESOURCE_EXHAUSTED",
-                                       "FAILED_PRECONDITION", "ABORTED", "OUT_OF_RANGE", "UNIMPLEMENTED",
-                                       "INTERNAL", "UNAVAILABLE", "DATA_LOSS", "UNAUTHENTICATED"};
-  const int i = static_cast<int>(c);
-  return i >= 0 && i < 17 ? kNames[i] : "UNKNOWN";
-}
-
 // Counts a call against the in-flight limit for its lifetime.
 class InFlight {
  public:
@@ -120,10 +111,9 @@ size_t MeshContentCache::size() const {
 }
 
 FingerSynthesisService::FingerSynthesisService(ServiceOptions options) : options_(std::move(options)) {
-  GeometryOptions geometry;
-  geometry.distance_grid = true;
-  geometry.grid.cell_m = options_.grid_cell_m;
-  meshes_ = std::make_unique<MeshContentCache>(geometry, options_.mesh_cache_entries);
+  geometry_.distance_grid = true;
+  geometry_.grid.cell_m = options_.grid_cell_m;
+  meshes_ = std::make_unique<MeshContentCache>(geometry_, options_.mesh_cache_entries);
   catalog_ = std::make_unique<MeshCache>();
 }
 
@@ -302,10 +292,8 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
     conv.catalog = [this](const std::string& cls) -> absl::StatusOr<std::shared_ptr<const MeshGeometry>> {
       for (const DbClass& k : db_->contents().classes) {
         if (k.name != cls) continue;
-        GeometryOptions geometry;
-        geometry.distance_grid = true;
-        geometry.grid.cell_m = options_.grid_cell_m;
-        return catalog_->Get((std::filesystem::path(options_.catalog_root) / k.mesh).string(), MeshLoadOptions{}, geometry);
+        return catalog_->Get((std::filesystem::path(options_.catalog_root) / k.mesh).string(), MeshLoadOptions{},
+                             geometry_);
       }
       return absl::NotFoundError("no class '" + cls + "' in the database's catalog");
     };
@@ -386,7 +374,7 @@ void FingerSynthesisService::Log(const char* method, const CallStats& st, const 
   }
   std::lock_guard<std::mutex> lock(log_mu_);
   std::fprintf(stderr, "fingersynth-server: method=%s frames=%d status=%s ms=%.1f%s%s%s\n", method, st.frames,
-               StatusName(s.error_code()), ms, stages.c_str(), s.ok() ? "" : " error=",
+               absl::StatusCodeToString(static_cast<absl::StatusCode>(s.error_code())).c_str(), ms, stages.c_str(), s.ok() ? "" : " error=",
                s.ok() ? "" : s.error_message().c_str());
 }
 

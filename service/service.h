@@ -105,6 +105,7 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
                    v1::SynthesizeResponse* response, CallStats* stats);
 
   ServiceOptions options_;
+  GeometryOptions geometry_;  // of request and catalog meshes: distance grid at grid_cell_m
   std::atomic<bool> ready_{false};
   std::atomic<bool> draining_{false};
   std::atomic<int> in_flight_{0};
