@@ -8,7 +8,8 @@
 // 2. Synthesize: the take in process (Synthesizer::Run, meshes loaded once as the server caches
 //    them) and over RPC (unary Synthesize, warm server; the client's conversions included), median of
 //    --repeats each, alternating; the RPC overhead is their ratio − 1.
-// Every loop is bounded by its counts; the server is stopped with SIGTERM at the end.
+// Every loop is bounded by its counts; the server is stopped with SIGTERM at the end. --server-arg
+// passes flags to the server (e.g. its allocator settings, to measure them against glibc's defaults).
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -48,7 +49,12 @@ double Percentile(std::vector<double> v, double p) {
 double Median(std::vector<double> v) { return Percentile(std::move(v), 0.5); }
 
 // Starts the server; returns its pid and port (0 on failure).
-pid_t StartServer(const std::string& bin, const std::string& db, int* port) {
+pid_t StartServer(const std::string& bin, const std::string& db, const std::vector<std::string>& extra, int* port) {
+  std::vector<std::string> args = {bin, "--db", db, "--listen", "127.0.0.1:0"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
   int out[2];
   if (pipe(out) != 0) return -1;
   const pid_t pid = fork();
@@ -57,7 +63,7 @@ pid_t StartServer(const std::string& bin, const std::string& db, int* port) {
     close(out[0]);
     const int null = open("/dev/null", O_WRONLY);  // the server's per-request log
     dup2(null, 2);
-    execl(bin.c_str(), bin.c_str(), "--db", db.c_str(), "--listen", "127.0.0.1:0", static_cast<char*>(nullptr));
+    execv(bin.c_str(), argv.data());
     _exit(127);
   }
   close(out[1]);
@@ -88,6 +94,9 @@ int main(int argc, char** argv) {
   app.add_option("--queries", queries, "QueryNearestSegments calls per client count")->check(CLI::Range(10, 1000000));
   app.add_option("--repeats", repeats, "Synthesis runs each way (median)")->check(CLI::Range(1, 50));
   app.add_option("--server-bin", server_bin, "fingersynth-server binary");
+  std::vector<std::string> server_args;
+  app.add_option("--server-arg", server_args, "Extra server flag (repeat), e.g. --server-arg=--malloc-arenas=0")
+      ->allow_extra_args(false);
   app.add_option("--json", json_out, "Also write the figures here");
   CLI11_PARSE(app, argc, argv);
   auto fail = [](const std::string& what) {
@@ -103,7 +112,7 @@ int main(int argc, char** argv) {
   auto take = fs::LoadTake(take_path, load);
   if (!take.ok()) return fail(std::string(take.status().message()));
   int port = 0;
-  const pid_t pid = StartServer(server_bin, db_path, &port);
+  const pid_t pid = StartServer(server_bin, db_path, server_args, &port);
   if (pid <= 0 || port == 0) return fail("cannot start " + server_bin);
   const std::string addr = "127.0.0.1:" + std::to_string(port);
   fs::client::Client probe(addr);
@@ -179,7 +188,7 @@ int main(int argc, char** argv) {
     grpc::Status s = probe.SynthesizeStream(request, &warm);
     if (!s.ok()) return fail("warm-up call: " + s.error_message());
   }
-  std::vector<double> local, remote, within;  // within: (call − the engine's own time in it) / engine
+  std::vector<double> local, remote, within, server_engine;  // within: call / the engine's own time in it − 1
   for (int r = 0; r < repeats; ++r) {  // alternate, so that machine noise hits both alike
     auto t0 = Clock::now();
     auto result = (*engine)->Run(*take);
@@ -201,6 +210,7 @@ int main(int argc, char** argv) {
     const nlohmann::json report = nlohmann::json::parse(resp.report_json());
     const double engine_s = report["seconds"]["total"].get<double>();
     within.push_back(remote.back() / engine_s - 1);
+    server_engine.push_back(engine_s);
   }
   {
     pb::SynthesizeResponse resp;
@@ -218,13 +228,18 @@ int main(int argc, char** argv) {
   const double paired = Median(ratios);
   const double clip = take->num_frames() * take->frame_time();
   const double added = Median(within);
+  // This VM has slow phases (every stage ~30 % slower for seconds at a time) that hit single runs:
+  // the fastest run of each kind is the one they spared.
+  const double best = *std::min_element(remote.begin(), remote.end()) / *std::min_element(local.begin(), local.end());
   std::printf("synthesize %s (%d frames): in process %.3f s (%.1f× real time), RPC %.3f s (%.1f×): "
-              "overhead %+.1f %% (median of paired ratios %+.1f %%; around the engine within each call %+.1f %%)\n",
+              "overhead %+.1f %% (median of paired ratios %+.1f %%; best of each %+.1f %%; around the engine within each "
+              "call %+.1f %%)\n",
               take->name.c_str(), take->num_frames(), l, clip / l, rm, clip / rm, (rm / l - 1) * 100,
-              (paired - 1) * 100, added * 100);
+              (paired - 1) * 100, (best - 1) * 100, added * 100);
   out["synthesize"] = {{"take", take->name}, {"frames", take->num_frames()}, {"in_process_s", l},
-                       {"rpc_s", rm}, {"overhead", rm / l - 1}, {"paired_overhead", paired - 1},
-                       {"overhead_within_call", added}, {"runs", repeats}};
+                       {"rpc_s", rm}, {"overhead", rm / l - 1}, {"paired_overhead", paired - 1}, {"best_overhead", best - 1},
+                       {"overhead_within_call", added}, {"runs", repeats},
+                       {"per_run", {{"in_process_s", local}, {"rpc_s", remote}, {"server_engine_s", server_engine}}}};
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);

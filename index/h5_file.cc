@@ -1,6 +1,7 @@
 #include "index/h5_file.h"
 
 #include <hdf5.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -536,15 +537,21 @@ H5Reader& H5Reader::operator=(H5Reader&&) noexcept = default;
 H5Reader::~H5Reader() = default;
 
 absl::StatusOr<H5Reader> H5Reader::Open(const std::string& path) {
-  Hdf5Lock lock;
-  auto impl = std::make_unique<Impl>();
-  impl->path = path;
-  // H5Fis_accessible distinguishes "missing" from "not HDF5"; errors in it are ignored.
+  // Opened first by hand (outside the HDF5 lock: opening a named pipe waits for its writer) to tell
+  // "missing" and "not a file HDF5 can seek in" from "not HDF5".
   FILE* f = std::fopen(path.c_str(), "rb");
   if (f == nullptr) {
     return absl::NotFoundError(absl::StrCat(path, ": cannot open: ", std::strerror(errno)));
   }
+  struct stat st {};
+  const bool regular = fstat(fileno(f), &st) == 0 && S_ISREG(st.st_mode);
   std::fclose(f);
+  if (!regular) {
+    return absl::InvalidArgumentError(absl::StrCat(path, ": not a regular file (an HDF5 file must be seekable)"));
+  }
+  Hdf5Lock lock;
+  auto impl = std::make_unique<Impl>();
+  impl->path = path;
   Hid fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
   if (!fapl.ok() || H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) < 0) {
     return Hdf5Error(absl::StatusCode::kInternal, path, "", "cannot set file access properties");

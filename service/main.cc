@@ -20,6 +20,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/file_io.h"
+#include "service/allocator.h"
 #include "service/service.h"
 
 namespace fs = fingersynth;
@@ -46,10 +47,21 @@ int main(int argc, char** argv) {
   app.add_option("--catalog-root", o.catalog_root,
                  "Folder the database's class meshes are named relative to (enables catalog_class)");
   app.add_option("--grace-s", grace_s, "Drain time for in-flight calls on SIGTERM")->capture_default_str();
+  fs::service::AllocatorOptions memory;
+  app.add_option("--malloc-arenas", memory.arenas, "malloc arenas for all threads (0 = glibc default)")
+      ->capture_default_str();
+  app.add_option("--retain-mib", memory.retain_mib,
+                 "Freed memory kept for the next call instead of returned to the kernel (MiB; 0 = glibc default)")
+      ->capture_default_str();
+  app.add_option("--mmap-threshold-mib", memory.mmap_threshold_mib,
+                 "Allocations above this are fresh mmaps (MiB, at most 32; 0 = glibc default)")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
-  if (absl::Status s = o.Validate(); !s.ok()) {
-    std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());
-    return 2;
+  for (const absl::Status& s : {o.Validate(), fs::service::ConfigureAllocator(memory)}) {
+    if (!s.ok()) {
+      std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());
+      return 2;
+    }
   }
 
   // Signals are taken by a dedicated thread (sigwait): block them before gRPC starts its threads.
@@ -119,9 +131,9 @@ int main(int argc, char** argv) {
   }
   if (!stop.load()) {
     health->SetServingStatus(true);
-    std::fprintf(stderr, "fingersynth-server: %s loaded in %.2f s; SERVING on %s:%d\n", db_path.c_str(),
+    std::fprintf(stderr, "fingersynth-server: %s loaded in %.2f s; SERVING on %s:%d (%s)\n", db_path.c_str(),
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), host.c_str(),
-                 port);
+                 port, memory.Describe().c_str());
   }
   server->Wait();
   waiter.join();

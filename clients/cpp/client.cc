@@ -22,8 +22,10 @@ Client::Client(const std::string& target, ClientOptions options) : options_(opti
   args.SetInt("grpc.http2.lookahead_bytes", 16 << 20);
   args.SetInt("grpc.http2.max_frame_size", 4 << 20);
   // round_robin over every resolved address, skipping replicas whose health check fails.
-  args.SetServiceConfigJSON(
-      R"({"loadBalancingConfig": [{"round_robin": {}}], "healthCheckConfig": {"serviceName": ""}})");
+  if (options_.health_checked) {
+    args.SetServiceConfigJSON(
+        R"({"loadBalancingConfig": [{"round_robin": {}}], "healthCheckConfig": {"serviceName": ""}})");
+  }
   channel_ = grpc::CreateCustomChannel(ChannelTarget(target), grpc::InsecureChannelCredentials(), args);
   stub_ = pb::FingerSynthesis::NewStub(channel_);
 }

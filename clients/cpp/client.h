@@ -27,6 +27,10 @@ struct ClientOptions {
   // Largest response accepted (bytes); synthesis of a long take returns every channel.
   int max_receive_bytes = 1 << 30;
   int max_send_bytes = 1 << 30;
+  // round_robin with client-side health checking (above). false: one plain connection that sends
+  // every call whatever the server's health says, to see what a loading or draining server answers
+  // itself (`fingersynth health`, tests).
+  bool health_checked = true;
 };
 
 // The channel target gRPC is given for `target` (see above): "ipv4:a,b" for an address list.

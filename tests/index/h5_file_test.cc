@@ -175,6 +175,18 @@ TEST_F(H5FileTest, AttributesGroupsAndListing) {
             absl::StatusCode::kNotFound);
 }
 
+TEST_F(H5FileTest, ReaderRefusesWhatIsNotARegularFile) {
+  // A directory (and a named pipe, which the service test uses): refused up front, naming the path,
+  // instead of handed to HDF5 (which would try to seek in it or open it again).
+  const std::string dir = Path("a_directory.h5");
+  fs::create_directories(dir);
+  const auto s = H5Reader::Open(dir).status();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+  EXPECT_NE(s.message().find(dir), std::string::npos) << s;
+  EXPECT_NE(s.message().find("not a regular file"), std::string::npos) << s;
+  EXPECT_EQ(H5Reader::Open(Path("missing.h5")).status().code(), absl::StatusCode::kNotFound);
+}
+
 TEST_F(H5FileTest, WriterErrorsNameThePath) {
   const std::string path = Path("w.h5");
   auto w = H5Writer::Create(path);

@@ -2,6 +2,7 @@
 // The demo database comes from the ctest fixture (FINGERSYNTH_DEMO_DB); the ManipNet database is
 // built here from ../shared/data by fingersynth-ingest (fails under CI=true when the data is missing).
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -95,6 +96,10 @@ class ServerProcess {
   // SIGTERM, then the exit status (or -1 when it did not exit within the timeout).
   int Terminate(double timeout_s = 30) {
     kill(pid_, SIGTERM);
+    return Wait(timeout_s);
+  }
+  // The exit status once it exits by itself (or -1 after the timeout).
+  int Wait(double timeout_s) {
     const auto end = std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(timeout_s * 1e6));
     while (std::chrono::steady_clock::now() < end) {
       int status = 0;
@@ -405,6 +410,49 @@ TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
         << s.error_message();
   }
   EXPECT_TRUE(c.Health().ok());
+}
+
+TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(take.ok());
+  // The database path is a FIFO: the server binds, then its loader blocks opening the file until
+  // this test writes to it — a server that is listening but not ready, for as long as the test needs.
+  const std::string fifo = TempDir("fifo") + "/db.h5";
+  fsys::remove(fifo);
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  ServerProcess server(fifo);
+  ASSERT_GT(server.port(), 0) << server.Log();
+  // An unchecked channel: the calls reach the server, which answers them itself.
+  client::Client c(server.address(), {.health_checked = false});
+  std::string health;
+  EXPECT_EQ(c.Health(&health).error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_EQ(health, "NOT_SERVING");
+  pb::DatabaseInfo info;
+  grpc::Status s = c.Info(&info);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE) << s.error_message();
+  EXPECT_NE(s.error_message().find("still loading"), std::string::npos) << s.error_message();
+  pb::SynthesizeResponse r;
+  s = c.Synthesize(RequestFor(Trim(*take, 10)), &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE) << s.error_message();
+  pb::QueryNearestSegmentsRequest q;
+  q.set_side("right");
+  q.set_kind("free");
+  pb::QueryNearestSegmentsResponse qr;
+  s = c.Query(q, &qr);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE) << s.error_message();
+  // A health-checked channel sends nothing to a server that is not SERVING.
+  EXPECT_FALSE(client::Client(server.address()).WaitUntilServing(0.5));
+  // Release the loader with bytes that are not a database: the server exits 1 naming the file.
+  {
+    const int fd = open(fifo.c_str(), O_WRONLY);
+    ASSERT_GE(fd, 0);
+    const std::string junk = "not an HDF5 file\n";
+    EXPECT_EQ(write(fd, junk.data(), junk.size()), static_cast<ssize_t>(junk.size()));
+    close(fd);
+  }
+  EXPECT_EQ(server.Wait(60), 1) << server.Log();
+  EXPECT_NE(server.Log().find(fifo), std::string::npos) << server.Log();
 }
 
 TEST(Server, OversizedRequestsAreResourceExhausted) {

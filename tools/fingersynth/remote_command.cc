@@ -95,7 +95,8 @@ void RegisterRemoteCommands(CLI::App& app) {
     auto* cmd = app.add_subcommand("health", "Ask a server (grpc.health.v1) whether it is SERVING");
     cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
     cmd->callback([&]() {
-      client::Client c(server);
+      // Unchecked: a loading or draining server's own NOT_SERVING, not the channel's refusal.
+      client::Client c(server, {.health_checked = false});
       std::string status = "UNREACHABLE";
       const grpc::Status s = c.Health(&status);
       std::printf("%s: %s\n", server.c_str(), s.ok() ? "SERVING" : (status == "UNREACHABLE" ? s.error_message().c_str() : status.c_str()));
