@@ -8,8 +8,12 @@ std::vector<Method> StandardMethods(const SynthesisOptions& full) {
   Method no_correction{"no_correction", false, full};
   no_correction.options.final_correction = false;
   m.push_back(no_correction);
+  Method no_graph{"no_graph", false, full};
+  no_graph.options.use_motion_graph = false;
+  m.push_back(no_graph);
   Method nearest{"nearest", false, full};
   nearest.options.use_motion_graph = false;
+  nearest.options.average_candidates = 1;
   m.push_back(nearest);
   Method jhs{"jhs12", false, full};
   jhs.options.interaction_segmentation = false;

@@ -4,7 +4,11 @@
 // Methods (StandardMethods):
 // - "full":          the whole pipeline (SynthesisOptions as given);
 // - "no_correction": the full method without step 7's collision correction (smoother kept);
-// - "nearest":       each input segment takes its cheapest candidate (no transition costs, no graph);
+// - "no_graph":      the full method without the motion graph (an ablation, not a DESIGN.md
+//                    baseline): each input segment averages its cheapest candidates by segment cost;
+// - "nearest":       the nearest single segment (DESIGN.md): each input segment takes its cheapest
+//                    candidate alone — no transition costs, no graph, no averaging — then the same
+//                    blending and final correction as the full method;
 // - "jhs12":         Jörg, Hodgins & Safonova 2012 without interaction terms: input segmented by
 //                    wrist speed only, free-segment (heading-frame) candidates, w_c = 0, captured
 //                    rotations, no collision correction;

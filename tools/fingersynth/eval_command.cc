@@ -60,6 +60,7 @@ const char* Colour(const std::string& method) {
   if (method == "full") return "#1f77b4";
   if (method == "no_correction") return "#17becf";
   if (method == "nearest") return "#ff7f0e";
+  if (method == "no_graph") return "#bcbd22";
   if (method == "jhs12") return "#2ca02c";
   if (method == "mean_pose") return "#7f7f7f";
   return "#9467bd";
@@ -206,7 +207,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
       md += absl::StrCat("- [", ok ? "x" : " ", "] ", what, ": ", detail, "\n");
     };
     for (const auto& [method, s] : overall) {
-      if (method == "full" || method == "no_correction") continue;
+      // The ablations are reported below, not checked: they are parts of the method, not baselines.
+      if (method == "full" || method == "no_correction" || method == "no_graph") continue;
       std::snprintf(b, sizeof b, "%.3f° vs %.3f°", full->angle_error_deg, s.angle_error_deg);
       check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg, b);
     }
@@ -220,6 +222,13 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
     check("output max penetration ≤ 1 mm on every frame", full->penetration_max_mm <= 1.0 + 1e-9, b);
     std::snprintf(b, sizeof b, "%.2f×", full->jerk_ratio);
     check("jerk ≤ 1.5× the capture's", full->jerk_ratio <= 1.5, b);
+    for (const auto& [method, s] : overall) {
+      if (method != "no_graph") continue;
+      std::snprintf(b, sizeof b, "%.3f° with the graph vs %.3f° without (%+.3f°)", full->angle_error_deg,
+                    s.angle_error_deg, full->angle_error_deg - s.angle_error_deg);
+      md += absl::StrCat("- ablation (reported, not a check): the motion graph: ", b, "\n");
+      j["ablations"]["motion_graph_deg"] = full->angle_error_deg - s.angle_error_deg;
+    }
   }
   j["checks"] = checks;
   md += "\n## Per take (full method)\n\n| take | frames | angle error (°) | fingertip (mm) | max penetration (mm) | "
@@ -258,7 +267,7 @@ absl::Status RunEval(EvalFlags flags) {
   }
   if (methods.size() < std::max<size_t>(1, flags.methods.size())) {
     return absl::InvalidArgumentError(
-        "eval --methods: known methods are full, no_correction, nearest, jhs12, mean_pose");
+        "eval --methods: known methods are full, no_correction, no_graph, nearest, jhs12, mean_pose");
   }
   MeshCache cache;
   TakeLoadOptions load;
@@ -356,7 +365,7 @@ void RegisterEvalCommands(CLI::App& app) {
   cmd->add_option("--contact-mm", flags.contact_mm, "Fingertip contact distance (mm)")
       ->capture_default_str();
   cmd->add_option("--methods", flags.methods,
-                  "Methods to run (default all): full, no_correction, nearest, jhs12, mean_pose")
+                  "Methods to run (default all): full, no_correction, no_graph, nearest, jhs12, mean_pose")
       ->delimiter(',');
   AddSynthesisOptions(cmd, &flags.synth);
   cmd->callback([&]() {
