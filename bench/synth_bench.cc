@@ -119,17 +119,28 @@ int main(int argc, char** argv) {
       runs.push_back(result->times);
     }
     const fs::synth::SynthesisTimes m = Median(runs);
+    // This VM has slow phases (every stage ~30 % slower for seconds at a time): the fastest run is
+    // the one they spared, printed beside the median.
+    const fs::synth::SynthesisTimes fastest =
+        *std::min_element(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.total < b.total; });
     const char* name = grid ? "grid" : "exact";
     std::printf(
         "%-5s  load+geometry %.3f s | synthesis %.3f s = %.1f× real time for %d frames (%.1f s) | "
         "segment %.3f search %.3f cost %.3f graph %.3f combine %.3f correct %.3f smooth %.3f "
-        "write %.3f\n",
+        "write %.3f | fastest of %zu runs %.3f s = %.1f×\n",
         name, load_s, m.total, clip / m.total, take->num_frames(), clip, m.segment, m.search,
-        m.cost, m.graph, m.combine, m.correct, m.smooth, m.write);
+        m.cost, m.graph, m.combine, m.correct, m.smooth, m.write, runs.size(), fastest.total, clip / fastest.total);
     out[name] = {{"load_and_geometry_s", load_s},
                  {"runs", runs.size()},
                  {"median", fs::synth::SynthesisTimesJson(m)},
+                 {"fastest", fs::synth::SynthesisTimesJson(fastest)},
                  {"realtime_factor", clip / m.total},
+                 {"realtime_factor_fastest", clip / fastest.total},
+                 {"run_totals_s", [&] {
+                    std::vector<double> t;
+                    for (const auto& r : runs) t.push_back(r.total);
+                    return t;
+                  }()},
                  {"frames", take->num_frames()},
                  {"clip_s", clip}};
   }
