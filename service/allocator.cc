@@ -12,7 +12,9 @@ constexpr int kMaxMmapThresholdMib = 32;    // glibc's HEAP_MAX_SIZE / 2 on 64-b
 }  // namespace
 
 absl::Status AllocatorOptions::Validate() const {
-  if (arenas < 0 || arenas > 1024) return absl::InvalidArgumentError(absl::StrCat("malloc arenas must be in [0, 1024], got ", arenas));
+  if (arenas < 0 || arenas > 1024) {
+    return absl::InvalidArgumentError(absl::StrCat("malloc arenas must be in [0, 1024], got ", arenas));
+  }
   if (retain_mib < 0 || retain_mib > kMaxRetainMib) {
     return absl::InvalidArgumentError(absl::StrCat("retained memory must be in [0, ", kMaxRetainMib, "] MiB, got ", retain_mib));
   }

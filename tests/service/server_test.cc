@@ -455,6 +455,14 @@ TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
   EXPECT_NE(server.Log().find(fifo), std::string::npos) << server.Log();
 }
 
+TEST(Server, InvalidAllocatorSettingsAreRefusedAtStartUp) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--mmap-threshold-mib", "64"});  // glibc's maximum is 32
+  EXPECT_EQ(server.port(), 0);
+  EXPECT_EQ(server.Wait(30), 2) << server.Log();
+  EXPECT_NE(server.Log().find("mmap threshold must be in [0, 32] MiB, got 64"), std::string::npos) << server.Log();
+}
+
 TEST(Server, OversizedRequestsAreResourceExhausted) {
   ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
   ServerProcess server(DemoDb(), {"--max-frames", "100", "--max-work", "150"});
