@@ -1,6 +1,7 @@
 // Core benchmarks, each against a baseline measured in the same run (these machines are noisy):
 // - signed distance through the AABB tree vs. a brute-force scan of every triangle;
-// - capsule penetration (what correction and segmentation call) vs. one point query;
+// - capsule penetration (what correction and segmentation call) vs. one point query, and the same
+//   against an analytic sphere (core/analytic_geometry.h) vs. its 20k-triangle mesh;
 // - FABRIK finger IK solve;
 // - BVH parsing vs. merely reading the file's bytes;
 // - correcting one hand pose against the ManipNet cup.
@@ -10,6 +11,7 @@
 #include <filesystem>
 #include <random>
 
+#include "core/analytic_geometry.h"
 #include "core/bvh.h"
 #include "core/correction.h"
 #include "core/file_io.h"
@@ -113,6 +115,29 @@ void BM_CapsuleNearSurface(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_CapsuleNearSurface);
+
+// Capsules 5 mm off a 5 cm sphere, queried through the ColliderGeometry interface as correction
+// does: the analytic sphere (arg 0) vs. a 20k-triangle icosphere mesh of it (arg 1).
+void BM_CapsuleSphere(benchmark::State& state) {
+  static const std::shared_ptr<const ColliderGeometry> analytic = *SphereGeometry::Build(0.05);
+  static const std::shared_ptr<const ColliderGeometry> mesh =
+      *MeshGeometry::Build(*democap::Sphere(0.05, 5));
+  const ColliderGeometry& g = state.range(0) == 0 ? *analytic : *mesh;
+  std::mt19937 rng(2);
+  std::normal_distribution<double> n(0, 1);
+  std::vector<std::pair<Vec3, Vec3>> caps;
+  for (int k = 0; k < 1024; ++k) {
+    const Vec3 dir = Vec3(n(rng), n(rng), n(rng)).normalized();
+    const Vec3 a = dir * 0.055;
+    caps.push_back({a, a + dir.unitOrthogonal() * 0.03});
+  }
+  size_t i = 0;
+  for (auto _ : state) {
+    const auto& c = caps[i++ % caps.size()];
+    benchmark::DoNotOptimize(g.Capsule(c.first, c.second, 0.008).depth);
+  }
+}
+BENCHMARK(BM_CapsuleSphere)->Arg(0)->Arg(1);
 
 void BM_FingerIk(benchmark::State& state) {
   static const democap::DemoRig rig = democap::MakeDemoRig();

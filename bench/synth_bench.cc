@@ -8,8 +8,15 @@
 // a server keeps them in its mesh cache), then synthesis runs --repeats times on one thread; the
 // median run is reported. Baseline in the same run: the same synthesis with exact geometry queries
 // only (no distance grid), so the grid's effect is a ratio on the same machine at the same time.
+//
+// Allocations: this binary counts every operator new (count and bytes). The grid runs reuse one
+// synth::Workspace (as the server's workers do); one more run with a fresh workspace and its
+// allocation count are printed beside them, so the workspace's effect is measured in the same run.
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <atomic>
+#include <cstdlib>
+#include <new>
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -18,10 +25,51 @@
 #include "ingest/build.h"
 #include "ingest/manifest.h"
 #include "synth/synthesize.h"
+#include "synth/workspace.h"
 
 namespace fs = fingersynth;
 
 namespace {
+
+std::atomic<long> g_allocations{0};
+std::atomic<long> g_allocated_bytes{0};
+
+}  // namespace
+
+// Counting global allocator (this benchmark binary only). Every operator new here is malloc-based,
+// so every operator delete frees with free() (GCC cannot see the pairing across the replacement).
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+void* operator new(std::size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  g_allocated_bytes.fetch_add(static_cast<long>(n), std::memory_order_relaxed);
+  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void* operator new(std::size_t n, std::align_val_t a) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  g_allocated_bytes.fetch_add(static_cast<long>(n), std::memory_order_relaxed);
+  const std::size_t align = static_cast<std::size_t>(a);
+  if (void* p = std::aligned_alloc(align, (n + align - 1) / align * align)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n, std::align_val_t a) { return operator new(n, a); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+
+namespace {
+
+struct AllocCount {
+  long calls = 0, bytes = 0;
+  static AllocCount Now() { return {g_allocations.load(), g_allocated_bytes.load()}; }
+  AllocCount Since(const AllocCount& a) const { return {calls - a.calls, bytes - a.bytes}; }
+};
 
 using Clock = std::chrono::steady_clock;
 double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
@@ -113,10 +161,26 @@ int main(int argc, char** argv) {
     const double load_s = Seconds(t0);
     clip = take->num_frames() * take->frame_time();
     std::vector<fs::synth::SynthesisTimes> runs;
+    fs::synth::Workspace workspace;  // reused by every run, as a server worker reuses its own
+    AllocCount reused;
     for (int r = 0; r < (grid ? repeats : std::max(1, repeats / 2)); ++r) {
-      auto result = (*engine)->Run(*take);
+      const AllocCount before = AllocCount::Now();
+      auto result = (*engine)->Run(*take, fs::synth::RunControl{}, &workspace);
       if (!result.ok()) return Fail(result.status());
+      if (r > 0 || repeats == 1) reused = AllocCount::Now().Since(before);  // warm workspace
       runs.push_back(result->times);
+    }
+    if (grid) {
+      // One run on a fresh workspace: its allocations (and time) against the reused one's.
+      const AllocCount before = AllocCount::Now();
+      auto fresh_result = (*engine)->Run(*take);
+      if (!fresh_result.ok()) return Fail(fresh_result.status());
+      const AllocCount fresh = AllocCount::Now().Since(before);
+      std::printf("allocations per call: reused workspace %ld (%.1f MB), fresh workspace %ld (%.1f MB)\n",
+                  reused.calls, reused.bytes / 1e6, fresh.calls, fresh.bytes / 1e6);
+      out["allocations"] = {{"reused_workspace", reused.calls}, {"reused_workspace_bytes", reused.bytes},
+                            {"fresh_workspace", fresh.calls}, {"fresh_workspace_bytes", fresh.bytes},
+                            {"fresh_workspace_total_s", fresh_result->times.total}};
     }
     const fs::synth::SynthesisTimes m = Median(runs);
     // This VM has slow phases (every stage ~30 % slower for seconds at a time): the fastest run is

@@ -1,13 +1,15 @@
 // Colliders: the geometry a hand can touch, with its class and where it is at every frame.
 //
 // A collider has a class ("cup", "head", "table", …: what the database's corrected variants are
-// indexed by), a mesh (shared, immutable MeshGeometry in the mesh's own frame) and a pose source:
+// indexed by), a shape (shared, immutable ColliderGeometry in the shape's own frame: a mesh, or an
+// analytic sphere, capsule or half-space, core/analytic_geometry.h) and a pose source:
 // - static:  world = offset;
 // - joint:   world = world(joint of one of the take's motions) · offset   (a head, the torso, the
-// other hand);
+//            other hand);
 // - track:   world = root transform of a root-only BVH at the frame · offset   (ManipNet's object
-// tracks). Meshes are loaded through a MeshCache so that takes sharing a mesh share one search
-// tree.
+//            tracks).
+// Meshes are loaded through a MeshCache so that takes sharing a mesh share one search tree; the
+// cache is thread-safe.
 #pragma once
 
 #include <map>
@@ -16,6 +18,7 @@
 #include <string>
 #include <tuple>
 
+#include "core/collider_geometry.h"
 #include "core/geometry.h"
 #include "core/motion.h"
 
@@ -35,8 +38,8 @@ struct ColliderPoseSource {
 struct Collider {
   std::string name;        // unique within a take
   std::string class_name;  // collider class
-  std::string mesh_path;   // where the mesh came from ("" for generated meshes)
-  std::shared_ptr<const MeshGeometry> geometry;
+  std::string mesh_path;   // where the mesh came from ("" for generated meshes and shapes)
+  std::shared_ptr<const ColliderGeometry> geometry;
   ColliderPoseSource pose;
 };
 

@@ -22,7 +22,7 @@
 #include <span>
 #include <vector>
 
-#include "core/geometry.h"
+#include "core/collider_geometry.h"
 #include "core/hand_model.h"
 #include "core/ik.h"
 #include "core/take.h"
@@ -58,10 +58,10 @@ struct CorrectionOptions {
 
 // A collider placed in the world at the frame being corrected.
 struct PlacedCollider {
-  const MeshGeometry* geometry = nullptr;
-  Iso3 pose = Iso3::Identity();     // mesh → world
-  Iso3 inverse = Iso3::Identity();  // world → mesh
-  static PlacedCollider At(const MeshGeometry* g, const Iso3& pose) {
+  const ColliderGeometry* geometry = nullptr;  // not owned; outlives the PlacedCollider
+  Iso3 pose = Iso3::Identity();     // shape → world
+  Iso3 inverse = Iso3::Identity();  // world → shape
+  static PlacedCollider At(const ColliderGeometry* g, const Iso3& pose) {
     return {g, pose, pose.inverse()};
   }
 };

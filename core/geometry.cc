@@ -138,61 +138,16 @@ inline double BoxSquaredDistance(const Vec3& p, const CGAL::Bbox_3& box) {
   return dx * dx + dy * dy + dz * dz;
 }
 
-inline double BoxSquaredDistance(const Vec3& p, const Eigen::AlignedBox3d& box) {
-  return (p - p.cwiseMax(box.min()).cwiseMin(box.max())).squaredNorm();
-}
-
-// Distance from segment [a, b] to an axis-aligned box, exactly: the squared distance is a convex
-// piecewise quadratic in the segment parameter, with breaks where a coordinate enters or leaves the
-// box's slab.
-double SegmentBoxDistance(const Vec3& a, const Vec3& b, const Eigen::AlignedBox3d& box,
-                          double* s_out) {
-  const Vec3 dir = b - a;
-  std::array<double, 8> breaks{};
-  int n = 0;
-  breaks[n++] = 0;
-  breaks[n++] = 1;
-  for (int i = 0; i < 3; ++i) {
-    if (dir[i] == 0) continue;
-    for (const double bound : {box.min()[i], box.max()[i]}) {
-      const double t = (bound - a[i]) / dir[i];
-      if (t > 0 && t < 1) breaks[n++] = t;
-    }
+// The box of the vertices the faces use.
+Eigen::AlignedBox3d FaceBounds(const TriangleMesh& mesh) {
+  Eigen::AlignedBox3d box;
+  box.setEmpty();
+  for (const Eigen::Vector3i& f : mesh.faces) {
+    box.extend(mesh.vertices[f[0]]);
+    box.extend(mesh.vertices[f[1]]);
+    box.extend(mesh.vertices[f[2]]);
   }
-  for (int i = 1; i < n; ++i) {  // insertion sort (std::sort trips GCC 12's -Warray-bounds here)
-    for (int j = i; j > 0 && breaks[j] < breaks[j - 1]; --j) std::swap(breaks[j], breaks[j - 1]);
-  }
-  double best_d2 = kInf, best_s = 0;
-  auto consider = [&](double t) {
-    const double d2 = BoxSquaredDistance(a + t * dir, box);
-    if (d2 < best_d2) {
-      best_d2 = d2;
-      best_s = t;
-    }
-  };
-  for (int k = 0; k + 1 < n; ++k) {
-    const double t0 = breaks[k], t1 = breaks[k + 1];
-    const Vec3 mid = a + (0.5 * (t0 + t1)) * dir;
-    double num = 0, den = 0;
-    for (int i = 0; i < 3; ++i) {
-      double bound;
-      if (mid[i] < box.min()[i]) {
-        bound = box.min()[i];
-      } else if (mid[i] > box.max()[i]) {
-        bound = box.max()[i];
-      } else {
-        continue;
-      }
-      num -= (a[i] - bound) * dir[i];
-      den += dir[i] * dir[i];
-    }
-    consider(t0);
-    consider(t1);
-    if (den > 0) consider(std::clamp(num / den, t0, t1));
-  }
-  if (n < 2) consider(0);
-  *s_out = best_s;
-  return std::sqrt(best_d2);
+  return box;
 }
 
 enum class Side { kOutside, kInside, kOnSurface, kUnknown };
@@ -380,7 +335,7 @@ struct MeshGeometry::Impl {
 };
 
 MeshGeometry::MeshGeometry(TriangleMesh mesh)
-    : mesh_(std::move(mesh)), impl_(std::make_unique<Impl>()) {
+    : ColliderGeometry(FaceBounds(mesh)), mesh_(std::move(mesh)), impl_(std::make_unique<Impl>()) {
   Impl& impl = *impl_;
   const std::vector<Vec3>& v = mesh_.vertices;
   const std::vector<Eigen::Vector3i>& faces = mesh_.faces;
@@ -388,7 +343,6 @@ MeshGeometry::MeshGeometry(TriangleMesh mesh)
   impl.closed = mesh_.closed();
   impl.triangles.reserve(nf);
   impl.face_normals.resize(nf);
-  bounds_.setEmpty();
   for (size_t f = 0; f < nf; ++f) {
     const Vec3 &a = v[faces[f][0]], &b = v[faces[f][1]], &c = v[faces[f][2]];
     impl.triangles.emplace_back(Point(a.x(), a.y(), a.z()), Point(b.x(), b.y(), b.z()),
@@ -396,12 +350,9 @@ MeshGeometry::MeshGeometry(TriangleMesh mesh)
     const Vec3 n = (b - a).cross(c - a);
     const double len = n.norm();
     impl.face_normals[f] = len > 0 ? Vec3(n / len) : Vec3::Zero();
-    bounds_.extend(a);
-    bounds_.extend(b);
-    bounds_.extend(c);
   }
-  impl.box = bounds_;
-  impl.diagonal = bounds_.diagonal().norm();
+  impl.box = bounds();
+  impl.diagonal = bounds().diagonal().norm();
 
   // Edge pseudo-normals: the (equal-angle) sum of the incident faces' normals.
   std::vector<std::pair<std::uint64_t, std::uint32_t>> edges;
@@ -453,7 +404,7 @@ MeshGeometry::MeshGeometry(TriangleMesh mesh)
   }
   // A closed mesh oriented inward (negative volume) gets outward normals.
   if (impl.closed) {
-    const Vec3 o = bounds_.center();
+    const Vec3 o = bounds().center();
     double volume6 = 0;
     for (const Eigen::Vector3i& f : faces) {
       volume6 += (v[f[0]] - o).dot((v[f[1]] - o).cross(v[f[2]] - o));
@@ -494,7 +445,7 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
     if (geometry_options.distance_grid) {
       const MeshGeometry* raw = g.get();
       g->grid_ = DistanceGrid::Build([raw](const Vec3& p) { return raw->SignedDistance(p); },
-                                     g->bounds_, geometry_options.grid);
+                                     g->bounds(), geometry_options.grid);
     }
     return std::shared_ptr<const MeshGeometry>(std::move(g));
   } catch (const std::bad_alloc&) {
@@ -537,39 +488,11 @@ bool MeshGeometry::Inside(const Vec3& p) const {
   return Query(p).signed_distance < 0;
 }
 
-absl::Status CapsuleQueryOptions::Validate() const {
-  if (samples < 2) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("CapsuleQueryOptions.samples must be >= 2, got ", samples));
-  }
-  if (refine_steps < 0) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("CapsuleQueryOptions.refine_steps must be >= 0, got ", refine_steps));
-  }
-  return absl::OkStatus();
-}
-
-CapsulePenetration MeshGeometry::Capsule(const Vec3& a, const Vec3& b, double radius,
-                                         const CapsuleQueryOptions& options) const {
+// Valid input, not culled (ColliderGeometry::Capsule).
+CapsulePenetration MeshGeometry::CapsuleNear(const Vec3& a, const Vec3& b, double radius,
+                                             const CapsuleQueryOptions& options) const {
   CapsulePenetration out;
-  if (!a.allFinite() || !b.allFinite() || !std::isfinite(radius) || radius < 0) {
-    out.depth = out.clearance = kNaN;
-    out.surface.signed_distance = kNaN;
-    return out;
-  }
   const Vec3 axis = b - a;
-  if (options.cull_with_bounds) {
-    double s = 0;
-    const double box_distance = SegmentBoxDistance(a, b, bounds_, &s);
-    if (box_distance > radius) {
-      out.depth = 0;
-      out.clearance = box_distance - radius;
-      out.s = s;
-      out.axis_point = a + s * axis;
-      out.surface.signed_distance = box_distance;
-      return out;
-    }
-  }
   const bool point = axis.squaredNorm() == 0;
   const int samples = point ? 1 : std::clamp(options.samples, 2, 1000);
   const int refine_steps = point ? 0 : std::clamp(options.refine_steps, 0, 200);

@@ -95,7 +95,7 @@ ProximitySignal ComputeProximity(const Take& take, int hand_index, const HandMod
     HandSamples(model, globals, &samples);
     for (int c = 0; c < nc; ++c) {
       if (ignored[c]) continue;
-      const MeshGeometry& g = *take.colliders[c].geometry;
+      const ColliderGeometry& g = *take.colliders[c].geometry;
       const Iso3 to_local = take.ColliderPose(c, t).inverse();
       double box_min = kInf;
       for (HandSample& s : samples) {

@@ -5,6 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
+#include "core/analytic_geometry.h"
 #include "core/json_util.h"
 
 namespace fingersynth {
@@ -82,6 +83,38 @@ absl::StatusOr<Iso3> GetTransform(const Ctx& ctx, const json& obj, const std::st
   return t;
 }
 
+// An analytic collider shape (core/analytic_geometry.h), sizes in metres:
+// {"type": "sphere", "radius": R} or {"type": "capsule", "radius": R, "length": L}.
+absl::StatusOr<std::shared_ptr<const ColliderGeometry>> ParseShape(const Ctx& ctx, const json& s,
+                                                                   const std::string& field) {
+  if (!s.is_object()) return ctx.Error(field, "must be an object {type: sphere | capsule, ...}");
+  FS_ASSIGN_OR_RETURN(const std::string type, GetString(ctx, s, "type", field));
+  auto size = [&](const char* key) -> absl::StatusOr<double> {
+    const std::string f = field + "." + key;
+    if (!s.contains(key)) return ctx.Error(f, "required (metres)");
+    if (!s[key].is_number() || !std::isfinite(s[key].get<double>())) {
+      return ctx.Error(f, "must be a finite number (metres)");
+    }
+    return s[key].get<double>();
+  };
+  auto built = [&](auto geometry) -> absl::StatusOr<std::shared_ptr<const ColliderGeometry>> {
+    if (!geometry.ok()) return ctx.Error(field, std::string(geometry.status().message()));
+    return std::shared_ptr<const ColliderGeometry>(*std::move(geometry));
+  };
+  if (type == "sphere") {
+    FS_RETURN_IF_ERROR(CheckKeys(ctx, s, field, {"type", "radius"}));
+    FS_ASSIGN_OR_RETURN(const double radius, size("radius"));
+    return built(SphereGeometry::Build(radius));
+  }
+  if (type == "capsule") {
+    FS_RETURN_IF_ERROR(CheckKeys(ctx, s, field, {"type", "radius", "length"}));
+    FS_ASSIGN_OR_RETURN(const double radius, size("radius"));
+    FS_ASSIGN_OR_RETURN(const double length, size("length"));
+    return built(CapsuleGeometry::Build(radius, length));
+  }
+  return ctx.Error(field + ".type", "must be sphere or capsule, got '" + type + "'");
+}
+
 }  // namespace
 
 Iso3 Take::ColliderPose(int c, int frame) const {
@@ -125,7 +158,7 @@ absl::Status Take::Validate() const {
     }
     if (!c.geometry)
       return absl::InvalidArgumentError(
-          absl::StrCat(source, ": collider '", c.name, "' has no mesh"));
+          absl::StrCat(source, ": collider '", c.name, "' has no geometry"));
     if (c.pose.kind == ColliderPoseSource::Kind::kTrack) {
       if (!c.pose.track)
         return absl::InvalidArgumentError(
@@ -268,28 +301,39 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name,
       const json& c = root["colliders"][i];
       const std::string field = absl::StrCat("colliders[", i, "]");
       if (!c.is_object()) return ctx.Error(field, "must be an object {name, class, mesh, pose}");
-      FS_RETURN_IF_ERROR(CheckKeys(ctx, c, field, {"name", "class", "mesh", "unit_scale", "pose"}));
+      FS_RETURN_IF_ERROR(
+          CheckKeys(ctx, c, field, {"name", "class", "mesh", "shape", "unit_scale", "pose"}));
       Collider col;
       FS_ASSIGN_OR_RETURN(col.class_name, GetString(ctx, c, "class", field));
       col.name = col.class_name;
       if (c.contains("name")) {
         FS_ASSIGN_OR_RETURN(col.name, GetString(ctx, c, "name", field));
       }
-      FS_ASSIGN_OR_RETURN(const std::string mesh, GetString(ctx, c, "mesh", field));
-      col.mesh_path = ResolvePath(base_dir, mesh);
-      MeshLoadOptions mo = options.mesh;
-      FS_ASSIGN_OR_RETURN(mo.unit_scale, GetScale(ctx, c, field, default_scale));
-      absl::StatusOr<std::shared_ptr<const MeshGeometry>> geometry;
-      if (options.mesh_cache) {
-        geometry = options.mesh_cache->Get(col.mesh_path, mo, options.geometry);
-      } else {
-        auto loaded = LoadMesh(col.mesh_path, mo);
-        geometry = loaded.ok() ? MeshGeometry::Build(*std::move(loaded), options.geometry)
-                             : loaded.status();
+      if (c.contains("mesh") == c.contains("shape")) {
+        return ctx.Error(field, "needs exactly one of mesh (a file) and shape (an analytic shape)");
       }
-      if (!geometry.ok())
-        return WithContext(geometry.status(), absl::StrCat(name, ": ", field, ".mesh"));
-      col.geometry = *geometry;
+      if (c.contains("shape")) {
+        if (c.contains("unit_scale")) {
+          return ctx.Error(field + ".unit_scale", "applies to mesh files (shape sizes are metres)");
+        }
+        FS_ASSIGN_OR_RETURN(col.geometry, ParseShape(ctx, c["shape"], field + ".shape"));
+      } else {
+        FS_ASSIGN_OR_RETURN(const std::string mesh, GetString(ctx, c, "mesh", field));
+        col.mesh_path = ResolvePath(base_dir, mesh);
+        MeshLoadOptions mo = options.mesh;
+        FS_ASSIGN_OR_RETURN(mo.unit_scale, GetScale(ctx, c, field, default_scale));
+        absl::StatusOr<std::shared_ptr<const MeshGeometry>> geometry;
+        if (options.mesh_cache) {
+          geometry = options.mesh_cache->Get(col.mesh_path, mo, options.geometry);
+        } else {
+          auto loaded = LoadMesh(col.mesh_path, mo);
+          geometry = loaded.ok() ? MeshGeometry::Build(*std::move(loaded), options.geometry)
+                                 : loaded.status();
+        }
+        if (!geometry.ok())
+          return WithContext(geometry.status(), absl::StrCat(name, ": ", field, ".mesh"));
+        col.geometry = *geometry;
+      }
       if (!c.contains("pose") || !c["pose"].is_object()) {
         return ctx.Error(field + ".pose", "required object {type: static | joint | track, ...}");
       }

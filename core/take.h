@@ -6,16 +6,22 @@
 //   {
 //     "name": "cup1",
 //     "unit_scale": 0.1,                     // default metres per file unit for every file below
-//     "motions": [{"id": "left", "file": "cup1/leftHand.bvh"}, {"id": "right", "file":
-//     "cup1/rightHand.bvh"}], "hands": [{"side": "left", "motion": "left"},            // hand map
-//     detected from the preset
+//     "motions": [{"id": "left", "file": "cup1/leftHand.bvh"},
+//                 {"id": "right", "file": "cup1/rightHand.bvh"}],
+//     "hands": [{"side": "left", "motion": "left"},            // hand map detected from the preset
 //               {"side": "right", "motion": "right", "hand_map": "rig/right_hand.json"}],
 //     "colliders": [{"name": "cup", "class": "cup", "mesh": "meshes/cup1.obj",
 //                    "pose": {"type": "track", "file": "cup1/cup1.bvh"}},
 //                   {"name": "head", "class": "head", "mesh": "head.obj", "unit_scale": 1.0,
 //                    "pose": {"type": "joint", "motion": "body", "joint": "Head",
-//                             "translation": [0, 0.09, 0.02], "rotation_wxyz": [1, 0, 0, 0]}}]
+//                             "translation": [0, 0.09, 0.02], "rotation_wxyz": [1, 0, 0, 0]}},
+//                   {"name": "ball", "class": "ball", "shape": {"type": "sphere", "radius": 0.04},
+//                    "pose": {"type": "static", "translation": [0.3, 1.0, 0.2]}}]
 //   }
+// A collider has either a mesh file or an analytic shape (core/analytic_geometry.h, sizes in
+// metres): {"type": "sphere", "radius": R} or {"type": "capsule", "radius": R, "length": L} (axis
+// along the shape frame's z). The half-space is not offered here: it is unbounded, and segment
+// reference frames (index/features.cc) are placed at the centre of a collider's bounds.
 // Every motion and track must have the same frame count and frame time. Static/offset transforms
 // are in metres. Errors name the file and the field ("cup1.take.json: colliders[0].pose.file:
 // ...").

@@ -8,6 +8,7 @@
 #include "core/hash.h"
 #include "core/json_util.h"
 #include "index/h5_file.h"
+#include "index/knn_registry.h"
 
 namespace fingersynth {
 
@@ -37,11 +38,8 @@ absl::StatusOr<std::string> ReadText(const h5::H5Reader& r, const std::string& p
 }  // namespace
 
 std::string KnnParamsToJson(const KnnParams& p) {
-  const char* backend = p.backend == KnnParams::kExact    ? "exact"
-                        : p.backend == KnnParams::kKdTree ? "kdtree"
-                                                          : "kmeans";
-  nlohmann::json j = {{"backend", backend},     {"trees", p.trees},
-                      {"checks", p.checks},     {"seed", p.seed},
+  nlohmann::json j = {{"backend", p.backend},     {"trees", p.trees},
+                      {"checks", p.checks},       {"seed", p.seed},
                       {"branching", p.branching}, {"iterations", p.iterations}};
   return j.dump();
 }
@@ -49,18 +47,8 @@ std::string KnnParamsToJson(const KnnParams& p) {
 absl::StatusOr<KnnParams> KnnParamsFromJson(const nlohmann::json& j, const std::string& name) {
   KnnParams p;
   JsonFields f(j, name);
-  std::string backend = "kdtree";
-  FS_RETURN_IF_ERROR(f.String("backend", &backend));
-  if (backend == "exact") {
-    p.backend = KnnParams::kExact;
-  } else if (backend == "kdtree") {
-    p.backend = KnnParams::kKdTree;
-  } else if (backend == "kmeans") {
-    p.backend = KnnParams::kKMeansTree;
-  } else {
-    return absl::InvalidArgumentError(f.Context("backend") + ": unknown backend \"" + backend +
-                                      "\" (exact, kdtree, kmeans)");
-  }
+  FS_RETURN_IF_ERROR(f.String("backend", &p.backend));
+  FS_RETURN_IF_ERROR(WithContext(KnnBackendByName(p.backend).status(), f.Context("backend")));
   int seed = 1;
   FS_RETURN_IF_ERROR(f.Integer("trees", &p.trees, 1, 64));
   FS_RETURN_IF_ERROR(f.Integer("checks", &p.checks, 1, 1 << 30));

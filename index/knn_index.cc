@@ -1,26 +1,19 @@
 #include "index/knn_index.h"
 
-#include "core/hash.h"
-
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <cstdlib>
 #include <cstring>
-#include <exception>
-#include <flann/flann.hpp>
 #include <limits>
-#include <mutex>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "core/hash.h"
 #include "core/status.h"
+#include "index/knn_backend.h"
+#include "index/knn_registry.h"
 
 namespace fingersynth {
 namespace {
-
-using FlannDistance = flann::L2<float>;
-using FlannIndex = flann::NNIndex<FlannDistance>;
 
 constexpr char kMagic[8] = {'F', 'S', 'K', 'N', 'N', '\0', '\0', '\0'};
 constexpr size_t kHeaderHashOffset = 72;
@@ -60,24 +53,11 @@ absl::Status ValidateData(const std::vector<float>& data, int rows, int dim) {
   return absl::OkStatus();
 }
 
-flann::IndexParams FlannParams(const KnnParams& p) {
-  if (p.backend == KnnParams::kKMeansTree) {
-    return flann::KMeansIndexParams(p.branching, p.iterations, flann::FLANN_CENTERS_RANDOM, 0.2f);
-  }
-  return flann::KDTreeIndexParams(p.trees);
-}
-
-std::mutex& BuildMutex() {
-  static std::mutex* mu = new std::mutex;
-  return *mu;
-}
-
 }  // namespace
 
 absl::Status KnnParams::Validate() const {
-  if (backend != kExact && backend != kKdTree && backend != kKMeansTree) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("KnnParams.backend: unknown value ", static_cast<uint32_t>(backend)));
+  if (absl::Status s = KnnBackendByName(backend).status(); !s.ok()) {
+    return WithContext(s, "KnnParams.backend");
   }
   if (trees < 1 || trees > 64) {
     return absl::InvalidArgumentError(
@@ -99,72 +79,30 @@ absl::Status KnnParams::Validate() const {
 }
 
 struct KnnIndex::Impl {
-  std::vector<float> data;
+  std::vector<float> data;  // Declared before `backend`, which points into it.
   int rows = 0;
   int dim = 0;
   KnnParams params;
+  const KnnBackendInfo* info = nullptr;
   uint64_t data_hash = 0;
-  std::unique_ptr<FlannIndex> flann;  // Null for kExact. Points into `data`.
-  mutable std::mutex save_mu;
+  std::unique_ptr<const KnnBackend> backend;
 
-  flann::Matrix<float> Dataset() const {
-    return flann::Matrix<float>(const_cast<float*>(data.data()), static_cast<size_t>(rows),
-                                static_cast<size_t>(dim));
-  }
-
-  // Creates the (unbuilt) FLANN index over `data`.
-  absl::Status CreateFlann() {
-    try {
-      flann = std::unique_ptr<FlannIndex>(flann::create_index_by_type<FlannDistance>(
-          params.backend == KnnParams::kKMeansTree ? flann::FLANN_INDEX_KMEANS
-                                                   : flann::FLANN_INDEX_KDTREE,
-          Dataset(), FlannParams(params), FlannDistance()));
-    } catch (const std::exception& e) {
-      return absl::InternalError(absl::StrCat("FLANN index creation failed: ", e.what()));
-    }
-    return absl::OkStatus();
-  }
-
-  void SearchExact(const float* q, int k_eff, int64_t* ids, float* dists,
-                   std::vector<std::pair<float, int64_t>>* scratch) const {
-    scratch->resize(static_cast<size_t>(rows));
-    for (int r = 0; r < rows; ++r) {
-      const float* p = data.data() + static_cast<size_t>(r) * dim;
-      float s = 0.0f;
-      for (int j = 0; j < dim; ++j) {
-        const float diff = p[j] - q[j];
-        s += diff * diff;
-      }
-      (*scratch)[r] = {s, r};
-    }
-    std::partial_sort(scratch->begin(), scratch->begin() + k_eff, scratch->end());
-    for (int j = 0; j < k_eff; ++j) {
-      dists[j] = (*scratch)[j].first;
-      ids[j] = (*scratch)[j].second;
-    }
-  }
+  KnnMatrix Matrix() const { return KnnMatrix{data.data(), rows, dim}; }
 };
 
 absl::StatusOr<KnnIndex> KnnIndex::Build(std::vector<float> data_row_major, int rows, int dim,
                                          const KnnParams& params) {
-  FS_RETURN_IF_ERROR(WithContext(params.Validate(), "KnnIndex::Build"));
-  FS_RETURN_IF_ERROR(WithContext(ValidateData(data_row_major, rows, dim), "KnnIndex::Build"));
+  constexpr char kCtx[] = "KnnIndex::Build";
+  FS_RETURN_IF_ERROR(WithContext(params.Validate(), kCtx));
+  FS_RETURN_IF_ERROR(WithContext(ValidateData(data_row_major, rows, dim), kCtx));
   auto impl = std::make_shared<Impl>();
+  FS_ASSIGN_OR_RETURN(impl->info, KnnBackendByName(params.backend));
   impl->data = std::move(data_row_major);
   impl->rows = rows;
   impl->dim = dim;
   impl->params = params;
   impl->data_hash = DataHash(impl->data, rows, dim);
-  if (params.backend != KnnParams::kExact) {
-    FS_RETURN_IF_ERROR(impl->CreateFlann());
-    std::lock_guard<std::mutex> lock(BuildMutex());
-    try {
-      flann::seed_random(params.seed);
-      impl->flann->buildIndex();
-    } catch (const std::exception& e) {
-      return absl::InternalError(absl::StrCat("KnnIndex::Build: FLANN build failed: ", e.what()));
-    }
-  }
+  FS_ASSIGN_OR_RETURN(impl->backend, WithContext(impl->info->build(impl->Matrix(), params), kCtx));
   return KnnIndex(std::move(impl));
 }
 
@@ -195,73 +133,18 @@ absl::Status KnnIndex::Search(const float* queries, int n, int dim, int k,
   sq_dists->assign(out_size, std::numeric_limits<float>::infinity());
   if (n == 0) return absl::OkStatus();
   const int k_eff = std::min(k, im.rows);
-
-  if (im.flann == nullptr) {
-    std::vector<std::pair<float, int64_t>> scratch;
-    for (int i = 0; i < n; ++i) {
-      im.SearchExact(queries + static_cast<size_t>(i) * dim, k_eff,
-                     ids->data() + static_cast<size_t>(i) * k,
-                     sq_dists->data() + static_cast<size_t>(i) * k, &scratch);
-    }
-    return absl::OkStatus();
-  }
-
-  std::vector<size_t> idx(static_cast<size_t>(n) * k_eff, static_cast<size_t>(-1));
-  std::vector<float> dst(static_cast<size_t>(n) * k_eff, std::numeric_limits<float>::infinity());
-  flann::Matrix<float> q(const_cast<float*>(queries), static_cast<size_t>(n),
-                         static_cast<size_t>(dim));
-  flann::Matrix<size_t> mi(idx.data(), static_cast<size_t>(n), static_cast<size_t>(k_eff));
-  flann::Matrix<float> md(dst.data(), static_cast<size_t>(n), static_cast<size_t>(k_eff));
-  flann::SearchParams sp(im.params.checks);
-  sp.cores = 1;
-  sp.sorted = true;
-  try {
-    im.flann->knnSearch(q, mi, md, static_cast<size_t>(k_eff), sp);
-  } catch (const std::exception& e) {
-    return absl::InternalError(absl::StrCat("KnnIndex::Search: FLANN failed: ", e.what()));
-  }
-  std::vector<std::pair<float, int64_t>> row;
-  for (int i = 0; i < n; ++i) {
-    row.clear();
-    for (int j = 0; j < k_eff; ++j) {
-      const size_t id = idx[static_cast<size_t>(i) * k_eff + j];
-      if (id >= static_cast<size_t>(im.rows)) continue;  // Not filled by FLANN.
-      row.emplace_back(dst[static_cast<size_t>(i) * k_eff + j], static_cast<int64_t>(id));
-    }
-    std::sort(row.begin(), row.end());
-    for (size_t j = 0; j < row.size(); ++j) {
-      (*sq_dists)[static_cast<size_t>(i) * k + j] = row[j].first;
-      (*ids)[static_cast<size_t>(i) * k + j] = row[j].second;
-    }
-  }
-  return absl::OkStatus();
+  return WithContext(im.backend->Search(queries, n, k_eff, k, ids->data(), sq_dists->data()),
+                     "KnnIndex::Search");
 }
 
 std::string KnnIndex::Serialize() const {
   const Impl& im = *impl_;
-  std::string blob;
-  if (im.flann != nullptr) {
-    std::lock_guard<std::mutex> lock(im.save_mu);
-    char* buf = nullptr;
-    size_t size = 0;
-    FILE* f = open_memstream(&buf, &size);
-    if (f != nullptr) {
-      bool saved = true;
-      try {
-        // saveIndex only reads the index; it is non-const in FLANN's API.
-        im.flann->saveIndex(f);
-      } catch (const std::exception&) {
-        saved = false;  // Leaves the blob empty, which Deserialize() rejects.
-      }
-      std::fclose(f);
-      if (saved) blob.assign(buf, size);
-    }
-    std::free(buf);
-  }
+  absl::StatusOr<std::string> saved = im.backend->SaveBlob();
+  const std::string blob = saved.ok() ? *std::move(saved) : std::string();
   std::string out(kHeaderSize, '\0');
   std::memcpy(out.data(), kMagic, sizeof(kMagic));
   Put<uint32_t>(&out, 8, kKnnFormatVersion);
-  Put<uint32_t>(&out, 12, static_cast<uint32_t>(im.params.backend));
+  Put<uint32_t>(&out, 12, im.info->id);
   Put<uint64_t>(&out, 16, static_cast<uint64_t>(im.rows));
   Put<uint32_t>(&out, 24, static_cast<uint32_t>(im.dim));
   Put<int32_t>(&out, 28, im.params.trees);
@@ -296,9 +179,10 @@ absl::StatusOr<KnnIndex> KnnIndex::Deserialize(std::string_view bytes, std::vect
     return absl::UnimplementedError(absl::StrCat(kCtx, ": unsupported format version ", version,
                                                  " (this build reads 1..", kKnnFormatVersion, ")"));
   }
+  FS_ASSIGN_OR_RETURN(const KnnBackendInfo* info,
+                      WithContext(KnnBackendById(Get<uint32_t>(bytes, 12)), kCtx));
   KnnParams params;
-  const uint32_t backend = Get<uint32_t>(bytes, 12);
-  params.backend = static_cast<KnnParams::Backend>(backend);
+  params.backend = std::string(info->name);
   params.trees = Get<int32_t>(bytes, 28);
   params.checks = Get<int32_t>(bytes, 32);
   params.seed = Get<uint32_t>(bytes, 36);
@@ -322,9 +206,6 @@ absl::StatusOr<KnnIndex> KnnIndex::Deserialize(std::string_view bytes, std::vect
   if (Get<uint64_t>(bytes, 56) != Fnv1a(blob.data(), blob.size())) {
     return absl::DataLossError(absl::StrCat(kCtx, ": blob hash mismatch (corrupt index blob)"));
   }
-  if ((params.backend == KnnParams::kExact) != blob.empty()) {
-    return absl::DataLossError(absl::StrCat(kCtx, ": blob presence does not match backend"));
-  }
   FS_RETURN_IF_ERROR(WithContext(ValidateData(data, rows, dim), kCtx));
   const uint64_t data_hash = DataHash(data, rows, dim);
   if (data_hash != Get<uint64_t>(bytes, 48)) {
@@ -332,29 +213,16 @@ absl::StatusOr<KnnIndex> KnnIndex::Deserialize(std::string_view bytes, std::vect
         absl::StrCat(kCtx, ": data matrix does not match the one the index was built on"));
   }
 
-  // Everything FLANN will read has been verified; only now hand it the blob.
+  // Everything the backend will read has been verified; only now hand it the blob.
   auto impl = std::make_shared<Impl>();
   impl->data = std::move(data);
   impl->rows = rows;
   impl->dim = dim;
-  impl->params = params;
+  impl->params = std::move(params);
+  impl->info = info;
   impl->data_hash = data_hash;
-  if (params.backend != KnnParams::kExact) {
-    FS_RETURN_IF_ERROR(impl->CreateFlann());
-    FILE* f = fmemopen(const_cast<char*>(blob.data()), blob.size(), "rb");
-    if (f == nullptr) return absl::InternalError(absl::StrCat(kCtx, ": fmemopen failed"));
-    try {
-      impl->flann->loadIndex(f);
-    } catch (const std::exception& e) {
-      std::fclose(f);
-      return absl::DataLossError(absl::StrCat(kCtx, ": FLANN load failed: ", e.what()));
-    }
-    std::fclose(f);
-    if (impl->flann->size() != static_cast<size_t>(rows) ||
-        impl->flann->veclen() != static_cast<size_t>(dim)) {
-      return absl::DataLossError(absl::StrCat(kCtx, ": FLANN blob size disagrees with header"));
-    }
-  }
+  FS_ASSIGN_OR_RETURN(impl->backend, WithContext(info->load(blob, impl->Matrix(), impl->params),
+                                                 absl::StrCat(kCtx, ": ", info->name, " backend")));
   return KnnIndex(std::move(impl));
 }
 

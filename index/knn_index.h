@@ -1,7 +1,11 @@
 // k-nearest-neighbour index over fixed-length float feature vectors (squared Euclidean distance).
 //
-// This is fingersynth's only kNN interface; FLANN (libflann 1.9.2) is an implementation detail that
-// appears only in knn_index.cc, so the backend can change without touching callers.
+// This is fingersynth's only kNN interface. KnnIndex is the handle callers use; the algorithm is a
+// backend (index/knn_backend.h) chosen by name from the one registry table (index/knn_registry.h):
+// "exact" (brute force, index/knn_exact.cc) and FLANN's "kdtree" and "kmeans" (index/knn_flann.cc,
+// the only file that sees FLANN's headers; libflann 1.9.2), so a backend can change or be added
+// without touching callers. KnnIndex owns what every backend shares: the data matrix, the input
+// checks, the search contract's padding and the serialized format with its header and hashes.
 //
 // Lifecycle: offline ingest calls Build() and Serialize(); the server calls Deserialize() with the
 // same data matrix (stored separately, e.g. in the HDF5 database) and then only queries. A KnnIndex
@@ -10,9 +14,9 @@
 // Thread safety: all const methods may be called concurrently from any number of threads. The exact
 // backend is a pure function of the data; FLANN's kd-tree and k-means-tree knnSearch are const and
 // allocate all scratch (branch heap, visited bitset, result set) per call, so no mutex is taken on
-// the query path. Serialize() takes an internal mutex (FLANN's save API is non-const).
-// Build() takes a process-wide mutex around FLANN's construction because FLANN seeds and draws
-// from the global std::rand() stream (KnnParams::seed).
+// the query path. Serialize() takes a mutex inside the FLANN backends (FLANN's save API is
+// non-const). Build() takes a process-wide mutex around FLANN's construction because FLANN seeds
+// and draws from the global std::rand() stream (KnnParams::seed).
 //
 // Search contract (like FAISS): queries are row-major n x dim floats, k is explicit, and outputs
 // are row-major n x k. Row i holds the neighbours of query i sorted by ascending squared distance,
@@ -24,7 +28,7 @@
 //   offset size field
 //   0      8    magic "FSKNN\0\0\0"
 //   8      4    format version (uint32, only grows)
-//   12     4    backend (uint32, KnnParams::Backend)
+//   12     4    backend id (uint32, KnnBackendInfo::id: 0 exact, 1 kdtree, 2 kmeans)
 //   16     8    rows (uint64)
 //   24     4    dim (uint32)
 //   28     4    trees (int32)
@@ -36,11 +40,14 @@
 //   56     8    FNV-1a 64 of the backend blob
 //   64     8    blob length in bytes (uint64)
 //   72     8    FNV-1a 64 of bytes [0, 72) (the header itself)
-//   80     ...  backend blob (FLANN saveIndex output; empty for kExact). The blob does not contain
-//               the data matrix, which Deserialize() takes as an argument.
-// Deserialize() checks magic, version, header hash, sizes, the blob hash and the data hash before
-// FLANN reads a single byte: FLANN 1.9.2 loads mismatched data silently and can std::terminate on a
-// truncated blob. The hashes guard against corruption and mix-ups, not against forged files.
+//   80     ...  backend blob (KnnBackend::SaveBlob(): FLANN saveIndex output for kdtree and kmeans,
+//               empty for exact). The blob does not contain the data matrix, which Deserialize()
+//               takes as an argument.
+// All parameters are written whatever the backend. Deserialize() checks magic, version, header
+// hash, a known backend id, the parameters, sizes, the blob hash and the data hash before the
+// backend reads a single byte: FLANN 1.9.2 loads mismatched data silently and can std::terminate
+// on a truncated blob. The hashes guard against corruption and mix-ups, not against forged files.
+// tests/data/golden/ holds a version-1 blob of every built-in backend that must keep reading.
 #pragma once
 
 #include <cstdint>
@@ -60,12 +67,15 @@ inline constexpr uint32_t kKnnFormatVersion = 1;
 
 // Options for KnnIndex::Build. Fields not used by the chosen backend are ignored (but validated).
 struct KnnParams {
-  enum Backend : uint32_t {
-    kExact = 0,       // Brute force: exact results, O(rows * dim) per query. The oracle.
-    kKdTree = 1,      // FLANN randomized kd-trees: approximate, fast for dim up to ~30.
-    kKMeansTree = 2,  // FLANN hierarchical k-means tree: approximate.
-  };
-  Backend backend = kKdTree;
+  // Names of the built-in backends, for code that picks one. The registry (knn_registry.cc) maps
+  // names to implementations and serialized ids; a new backend needs no constant here.
+  static constexpr char kExact[] = "exact";        // Brute force: exact, O(rows * dim) per query.
+  static constexpr char kKdTree[] = "kdtree";      // FLANN randomized kd-trees: approximate, fast
+                                                   // for dim up to ~30.
+  static constexpr char kKMeansTree[] = "kmeans";  // FLANN hierarchical k-means tree: approximate.
+
+  // Registry name of the backend (KnnBackendNames() lists them). Default kdtree.
+  std::string backend = kKdTree;
   // kd-tree: number of randomized trees, in [1, 64]. More trees: better recall, more memory.
   int trees = 4;
   // kd-tree / k-means tree: maximum number of leaf points examined per query, in [1, 1<<30]; higher
@@ -81,7 +91,7 @@ struct KnnParams {
   // k-means tree: maximum k-means iterations per node, in [1, 1000].
   int iterations = 11;
 
-  // OK, or InvalidArgument naming the offending field.
+  // OK, or InvalidArgument naming the offending field (an unknown backend: with the known names).
   absl::Status Validate() const;
 };
 
@@ -96,7 +106,7 @@ class KnnIndex {
   // Restores an index written by Serialize(); `data` must be the same matrix that was indexed.
   // DataLoss for bad magic, a corrupt header, a truncated or corrupt blob; InvalidArgument for a
   // data matrix that does not match the one the index was built on; Unimplemented for an unknown
-  // (newer) format version.
+  // (newer) format version or a backend id this build does not know.
   static absl::StatusOr<KnnIndex> Deserialize(std::string_view bytes, std::vector<float> data,
                                               int rows, int dim);
 
@@ -106,7 +116,8 @@ class KnnIndex {
   absl::Status Search(const float* queries, int n, int dim, int k, std::vector<int64_t>* ids,
                       std::vector<float>* sq_dists) const;
 
-  // Header + backend blob, see the format above.
+  // Header + backend blob, see the format above. A backend that fails to save writes an empty
+  // blob, which Deserialize() of a backend that needs one rejects.
   std::string Serialize() const;
 
   int rows() const;

@@ -83,10 +83,8 @@ std::string Describe(const Database& db) {
     }
   }
   absl::StrAppend(&s, "  features: ", c.features.ToJson(), "\n  index: ");
-  absl::StrAppend(&s, "backend ", c.knn.backend == KnnParams::kExact    ? "exact"
-                                  : c.knn.backend == KnnParams::kKdTree ? "kdtree"
-                                                                        : "kmeans",
-                  ", trees ", c.knn.trees, ", checks ", c.knn.checks, "\n");
+  absl::StrAppend(&s, "backend ", c.knn.backend, ", trees ", c.knn.trees, ", checks ",
+                  c.knn.checks, "\n");
   for (const DbPartition& p : c.partitions) {
     absl::StrAppend(
         &s, absl::StrFormat("    %-18s %6d segments, %2d dims (%.1f%% of variance), hash %s\n",

@@ -27,5 +27,5 @@ target_link_libraries(fingersynth_proto PUBLIC protobuf::libprotobuf gRPC::grpc+
 
 add_library(fingersynth_proto_convert STATIC convert.cc)
 add_library(fingersynth::proto_convert ALIAS fingersynth_proto_convert)
-target_link_libraries(fingersynth_proto_convert PUBLIC fingersynth::proto fingersynth::core
-                      PRIVATE fingersynth_warnings)
+target_link_libraries(fingersynth_proto_convert PUBLIC fingersynth::proto fingersynth::synth_options
+                      fingersynth::core PRIVATE fingersynth_warnings)

@@ -1,5 +1,7 @@
 #include "proto/convert.h"
 
+#include "synth/option_table.h"
+
 #include <cmath>
 #include <set>
 
@@ -419,6 +421,40 @@ absl::StatusOr<WristTrajectory> TrajectoryFromProto(const pb::WristTrajectory& t
     out.rotations[i] = q.normalized();
   }
   return out;
+}
+
+void SynthesisOptionsToProto(const synth::SynthesisOptions& options, const synth::SynthesisOptions* base,
+                             pb::SynthesisOptions* out) {
+  const google::protobuf::Descriptor* d = out->GetDescriptor();
+  const google::protobuf::Reflection* r = out->GetReflection();
+  for (const synth::OptionSpec& s : synth::OptionTable()) {
+    const google::protobuf::FieldDescriptor* f = d->FindFieldByName(s.name);
+    if (f == nullptr) continue;  // a test keeps this from happening
+    if (base != nullptr && s.Json(options) == s.Json(*base)) continue;
+    auto& o = const_cast<synth::SynthesisOptions&>(options);  // field() only takes the address
+    switch (s.type) {
+      case synth::OptionType::kInt: r->SetInt32(out, f, *s.Int(o)); break;
+      case synth::OptionType::kDouble: r->SetDouble(out, f, *s.Double(o)); break;
+      case synth::OptionType::kBool: r->SetBool(out, f, *s.Bool(o)); break;
+      case synth::OptionType::kString: r->SetString(out, f, *s.String(o)); break;
+    }
+  }
+}
+
+absl::Status SynthesisOptionsFromProto(const pb::SynthesisOptions& msg, synth::SynthesisOptions* options) {
+  const google::protobuf::Descriptor* d = msg.GetDescriptor();
+  const google::protobuf::Reflection* r = msg.GetReflection();
+  for (const synth::OptionSpec& s : synth::OptionTable()) {
+    const google::protobuf::FieldDescriptor* f = d->FindFieldByName(s.name);
+    if (f == nullptr || !r->HasField(msg, f)) continue;
+    switch (s.type) {
+      case synth::OptionType::kInt: *s.Int(*options) = r->GetInt32(msg, f); break;
+      case synth::OptionType::kDouble: *s.Double(*options) = r->GetDouble(msg, f); break;
+      case synth::OptionType::kBool: *s.Bool(*options) = r->GetBool(msg, f); break;
+      case synth::OptionType::kString: *s.String(*options) = r->GetString(msg, f); break;
+    }
+  }
+  return WithContext(options->Validate(), "options");
 }
 
 }  // namespace fingersynth::proto

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "core/take.h"
+#include "synth/options.h"
 #include "fingersynth/v1/fingersynth.pb.h"
 #include "index/features.h"
 
@@ -60,6 +61,15 @@ absl::StatusOr<WristTrajectory> TrajectoryFromProto(const pb::WristTrajectory& t
                                                     const std::string& field, int max_frames);
 
 // Side names of the protocol: "left" / "right".
+// Synthesis options ↔ SynthesisOptions message, row by row of synth/option_table.h (reflection on
+// the message's field of the row's name; tests/proto/convert_test.cc checks every row has a field
+// of its type and every field a row). ToProto sets the fields whose value differs from `base`
+// (all of them when base is null); FromProto sets, on top of *options, the fields the message has,
+// then validates the result (InvalidArgument naming "options.<field>").
+void SynthesisOptionsToProto(const synth::SynthesisOptions& options, const synth::SynthesisOptions* base,
+                             pb::SynthesisOptions* out);
+absl::Status SynthesisOptionsFromProto(const pb::SynthesisOptions& msg, synth::SynthesisOptions* options);
+
 absl::StatusOr<Side> SideFromProto(const std::string& side, const std::string& field);
 
 }  // namespace fingersynth::proto

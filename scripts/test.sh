@@ -12,7 +12,7 @@ ctest --test-dir "$BUILD_DIR" --output-on-failure -j "${JOBS:-$(nproc)}" --timeo
 # test client or in the server (which runs instrumented too) fails them. FINGERSYNTH_TSAN=0 skips this.
 if [ "${FINGERSYNTH_TSAN:-1}" = 1 ]; then
   BUILD_DIR=build-tsan BUILD_TARGETS="service_server_test fingersynth-server" \
-    bash scripts/build.sh -DFINGERSYNTH_SANITIZE=thread -DFINGERSYNTH_BUILD_BENCHMARKS=OFF
+    bash scripts/build.sh -DFINGERSYNTH_SANITIZE=thread -DFINGERSYNTH_BUILD_BENCHMARKS=OFF -DFINGERSYNTH_DCHECK=ON
   SUPP=build-tsan/tsan.supp
   cp tests/service/tsan.supp "$SUPP"
   ldd build-tsan/service/fingersynth-server build-tsan/tests/service_server_test |

@@ -1,5 +1,7 @@
 #include "service/service.h"
 
+#include "synth/option_table.h"
+
 #include <chrono>
 #include <cstdio>
 #include <climits>
@@ -78,8 +80,9 @@ int ServiceOptions::ReceiveLimitBytes() const {
   return bytes >= INT_MAX ? INT_MAX : static_cast<int>(bytes);
 }
 
-absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(TriangleMesh mesh) {
-  const std::string key = MeshKey(mesh);
+absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(TriangleMesh mesh, const GeometryOptions& geometry) {
+  // The same mesh at another grid cell is another entry.
+  const std::string key = absl::StrCat(MeshKey(mesh), geometry.distance_grid ? geometry.grid.cell_m : 0.0);
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = meshes_.find(key);
@@ -91,7 +94,7 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(Triang
   // Built outside the lock (a distance grid takes a while); two requests with the same new mesh
   // may both build it, and the second insert is dropped.
   const std::string source = mesh.source;
-  FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> g, MeshGeometry::Build(std::move(mesh), geometry_));
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> g, MeshGeometry::Build(std::move(mesh), geometry));
   if (capacity_ == 0) return g;
   std::lock_guard<std::mutex> lock(mu_);
   if (meshes_.count(key) == 0) {
@@ -113,7 +116,7 @@ size_t MeshContentCache::size() const {
 FingerSynthesisService::FingerSynthesisService(ServiceOptions options) : options_(std::move(options)) {
   geometry_.distance_grid = true;
   geometry_.grid.cell_m = options_.grid_cell_m;
-  meshes_ = std::make_unique<MeshContentCache>(geometry_, options_.mesh_cache_entries);
+  meshes_ = std::make_unique<MeshContentCache>(options_.mesh_cache_entries);
   catalog_ = std::make_unique<MeshCache>();
 }
 
@@ -283,17 +286,31 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
     return ToGrpc(absl::ResourceExhaustedError(absl::StrCat(
         "take: work frames × hands × colliders = ", work, ", above the server's budget of ", options_.max_work)));
   }
+  // The request's options (synth/option_table.h, every one of them), then the take with its
+  // meshes built at the request's grid cell.
+  synth::SynthesisOptions options;
+  if (req.has_options()) {
+    const absl::Status parsed = proto::SynthesisOptionsFromProto(req.options(), &options);
+    if (!parsed.ok()) return ToGrpc(parsed);
+  }
+  GeometryOptions request_geometry = geometry_;
+  if (req.options().has_collider_grid_cell_m()) {
+    request_geometry.distance_grid = options.collider_grid_cell_m > 0;
+    if (request_geometry.distance_grid) request_geometry.grid.cell_m = options.collider_grid_cell_m;
+  }
   proto::TakeFromProtoOptions conv;
   conv.limits.max_frames = options_.max_frames;
   conv.limits.max_mesh_vertices = options_.max_mesh_vertices;
   conv.limits.max_mesh_faces = options_.max_mesh_faces;
-  conv.build_mesh = [this](TriangleMesh mesh) { return meshes_->Get(std::move(mesh)); };
+  conv.build_mesh = [this, request_geometry](TriangleMesh mesh) {
+    return meshes_->Get(std::move(mesh), request_geometry);
+  };
   if (!options_.catalog_root.empty()) {
-    conv.catalog = [this](const std::string& cls) -> absl::StatusOr<std::shared_ptr<const MeshGeometry>> {
+    conv.catalog = [this, request_geometry](const std::string& cls) -> absl::StatusOr<std::shared_ptr<const MeshGeometry>> {
       for (const DbClass& k : db_->contents().classes) {
         if (k.name != cls) continue;
         return catalog_->Get((std::filesystem::path(options_.catalog_root) / k.mesh).string(), MeshLoadOptions{},
-                             geometry_);
+                             request_geometry);
       }
       return absl::NotFoundError("no class '" + cls + "' in the database's catalog");
     };
@@ -303,26 +320,17 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
   stats->convert_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_convert).count();
   const synth::Synthesizer* engine = engine_.get();
   std::shared_ptr<const synth::Synthesizer> custom;
-  if (req.has_options()) {
-    synth::SynthesisOptions o;
-    const pb::SynthesisOptions& po = req.options();
-    if (po.has_search_k()) o.search_k = po.search_k();
-    if (po.has_keep_k()) o.keep_k = po.keep_k();
-    if (po.has_average_candidates()) o.average_candidates = po.average_candidates();
-    if (po.has_use_motion_graph()) o.use_motion_graph = po.use_motion_graph();
-    if (po.has_final_correction()) o.final_correction = po.final_correction();
-    if (po.has_smooth()) o.smooth = po.smooth();
-    if (po.has_max_penetration_m()) o.max_penetration_m = po.max_penetration_m();
-    if (po.has_blend_s()) o.blend_s = po.blend_s();
-    if (po.has_average_by_path()) o.average_by_path = po.average_by_path();
-    auto e = synth::Synthesizer::Create(db_, o);
+  if (OptionsJson(options) != OptionsJson(synth::SynthesisOptions{})) {
+    auto e = synth::Synthesizer::Create(db_, options);
     if (!e.ok()) return ToGrpc(absl::InvalidArgumentError(absl::StrCat("options: ", e.status().message())));
     custom = *e;
     engine = custom.get();
   }
   auto cancelled = [context]() { return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now(); };
   const Clock::time_point t_engine = Clock::now();
-  auto result = engine->Run(*take, progress, cancelled);
+  // A workspace of the pool (one per concurrent call, reused across calls: a call allocates little).
+  const synth::WorkspacePool::Handle workspace = workspaces_.Acquire();
+  auto result = engine->Run(*take, synth::RunControl{progress, cancelled}, workspace.get());
   stats->engine_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_engine).count();
   const Clock::time_point t_response = Clock::now();
   if (!result.ok()) {

@@ -21,6 +21,7 @@
 #include "fingersynth/v1/fingersynth.grpc.pb.h"
 #include "proto/convert.h"
 #include "synth/synthesize.h"
+#include "synth/workspace.h"
 
 namespace fingersynth::service {
 
@@ -50,13 +51,12 @@ struct ServiceOptions {
 // studio's props are built (tree + distance grid) once for all requests.
 class MeshContentCache {
  public:
-  MeshContentCache(GeometryOptions geometry, int capacity) : geometry_(geometry), capacity_(capacity) {}
-  absl::StatusOr<std::shared_ptr<const MeshGeometry>> Get(TriangleMesh mesh);
+  explicit MeshContentCache(int capacity) : capacity_(capacity) {}
+  absl::StatusOr<std::shared_ptr<const MeshGeometry>> Get(TriangleMesh mesh, const GeometryOptions& geometry);
   size_t size() const;
 
  private:
   mutable std::mutex mu_;
-  GeometryOptions geometry_;
   int capacity_;
   std::list<std::string> order_;  // most recent first
   std::map<std::string, std::pair<std::shared_ptr<const MeshGeometry>, std::list<std::string>::iterator>> meshes_;
@@ -113,6 +113,7 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   std::shared_ptr<const synth::Synthesizer> engine_;
   std::unique_ptr<MeshContentCache> meshes_;
   std::unique_ptr<MeshCache> catalog_;
+  synth::WorkspacePool workspaces_;  // engine scratch, one per call in flight
   std::string content_hash_;
 };
 

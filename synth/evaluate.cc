@@ -1,27 +1,48 @@
 #include "synth/evaluate.h"
 
+#include <nlohmann/json.hpp>
+
+#include "core/hash.h"
+
 namespace fingersynth::synth {
 
-std::vector<Method> StandardMethods(const SynthesisOptions& full) {
+std::string MotionsHash(const std::vector<Motion>& motions) {
+  uint64_t h = kFnvOffsetBasis;
+  for (const Motion& m : motions) {
+    const Motion::ChannelMatrix& ch = m.channels();
+    const int64_t dims[2] = {ch.rows(), ch.cols()};
+    h = Fnv1a(dims, sizeof dims, h);
+    for (int64_t t = 0; t < ch.rows(); ++t) {
+      for (int64_t c = 0; c < ch.cols(); ++c) {
+        const double v = ch(t, c);
+        h = Fnv1a(&v, sizeof v, h);
+      }
+    }
+  }
+  return HexHash(h);
+}
+
+std::string ReportHash(const std::string& report_json) {
+  if (report_json.empty()) return "";
+  nlohmann::json j = nlohmann::json::parse(report_json);
+  j.erase("seconds");
+  j.erase("realtime_factor");
+  j.erase("database");  // a path or a name, not output
+  j.erase("build_id");  // differs between builds of the same contents
+  j.erase("source");    // the take file's path (where the checkout is)
+  j.erase("method");    // inputs echoed, not output
+  j.erase("options");
+  const std::string text = j.dump();
+  return HexHash(Fnv1a(text.data(), text.size()));
+}
+
+std::vector<Method> StandardMethods(const SynthesisOptions& options) {
   std::vector<Method> m;
-  m.push_back({"full", false, full});
-  Method no_correction{"no_correction", false, full};
-  no_correction.options.final_correction = false;
-  m.push_back(no_correction);
-  Method no_graph{"no_graph", false, full};
-  no_graph.options.use_motion_graph = false;
-  m.push_back(no_graph);
-  Method nearest{"nearest", false, full};
-  nearest.options.use_motion_graph = false;
-  nearest.options.average_candidates = 1;
-  m.push_back(nearest);
-  Method jhs{"jhs12", false, full};
-  jhs.options.interaction_segmentation = false;
-  jhs.options.cost.correction = 0;
-  jhs.options.use_variants = false;
-  jhs.options.final_correction = false;
-  m.push_back(jhs);
-  m.push_back({"mean_pose", true, full});
+  for (const MethodSpec& spec : Methods()) {
+    if (!spec.in_evaluation) continue;
+    m.push_back({spec.name, options});
+    m.back().options.method = spec.name;
+  }
   return m;
 }
 
@@ -37,13 +58,17 @@ absl::StatusOr<TakeEvaluation> EvaluateTake(
     if (progress) progress(method.name, static_cast<double>(i) / methods.size());
     SynthesisOptions options = method.options;
     FS_ASSIGN_OR_RETURN(std::shared_ptr<const Synthesizer> engine, Synthesizer::Create(db, options));
-    absl::StatusOr<SynthesisResult> result =
-        method.mean_pose ? engine->HoldMeanPose(take) : engine->Run(take);
+    absl::StatusOr<SynthesisResult> result = engine->Run(take);
     if (!result.ok()) return WithContext(result.status(), method.name);
     MethodResult mr;
     mr.method = method.name;
     mr.times = result->times;
-    if (!method.mean_pose) mr.report_json = result->ReportJson(take, *db);
+    // A method without retrieval (the mean pose) has no segments to report.
+    if (engine->method().stages.retrieval == RetrievalChoice::kDatabase) {
+      mr.report_json = result->ReportJson(take, *db);
+    }
+    mr.output_hash = MotionsHash(result->motions);
+    mr.report_hash = ReportHash(mr.report_json);
     MetricOptions mo = metrics;
     mo.counting = *engine->options().correction;
     for (size_t h = 0; h < take.hands.size(); ++h) {

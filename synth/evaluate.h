@@ -1,18 +1,8 @@
 // The evaluation harness: the full method and the baselines of ../shared/DESIGN.md run on the same
 // takes against the same database, scored with synth/metrics.h.
 //
-// Methods (StandardMethods):
-// - "full":          the whole pipeline (SynthesisOptions as given);
-// - "no_correction": the full method without step 7's collision correction (smoother kept);
-// - "no_graph":      the full method without the motion graph (an ablation, not a DESIGN.md
-//                    baseline): each input segment averages its cheapest candidates by segment cost;
-// - "nearest":       the nearest single segment (DESIGN.md): each input segment takes its cheapest
-//                    candidate alone — no transition costs, no graph, no averaging — then the same
-//                    blending and final correction as the full method;
-// - "jhs12":         Jörg, Hodgins & Safonova 2012 without interaction terms: input segmented by
-//                    wrist speed only, free-segment (heading-frame) candidates, w_c = 0, captured
-//                    rotations, no collision correction;
-// - "mean_pose":     the database's mean hand pose held still.
+// The methods are synth/method.h's table (those marked in_evaluation, in its order): the full
+// method, its ablations and the baselines of the protocol.
 #pragma once
 
 #include <functional>
@@ -27,11 +17,11 @@ namespace fingersynth::synth {
 
 struct Method {
   std::string name;
-  bool mean_pose = false;  // the static baseline (options unused)
-  SynthesisOptions options;
+  SynthesisOptions options;  // options.method == name
 };
 
-std::vector<Method> StandardMethods(const SynthesisOptions& full);
+// Every method of the evaluation, each with the given options.
+std::vector<Method> StandardMethods(const SynthesisOptions& options);
 
 struct MethodResult {
   std::string method;
@@ -40,7 +30,17 @@ struct MethodResult {
   MetricSummary summary;
   SynthesisTimes times;
   std::string report_json;  // the synthesis report ("" for mean_pose)
+  // Fingerprints of the output (FNV-1a 64, hex): every channel of every output motion (the bytes of
+  // the doubles), and the report without its timings and the inputs it echoes (source, database,
+  // build id, method, options). Equal fingerprints = bit-identical output;
+  // tests/synth/golden_output_test.cc compares them with outputs recorded before engine changes.
+  std::string output_hash;
+  std::string report_hash;
 };
+
+// The fingerprints above, of a synthesis result.
+std::string MotionsHash(const std::vector<Motion>& motions);
+std::string ReportHash(const std::string& report_json);
 
 struct TakeEvaluation {
   std::string take;

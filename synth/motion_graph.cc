@@ -6,14 +6,6 @@
 
 namespace fingersynth::synth {
 
-absl::Status CostWeights::Validate() const {
-  for (double w : {position, rotation, correction}) {
-    if (!(w >= 0) || !std::isfinite(w)) {
-      return absl::InvalidArgumentError("cost weights must be finite and ≥ 0");
-    }
-  }
-  return absl::OkStatus();
-}
 
 double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidate,
                    std::span<const float> change, const CostWeights& weights) {
@@ -38,17 +30,6 @@ double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidat
   return total / n;
 }
 
-absl::Status TransitionWeights::Validate() const {
-  for (double w : {pose, velocity}) {
-    if (!(w >= 0) || !std::isfinite(w)) {
-      return absl::InvalidArgumentError("transition weights must be finite and ≥ 0");
-    }
-  }
-  if (!(consecutive_factor >= 0 && consecutive_factor <= 1)) {
-    return absl::InvalidArgumentError("transition consecutive_factor must be in [0, 1]");
-  }
-  return absl::OkStatus();
-}
 
 double TransitionCost(const JoinState& a, const JoinState& b, bool consecutive,
                       const TransitionWeights& weights) {

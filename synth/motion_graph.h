@@ -19,14 +19,10 @@
 #include "core/status.h"
 #include "index/features.h"
 
+#include "synth/weights.h"
+
 namespace fingersynth::synth {
 
-struct CostWeights {
-  double position = 1.0;     // w_p, per metre of wrist position difference; ≥ 0
-  double rotation = 0.15;    // w_r, per unit Frobenius norm of wrist rotation difference; ≥ 0
-  double correction = 0.05;  // w_c, per unit of Σ_j ‖R*_j − R_j‖ of the candidate's variant; ≥ 0
-  absl::Status Validate() const;
-};
 
 // `change` (optional: empty = no correction term) holds the candidate's per-frame correction
 // magnitude, one value per frame of `candidate`. Both trajectories need ≥ 1 frame.
@@ -39,12 +35,6 @@ double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidat
 //   T = f · ( w_pose · (1/J) Σ_j ‖R^a_j − R^b_j‖_F + w_vel · (1/J) Σ_j ‖ω^a_j − ω^b_j‖ ),
 // f = consecutive_factor when the second candidate directly follows the first in the database (same
 // take and hand: the capture itself joins them), else 1.
-struct TransitionWeights {
-  double pose = 0.1;       // per unit mean Frobenius norm of the joint rotation difference; ≥ 0
-  double velocity = 0.01;  // per rad/s of mean joint angular-velocity difference; ≥ 0
-  double consecutive_factor = 0.25;  // in [0, 1]
-  absl::Status Validate() const;
-};
 
 // Finger state at one end of a time-warped candidate: per joint, local rotation and angular
 // velocity (rad/s, in the joint's local frame, i.e. log(R_t⁻¹ R_{t+1}) / dt).

@@ -1,37 +1,20 @@
 // The synthesis engine: finger motion for a take's hands from a database (steps 1 and 3–7 of the
-// pipeline, ../shared/DESIGN.md).
+// pipeline; docs/architecture.md explains the steps, the stages and where to extend them).
 //
-// Per hand of the input take:
-//  1. Segmentation. The input's finger channels are ignored: they are first replaced by the
-//     database's mean hand pose (so proximity is measured with a plausible, open-ish hand), then the
-//     hand is segmented exactly as ingest segments the capture (by default with the database's own
-//     segmentation parameters).
-//  3. Candidates. Each input segment's wrist trajectory, in its reference frame (index/features.h),
-//     queries the kNN index of the partition of its hand side and kind (search_k candidates); the
-//     exact segment cost re-ranks them (synth/motion_graph.h; for interaction segments the
-//     correction term uses the corrected variant of the input collider's class). The probe_k
-//     cheapest are then placed on the input's wrist at a few frames and their penetration into the
-//     input's real colliders is added to the cost (penetration_weight); the keep_k best form the
-//     segment's layer. A class the database has no variants for takes candidates from all
-//     interaction segments; their correction term is measured at query time by correcting them
-//     against the actual mesh.
-//  4–5. Transition costs between consecutive layers and the shortest path through the graph.
-//  6. Combination: each chosen candidate's finger rotations (the variant R* of the input class
-//     when there is one, else the captured R) are time-warped onto their input segment and
-//     averaged with the layer's next cheapest (average_candidates, average_by_path); joins are
-//     blended by spreading the jump over blend_s on both sides.
-//  7. Final correction against the real input geometry (every collider of the take except those
-//     attached to the hand itself: objects, the body, the other hand), an RTS smoother, then
-//     correction of the frames the smoother pushed back in with the corrections ramped in and out
-//     (correction_spread_s), repeated until no finger capsule penetrates deeper than
-//     max_penetration_m (or max_rounds). Fingers the push-out cannot clear restart from fallback
-//     poses (the previous frame, the mean pose, flat).
+// Per hand of the input take, Run composes five stages over explicit types (synth/stage_types.h),
+// each chosen by the method (synth/method.h):
+//  1.   SegmentInput       (segment_stage.h)    the hand's segments          → InputSegments
+//  3.   FindCandidates     (candidate_stage.h)  kNN, exact costs, probes     → CandidateLayers
+//  4–5. ChoosePath         (path_stage.h)       transitions, motion graph    → Path
+//  6.   CombineCandidates  (combine_stage.h)    time warp, average, blend    → CombinedMotion
+//  7.   CorrectMotion      (correct_stage.h)    correction + smoother loop   → CorrectedMotion
+// (step 2, the corrected database, is ingest's). The options are synth/options.h.
 //
 // The input take's rig must match the database's: the same finger joints per chain and bone lengths
 // within rig_tolerance; otherwise Run() refuses it (retargeting is not implemented yet).
 //
 // A Synthesizer is immutable once created and Run() is const and thread-safe: one engine can serve
-// concurrent requests (the service keeps one per database).
+// concurrent requests (the service keeps one per database), each with its own Workspace.
 #pragma once
 
 #include <functional>
@@ -41,91 +24,13 @@
 #include <string>
 #include <vector>
 
-#include "core/correction.h"
-#include "core/hand_model.h"
-#include "core/segmentation.h"
-#include "core/smoothing.h"
 #include "core/take.h"
 #include "index/database.h"
-#include "synth/motion_graph.h"
+#include "synth/method.h"
+#include "synth/options.h"
+#include "synth/stage_types.h"
 
 namespace fingersynth::synth {
-
-struct SynthesisOptions {
-  // Step 1 and 7 parameters. Unset: the database's own (the parameters it was built with, stored in
-  // the file), so that input and database are segmented and corrected alike.
-  std::optional<SegmentationOptions> segmentation;
-  std::optional<CorrectionOptions> correction;
-  std::optional<HandModelOptions> hand_model;
-  // false: the input is segmented by wrist speed only, ignoring contact (JHS12); every segment is
-  // then a free one. Overrides segmentation->use_interactions.
-  bool interaction_segmentation = true;
-
-  int search_k = 32;  // candidates per input segment from the kNN index; in [1, Database::kMaxK]
-  int keep_k = 12;    // candidates kept after exact re-ranking (the motion-graph layer); ≥ 1
-                      // (the unknown-class correction term is measured on the probe_k)
-  CostWeights cost;
-  // Geometry check of the re-ranked candidates (goes past Bitan et al., whose correction term only
-  // knows the canonical mesh at the database's own wrist pose): each candidate's fingers, warped
-  // onto the input segment, are placed on the input's wrist at penetration_probes evenly spaced
-  // frames and their deepest finger-capsule penetration into the input's actual colliders is
-  // measured; penetration_weight × the mean depth (metres) is added to the segment cost. 0 disables.
-  double penetration_weight = 100.0;  // ≥ 0
-  int penetration_probes = 3;        // ≥ 1
-  int probe_k = 32;  // candidates checked (the cheapest by segment cost); in [1, search_k]
-  TransitionWeights transition;
-  // false: each segment takes its cheapest candidate alone (no transition costs, no graph).
-  bool use_motion_graph = true;
-  // Interaction candidates use their corrected variant for the input's collider class (R*); false:
-  // the captured rotations R (JHS12, which has no interaction terms).
-  bool use_variants = true;
-  // Query-time correction of candidates for classes without variants: every this many frames.
-  int query_correction_stride = 4;  // ≥ 1
-  double blend_s = 0.1;             // length of the blend at each join (seconds); ≥ 0
-  // Step 6 averages the finger motion of this many candidates per segment: the chosen one and the
-  // layer's next cheapest (time-warped, equal weights, per-joint quaternion mean). 1 = the chosen
-  // candidate alone (Bitan et al.); larger trades detail for robustness when the database holds
-  // nothing close to the input. In [1, keep_k].
-  int average_candidates = 6;
-  // Which of the layer's other candidates are averaged: false = the cheapest by segment cost;
-  // true = the cheapest by the whole path through them (the motion graph's min-marginals, so the
-  // graph decides every averaged candidate, not only the chosen one). Measured in docs/quality.md:
-  // on the demo evaluation split it lowers the angle error from 5.74° to 4.96°, on ManipNet
-  // leave-one-take-out it raises it from 13.48° to 13.57°, so it is off by default.
-  bool average_by_path = false;
-
-  bool final_correction = true;  // step 7's collision correction
-  bool smooth = true;            // step 7's RTS smoother
-  RtsOptions smoother;
-  // Step 7 ends when no frame's deepest finger-capsule penetration exceeds this (metres); > 0. The
-  // correction itself pushes capsules out to CorrectionOptions::tolerance_m (smaller).
-  double max_penetration_m = 0.001;
-  // Step 7's correction pushes penetrating capsules out until they are at most this deep (metres;
-  // overrides correction->tolerance_m there); in [0, max_penetration_m).
-  double final_tolerance_m = 0.0005;
-  // Golden-section refinement steps of step 7's capsule queries (CapsuleQueryOptions; the database's
-  // own correction parameters keep theirs). Fewer is faster; the deepest point along each bone is
-  // then located less precisely (2 and 3 measure the same quality on both evaluations, 2 is 3 %
-  // cheaper; docs/performance.md). In [0, 200].
-  int final_refine_steps = 2;
-  // Step 7 first tries to clear a penetrating finger by moving it toward the database's mean pose
-  // (bisection with this many steps on slerp(R, mean, s), when the mean pose itself is clear):
-  // the corrected finger ends at the surface, as close to the most typical pose as the contact
-  // allows. Otherwise (or with 0) the push-out correction of core/correction.h. In [0, 64].
-  int shrink_steps = 0;
-  int max_rounds = 4;  // smoother + correction rounds after the first correction; ≥ 0
-  // After each round's correction, every corrected frame's change is ramped in and out over this
-  // long on either side (raised cosine; a frame keeps at least its own correction), then the frames
-  // the ramps left penetrating are corrected again. Avoids correction spikes (jerk). Seconds, ≥ 0.
-  double correction_spread_s = 0.02;
-
-  // Refuse a take whose finger bone lengths differ from the database's by more than this fraction
-  // (of the database's length) and more than rig_tolerance_min_m. In [0, 10].
-  double rig_tolerance = 0.1;
-  double rig_tolerance_min_m = 0.002;
-
-  absl::Status Validate() const;
-};
 
 // What was chosen for one input segment.
 struct SegmentChoice {
@@ -155,18 +60,6 @@ struct HandSynthesis {
   int fallbacks = 0;         // (frame, finger) corrections restarted from a fallback pose
 };
 
-struct SynthesisTimes {  // seconds
-  double prepare = 0;    // rig checks, input fingers replaced by the mean pose
-  double segment = 0;
-  double search = 0;     // features + kNN
-  double cost = 0;       // exact re-ranking (and query-time correction)
-  double graph = 0;      // transition costs + shortest path
-  double combine = 0;
-  double correct = 0;
-  double smooth = 0;
-  double write = 0;      // rotations into the output motions' channels
-  double total = 0;
-};
 
 // The stage times as JSON ({"prepare": s, …, "total": s}), as the report, eval and bench print them.
 nlohmann::json SynthesisTimesJson(const SynthesisTimes& times);
@@ -177,9 +70,19 @@ struct SynthesisResult {
   std::vector<Motion> motions;
   std::vector<HandSynthesis> hands;
   SynthesisTimes times;
-  // The JSON report: segments, chosen candidates (take, frames), costs, penetration before/after,
-  // time per stage.
+  std::string method;          // the method that ran
+  nlohmann::json options;      // the effective options (synth/option_table.h's OptionsJson)
+  // The JSON report: method and options, segments, chosen candidates (take, frames), costs,
+  // penetration before/after, time per stage.
   std::string ReportJson(const Take& take, const Database& db) const;
+};
+
+// A take ready for the stages: its finger channels replaced by the database's mean pose (nothing
+// after this reads the input's own fingers), each hand's model and finger joints.
+struct PreparedInput {
+  Take take;
+  std::vector<HandModel> models;
+  std::vector<std::vector<int>> joints;  // per hand: the finger joints, thumb … pinky, base → last
 };
 
 class Synthesizer {
@@ -187,18 +90,23 @@ class Synthesizer {
   static absl::StatusOr<std::shared_ptr<const Synthesizer>> Create(
       std::shared_ptr<const Database> db, const SynthesisOptions& options = {});
 
-  // Synthesizes every hand of the take. `progress(stage, fraction)` is called now and then.
-  // `cancelled` (optional) is polled between stages and every 64 frames of step 7's passes; once it
-  // returns true, Run returns CANCELLED (the service maps deadlines and client cancellation to it).
+  // Synthesizes every hand of the take with the options' method. Once control.cancelled returns
+  // true, Run returns CANCELLED (the service maps deadlines and client cancellation to it). `ws`:
+  // scratch memory reused across calls (one run at a time per workspace); null = a fresh one.
+  absl::StatusOr<SynthesisResult> Run(const Take& take, const RunControl& control,
+                                      Workspace* ws = nullptr) const;
   absl::StatusOr<SynthesisResult> Run(
       const Take& take, const std::function<void(const char*, double)>& progress = {},
-      const std::function<bool()>& cancelled = {}) const;
+      const std::function<bool()>& cancelled = {}) const {
+    return Run(take, RunControl{progress, cancelled});
+  }
 
-  // Baseline: the database's mean hand pose held still (rig checks as in Run).
+  // Baseline: the database's mean hand pose held still (the "mean_pose" method).
   absl::StatusOr<SynthesisResult> HoldMeanPose(const Take& take) const;
 
-  // The effective options (database parameters filled in).
+  // The effective options (database parameters filled in) and their method.
   const SynthesisOptions& options() const { return options_; }
+  const MethodSpec& method() const { return *method_; }
   const Database& database() const { return *db_; }
   // Mean local rotation per finger joint of a side (J quaternions), empty when absent.
   const std::vector<Quat>& mean_pose(Side side) const { return mean_pose_[static_cast<int>(side)]; }
@@ -206,10 +114,19 @@ class Synthesizer {
   // Checks that the take's hand rig matches the database's (see SynthesisOptions::rig_tolerance).
   absl::Status CheckRig(const Take& take, int hand) const;
 
+  // What Run does before and around the stages, for callers that run stages alone (tests, tools):
+  // the checked, prepared take, and one hand's context (it refers to `input`, which must outlive it).
+  absl::StatusOr<PreparedInput> Prepare(const Take& take) const;
+  HandContext Context(const PreparedInput& input, int hand, const StageChoices& stages,
+                      const RunControl& control, SynthesisTimes* times) const;
+
  private:
   Synthesizer() = default;
+  absl::StatusOr<SynthesisResult> RunStages(const Take& take, const MethodSpec& method,
+                                            const RunControl& control, Workspace* ws) const;
   std::shared_ptr<const Database> db_;
   SynthesisOptions options_;
+  const MethodSpec* method_ = nullptr;
   std::array<std::vector<Quat>, 2> mean_pose_;
 };
 

@@ -49,7 +49,12 @@ target_compile_definitions(ingest_build_test PRIVATE
 add_dependencies(ingest_build_test fingersynth-ingest)
 set(synth_synthesize_test_PROPERTIES FIXTURES_REQUIRED demo_db
     ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}")
-fingersynth_add_tests(synth fingersynth::synth)
+set(synth_stages_test_PROPERTIES FIXTURES_REQUIRED demo_db
+    ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}")
+set(synth_golden_output_test_PROPERTIES FIXTURES_REQUIRED demo_db
+    ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}" TIMEOUT 900)
+fingersynth_add_tests(synth fingersynth::synth fingersynth::ingest)
+fingersynth_add_tests(proto fingersynth::proto_convert)
 
 # Integration tests against the real server binary (tests/service): the demo database fixture, the
 # ingest tool (ManipNet database), the Python client built in build/clients/python.
@@ -58,6 +63,7 @@ set(service_server_test_PROPERTIES FIXTURES_REQUIRED demo_db
 fingersynth_add_tests(service fingersynth::client fingersynth::synth nlohmann_json::nlohmann_json)
 target_compile_definitions(service_server_test PRIVATE
   FINGERSYNTH_SERVER_BIN="$<TARGET_FILE:fingersynth-server>"
+  FINGERSYNTH_CLI_BIN="$<TARGET_FILE:fingersynth>"
   FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
   FINGERSYNTH_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
-add_dependencies(service_server_test fingersynth-server fingersynth-ingest fingersynth_python_client)
+add_dependencies(service_server_test fingersynth-server fingersynth fingersynth-ingest fingersynth_python_client)

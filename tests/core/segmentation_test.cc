@@ -102,7 +102,7 @@ TEST(SegmentationTest, ManipNetCup1ContactFramesLieInsideInteractions) {
   FS_REQUIRE_DATA("manipnet/cup1/cup1.bvh");
   auto take = LoadTake(testing::SourcePath("examples/manipnet/cup1.take.json"));
   ASSERT_TRUE(take.ok()) << take.status();
-  const MeshGeometry& cup = *take->colliders[0].geometry;
+  const ColliderGeometry& cup = *take->colliders[0].geometry;
   for (int h = 0; h < 2; ++h) {
     const TakeHand& hand = take->hands[h];
     auto model = HandModel::Build(take->motion_of(hand).skeleton(), hand.resolved);

@@ -122,6 +122,31 @@ TEST_F(TakeErrorTest, ValidMinimalTakeLoads) {
                   .ok());
 }
 
+TEST_F(TakeErrorTest, AnalyticShapesLoad) {
+  Write("take.json", R"({"motions": [{"id": "r", "file": "hand.bvh"}], "hands": [{"side": "right"}],
+      "colliders": [{"name": "ball", "class": "ball", "shape": {"type": "sphere", "radius": 0.04},
+                     "pose": {"type": "static", "translation": [0, 0, 1]}},
+                    {"class": "bar", "shape": {"type": "capsule", "radius": 0.02, "length": 0.3},
+                     "pose": {"type": "track", "file": "track.bvh"}},
+                    {"class": "box", "mesh": "box.obj", "pose": {"type": "static"}}]})");
+  auto take = LoadTake((dir_ / "take.json").string());
+  ASSERT_TRUE(take.ok()) << take.status();
+  ASSERT_EQ(take->colliders.size(), 3u);
+  const Collider& ball = take->colliders[0];
+  EXPECT_EQ(ball.geometry->kind(), "sphere");
+  EXPECT_TRUE(ball.mesh_path.empty());
+  EXPECT_NEAR(ball.geometry->SignedDistance(Vec3(0.1, 0, 0)), 0.06, 1e-15);
+  EXPECT_TRUE(ball.geometry->Inside(Vec3(0, 0.039, 0)));
+  EXPECT_NEAR(take->ColliderPose(0, 0).translation().z(), 1.0, 1e-15);
+  const Collider& bar = take->colliders[1];
+  EXPECT_EQ(bar.name, "bar");
+  EXPECT_EQ(bar.geometry->kind(), "capsule");
+  // The axis runs along z from -0.15 to 0.15: 0.1 above the top end is 0.08 outside.
+  EXPECT_NEAR(bar.geometry->SignedDistance(Vec3(0, 0, 0.25)), 0.08, 1e-15);
+  EXPECT_NEAR(bar.geometry->SignedDistance(Vec3(0.05, 0, 0.1)), 0.03, 1e-15);
+  EXPECT_EQ(take->colliders[2].geometry->kind(), "mesh");
+}
+
 TEST_F(TakeErrorTest, ErrorsNameFileAndField) {
   struct Case {
     const char* json;
@@ -151,6 +176,26 @@ TEST_F(TakeErrorTest, ErrorsNameFileAndField) {
        "rotation_wxyz"},
       {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "pose": {"type": "track", "file": "short.bvh"}}]})",
        "frames"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "pose": {"type": "static"}}]})",
+       "colliders[0]: needs exactly one of mesh"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "box", "mesh": "box.obj", "shape": {"type": "sphere", "radius": 1}, "pose": {"type": "static"}}]})",
+       "colliders[0]: needs exactly one of mesh"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": {"type": "cube", "radius": 1}, "pose": {"type": "static"}}]})",
+       "colliders[0].shape.type"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": {"type": "sphere", "radius": -0.1}, "pose": {"type": "static"}}]})",
+       "colliders[0].shape: sphere radius must be finite and > 0"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": {"type": "sphere", "radius": "big"}, "pose": {"type": "static"}}]})",
+       "colliders[0].shape.radius"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": {"type": "capsule", "radius": 0.1}, "pose": {"type": "static"}}]})",
+       "colliders[0].shape.length"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": {"type": "capsule", "radius": 0.1, "length": -1}, "pose": {"type": "static"}}]})",
+       "colliders[0].shape: capsule length"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": {"type": "sphere", "radius": 0.1, "length": 1}, "pose": {"type": "static"}}]})",
+       "colliders[0].shape.length"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": {"type": "sphere", "radius": 0.1}, "unit_scale": 0.1, "pose": {"type": "static"}}]})",
+       "colliders[0].unit_scale"},
+      {R"({"motions": [{"id": "r", "file": "hand.bvh"}], "colliders": [{"class": "b", "shape": "sphere", "pose": {"type": "static"}}]})",
+       "colliders[0].shape"},
   };
   for (const Case& c : cases) {
     const absl::Status s = Load(c.json);

@@ -1,7 +1,12 @@
+// The kNN contract (index/knn_index.h) for every backend of the registry (index/knn_registry.h):
+// the parameterized suites below iterate the table, so a new backend is tested without editing
+// this file. Independent truth: brute force computed here.
 #include "index/knn_index.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -11,7 +16,10 @@
 #include <set>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
+
+#include "index/knn_registry.h"
 
 namespace fingersynth {
 namespace {
@@ -33,10 +41,39 @@ std::vector<float> Clustered(int rows, int dim, int clusters, uint32_t seed) {
   return out;
 }
 
-KnnParams WithBackend(KnnParams::Backend b) {
+KnnParams WithBackend(const std::string& name) {
   KnnParams p;
-  p.backend = b;
+  p.backend = name;
   return p;
+}
+
+std::vector<std::string> RegisteredBackends() {
+  std::vector<std::string> out;
+  for (const KnnBackendInfo& b : KnnBackends()) out.emplace_back(b.name);
+  return out;
+}
+
+// Brute force (the oracle): k nearest of each query, sorted by (squared distance, id), padded.
+void BruteForce(const std::vector<float>& data, int rows, int dim, const float* q, int n, int k,
+                std::vector<int64_t>* ids, std::vector<float>* d) {
+  ids->assign(static_cast<size_t>(n) * k, -1);
+  d->assign(static_cast<size_t>(n) * k, std::numeric_limits<float>::infinity());
+  std::vector<std::pair<float, int64_t>> all(rows);
+  for (int i = 0; i < n; ++i) {
+    for (int r = 0; r < rows; ++r) {
+      float s = 0;
+      for (int j = 0; j < dim; ++j) {
+        const float diff = data[static_cast<size_t>(r) * dim + j] - q[i * dim + j];
+        s += diff * diff;
+      }
+      all[r] = {s, r};
+    }
+    std::sort(all.begin(), all.end());
+    for (int j = 0; j < std::min(k, rows); ++j) {
+      (*d)[static_cast<size_t>(i) * k + j] = all[j].first;
+      (*ids)[static_cast<size_t>(i) * k + j] = all[j].second;
+    }
+  }
 }
 
 double Seconds(std::chrono::steady_clock::time_point t0) {
@@ -123,133 +160,203 @@ TEST(KnnIndexTest, KdTreeRecallAgainstBruteForce) {
   EXPECT_GE(Recall(ids_e, ids_m, kQueries, kK), 0.8);
 }
 
-TEST(KnnIndexTest, SelfQueryReturnsPointFirst) {
+TEST(KnnIndexTest, ExactBackendIsBruteForce) {
+  constexpr int kRows = 2000, kDim = 12, kK = 7;
+  const std::vector<float> data = Clustered(kRows, kDim, 8, 17);
+  const std::vector<float> q = Clustered(200, kDim, 8, 18);
+  auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(KnnParams::kExact));
+  ASSERT_TRUE(index.ok()) << index.status();
+  std::vector<int64_t> ids, want_ids;
+  std::vector<float> d, want_d;
+  ASSERT_TRUE(index->Search(q.data(), 200, kDim, kK, &ids, &d).ok());
+  BruteForce(data, kRows, kDim, q.data(), 200, kK, &want_ids, &want_d);
+  EXPECT_EQ(ids, want_ids);
+  EXPECT_EQ(d, want_d);
+}
+
+TEST(KnnIndexTest, UnknownBackendListsTheKnownOnes) {
+  KnnParams p;
+  p.backend = "hnsw";
+  const absl::Status s = p.Validate();
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("KnnParams.backend"), std::string::npos) << s;
+  EXPECT_NE(s.message().find("\"hnsw\""), std::string::npos) << s;
+  for (const KnnBackendInfo& b : KnnBackends()) {
+    EXPECT_NE(s.message().find(b.name), std::string::npos) << b.name << ": " << s;
+  }
+  EXPECT_EQ(KnnIndex::Build({0, 1}, 1, 2, p).status().code(), absl::StatusCode::kInvalidArgument);
+  p.backend = "";
+  EXPECT_FALSE(p.Validate().ok());
+  p.backend = "KDTREE";  // names are case-sensitive
+  EXPECT_FALSE(p.Validate().ok());
+}
+
+// The contract, once per registered backend.
+class KnnBackendTest : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(KnnBackendTest, RecallAgainstBruteForce) {
+  constexpr int kRows = 3000, kDim = 16, kQueries = 300, kK = 10;
+  const std::vector<float> data = Clustered(kRows, kDim, 16, 51);
+  std::vector<float> q(static_cast<size_t>(kQueries) * kDim);
+  std::mt19937 rng(52);
+  std::normal_distribution<float> g(0.0f, 0.05f);
+  for (int i = 0; i < kQueries; ++i) {
+    const int src = (i * 7919) % kRows;
+    for (int j = 0; j < kDim; ++j) q[i * kDim + j] = data[src * kDim + j] + g(rng);
+  }
+  auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(GetParam()));
+  ASSERT_TRUE(index.ok()) << index.status();
+  EXPECT_EQ(index->params().backend, GetParam());
+  EXPECT_EQ(index->rows(), kRows);
+  EXPECT_EQ(index->dim(), kDim);
+  std::vector<int64_t> ids, want;
+  std::vector<float> d, want_d;
+  ASSERT_TRUE(index->Search(q.data(), kQueries, kDim, kK, &ids, &d).ok());
+  BruteForce(data, kRows, kDim, q.data(), kQueries, kK, &want, &want_d);
+  const double recall = Recall(want, ids, kQueries, kK);
+  std::printf("%s recall@10 = %.4f\n", GetParam().c_str(), recall);
+  EXPECT_GE(recall, 0.8);
+  ExpectSortedRows(ids, d, kQueries, kK);
+  // Reported distances are the true squared distances of the reported ids.
+  for (size_t i = 0; i < ids.size(); ++i) {
+    ASSERT_GE(ids[i], 0);
+    const size_t query = i / kK;
+    float s = 0;
+    for (int j = 0; j < kDim; ++j) {
+      const float diff = data[static_cast<size_t>(ids[i]) * kDim + j] - q[query * kDim + j];
+      s += diff * diff;
+    }
+    EXPECT_NEAR(d[i], s, 1e-5f * (1 + s)) << "slot " << i;
+  }
+}
+
+TEST_P(KnnBackendTest, SelfQueryReturnsPointFirst) {
   constexpr int kRows = 3000, kDim = 24;
   const std::vector<float> data = Clustered(kRows, kDim, 16, 3);
-  for (auto b : {KnnParams::kExact, KnnParams::kKdTree, KnnParams::kKMeansTree}) {
-    auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(b));
-    ASSERT_TRUE(index.ok()) << index.status();
-    std::vector<int64_t> ids;
-    std::vector<float> d;
-    ASSERT_TRUE(index->Search(data.data(), kRows, kDim, 3, &ids, &d).ok());
-    int misses = 0;
-    for (int i = 0; i < kRows; ++i) {
-      misses += ids[i * 3] != i;
-      if (ids[i * 3] == i) {
-        EXPECT_EQ(d[i * 3], 0.0f);
-      }
+  auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(GetParam()));
+  ASSERT_TRUE(index.ok()) << index.status();
+  std::vector<int64_t> ids;
+  std::vector<float> d;
+  ASSERT_TRUE(index->Search(data.data(), kRows, kDim, 3, &ids, &d).ok());
+  int misses = 0;
+  for (int i = 0; i < kRows; ++i) {
+    misses += ids[i * 3] != i;
+    if (ids[i * 3] == i) {
+      EXPECT_EQ(d[i * 3], 0.0f);
     }
-    EXPECT_EQ(misses, 0) << "backend " << b;
   }
+  EXPECT_EQ(misses, 0);
 }
 
-TEST(KnnIndexTest, PadsWhenFewerThanKPoints) {
+TEST_P(KnnBackendTest, PadsWhenFewerThanKPoints) {
   const std::vector<float> data = {0, 0, 1, 0, 0, 2, 5, 5, 1, 1};  // 5 points in 2-D
-  for (auto b : {KnnParams::kExact, KnnParams::kKdTree, KnnParams::kKMeansTree}) {
-    auto index = KnnIndex::Build(data, 5, 2, WithBackend(b));
-    ASSERT_TRUE(index.ok()) << index.status();
-    const float q[4] = {0, 0, 5, 5};
-    std::vector<int64_t> ids;
-    std::vector<float> d;
-    ASSERT_TRUE(index->Search(q, 2, 2, 8, &ids, &d).ok());
-    ASSERT_EQ(ids.size(), 16u);
-    ASSERT_EQ(d.size(), 16u);
-    const std::vector<int64_t> want0 = {0, 1, 4, 2, 3, -1, -1, -1};  // 1 and 4: d=1 vs 2
-    for (int j = 0; j < 8; ++j) EXPECT_EQ(ids[j], want0[j]) << "backend " << b << " slot " << j;
-    EXPECT_EQ(ids[8], 3);
-    for (int i = 0; i < 2; ++i) {
-      for (int j = 5; j < 8; ++j) {
-        EXPECT_EQ(ids[i * 8 + j], -1);
-        EXPECT_EQ(d[i * 8 + j], std::numeric_limits<float>::infinity());
-      }
+  auto index = KnnIndex::Build(data, 5, 2, WithBackend(GetParam()));
+  ASSERT_TRUE(index.ok()) << index.status();
+  const float q[4] = {0, 0, 5, 5};
+  std::vector<int64_t> ids;
+  std::vector<float> d;
+  ASSERT_TRUE(index->Search(q, 2, 2, 8, &ids, &d).ok());
+  ASSERT_EQ(ids.size(), 16u);
+  ASSERT_EQ(d.size(), 16u);
+  const std::vector<int64_t> want0 = {0, 1, 4, 2, 3, -1, -1, -1};  // 1 and 4: d=1 vs 2
+  for (int j = 0; j < 8; ++j) EXPECT_EQ(ids[j], want0[j]) << "slot " << j;
+  EXPECT_EQ(ids[8], 3);
+  for (int i = 0; i < 2; ++i) {
+    for (int j = 5; j < 8; ++j) {
+      EXPECT_EQ(ids[i * 8 + j], -1);
+      EXPECT_EQ(d[i * 8 + j], std::numeric_limits<float>::infinity());
     }
-    ExpectSortedRows(ids, d, 2, 8);
   }
+  ExpectSortedRows(ids, d, 2, 8);
 }
 
-TEST(KnnIndexTest, TiesBrokenById) {
+TEST_P(KnnBackendTest, TiesBrokenById) {
   // Four points at the same distance from the origin query.
   const std::vector<float> data = {1, 0, 0, 1, -1, 0, 0, -1, 3, 3};
-  for (auto b : {KnnParams::kExact, KnnParams::kKdTree}) {
-    auto index = KnnIndex::Build(data, 5, 2, WithBackend(b));
-    ASSERT_TRUE(index.ok());
-    const float q[2] = {0, 0};
-    std::vector<int64_t> ids;
-    std::vector<float> d;
-    ASSERT_TRUE(index->Search(q, 1, 2, 5, &ids, &d).ok());
-    EXPECT_EQ(ids, (std::vector<int64_t>{0, 1, 2, 3, 4}));
-  }
+  auto index = KnnIndex::Build(data, 5, 2, WithBackend(GetParam()));
+  ASSERT_TRUE(index.ok());
+  const float q[2] = {0, 0};
+  std::vector<int64_t> ids;
+  std::vector<float> d;
+  ASSERT_TRUE(index->Search(q, 1, 2, 5, &ids, &d).ok());
+  EXPECT_EQ(ids, (std::vector<int64_t>{0, 1, 2, 3, 4}));
 }
 
-TEST(KnnIndexTest, RejectsBadInput) {
+TEST_P(KnnBackendTest, RejectsBadInput) {
   const std::vector<float> data = Clustered(100, 4, 4, 1);
-  EXPECT_EQ(KnnIndex::Build({}, 0, 4, KnnParams()).status().code(),
-            absl::StatusCode::kInvalidArgument);
-  EXPECT_FALSE(KnnIndex::Build(data, 100, 0, KnnParams()).ok());
-  EXPECT_FALSE(KnnIndex::Build(data, 99, 4, KnnParams()).ok());
+  const KnnParams params = WithBackend(GetParam());
+  EXPECT_EQ(KnnIndex::Build({}, 0, 4, params).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_FALSE(KnnIndex::Build(data, 100, 0, params).ok());
+  EXPECT_FALSE(KnnIndex::Build(data, 99, 4, params).ok());
   std::vector<float> bad = data;
   bad[37] = std::nanf("");
-  auto s = KnnIndex::Build(bad, 100, 4, KnnParams()).status();
+  auto s = KnnIndex::Build(bad, 100, 4, params).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find("row 9 column 1"), std::string::npos) << s;
   bad[37] = std::numeric_limits<float>::infinity();
-  EXPECT_FALSE(KnnIndex::Build(bad, 100, 4, KnnParams()).ok());
+  EXPECT_FALSE(KnnIndex::Build(bad, 100, 4, params).ok());
 
-  for (auto b : {KnnParams::kExact, KnnParams::kKdTree}) {
-    auto index = KnnIndex::Build(data, 100, 4, WithBackend(b));
-    ASSERT_TRUE(index.ok());
-    std::vector<int64_t> ids;
-    std::vector<float> d;
-    const float q5[5] = {0, 0, 0, 0, 0};
-    EXPECT_NE(index->Search(q5, 1, 5, 3, &ids, &d).message().find("dim 5"), std::string::npos);
-    float q4[8] = {0, 0, 0, 0, 0, 0, std::nanf(""), 0};
-    auto st = index->Search(q4, 2, 4, 3, &ids, &d);
-    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_NE(st.message().find("query 1 column 2"), std::string::npos) << st;
-    q4[6] = -std::numeric_limits<float>::infinity();
-    EXPECT_FALSE(index->Search(q4, 2, 4, 3, &ids, &d).ok());
-    EXPECT_FALSE(index->Search(q4, 1, 4, 0, &ids, &d).ok());
-    EXPECT_FALSE(index->Search(q4, -1, 4, 1, &ids, &d).ok());
-    EXPECT_FALSE(index->Search(q4, 1, 4, 1, nullptr, &d).ok());
-    ASSERT_TRUE(index->Search(nullptr, 0, 4, 3, &ids, &d).ok());
-    EXPECT_TRUE(ids.empty());
-  }
+  auto index = KnnIndex::Build(data, 100, 4, params);
+  ASSERT_TRUE(index.ok());
+  std::vector<int64_t> ids;
+  std::vector<float> d;
+  const float q5[5] = {0, 0, 0, 0, 0};
+  EXPECT_NE(index->Search(q5, 1, 5, 3, &ids, &d).message().find("dim 5"), std::string::npos);
+  float q4[8] = {0, 0, 0, 0, 0, 0, std::nanf(""), 0};
+  auto st = index->Search(q4, 2, 4, 3, &ids, &d);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("query 1 column 2"), std::string::npos) << st;
+  q4[6] = -std::numeric_limits<float>::infinity();
+  EXPECT_FALSE(index->Search(q4, 2, 4, 3, &ids, &d).ok());
+  EXPECT_FALSE(index->Search(q4, 1, 4, 0, &ids, &d).ok());
+  EXPECT_FALSE(index->Search(q4, -1, 4, 1, &ids, &d).ok());
+  EXPECT_FALSE(index->Search(q4, 1, 4, 1, nullptr, &d).ok());
+  ASSERT_TRUE(index->Search(nullptr, 0, 4, 3, &ids, &d).ok());
+  EXPECT_TRUE(ids.empty());
 }
 
-TEST(KnnIndexTest, ConcurrentQueriesMatchSerial) {
+TEST_P(KnnBackendTest, ConcurrentQueriesMatchSerial) {
   constexpr int kRows = 5000, kDim = 24, kK = 5;
   const std::vector<float> data = Clustered(kRows, kDim, 16, 11);
-  for (auto b : {KnnParams::kExact, KnnParams::kKdTree, KnnParams::kKMeansTree}) {
-    auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(b));
-    ASSERT_TRUE(index.ok());
-    std::vector<int64_t> want;
-    std::vector<float> d;
-    ASSERT_TRUE(index->Search(data.data(), kRows, kDim, kK, &want, &d).ok());
-    std::vector<std::vector<int64_t>> got(4);
-    std::vector<std::thread> threads;
-    for (int t = 0; t < 4; ++t) {
-      threads.emplace_back([&, t] {
-        std::vector<float> dd;
-        (void)index->Search(data.data(), kRows, kDim, kK, &got[t], &dd);
-      });
-    }
-    for (auto& th : threads) th.join();
-    for (int t = 0; t < 4; ++t) EXPECT_TRUE(got[t] == want) << "backend " << b << " thread " << t;
+  auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(GetParam()));
+  ASSERT_TRUE(index.ok());
+  std::vector<int64_t> want;
+  std::vector<float> d;
+  ASSERT_TRUE(index->Search(data.data(), kRows, kDim, kK, &want, &d).ok());
+  std::vector<std::vector<int64_t>> got(4);
+  std::vector<std::thread> threads;
+  for (int t = 0; t < 4; ++t) {
+    threads.emplace_back([&, t] {
+      std::vector<float> dd;
+      (void)index->Search(data.data(), kRows, kDim, kK, &got[t], &dd);
+    });
   }
+  for (auto& th : threads) th.join();
+  for (int t = 0; t < 4; ++t) EXPECT_TRUE(got[t] == want) << "thread " << t;
 }
 
-class KnnSerializeTest : public ::testing::TestWithParam<KnnParams::Backend> {};
-
-TEST_P(KnnSerializeTest, RoundTripGivesIdenticalResults) {
+TEST_P(KnnBackendTest, RoundTripGivesIdenticalResults) {
   constexpr int kRows = 4000, kDim = 24, kK = 10;
   const std::vector<float> data = Clustered(kRows, kDim, 16, 21);
   const std::vector<float> q = Clustered(300, kDim, 16, 21);
-  auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(GetParam()));
+  KnnParams params = WithBackend(GetParam());
+  params.trees = 3;
+  params.checks = 100;
+  params.seed = 9;
+  params.branching = 16;
+  params.iterations = 7;
+  auto index = KnnIndex::Build(data, kRows, kDim, params);
   ASSERT_TRUE(index.ok());
   const std::string bytes = index->Serialize();
   auto loaded = KnnIndex::Deserialize(bytes, data, kRows, kDim);
   ASSERT_TRUE(loaded.ok()) << loaded.status();
   EXPECT_EQ(loaded->params().backend, GetParam());
+  const KnnParams& back = loaded->params();
+  EXPECT_EQ(back.trees, params.trees);
+  EXPECT_EQ(back.checks, params.checks);
+  EXPECT_EQ(back.seed, params.seed);
+  EXPECT_EQ(back.branching, params.branching);
+  EXPECT_EQ(back.iterations, params.iterations);
   EXPECT_TRUE(loaded->Serialize() == bytes) << "re-serialized bytes differ";
   std::vector<int64_t> a, b;
   std::vector<float> da, db;
@@ -262,8 +369,31 @@ TEST_P(KnnSerializeTest, RoundTripGivesIdenticalResults) {
   // reproducible artefact.
 }
 
-// All corruption cases run in this process: a std::terminate inside FLANN would kill the test.
-TEST_P(KnnSerializeTest, CorruptionIsRejectedNeverCrashes) {
+// The header (index/knn_index.h): the registry id at offset 12, the parameters after it.
+TEST_P(KnnBackendTest, HeaderCarriesTheRegistryId) {
+  const std::vector<float> data = Clustered(200, 3, 4, 5);
+  auto index = KnnIndex::Build(data, 200, 3, WithBackend(GetParam()));
+  ASSERT_TRUE(index.ok());
+  const std::string bytes = index->Serialize();
+  ASSERT_GE(bytes.size(), 80u);
+  uint32_t version = 0, id = 0, dim = 0;
+  uint64_t rows = 0, blob = 0;
+  std::memcpy(&version, bytes.data() + 8, 4);
+  std::memcpy(&id, bytes.data() + 12, 4);
+  std::memcpy(&rows, bytes.data() + 16, 8);
+  std::memcpy(&dim, bytes.data() + 24, 4);
+  std::memcpy(&blob, bytes.data() + 64, 8);
+  EXPECT_EQ(version, kKnnFormatVersion);
+  auto info = KnnBackendByName(GetParam());
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(id, (*info)->id);
+  EXPECT_EQ(rows, 200u);
+  EXPECT_EQ(dim, 3u);
+  EXPECT_EQ(blob, bytes.size() - 80);
+}
+
+// All corruption cases run in this process: a std::terminate inside a backend would kill the test.
+TEST_P(KnnBackendTest, CorruptionIsRejectedNeverCrashes) {
   constexpr int kRows = 2000, kDim = 8;
   const std::vector<float> data = Clustered(kRows, kDim, 8, 31);
   auto index = KnnIndex::Build(data, kRows, kDim, WithBackend(GetParam()));
@@ -271,9 +401,6 @@ TEST_P(KnnSerializeTest, CorruptionIsRejectedNeverCrashes) {
   const std::string bytes = index->Serialize();
   constexpr size_t kHeader = 80;
   ASSERT_GE(bytes.size(), kHeader);
-  if (GetParam() != KnnParams::kExact) {
-    ASSERT_GT(bytes.size(), kHeader + 100);
-  }
 
   // Flipped bytes: every header byte, and spread over the blob.
   std::vector<size_t> positions;
@@ -309,20 +436,46 @@ TEST_P(KnnSerializeTest, CorruptionIsRejectedNeverCrashes) {
   EXPECT_FALSE(KnnIndex::Deserialize(bytes, fewer, kRows - 1, kDim).ok());
   EXPECT_FALSE(KnnIndex::Deserialize(bytes, data, kRows * 2, kDim / 2).ok());
 
-  // A newer format version (with a consistent header hash) is rejected as unimplemented.
-  std::string newer = bytes;
-  newer[8] = static_cast<char>(kKnnFormatVersion + 1);
-  uint64_t h = 14695981039346656037ull;
-  for (size_t i = 0; i < 72; ++i) h = (h ^ static_cast<unsigned char>(newer[i])) * 1099511628211ull;
-  std::memcpy(newer.data() + 72, &h, sizeof(h));
-  EXPECT_EQ(KnnIndex::Deserialize(newer, data, kRows, kDim).status().code(),
-            absl::StatusCode::kUnimplemented);
+  // Consistent headers (hash recomputed) that this build must refuse: a newer format version, a
+  // backend id nobody registered, and every other backend's id over this blob.
+  auto with = [&](size_t offset, uint32_t value) {
+    std::string out = bytes;
+    std::memcpy(out.data() + offset, &value, sizeof(value));
+    uint64_t h = 14695981039346656037ull;
+    for (size_t i = 0; i < 72; ++i) h = (h ^ static_cast<unsigned char>(out[i])) * 1099511628211ull;
+    std::memcpy(out.data() + 72, &h, sizeof(h));
+    return out;
+  };
+  EXPECT_EQ(
+      KnnIndex::Deserialize(with(8, kKnnFormatVersion + 1), data, kRows, kDim).status().code(),
+      absl::StatusCode::kUnimplemented);
+  const absl::Status unknown_id = KnnIndex::Deserialize(with(12, 9999), data, kRows, kDim).status();
+  EXPECT_EQ(unknown_id.code(), absl::StatusCode::kUnimplemented) << unknown_id;
+  EXPECT_NE(unknown_id.message().find("9999"), std::string::npos) << unknown_id;
+  for (const KnnBackendInfo& b : KnnBackends()) {
+    if (b.name == GetParam()) continue;
+    // Either rejected, or (same blob format, e.g. no blob) a working index that still finds each
+    // point itself; never a crash.
+    auto other_backend = KnnIndex::Deserialize(with(12, b.id), data, kRows, kDim);
+    if (other_backend.ok()) {
+      std::vector<int64_t> ids;
+      std::vector<float> d;
+      ASSERT_TRUE(other_backend->Search(data.data(), 10, kDim, 1, &ids, &d).ok());
+    }
+  }
   EXPECT_TRUE(KnnIndex::Deserialize(bytes, data, kRows, kDim).ok());
 }
 
-INSTANTIATE_TEST_SUITE_P(Backends, KnnSerializeTest,
-                         ::testing::Values(KnnParams::kExact, KnnParams::kKdTree,
-                                           KnnParams::kKMeansTree));
+std::string BackendTestName(const ::testing::TestParamInfo<std::string>& info) {
+  std::string out = info.param;
+  for (char& c : out) {
+    if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+  }
+  return out;
+}
+
+INSTANTIATE_TEST_SUITE_P(Registry, KnnBackendTest, ::testing::ValuesIn(RegisteredBackends()),
+                         BackendTestName);
 
 }  // namespace
 }  // namespace fingersynth

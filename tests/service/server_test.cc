@@ -27,6 +27,7 @@
 #include "index/database.h"
 #include "index/features.h"
 #include "proto/convert.h"
+#include "synth/option_table.h"
 #include "synth/synthesize.h"
 #include "tests/test_data.h"
 
@@ -223,6 +224,64 @@ TEST_F(DemoServer, SynthesisOverRpcIsIdenticalToInProcess) {
   ASSERT_EQ(unary.tracks_size(), static_cast<int>(take->hands.size()));
   EXPECT_EQ(unary.tracks(0).rotations_size(), 4 * unary.tracks(0).num_frames() * unary.tracks(0).joints_size());
   EXPECT_TRUE(nlohmann::json::accept(unary.report_json()));
+}
+
+// Every synthesis flag of the command line reaches the server: `fingersynth synthesize` with the
+// flag at a non-default value (each row of synth/option_table.h in turn, and none) writes the same
+// BVH bytes in process (--db) as through the server (--server), and the server's report shows the
+// value in its effective options.
+TEST_F(DemoServer, EveryFlagGivesTheSameOutputInProcessAndOverTheServer) {
+  const std::string take = DemoTakePath("009_gesture");
+  const std::string dir = TempDir("flags");
+  auto run = [&](const std::string& where, const std::vector<std::string>& flag, const std::string& out) {
+    std::string cmd = std::string(FINGERSYNTH_CLI_BIN) + " synthesize " + where + " --take " + take + " --out " + out;
+    for (const std::string& a : flag) cmd += " " + a;
+    cmd += " >" + out + ".log 2>&1";
+    return std::system(cmd.c_str());
+  };
+  auto read = [](const std::string& path) {
+    std::ifstream f(path, std::ios::binary);
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+  };
+  std::vector<std::pair<std::string, std::vector<std::string>>> cases = {{"defaults", {}}};
+  for (const synth::OptionSpec& o : synth::OptionTable()) {
+    std::vector<std::string> flag = {o.flag};
+    switch (o.type) {
+      case synth::OptionType::kBool: break;  // the flag alone flips the default
+      case synth::OptionType::kString: flag.push_back(o.choices()[static_cast<size_t>(o.test_value)]); break;
+      case synth::OptionType::kInt: flag.push_back(std::to_string(static_cast<int>(o.test_value))); break;
+      case synth::OptionType::kDouble: {
+        char b[64];
+        std::snprintf(b, sizeof b, "%.17g", o.test_value / o.flag_scale);
+        flag.push_back(b);
+        break;
+      }
+    }
+    cases.emplace_back(o.name, flag);
+  }
+  for (const auto& [name, flag] : cases) {
+    SCOPED_TRACE(name);
+    const std::string local = dir + "/" + name + "_local", remote = dir + "/" + name + "_remote";
+    ASSERT_EQ(run("--db " + DemoDb(), flag, local), 0) << read(local + ".log");
+    ASSERT_EQ(run("--server " + server_->address(), flag, remote), 0) << read(remote + ".log");
+    const std::string bvh = read(local + "/body.bvh");
+    ASSERT_FALSE(bvh.empty());
+    EXPECT_TRUE(bvh == read(remote + "/body.bvh")) << "the output differs in process and over the server";
+    const nlohmann::json report = nlohmann::json::parse(read(remote + "/report.json"));
+    const nlohmann::json local_report = nlohmann::json::parse(read(local + "/report.json"));
+    EXPECT_EQ(report["options"], local_report["options"]);
+    const synth::OptionSpec* o = synth::FindOption(name);
+    if (o == nullptr) continue;
+    const nlohmann::json& got = report["options"][name];
+    switch (o->type) {
+      case synth::OptionType::kDouble: EXPECT_NEAR(got.get<double>(), o->test_value, 1e-12 * std::abs(o->test_value)); break;
+      case synth::OptionType::kInt: EXPECT_EQ(got.get<int>(), static_cast<int>(o->test_value)); break;
+      case synth::OptionType::kBool: EXPECT_EQ(got.get<bool>(), o->test_value != 0); break;
+      case synth::OptionType::kString: EXPECT_EQ(got.get<std::string>(), o->choices()[static_cast<size_t>(o->test_value)]); break;
+    }
+  }
 }
 
 TEST_F(DemoServer, InfoDescribesTheDatabase) {

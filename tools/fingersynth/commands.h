@@ -23,14 +23,12 @@ void RegisterEvalCommands(CLI::App& app);
 // `fingersynth health|info|query --server ADDR`.
 void RegisterRemoteCommands(CLI::App& app);
 
-// Synthesis options shared by synthesize and eval.
+// Synthesis options shared by synthesize and eval: one flag per row of synth/option_table.h.
 struct SynthesizeFlags {
   std::string db, take, out;
   synth::SynthesisOptions options;
-  double max_penetration_mm = 1.0;
-  double final_tolerance_mm = 0.5;
-  double grid_cell_mm = 2.0;  // distance grid of the take's collider meshes
-  GeometryOptions geometry;
+  std::vector<double> flag_values;  // flags in another unit than the engine's, before conversion
+  GeometryOptions geometry = {true, {}};  // of the take's collider meshes (collider_grid_cell_m)
 };
 void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* flags);
 

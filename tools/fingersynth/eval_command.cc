@@ -12,6 +12,7 @@
 #include "ingest/build.h"
 #include "ingest/manifest.h"
 #include "synth/evaluate.h"
+#include "synth/method.h"
 #include "tools/fingersynth/commands.h"
 #include "tools/fingersynth/svg_plot.h"
 
@@ -153,7 +154,9 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
     for (const synth::MethodResult& m : ev.methods) {
       tj["methods"].push_back({{"method", m.method},
                                {"summary", SummaryJson(m.summary)},
-                               {"seconds", synth::SynthesisTimesJson(m.times)}});
+                               {"seconds", synth::SynthesisTimesJson(m.times)},
+                               {"output_hash", m.output_hash},
+                               {"report_hash", m.report_hash}});
       row(ev.take, m.method, m.summary, m.times.total);
       method_seconds[m.method] += m.times.total;
       if (m.method == "full" && !m.report_json.empty()) {
@@ -258,16 +261,15 @@ absl::Status RunEval(EvalFlags flags) {
   const auto t_start = Clock::now();
   synth::MetricOptions metrics;
   metrics.contact_distance_m = flags.contact_mm * 1e-3;
+  // --methods: any methods of the table (synth/method.h); default: those of the evaluation.
   std::vector<synth::Method> methods;
-  for (synth::Method& m : synth::StandardMethods(flags.synth.options)) {
-    if (flags.methods.empty() ||
-        std::find(flags.methods.begin(), flags.methods.end(), m.name) != flags.methods.end()) {
-      methods.push_back(std::move(m));
-    }
+  if (flags.methods.empty()) {
+    methods = synth::StandardMethods(flags.synth.options);
   }
-  if (methods.size() < std::max<size_t>(1, flags.methods.size())) {
-    return absl::InvalidArgumentError(
-        "eval --methods: known methods are full, no_correction, no_graph, nearest, jhs12, mean_pose");
+  for (const std::string& name : flags.methods) {
+    FS_ASSIGN_OR_RETURN(const synth::MethodSpec* spec, WithContext(synth::FindMethod(name), "eval --methods"));
+    methods.push_back({spec->name, flags.synth.options});
+    methods.back().options.method = spec->name;
   }
   MeshCache cache;
   TakeLoadOptions load;
@@ -365,7 +367,7 @@ void RegisterEvalCommands(CLI::App& app) {
   cmd->add_option("--contact-mm", flags.contact_mm, "Fingertip contact distance (mm)")
       ->capture_default_str();
   cmd->add_option("--methods", flags.methods,
-                  "Methods to run (default all): full, no_correction, no_graph, nearest, jhs12, mean_pose")
+                  "Methods to run (default: the evaluation's; --method is then ignored): " + synth::MethodNames())
       ->delimiter(',');
   AddSynthesisOptions(cmd, &flags.synth);
   cmd->callback([&]() {

@@ -26,23 +26,6 @@ int FailRpc(const grpc::Status& s) {
   return Fail(absl::StrCat("server: ", s.error_code(), " ", s.error_message()));
 }
 
-// Only the options that differ from the engine's defaults travel (the server then keeps its
-// shared engine for requests without overrides).
-pb::SynthesisOptions RemoteOptions(const synth::SynthesisOptions& o) {
-  const synth::SynthesisOptions d;
-  pb::SynthesisOptions p;
-  if (o.search_k != d.search_k) p.set_search_k(o.search_k);
-  if (o.keep_k != d.keep_k) p.set_keep_k(o.keep_k);
-  if (o.average_candidates != d.average_candidates) p.set_average_candidates(o.average_candidates);
-  if (o.use_motion_graph != d.use_motion_graph) p.set_use_motion_graph(o.use_motion_graph);
-  if (o.final_correction != d.final_correction) p.set_final_correction(o.final_correction);
-  if (o.smooth != d.smooth) p.set_smooth(o.smooth);
-  if (o.max_penetration_m != d.max_penetration_m) p.set_max_penetration_m(o.max_penetration_m);
-  if (o.blend_s != d.blend_s) p.set_blend_s(o.blend_s);
-  if (o.average_by_path != d.average_by_path) p.set_average_by_path(o.average_by_path);
-  return p;
-}
-
 }  // namespace
 
 int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s) {
@@ -51,7 +34,11 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
   pb::SynthesizeRequest request;
   proto::TakeToProto(*take, request.mutable_take());
   request.set_skip_tracks(true);  // the BVH files are written from the channels
-  const pb::SynthesisOptions options = RemoteOptions(flags.options);
+  // Every option that differs from the engine's defaults travels (synth/option_table.h); the server
+  // keeps its shared engine for requests without any.
+  const synth::SynthesisOptions defaults;
+  pb::SynthesisOptions options;
+  proto::SynthesisOptionsToProto(flags.options, &defaults, &options);
   if (options.ByteSizeLong() > 0) *request.mutable_options() = options;
   client::ClientOptions co;
   co.deadline_s = deadline_s;

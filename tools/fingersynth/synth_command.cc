@@ -7,6 +7,7 @@
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "core/stats.h"
+#include "synth/option_table.h"
 #include "synth/synthesize.h"
 #include "tools/fingersynth/commands.h"
 
@@ -71,7 +72,6 @@ void RegisterSynthCommands(CLI::App& app) {
   static SynthesizeFlags flags;
   static std::string server;
   static double deadline_s = 600;
-  flags.geometry.distance_grid = true;
   auto* db = cmd->add_option("--db", flags.db, "Database (fingersynth-ingest build): synthesize in process");
   auto* srv = cmd->add_option("--server", server,
                               "Or: a fingersynth-server (HOST:PORT, several comma-separated, or dns:///NAME:PORT)");
@@ -90,60 +90,51 @@ void RegisterSynthCommands(CLI::App& app) {
 }
 
 void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
+  // One flag per row of synth/option_table.h: its name, help, unit and range come from the table,
+  // its default from SynthesisOptions{}. A flag in another unit than the engine's (mm for m) is
+  // parsed into flag_values and converted once parsing is complete.
+  const auto table = synth::OptionTable();
+  f->flag_values.assign(table.size(), 0.0);
   synth::SynthesisOptions& o = f->options;
-  cmd->add_option("--search-k", o.search_k, "kNN candidates per input segment")->capture_default_str();
-  cmd->add_option("--keep-k", o.keep_k, "Candidates kept after exact re-ranking")->capture_default_str();
-  cmd->add_option("--w-position", o.cost.position, "Segment cost: wrist position weight (per m)")
-      ->capture_default_str();
-  cmd->add_option("--w-rotation", o.cost.rotation, "Segment cost: wrist rotation weight")
-      ->capture_default_str();
-  cmd->add_option("--w-correction", o.cost.correction, "Segment cost: correction weight")
-      ->capture_default_str();
-  cmd->add_option("--w-transition-pose", o.transition.pose, "Transition cost: pose weight")
-      ->capture_default_str();
-  cmd->add_option("--w-transition-velocity", o.transition.velocity,
-                  "Transition cost: angular velocity weight (per rad/s)")
-      ->capture_default_str();
-  cmd->add_option("--blend-s", o.blend_s, "Blend length at each join (seconds)")->capture_default_str();
-  cmd->add_option("--max-penetration-mm", f->max_penetration_mm,
-                  "Final correction: accepted deepest penetration per frame (mm)")
-      ->capture_default_str();
-  cmd->add_option("--final-tolerance-mm", f->final_tolerance_mm,
-                  "Final correction pushes capsules out to this depth (mm)")
-      ->capture_default_str();
-  cmd->add_option("--w-penetration", o.penetration_weight,
-                  "Segment cost: penetration of the candidate at the input's geometry (per m)")
-      ->capture_default_str();
-  cmd->add_option("--probe-k", o.probe_k, "Candidates given the geometry check")->capture_default_str();
-  cmd->add_option("--penetration-probes", o.penetration_probes, "Frames probed per candidate")
-      ->capture_default_str();
-  cmd->add_option("--average", o.average_candidates,
-                  "Candidates averaged per segment (1 = the chosen one alone)")
-      ->capture_default_str();
-  cmd->add_flag("--average-by-path", o.average_by_path,
-                "Average the candidates with the cheapest paths through them (graph min-marginals)");
-  cmd->add_option("--correction-spread-s", o.correction_spread_s,
-                  "Ramp each final correction in and out over this long (seconds)")
-      ->capture_default_str();
-  cmd->add_option("--final-refine-steps", o.final_refine_steps,
-                  "Capsule-query refinement steps of the final correction")
-      ->capture_default_str();
-  cmd->add_option("--shrink-steps", o.shrink_steps,
-                  "Final correction: bisection steps toward the mean pose (0 = push-out only)")
-      ->capture_default_str();
-  cmd->add_option("--max-rounds", o.max_rounds, "Smoother + correction rounds after the first correction")
-      ->capture_default_str();
-  cmd->add_flag("!--no-final-correction", o.final_correction, "Skip the final collision correction");
-  cmd->add_flag("!--no-smooth", o.smooth, "Skip the RTS smoother");
-  cmd->add_flag("!--no-graph", o.use_motion_graph, "Cheapest candidate per segment (no motion graph)");
-  cmd->add_option("--grid-cell-mm", f->grid_cell_mm,
-                  "Signed-distance grid cell for the take's colliders (mm); 0 = exact queries only")
-      ->capture_default_str();
-  cmd->parse_complete_callback([f]() {
-    f->options.max_penetration_m = f->max_penetration_mm * 1e-3;
-    f->options.final_tolerance_m = f->final_tolerance_mm * 1e-3;
-    f->geometry.distance_grid = f->grid_cell_mm > 0;
-    if (f->grid_cell_mm > 0) f->geometry.grid.cell_m = f->grid_cell_mm * 1e-3;
+  for (size_t i = 0; i < table.size(); ++i) {
+    const synth::OptionSpec& s = table[i];
+    const std::string help = s.FlagHelp();
+    switch (s.type) {
+      case synth::OptionType::kInt:
+        cmd->add_option(s.flag, *s.Int(o), help)->capture_default_str();
+        break;
+      case synth::OptionType::kDouble:
+        if (s.flag_scale == 1) {
+          cmd->add_option(s.flag, *s.Double(o), help)->capture_default_str();
+        } else {
+          f->flag_values[i] = *s.Double(o) / s.flag_scale;
+          cmd->add_option(s.flag, f->flag_values[i], help)->capture_default_str();
+        }
+        break;
+      case synth::OptionType::kBool: {
+        // "--no-x" clears a true default; "--x" sets a false one.
+        const bool negated = std::string(s.flag).rfind("--no-", 0) == 0;
+        cmd->add_flag(negated ? std::string("!") + s.flag : std::string(s.flag), *s.Bool(o), help);
+        break;
+      }
+      case synth::OptionType::kString: {
+        std::vector<std::string> choices(s.choices().begin(), s.choices().end());
+        cmd->add_option(s.flag, *s.String(o), help)->check(CLI::IsMember(choices))->capture_default_str();
+        break;
+      }
+    }
+  }
+  cmd->parse_complete_callback([f, cmd]() {
+    const auto rows = synth::OptionTable();
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const synth::OptionSpec& s = rows[i];
+      if (s.type == synth::OptionType::kDouble && s.flag_scale != 1 && cmd->count(s.flag) > 0) {
+        *s.Double(f->options) = f->flag_values[i] * s.flag_scale;
+      }
+    }
+    const double cell = f->options.collider_grid_cell_m;
+    f->geometry.distance_grid = cell > 0;
+    if (cell > 0) f->geometry.grid.cell_m = cell;
   });
 }
 

@@ -1,0 +1,229 @@
+#include "synth/candidate_stage.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include "core/correction.h"
+#include "index/features.h"
+#include "synth/candidate_source.h"
+#include "synth/workspace.h"
+
+namespace fingersynth::synth {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+using Ranked = std::vector<std::pair<double, int>>;  // (cost, segment id), sorted when ranked
+
+// CorrectFinger on each finger of one frame's J rotations (thumb … pinky), given the hand's global
+// transforms; visit(result) per finger.
+template <class Visit>
+void ForEachFingerCorrection(const HandModel& model, const std::vector<Iso3>& globals, const Quat* q,
+                             std::span<const PlacedCollider> colliders, const CorrectionOptions& options,
+                             std::vector<Quat>* rot, Visit visit) {
+  int j0 = 0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    const int n = static_cast<int>(model.joints(f).size());
+    rot->assign(q + j0, q + j0 + n);
+    visit(CorrectFinger(model, f, model.ChainBase(globals, f), *rot, colliders, options));
+    j0 += n;
+  }
+}
+
+// The kNN partition for a segment: its hand side and kind, else the other kind (the segment then
+// becomes a free one when no interaction segments exist). -1 when the side has no segments.
+int PickPartition(const HandContext& ctx, Segment* seg) {
+  const Database& db = ctx.database;
+  const Side side = ctx.side();
+  int partition = db.FindPartition(side, seg->interaction() ? SegmentKind::kInteraction : SegmentKind::kFree);
+  if (partition < 0) {
+    seg->collider = -1;
+    partition = db.FindPartition(side, SegmentKind::kFree);
+    if (partition < 0) partition = db.FindPartition(side, SegmentKind::kInteraction);
+  }
+  return partition;
+}
+
+// The input class's index in the database catalog (-1: none, or a free segment).
+int ClassIndex(const HandContext& ctx, const Segment& seg, CandidateLayer* layer) {
+  if (!seg.interaction()) return -1;
+  const DatabaseContents& db = ctx.database.contents();
+  layer->collider_class = ctx.input.colliders[seg.collider].class_name;
+  int cls = -1;
+  for (size_t k = 0; k < db.classes.size(); ++k) {
+    if (db.classes[k].name == layer->collider_class) cls = static_cast<int>(k);
+  }
+  layer->class_has_variants = cls >= 0;
+  return cls;
+}
+
+// The exact segment cost of every kNN result against the input trajectory.
+void RankBySegmentCost(const HandContext& ctx, const WristTrajectory& traj, int variant_class,
+                       Workspace* ws, Ranked* ranked) {
+  const DatabaseContents& db = ctx.database.contents();
+  const DbHand& dh = ctx.db_hand;
+  WristTrajectory& cand = ws->candidate_trajectory;
+  ranked->clear();
+  for (int64_t id : ws->found.segments) {
+    if (id < 0) continue;
+    const DbSegment& s = db.segments[id];
+    const int m = s.length();
+    cand.positions.resize(m);
+    cand.rotations.resize(m);
+    for (int i = 0; i < m; ++i) {
+      const size_t r = static_cast<size_t>(s.row_begin + i);
+      FS_DCHECK(3 * r + 2 < dh.wrist_position.size() && 4 * r + 3 < dh.wrist_rotation.size());
+      cand.positions[i] = Vec3(dh.wrist_position[3 * r], dh.wrist_position[3 * r + 1], dh.wrist_position[3 * r + 2]);
+      cand.rotations[i] = ReadQuat(&dh.wrist_rotation[4 * r]);
+    }
+    std::span<const float> change;
+    if (variant_class >= 0) {
+      FS_DCHECK(s.variant_row + m <= static_cast<int64_t>(dh.variants[variant_class].change.size()));
+      change = std::span<const float>(&dh.variants[variant_class].change[s.variant_row], m);
+    }
+    ranked->emplace_back(SegmentCost(traj, cand, change, ctx.options.cost), static_cast<int>(id));
+  }
+  std::sort(ranked->begin(), ranked->end());
+}
+
+// A class without variants: w_c × the correction the warped candidate needs against the actual
+// collider, measured every query_correction_stride frames; re-sorted.
+void AddQueryTimeCorrection(const HandContext& ctx, const Segment& seg, Workspace* ws, Ranked* ranked) {
+  const SynthesisOptions& o = ctx.options;
+  const int J = ctx.num_joints;
+  const int n = seg.length();
+  std::vector<Quat>& warped = ws->warped;
+  warped.resize(static_cast<size_t>(n) * J);
+  for (auto& [cost, id] : *ranked) {
+    const Source src{&ctx.db_hand, &ctx.database.contents().segments[id], -1};
+    double sum = 0;
+    int count = 0;
+    for (int i = 0; i < n; i += o.query_correction_stride, ++count) {
+      Quat* q = warped.data() + static_cast<size_t>(i) * J;
+      WarpFrame(src, n, i, J, q);
+      const int t = seg.begin + i;
+      ctx.motion.GlobalTransforms(t, &ws->globals);
+      const std::vector<PlacedCollider> colliders = PlaceColliders(ctx.input, ctx.hand, t);
+      ForEachFingerCorrection(ctx.model, ws->globals, q, colliders, *o.correction, &ws->finger,
+                              [&](const FingerCorrection& fc) {
+                                for (double c : fc.change) sum += c;
+                              });
+    }
+    cost += o.cost.correction * sum / std::max(count, 1);
+  }
+  std::sort(ranked->begin(), ranked->end());
+}
+
+// penetration_weight × the mean over penetration_probes evenly spaced frames of the candidate's
+// deepest finger-capsule penetration into the input's colliders (grid-screened); re-sorted.
+void AddPenetrationProbes(const HandContext& ctx, const Segment& seg, int variant_class,
+                          Workspace* ws, Ranked* ranked) {
+  const SynthesisOptions& o = ctx.options;
+  const int J = ctx.num_joints;
+  const int n = seg.length();
+  const int probes = std::min(o.penetration_probes, n);
+  std::vector<Quat>& warped = ws->warped;
+  warped.resize(static_cast<size_t>(n) * J);
+  CorrectionOptions measure = *o.correction;
+  measure.tolerance_m = std::numeric_limits<double>::infinity();
+  measure.capsule.approximate = true;  // screening: grid values suffice
+  measure.capsule.refine_steps = 0;
+  measure.capsule.samples = std::min(measure.capsule.samples, 3);
+  auto& frames = ws->probe_frames;
+  frames.resize(probes);
+  std::vector<int>& at = ws->probe_at;  // probed frames of the segment, evenly spaced
+  at.resize(probes);
+  bool any = false;
+  for (int p = 0; p < probes; ++p) {
+    at[p] = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
+    ctx.motion.GlobalTransforms(seg.begin + at[p], &frames[p].second);
+    frames[p].first = PlaceColliders(ctx.input, ctx.hand, seg.begin + at[p]);
+    any = any || !frames[p].first.empty();
+  }
+  if (!any) return;
+  for (auto& [cost, id] : *ranked) {
+    const Source src{&ctx.db_hand, &ctx.database.contents().segments[id], variant_class};
+    double depth = 0;
+    for (int p = 0; p < probes; ++p) {
+      const int i = at[p];
+      if (frames[p].first.empty()) continue;
+      Quat* q = warped.data() + static_cast<size_t>(i) * J;
+      WarpFrame(src, n, i, J, q);
+      double d = 0;
+      ForEachFingerCorrection(ctx.model, frames[p].second, q, frames[p].first, measure, &ws->finger,
+                              [&](const FingerCorrection& fc) { d = std::max(d, fc.depth_before); });
+      depth += d;
+    }
+    cost += o.penetration_weight * depth / probes;
+  }
+  std::sort(ranked->begin(), ranked->end());
+}
+
+// One input segment's layer.
+absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment, Workspace* ws,
+                       CandidateLayer* layer) {
+  const SynthesisOptions& o = ctx.options;
+  const Database& database = ctx.database;
+  const DatabaseContents& db = database.contents();
+  Clock::time_point t0 = Clock::now();
+  Segment seg = input_segment;
+  const int partition = PickPartition(ctx, &seg);
+  if (partition < 0) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        database.path(), ": no ", SideName(ctx.side()), "-hand segments to synthesize from"));
+  }
+  const bool interaction_partition = db.partitions[partition].kind == SegmentKind::kInteraction;
+  const WristTrajectory traj = SegmentWristTrajectory(
+      ctx.input, ctx.hand, interaction_partition ? seg.collider : -1, seg.begin, seg.end, db.features.up_axis);
+  const std::vector<float> raw = RawFeature(traj, db.features);
+  FS_RETURN_IF_ERROR(database.Search(partition, raw.data(), 1, database.raw_dim(), o.search_k, &ws->found));
+  ctx.times->search += Seconds(t0);
+  t0 = Clock::now();
+  layer->input = seg;
+  const int cls = ClassIndex(ctx, seg, layer);
+  const bool use_variants = ctx.stages.rotations == RotationChoice::kVariants;
+  layer->variant_class = interaction_partition && use_variants && cls >= 0 ? cls : -1;
+  Ranked& ranked = ws->ranked;
+  RankBySegmentCost(ctx, traj, layer->variant_class, ws, &ranked);
+  if (ranked.empty()) return absl::InternalError(absl::StrCat(database.path(), ": kNN returned no candidates"));
+  // The geometry check below looks at the probe_k cheapest; the layer keeps keep_k of them.
+  const int probe_k = o.penetration_weight > 0 ? std::max(o.keep_k, o.probe_k) : o.keep_k;
+  if (static_cast<int>(ranked.size()) > probe_k) ranked.resize(probe_k);
+  if (interaction_partition && use_variants && cls < 0 && o.cost.correction > 0) {
+    AddQueryTimeCorrection(ctx, seg, ws, &ranked);
+  }
+  if (o.penetration_weight > 0) AddPenetrationProbes(ctx, seg, layer->variant_class, ws, &ranked);
+  if (static_cast<int>(ranked.size()) > o.keep_k) ranked.resize(o.keep_k);
+  layer->ids.clear();
+  layer->cost.clear();
+  for (const auto& [cost, id] : ranked) {
+    layer->ids.push_back(id);
+    layer->cost.push_back(cost);
+  }
+  ctx.times->cost += Seconds(t0);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<CandidateLayers> FindCandidates(const HandContext& ctx, const InputSegments& input,
+                                               Workspace* ws) {
+  const int L = static_cast<int>(input.segments.size());
+  CandidateLayers out;
+  out.layers.resize(L);
+  for (int l = 0; l < L; ++l) {
+    FS_RETURN_IF_ERROR(FindLayer(ctx, input.segments[l], ws, &out.layers[l]));
+    if (l % 16 == 0) {
+      ctx.Report("search", 0.4 * l / std::max(L, 1));
+      FS_RETURN_IF_ERROR(ctx.Stop("search"));
+    }
+  }
+  return out;
+}
+
+}  // namespace fingersynth::synth

@@ -1,0 +1,98 @@
+#include "synth/combine_stage.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "synth/candidate_source.h"
+#include "synth/workspace.h"
+
+namespace fingersynth::synth {
+namespace {
+
+// The output track (it leaves the engine with the result, so it is not workspace memory).
+void StartTrack(const HandContext& ctx, CombinedMotion* out) {
+  out->track.frames = ctx.input.num_frames();
+  out->track.joints = ctx.num_joints;
+  out->track.q.resize(static_cast<size_t>(out->track.frames) * out->track.joints);
+}
+
+// The chosen candidate of layer l warped onto its segment, averaged with the layer's next best.
+void WarpLayer(const HandContext& ctx, const CandidateLayer& layer, const Path& path, int l,
+               Workspace* ws, Track* track) {
+  const std::vector<DbSegment>& segments = ctx.database.contents().segments;
+  const int J = ctx.num_joints;
+  const int n = layer.input.length();
+  const int chosen = path.choice[l];
+  Quat* out = track->Frame(layer.input.begin);
+  WarpInto(Source{&ctx.db_hand, &segments[layer.ids[chosen]], layer.variant_class}, n, J, out);
+  if (ctx.stages.combination != CombinationChoice::kAverage) return;
+  const std::vector<double>& rank = path.rank[l];
+  std::vector<int>& others = ws->others;
+  others.clear();
+  for (int i = 0; i < static_cast<int>(layer.ids.size()); ++i) {
+    if (i != chosen) others.push_back(i);
+  }
+  std::stable_sort(others.begin(), others.end(), [&](int x, int y) { return rank[x] < rank[y]; });
+  others.resize(std::min<size_t>(others.size(), std::max(0, ctx.options.average_candidates - 1)));
+  if (others.empty()) return;
+  std::vector<Eigen::Vector4d>& sum = ws->quat_sum;
+  sum.resize(static_cast<size_t>(n) * J);
+  for (size_t k = 0; k < sum.size(); ++k) sum[k] = out[k].coeffs();
+  std::vector<Quat>& extra = ws->warped;
+  extra.resize(static_cast<size_t>(n) * J);
+  for (int i : others) {
+    WarpInto(Source{&ctx.db_hand, &segments[layer.ids[i]], layer.variant_class}, n, J, extra.data());
+    for (size_t k = 0; k < sum.size(); ++k) sum[k] += SameHemisphere(extra[k], out[k]).coeffs();
+  }
+  for (size_t k = 0; k < sum.size(); ++k) out[k].coeffs() = sum[k].normalized();
+}
+
+// Spreads each join's jump over a window of up to blend_s / 2 on either side.
+void BlendJoins(const HandContext& ctx, const CandidateLayers& layers, Track* track) {
+  const std::vector<CandidateLayer>& ls = layers.layers;
+  const int half = static_cast<int>(std::lround(0.5 * ctx.options.blend_s / ctx.dt));
+  for (size_t l = 1; l < ls.size() && half > 0; ++l) {
+    const int b = ls[l].input.begin;
+    const int w = std::min({half, ls[l - 1].input.length() / 2, ls[l].input.length() / 2});
+    if (w < 1) continue;
+    for (int j = 0; j < track->joints; ++j) {
+      const Quat a = track->Frame(b - 1)[j];
+      const Quat c = SameHemisphere(track->Frame(b)[j], a);
+      const Quat mid = a.slerp(0.5, c);
+      const Quat da = a.conjugate() * mid, dc = c.conjugate() * mid;
+      for (int k = 0; k < w; ++k) {
+        const double x = 1.0 - (k + 0.5) / w;
+        const double s = x * x * (3 - 2 * x);  // smoothstep: 1 at the join, 0 at the window's end
+        Quat& qa = track->Frame(b - 1 - k)[j];
+        qa = (qa * Quat::Identity().slerp(s, da)).normalized();
+        Quat& qc = track->Frame(b + k)[j];
+        qc = (qc * Quat::Identity().slerp(s, dc)).normalized();
+      }
+    }
+  }
+}
+
+}  // namespace
+
+CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& layers, const Path& path,
+                                 Workspace* ws) {
+  CombinedMotion out;
+  StartTrack(ctx, &out);
+  for (size_t l = 0; l < layers.layers.size(); ++l) {
+    WarpLayer(ctx, layers.layers[l], path, static_cast<int>(l), ws, &out.track);
+  }
+  BlendJoins(ctx, layers, &out.track);
+  return out;
+}
+
+CombinedMotion HoldMeanPose(const HandContext& ctx) {
+  CombinedMotion out;
+  StartTrack(ctx, &out);
+  for (int t = 0; t < out.track.frames; ++t) {
+    std::copy(ctx.mean_pose.begin(), ctx.mean_pose.end(), out.track.Frame(t));
+  }
+  out.held = true;
+  return out;
+}
+
+}  // namespace fingersynth::synth

@@ -1,0 +1,51 @@
+#include "synth/method.h"
+
+#include "absl/strings/str_cat.h"
+
+namespace fingersynth::synth {
+namespace {
+
+using Seg = SegmentationChoice;
+using Ret = RetrievalChoice;
+using Rot = RotationChoice;
+using Pth = PathChoice;
+using Cmb = CombinationChoice;
+using Cor = CorrectionChoice;
+
+// name, description, {segmentation, retrieval, rotations, path, combination, correction}, in eval
+constexpr MethodSpec kMethods[] = {
+    {"full", "the whole pipeline",
+     {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kMotionGraph, Cmb::kAverage, Cor::kCorrect}, true},
+    {"no_correction", "the full method without step 7's collision correction (smoother kept)",
+     {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kMotionGraph, Cmb::kAverage, Cor::kMeasureOnly}, true},
+    {"no_graph", "ablation: each segment averages its cheapest candidates by segment cost (no graph)",
+     {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kCheapest, Cmb::kAverage, Cor::kCorrect}, true},
+    {"nearest", "nearest single segment: each segment's cheapest candidate alone, no graph, no averaging",
+     {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kCheapest, Cmb::kChosenOnly, Cor::kCorrect}, true},
+    {"jhs12", "Jörg, Hodgins & Safonova 2012: wrist-speed segments, captured rotations, no correction",
+     {Seg::kWristSpeed, Ret::kDatabase, Rot::kCaptured, Pth::kMotionGraph, Cmb::kAverage, Cor::kMeasureOnly}, true},
+    {"mean_pose", "the database's mean hand pose held still",
+     {Seg::kContact, Ret::kMeanPose, Rot::kVariants, Pth::kCheapest, Cmb::kChosenOnly, Cor::kNone}, true},
+    {"mean_pose_corrected", "the mean hand pose after the same final correction as the full method",
+     {Seg::kContact, Ret::kMeanPose, Rot::kVariants, Pth::kCheapest, Cmb::kChosenOnly, Cor::kCorrect}, false},
+};
+
+}  // namespace
+
+std::span<const MethodSpec> Methods() { return kMethods; }
+
+std::string MethodNames() {
+  std::string s;
+  for (const MethodSpec& m : kMethods) absl::StrAppend(&s, s.empty() ? "" : ", ", m.name);
+  return s;
+}
+
+absl::StatusOr<const MethodSpec*> FindMethod(std::string_view name) {
+  for (const MethodSpec& m : kMethods) {
+    if (name == m.name) return &m;
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("unknown method \"", std::string(name), "\" (known: ", MethodNames(), ")"));
+}
+
+}  // namespace fingersynth::synth

@@ -1,0 +1,92 @@
+// The options of a synthesis run (one struct; every field documented with its unit, default and
+// range, validated by Validate()). synth/option_table.h declares each scalar field once more as
+// data — name, unit, range, flag, help — from which the command-line flags, the range checks, the
+// report's JSON and the wire protocol's fields are made; tests check the table covers the struct.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "core/correction.h"
+#include "core/hand_model.h"
+#include "core/segmentation.h"
+#include "core/smoothing.h"
+#include "synth/weights.h"
+
+namespace fingersynth::synth {
+
+struct SynthesisOptions {
+  // Step 1 and 7 parameters. Unset: the database's own (the parameters it was built with, stored in
+  // the file), so that input and database are segmented and corrected alike.
+  std::optional<SegmentationOptions> segmentation;
+  std::optional<CorrectionOptions> correction;
+  std::optional<HandModelOptions> hand_model;
+  // The method: a choice per stage (synth/method.h lists them): "full", "nearest", "jhs12", …
+  std::string method = "full";
+
+  int search_k = 32;  // candidates per input segment from the kNN index; in [1, Database::kMaxK]
+  int keep_k = 12;    // candidates kept after exact re-ranking (the motion-graph layer); ≥ 1
+                      // (the unknown-class correction term is measured on the probe_k)
+  CostWeights cost;
+  // Geometry check of the re-ranked candidates (goes past Bitan et al., whose correction term only
+  // knows the canonical mesh at the database's own wrist pose): each candidate's fingers, warped
+  // onto the input segment, are placed on the input's wrist at penetration_probes evenly spaced
+  // frames and their deepest finger-capsule penetration into the input's actual colliders is
+  // measured; penetration_weight × the mean depth (metres) is added to the segment cost. 0 disables.
+  double penetration_weight = 100.0;  // ≥ 0
+  int penetration_probes = 3;        // ≥ 1
+  int probe_k = 32;  // candidates checked (the cheapest by segment cost); in [1, search_k]
+  TransitionWeights transition;
+  // Query-time correction of candidates for classes without variants: every this many frames.
+  int query_correction_stride = 4;  // ≥ 1
+  double blend_s = 0.1;             // length of the blend at each join (seconds); ≥ 0
+  // Step 6 averages the finger motion of this many candidates per segment: the chosen one and the
+  // layer's next cheapest (time-warped, equal weights, per-joint quaternion mean). 1 = the chosen
+  // candidate alone (Bitan et al.); larger trades detail for robustness when the database holds
+  // nothing close to the input. In [1, keep_k].
+  int average_candidates = 6;
+  // Which of the layer's other candidates are averaged: false = the cheapest by segment cost;
+  // true = the cheapest by the whole path through them (the motion graph's min-marginals, so the
+  // graph decides every averaged candidate, not only the chosen one). Measured in docs/quality.md:
+  // on the demo evaluation split it lowers the angle error from 5.74° to 4.96°, on ManipNet
+  // leave-one-take-out it raises it from 13.48° to 13.57°, so it is off by default.
+  bool average_by_path = false;
+
+  bool smooth = true;  // step 7's RTS smoother
+  RtsOptions smoother;
+  // Step 7 ends when no frame's deepest finger-capsule penetration exceeds this (metres); > 0. The
+  // correction itself pushes capsules out to CorrectionOptions::tolerance_m (smaller).
+  double max_penetration_m = 0.001;
+  // Step 7's correction pushes penetrating capsules out until they are at most this deep (metres;
+  // overrides correction->tolerance_m there); in [0, max_penetration_m).
+  double final_tolerance_m = 0.0005;
+  // Golden-section refinement steps of step 7's capsule queries (CapsuleQueryOptions; the database's
+  // own correction parameters keep theirs). Fewer is faster; the deepest point along each bone is
+  // then located less precisely (2 and 3 measure the same quality on both evaluations, 2 is 3 %
+  // cheaper; docs/performance.md). In [0, 200].
+  int final_refine_steps = 2;
+  // Step 7 first tries to clear a penetrating finger by moving it toward the database's mean pose
+  // (bisection with this many steps on slerp(R, mean, s), when the mean pose itself is clear):
+  // the corrected finger ends at the surface, as close to the most typical pose as the contact
+  // allows. Otherwise (or with 0) the push-out correction of core/correction.h. In [0, 64].
+  int shrink_steps = 0;
+  int max_rounds = 4;  // smoother + correction rounds after the first correction; ≥ 0
+  // After each round's correction, every corrected frame's change is ramped in and out over this
+  // long on either side (raised cosine; a frame keeps at least its own correction), then the frames
+  // the ramps left penetrating are corrected again. Avoids correction spikes (jerk). Seconds, ≥ 0.
+  double correction_spread_s = 0.02;
+
+  // Refuse a take whose finger bone lengths differ from the database's by more than this fraction
+  // (of the database's length) and more than rig_tolerance_min_m. In [0, 10].
+  double rig_tolerance = 0.1;
+  double rig_tolerance_min_m = 0.002;
+
+  // Signed-distance grid cell of the take's collider meshes (metres; 0 = exact tree queries only).
+  // Read by whoever builds the take's collider geometry — the command line's take loader, the
+  // server's mesh cache — not by the engine itself. In [0, 1].
+  double collider_grid_cell_m = 0.002;
+
+  absl::Status Validate() const;
+};
+
+}  // namespace fingersynth::synth

@@ -1,0 +1,268 @@
+// Each stage of the engine alone (synth/stage_types.h), on the demo database (ctest fixture
+// demo_db), checked against what its contract says, computed independently where possible: the
+// segments tile the take, a layer's costs are the exact segment costs in order, the graph's path
+// cost is the sum of its unary and transition costs and no cheaper than it should be, the
+// combination of a single candidate is its time warp, and the correction loop meets its bound.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+
+#include "index/features.h"
+#include "synth/candidate_source.h"
+#include "synth/candidate_stage.h"
+#include "synth/combine_stage.h"
+#include "synth/correct_stage.h"
+#include "synth/motion_graph.h"
+#include "synth/path_stage.h"
+#include "synth/segment_stage.h"
+#include "synth/synthesize.h"
+#include "synth/workspace.h"
+
+namespace fingersynth::synth {
+namespace {
+
+std::string Env(const char* name) {
+  const char* v = std::getenv(name);
+  return v == nullptr ? "" : v;
+}
+
+class Stages : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const std::string path = Env("FINGERSYNTH_DEMO_DB");
+    ASSERT_FALSE(path.empty()) << "run through ctest (fixture demo_db)";
+    auto db = Database::Open(path);
+    ASSERT_TRUE(db.ok()) << db.status();
+    db_ = *db;
+    std::string dir = path.substr(0, path.size() - 3);
+    TakeLoadOptions load;
+    load.geometry.distance_grid = true;
+    auto take = LoadTake(dir + "/takes/029_grasp_ball.take.json", load);
+    ASSERT_TRUE(take.ok()) << take.status();
+    take_ = *std::move(take);
+    PickGraspingHand();
+  }
+  // An engine with these options, the prepared take and hand 0's context.
+  void Start(const SynthesisOptions& options, const StageChoices& stages) {
+    auto engine = Synthesizer::Create(db_, options);
+    ASSERT_TRUE(engine.ok()) << engine.status();
+    engine_ = *engine;
+    auto prepared = engine_->Prepare(take_);
+    ASSERT_TRUE(prepared.ok()) << prepared.status();
+    input_ = std::make_unique<PreparedInput>(*std::move(prepared));
+    stages_ = stages;
+    ctx_ = std::make_unique<HandContext>(engine_->Context(*input_, hand_, stages_, control_, &times_));
+  }
+  // The hand that grasps the ball (the one with contact segments).
+  void PickGraspingHand() {
+    for (hand_ = 0; hand_ < static_cast<int>(take_.hands.size()); ++hand_) {
+      Start({}, {});
+      auto s = SegmentInput(*ctx_);
+      ASSERT_TRUE(s.ok()) << s.status();
+      for (const Segment& seg : s->segments) {
+        if (seg.interaction()) return;
+      }
+    }
+    FAIL() << "no hand of the take has contact";
+  }
+  std::shared_ptr<const Database> db_;
+  Take take_;
+  std::shared_ptr<const Synthesizer> engine_;
+  std::unique_ptr<PreparedInput> input_;
+  StageChoices stages_;
+  RunControl control_;
+  SynthesisTimes times_;
+  std::unique_ptr<HandContext> ctx_;
+  int hand_ = 0;
+  Workspace ws_;
+};
+
+TEST_F(Stages, SegmentsTileTheTakeAndWristSpeedSegmentsAreFree) {
+  Start({}, {});
+  auto contact = SegmentInput(*ctx_);
+  ASSERT_TRUE(contact.ok()) << contact.status();
+  ASSERT_FALSE(contact->segments.empty());
+  int next = 0, interactions = 0;
+  for (const Segment& s : contact->segments) {
+    EXPECT_EQ(s.begin, next);
+    EXPECT_GT(s.length(), 0);
+    next = s.end;
+    interactions += s.interaction();
+  }
+  EXPECT_EQ(next, take_.num_frames());
+  EXPECT_GT(interactions, 0) << "a grasp has contact";
+  StageChoices speed;
+  speed.segmentation = SegmentationChoice::kWristSpeed;
+  Start({}, speed);
+  auto free = SegmentInput(*ctx_);
+  ASSERT_TRUE(free.ok());
+  for (const Segment& s : free->segments) EXPECT_FALSE(s.interaction());
+}
+
+TEST_F(Stages, LayersHoldTheExactSegmentCostsInOrder) {
+  SynthesisOptions options;
+  options.penetration_weight = 0;  // the layer's cost is then the segment cost alone
+  Start(options, {});
+  auto segments = SegmentInput(*ctx_);
+  ASSERT_TRUE(segments.ok());
+  auto layers = FindCandidates(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(layers.ok()) << layers.status();
+  ASSERT_EQ(layers->layers.size(), segments->segments.size());
+  const DatabaseContents& db = db_->contents();
+  const DbHand& dh = ctx_->db_hand;
+  for (const CandidateLayer& layer : layers->layers) {
+    ASSERT_FALSE(layer.ids.empty());
+    EXPECT_LE(static_cast<int>(layer.ids.size()), options.keep_k);
+    for (size_t i = 1; i < layer.cost.size(); ++i) EXPECT_LE(layer.cost[i - 1], layer.cost[i]);
+    // The cheapest candidate's cost, recomputed from the database arrays.
+    const DbSegment& s = db.segments[layer.ids[0]];
+    EXPECT_EQ(s.hand, ctx_->side() == Side::kLeft ? 0 : 1);
+    const bool interaction = s.kind == SegmentKind::kInteraction;
+    const WristTrajectory in = SegmentWristTrajectory(input_->take, hand_, interaction ? layer.input.collider : -1,
+                                                      layer.input.begin, layer.input.end, db.features.up_axis);
+    WristTrajectory cand;
+    for (int i = 0; i < s.length(); ++i) {
+      const size_t r = static_cast<size_t>(s.row_begin + i);
+      cand.positions.emplace_back(dh.wrist_position[3 * r], dh.wrist_position[3 * r + 1], dh.wrist_position[3 * r + 2]);
+      cand.rotations.push_back(ReadQuat(&dh.wrist_rotation[4 * r]));
+    }
+    std::span<const float> change;
+    if (layer.variant_class >= 0) change = {&dh.variants[layer.variant_class].change[s.variant_row], static_cast<size_t>(s.length())};
+    EXPECT_DOUBLE_EQ(layer.cost[0], SegmentCost(in, cand, change, options.cost));
+  }
+  // Captured rotations: no variant anywhere.
+  StageChoices captured;
+  captured.rotations = RotationChoice::kCaptured;
+  Start(options, captured);
+  auto plain = FindCandidates(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(plain.ok());
+  for (const CandidateLayer& layer : plain->layers) EXPECT_EQ(layer.variant_class, -1);
+}
+
+TEST_F(Stages, TheGraphPathCostsItsUnaryPlusTransitionsAndBeatsTheCheapestChoice) {
+  Start({}, {});
+  auto segments = SegmentInput(*ctx_);
+  ASSERT_TRUE(segments.ok());
+  auto layers = FindCandidates(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(layers.ok());
+  ASSERT_GT(layers->layers.size(), 2u);
+  auto graph = ChoosePath(*ctx_, *layers);
+  ASSERT_TRUE(graph.ok());
+  const auto& ls = layers->layers;
+  const auto& segs = db_->contents().segments;
+  // Transition cost of any choice, recomputed.
+  auto transition = [&](size_t l, int i, int j) {
+    const Source a{&ctx_->db_hand, &segs[ls[l - 1].ids[i]], ls[l - 1].variant_class};
+    const Source b{&ctx_->db_hand, &segs[ls[l].ids[j]], ls[l].variant_class};
+    return TransitionCost(EndState(a, ls[l - 1].input.length(), ctx_->dt, false),
+                          EndState(b, ls[l].input.length(), ctx_->dt, true),
+                          segs[ls[l - 1].ids[i]].next == ls[l].ids[j], engine_->options().transition);
+  };
+  auto total = [&](const std::vector<int>& choice) {
+    double c = ls[0].cost[choice[0]];
+    for (size_t l = 1; l < ls.size(); ++l) c += ls[l].cost[choice[l]] + transition(l, choice[l - 1], choice[l]);
+    return c;
+  };
+  EXPECT_NEAR(graph->cost, total(graph->choice), 1e-9 * std::max(1.0, graph->cost));
+  for (size_t l = 1; l < ls.size(); ++l) {
+    EXPECT_DOUBLE_EQ(graph->transition_cost[l], transition(l, graph->choice[l - 1], graph->choice[l]));
+  }
+  EXPECT_LE(graph->cost, total(std::vector<int>(ls.size(), 0)) + 1e-12);
+  StageChoices cheapest;
+  cheapest.path = PathChoice::kCheapest;
+  Start({}, cheapest);
+  auto first = ChoosePath(*ctx_, *layers);
+  ASSERT_TRUE(first.ok());
+  EXPECT_EQ(first->choice, std::vector<int>(ls.size(), 0));
+}
+
+TEST_F(Stages, ASingleCandidateCombinesToItsTimeWarpAndTheMeanPoseIsHeld) {
+  SynthesisOptions options;
+  options.blend_s = 0;
+  StageChoices single;
+  single.combination = CombinationChoice::kChosenOnly;
+  Start(options, single);
+  auto segments = SegmentInput(*ctx_);
+  ASSERT_TRUE(segments.ok());
+  auto layers = FindCandidates(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(layers.ok());
+  auto path = ChoosePath(*ctx_, *layers);
+  ASSERT_TRUE(path.ok());
+  const CombinedMotion combined = CombineCandidates(*ctx_, *layers, *path, &ws_);
+  const int J = ctx_->num_joints;
+  ASSERT_EQ(combined.track.frames, take_.num_frames());
+  for (size_t l = 0; l < layers->layers.size(); ++l) {
+    const CandidateLayer& layer = layers->layers[l];
+    const Source src{&ctx_->db_hand, &db_->contents().segments[layer.ids[path->choice[l]]], layer.variant_class};
+    std::vector<Quat> want(static_cast<size_t>(layer.input.length()) * J);
+    WarpInto(src, layer.input.length(), J, want.data());
+    for (int i = 0; i < layer.input.length(); ++i) {
+      for (int j = 0; j < J; ++j) {
+        EXPECT_EQ(combined.track.Frame(layer.input.begin + i)[j].coeffs(), want[static_cast<size_t>(i) * J + j].coeffs());
+      }
+    }
+  }
+  EXPECT_FALSE(combined.held);
+  const CombinedMotion mean = HoldMeanPose(*ctx_);
+  EXPECT_TRUE(mean.held);
+  for (int t = 0; t < mean.track.frames; t += 17) {
+    for (int j = 0; j < J; ++j) EXPECT_EQ(mean.track.Frame(t)[j].coeffs(), ctx_->mean_pose[j].coeffs());
+  }
+}
+
+TEST_F(Stages, CorrectionMeetsItsBoundMeasureOnlyMeasuresAndNoneLeavesTheMotion) {
+  const SynthesisOptions options;
+  Start(options, {});
+  auto segments = SegmentInput(*ctx_);
+  auto layers = FindCandidates(*ctx_, *segments, &ws_);
+  auto path = ChoosePath(*ctx_, *layers);
+  ASSERT_TRUE(path.ok());
+  const CombinedMotion combined = CombineCandidates(*ctx_, *layers, *path, &ws_);
+  auto corrected = CorrectMotion(*ctx_, combined, &ws_);
+  ASSERT_TRUE(corrected.ok());
+  double before = 0, after = 0;
+  for (double d : corrected->depth_before) before = std::max(before, d);
+  for (double d : corrected->depth_after) after = std::max(after, d);
+  EXPECT_GT(before, options.max_penetration_m) << "this take must give step 7 work (or the test proves nothing)";
+  if (corrected->rounds < options.max_rounds) {
+    EXPECT_LE(after, options.max_penetration_m);
+  }
+  EXPECT_GT(corrected->frames_corrected, 0);
+
+  StageChoices measure;
+  measure.correction = CorrectionChoice::kMeasureOnly;
+  Start(options, measure);
+  auto measured = CorrectMotion(*ctx_, combined, &ws_);
+  ASSERT_TRUE(measured.ok());
+  EXPECT_EQ(measured->depth_before, measured->depth_after);
+  EXPECT_EQ(measured->frames_corrected, 0);
+
+  StageChoices none;
+  none.correction = CorrectionChoice::kNone;
+  Start(options, none);
+  auto untouched = CorrectMotion(*ctx_, combined, &ws_);
+  ASSERT_TRUE(untouched.ok());
+  EXPECT_TRUE(untouched->depth_after.empty());
+  ASSERT_EQ(untouched->track.q.size(), combined.track.q.size());
+  for (size_t k = 0; k < combined.track.q.size(); ++k) EXPECT_EQ(untouched->track.q[k].coeffs(), combined.track.q[k].coeffs());
+}
+
+TEST_F(Stages, AReusedWorkspaceGivesTheSameOutput) {
+  Start({}, {});
+  Workspace ws;
+  auto a = engine_->Run(take_, RunControl{}, &ws);
+  auto b = engine_->Run(take_, RunControl{}, &ws);
+  auto c = engine_->Run(take_);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  for (size_t h = 0; h < a->hands.size(); ++h) {
+    ASSERT_EQ(a->hands[h].rotations.size(), c->hands[h].rotations.size());
+    for (size_t k = 0; k < a->hands[h].rotations.size(); ++k) {
+      EXPECT_EQ(a->hands[h].rotations[k].coeffs(), b->hands[h].rotations[k].coeffs());
+      EXPECT_EQ(a->hands[h].rotations[k].coeffs(), c->hands[h].rotations[k].coeffs());
+    }
+  }
+}
+
+}  // namespace
+}  // namespace fingersynth::synth
