@@ -76,6 +76,16 @@ FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<
   return d;
 }
 
+// FindDeepest of the chain in pose q. The points and capsules are per-thread scratch: this runs for
+// every finger of every frame of a correction, and the clear case must not allocate for them.
+FingerDeepest FindDeepestAt(const HandModel& model, int finger, const Iso3& base, const std::vector<Quat>& q,
+                            std::span<const PlacedCollider> colliders, const CorrectionOptions& options) {
+  thread_local std::vector<Vec3> points;
+  thread_local std::vector<Capsule> capsules;
+  ChainPositions(model.chain(finger), base, q, &points);
+  return FindDeepest(model, finger, points, colliders, options, &capsules);
+}
+
 }  // namespace
 
 FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
@@ -85,10 +95,7 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
   const FingerChainModel& chain = model.chain(finger);
   FingerCorrection out;
   out.rotations = rotations;
-  std::vector<Capsule> scratch;
-  FingerDeepest deepest =
-      FindDeepest(model, finger, ChainPositions(chain, base, out.rotations), colliders, options,
-                  &scratch);
+  FingerDeepest deepest = FindDeepestAt(model, finger, base, out.rotations, colliders, options);
   out.depth_before = deepest.pen.depth;
   if (!(deepest.pen.depth > options.tolerance_m)) {  // nothing to do (the common case)
     out.depth_after = deepest.pen.depth;
@@ -139,8 +146,7 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
       if (ik.local_rotations.size() != sub_initial.size()) continue;
       candidate = out.rotations;
       std::copy(ik.local_rotations.begin(), ik.local_rotations.end(), candidate.begin() + first);
-      const FingerDeepest after = FindDeepest(model, finger, ChainPositions(chain, base, candidate),
-                                              colliders, options, &scratch);
+      const FingerDeepest after = FindDeepestAt(model, finger, base, candidate, colliders, options);
       if (after.pen.depth < best_after.pen.depth - 1e-7) {
         best_after = after;
         best_pose = candidate;
@@ -181,9 +187,7 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
       return q;
     };
     auto depth_of = [&](const std::vector<Quat>& q) {
-      return FindDeepest(model, finger, ChainPositions(chain, base, q), colliders, options,
-                         &scratch)
-          .pen.depth;
+      return FindDeepestAt(model, finger, base, q, colliders, options).pen.depth;
     };
     const double open_depth = depth_of(opened(1.0));
     if (open_depth < best_depth) {

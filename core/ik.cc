@@ -1012,20 +1012,26 @@ bool WithinLimit(const JointLimit& limit, const Quat& q, double slack_rad) {
   return limit.kind != Kind::kTwoAxis || Excess(x.abd, limit.abd_min, limit.abd_max) <= slack_rad;
 }
 
-std::vector<Vec3> ChainPositions(const FingerChainModel& chain, const Iso3& base,
-                                 const std::vector<Quat>& local_rotations) {
+void ChainPositions(const FingerChainModel& chain, const Iso3& base, const std::vector<Quat>& local_rotations,
+                    std::vector<Vec3>* out) {
+  out->clear();
   const int n = chain.size();
-  if (local_rotations.size() != chain.offsets.size()) return {};
-  std::vector<Vec3> out;
-  out.reserve(n + 1);
+  if (local_rotations.size() != chain.offsets.size()) return;
+  out->reserve(n + 1);
   Quat w(base.rotation());
   Vec3 p = base.translation();
   for (int i = 0; i < n; ++i) {
     p = p + w * chain.offsets[i];
     w = w * local_rotations[i].normalized();
-    out.push_back(p);
+    out->push_back(p);
   }
-  out.push_back(p + w * chain.tip_offset);
+  out->push_back(p + w * chain.tip_offset);
+}
+
+std::vector<Vec3> ChainPositions(const FingerChainModel& chain, const Iso3& base,
+                                 const std::vector<Quat>& local_rotations) {
+  std::vector<Vec3> out;
+  ChainPositions(chain, base, local_rotations, &out);
   return out;
 }
 
