@@ -5,27 +5,26 @@
 // value. Why: BVH is how the capture data (ManipNet hands and object tracks, body clips such as
 // jesse_dance.bvh) enters fingersynth and how synthesized clips leave it. Input files are
 // untrusted: the reader never crashes or hangs, refuses anything it cannot represent exactly, and
-// names the file and line at fault
-// ("path:LINE: message"; frame numbers in messages are 0-based rows of Motion::channels()).
+// names the file and line at fault ("path:LINE: message"; frame numbers in messages are 0-based
+// rows of Motion::channels()).
 //
 // Units (see core/motion.h):
-// - OFFSETs, End Site offsets and position channels are multiplied by BvhReadOptions::unit_scale at
-// read,
-//   so a Motion holds metres; Motion::source_unit_scale() records the factor so the writer divides
-//   it back out and writes file units again.
+// - OFFSETs, End Site offsets and position channels are multiplied by BvhReadOptions::unit_scale
+//   at read, so a Motion holds metres; Motion::source_unit_scale() records the factor so the
+//   writer divides it back out and writes file units again.
 // - Rotation channels stay in degrees, exactly as read.
 // - Frame Time is in seconds.
 //
-// Accepted input: any order and subset of channels per joint (each channel at most once, `CHANNELS
-// 0` included), position channels on any joint, one or several ROOT hierarchies, End Sites, LF /
-// CRLF / CR line endings, tabs and any whitespace, frame values wrapped over any number of lines,
-// numbers as strtod reads them (leading '+', scientific notation, hexadecimal floats), keywords and
-// channel names in any letter case, joint names with inner spaces (the rest of the line), a UTF-8
-// byte order mark. Refused (InvalidArgument unless noted): truncation anywhere, missing MOTION /
-// Frames / Frame Time, `Frames: 0`, Frame Time ≤ 0, CHANNELS counts that do not match the listed
-// names, unknown channel names, repeated channels, duplicate joint names, non-numeric tokens, NaN /
-// Inf values, fewer or more frame values than Frames × channels, files over the size limits
-// (ResourceExhausted).
+// Accepted input: any order and subset of channels per joint (each channel at most once,
+// `CHANNELS 0` included), position channels on any joint, one or several ROOT hierarchies, End
+// Sites, LF / CRLF / CR line endings, tabs and any whitespace, frame values wrapped over any number
+// of lines, numbers as strtod reads them (leading '+', scientific notation, hexadecimal floats),
+// keywords and channel names in any letter case, joint names with inner spaces (the rest of the
+// line), a UTF-8 byte order mark. Refused (InvalidArgument unless noted): truncation anywhere,
+// missing MOTION / Frames / Frame Time, `Frames: 0`, Frame Time ≤ 0, CHANNELS counts that do not
+// match the listed names, unknown channel names, repeated channels, duplicate joint names,
+// non-numeric tokens, NaN / Inf values, fewer or more frame values than Frames × channels, files
+// over the size limits (ResourceExhausted).
 #pragma once
 
 #include <string>
@@ -65,9 +64,10 @@ absl::StatusOr<Motion> ParseBvh(std::string_view text, const std::string& name,
 // Every number is written with the fewest significant digits that read back, after unit scaling, to
 // exactly the stored double (17 digits, within an ulp, in the rare case that no decimal does), so
 // ParseBvh(FormatBvh(m)) with the same unit_scale reproduces m's values (exactly, on all the real
-// data). Precondition (checked by WriteBvh, not here): channels().cols() ==
-// skeleton().num_channels(), values finite, names non-empty without whitespace-breaking characters;
-// otherwise the text may not parse back.
+// data). Precondition (checked by WriteBvh, not here):
+//   channels().cols() == skeleton().num_channels(),
+// values finite, names non-empty without whitespace-breaking characters; otherwise the text may
+// not parse back.
 std::string FormatBvh(const Motion& motion);
 
 // Writes FormatBvh(motion) to `path` atomically: a uniquely named temporary file in the same folder

@@ -37,11 +37,11 @@ struct SurfacePoint {
 };
 
 struct CapsulePenetration {
-  // Deepest penetration of the capsule into the solid, metres: max over the axis of (radius −
-  // signed distance), clamped at 0. 0 means the capsule does not penetrate.
+  // Deepest penetration of the capsule into the solid, metres: max over the axis of
+  // (radius − signed distance), clamped at 0. 0 means the capsule does not penetrate.
   double depth = 0;
-  // Smallest signed distance of the capsule's surface to the solid: min over the axis of (sd −
-  // radius). Negative when penetrating (then depth == −clearance).
+  // Smallest signed distance of the capsule's surface to the solid: min over the axis of
+  // (sd − radius). Negative when penetrating (then depth == −clearance).
   double clearance = 0;
   double s = 0;                    // parameter in [0, 1] along a→b of the deepest axis point
   Vec3 axis_point = Vec3::Zero();  // that point

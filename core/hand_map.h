@@ -9,14 +9,12 @@
 //
 // Presets are detected automatically:
 // - "manipnet": WRIST, THUMB_CMC_FE, THUMB_CMC_AA, THUMB_MCP_FE, THUMB_IP_FE,
-// {INDEX,MIDDLE,RING,PINKY}_MCP,
-//   _PIP_FE, _DIP_FE. One hand per file, so the side must come from the caller (the take file).
+//   {INDEX,MIDDLE,RING,PINKY}_MCP, _PIP_FE, _DIP_FE. One hand per file, so the side must come from
+//   the caller (the take file).
 // - "humanik" family, with an optional namespace prefix ("mixamorig:", "mixamorig1:",
-// "Character1_"):
-//   {Left,Right}Hand, {Left,Right}Hand{Thumb,Index,Middle,Ring,Pinky}{1,2,3} and the optional tip
-//   joint
-//   ...{4}. Reported as "mixamo" with a mixamorig prefix, "perception_neuron" when
-//   LeftInHandIndex-style metacarpals exist, else "humanik".
+//   "Character1_"): {Left,Right}Hand, {Left,Right}Hand{Thumb,Index,Middle,Ring,Pinky}{1,2,3} and
+//   the optional tip joint ...{4}. Reported as "mixamo" with a mixamorig prefix,
+//   "perception_neuron" when LeftInHandIndex-style metacarpals exist, else "humanik".
 // Any other skeleton is described by an explicit JSON hand map (schemas/hand_map.schema.json). A
 // map that names missing joints, broken chains or two matching presets is refused with a message
 // listing the problem.
@@ -72,9 +70,9 @@ absl::StatusOr<HandMap> DetectHandMap(const Skeleton& skeleton, Side side,
                                       bool side_in_names = true);
 
 // Explicit JSON hand map (schemas/hand_map.schema.json):
-//   {"side": "left", "wrist": "L_wrist", "fingers": {"thumb": [...], "index": [...], "middle":
-//   [...],
-//    "ring": [...], "pinky": [...]}, "tips": {"index": "L_index_tip", ...}}
+//   {"side": "left", "wrist": "L_wrist",
+//    "fingers": {"thumb": [...], "index": [...], "middle": [...], "ring": [...], "pinky": [...]},
+//    "tips": {"index": "L_index_tip", ...}}
 absl::StatusOr<HandMap> ParseHandMapJson(std::string_view json_text, const std::string& name);
 std::string HandMapToJson(const HandMap& map);
 

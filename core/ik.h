@@ -1,17 +1,18 @@
 // FABRIK inverse kinematics for one finger chain, with anatomical joint limits.
 //
 // A finger chain is n joints (n = 1..5) from the finger's base (MCP; CMC for the thumb) to its last
-// joint, plus the fingertip. Joint i's frame is  F_i = F_{i-1} · Translate(offsets[i]) ·
-// Rotate(q_i),  with F_{-1} the chain's base frame (the world transform of the first joint's
-// parent). The tip is F_{n-1} · tip_offset.
+// joint, plus the fingertip. Joint i's frame is
+//   F_i = F_{i-1} · Translate(offsets[i]) · Rotate(q_i),
+// with F_{-1} the chain's base frame (the world transform of the first joint's parent). The tip is
+// F_{n-1} · tip_offset.
 //
-// Joint limits are expressed on the rotation relative to the joint's reference rotation (identity =
-// the skeleton's rest pose), decomposed as  q = reference · R(abduction_axis, β) · R(flexion_axis,
-// α) · R(twist_axis, γ):
+// Joint limits are expressed on the rotation relative to the joint's reference rotation
+// (identity = the skeleton's rest pose), decomposed as
+//   q = reference · R(abduction_axis, β) · R(flexion_axis, α) · R(twist_axis, γ):
 // - kHinge (PIP, DIP, thumb MCP/IP): α ∈ [flex_min, flex_max]; β and γ are kept from the initial
-// pose.
+//   pose.
 // - kTwoAxis (MCP, thumb CMC): α ∈ [flex_min, flex_max], β ∈ [abd_min, abd_max]; γ kept from the
-// initial pose.
+//   initial pose.
 // - kFree: no limit (tests and unusual rigs).
 // Keeping the initial pose's remaining components means a correction changes only what it must:
 // captured fingers keep their style, and the solver never snaps a 3-channel capture onto an

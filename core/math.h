@@ -1,13 +1,13 @@
-// Small math vocabulary on Eigen: vectors, quaternions, rigid transforms and Euler angles in any
-// order.
+// Small math vocabulary on Eigen: vectors, quaternions, rigid transforms and Euler angles in
+// any order.
 //
 // Conventions (used everywhere in fingersynth):
 // - Units: metres and radians inside; BVH channel values stay in degrees (their file unit).
-// - Rotations act on column vectors. An Euler sequence "Y X Z" means R = Ry(a0) * Rx(a1) * Rz(a2),
-// the
-//   BVH reading: the product of the channel rotations in the listed order.
-// - Quaternions are unit Eigen::Quaterniond; q and -q are the same rotation. GeodesicAngle handles
-// that.
+// - Rotations act on column vectors. An Euler sequence "Y X Z" means
+//     R = Ry(a0) * Rx(a1) * Rz(a2),
+//   the BVH reading: the product of the channel rotations in the listed order.
+// - Quaternions are unit Eigen::Quaterniond; q and -q are the same rotation. GeodesicAngle
+//   handles that.
 #pragma once
 
 #include <Eigen/Core>
@@ -31,8 +31,9 @@ using Axis = int;
 
 inline Vec3 UnitAxis(Axis a) { return Vec3::Unit(a); }
 
-// R = R_{axes[0]}(angles[0]) * R_{axes[1]}(angles[1]) * ...  (radians); any number of axes, repeats
-// allowed.
+// The rotation
+//   R = R_{axes[0]}(angles[0]) * R_{axes[1]}(angles[1]) * ...  (radians)
+// of any number of axes, repeats allowed.
 Quat EulerToQuat(std::span<const Axis> axes, std::span<const double> angles_rad);
 
 // Inverse of EulerToQuat for 1, 2 or 3 distinct axes. For three axes the exact Tait-Bryan angles

@@ -2,11 +2,11 @@
 //
 // Loading is strict about what would corrupt geometry and tolerant of what real exports contain:
 // - rejected with an error naming file and line (OBJ/OFF) or element: NaN/Inf coordinates, face
-// indices out
-//   of range, junk where numbers are expected, truncated files, a mesh with no faces left;
+//   indices out of range, junk where numbers are expected, truncated files, a mesh with no faces
+//   left;
 // - tolerated: a missing or unreadable .mtl file (materials are ignored), negative (relative) OBJ
-// indices,
-//   v/vt/vn face tokens, polygons (fan-triangulated), degenerate faces (dropped and counted).
+//   indices, v/vt/vn face tokens, polygons (fan-triangulated), degenerate faces (dropped and
+//   counted).
 // Vertices are scaled to metres by MeshLoadOptions::unit_scale. After loading, the mesh reports
 // whether it is closed (every edge shared by exactly two faces); cup1.obj of the ManipNet release
 // is not.

@@ -5,8 +5,8 @@
 // not asked to change. Local rotations and translations are derived on demand:
 //   local rotation    = product of the joint's rotation channels in file order (column vectors);
 //   local translation = the offset, with each axis that has a position channel replaced by that
-//   channel; world(j)          = world(parent) * Translate(local translation) * Rotate(local
-//   rotation).
+//                       channel;
+//   world(j)          = world(parent) * Translate(local translation) * Rotate(local rotation).
 #pragma once
 
 #include <string>
@@ -32,8 +32,8 @@ class Motion {
   const ChannelMatrix& channels() const { return channels_; }
   ChannelMatrix& mutable_channels() { return channels_; }
 
-  // Metres per unit of the file this clip came from (1 if built in memory); used when writing it
-  // back.
+  // Metres per unit of the file this clip came from (1 if built in memory); used when writing
+  // it back.
   double source_unit_scale() const { return source_unit_scale_; }
   void set_source_unit_scale(double s) { source_unit_scale_ = s; }
 

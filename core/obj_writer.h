@@ -10,11 +10,11 @@
 //
 // Units: `unit_scale` is metres per file unit, exactly as MeshLoadOptions::unit_scale (1.0: metres,
 // 0.01: centimetres, 0.1: decimetres as in ManipNet). A vertex v (metres) is written as a file
-// value x chosen so that the loader's x * unit_scale gives v back exactly. Of the doubles next to v
-// / unit_scale the writer takes one that round-trips exactly (preferring the shortest text); with
-// unit_scale = 1 that is always v itself. For other scales some doubles cannot be reached by any
-// file value, because the product x * unit_scale skips them; those are written as the file value
-// whose product is nearest to v (at most 1 ulp off). Numbers are printed with std::to_chars
+// value x chosen so that the loader's x * unit_scale gives v back exactly. Of the doubles next to
+// v / unit_scale the writer takes one that round-trips exactly (preferring the shortest text);
+// with unit_scale = 1 that is always v itself. For other scales some doubles cannot be reached by
+// any file value, because the product x * unit_scale skips them; those are written as the file
+// value whose product is nearest to v (at most 1 ulp off). Numbers are printed with std::to_chars
 // (shortest text that parses back to the same double, independent of the C locale).
 #pragma once
 
@@ -25,8 +25,8 @@
 
 namespace fingersynth {
 
-// OBJ text for `mesh`. `comment` (may span several lines) is written first, each line prefixed "#
-// ". Preconditions (checked by WriteObj, not here): finite vertices, face indices in range,
+// OBJ text for `mesh`. `comment` (may span several lines) is written first, each line prefixed
+// "# ". Preconditions (checked by WriteObj, not here): finite vertices, face indices in range,
 // unit_scale finite and > 0.
 std::string FormatObj(const TriangleMesh& mesh, double unit_scale = 1.0,
                       const std::string& comment = "");

@@ -1,5 +1,5 @@
-// The option structs of core (segmentation, correction, hand model) as JSON and back. One reader and
-// one writer each, shared by the manifest (build parameters), the database (which stores the
+// The option structs of core (segmentation, correction, hand model) as JSON and back. One reader
+// and one writer each, shared by the manifest (build parameters), the database (which stores the
 // parameters it was built with, so that synthesis segments and corrects its input the same way)
 // and the service.
 //

@@ -1,13 +1,14 @@
-// A take: one capture (or one synthesis input). One or more motion files, a hand map per hand,
-// colliders.
+// A take: one capture (or one synthesis input). One or more motion files, a hand map per
+// hand, colliders.
 //
-// Described by a JSON file (schemas/take.schema.json); relative paths are relative to that file's
-// folder.
+// Described by a JSON file (schemas/take.schema.json); relative paths are relative to that
+// file's folder:
 //   {
 //     "name": "cup1",
 //     "unit_scale": 0.1,                     // default metres per file unit for every file below
 //     "motions": [{"id": "left", "file": "cup1/leftHand.bvh"},
-//                 {"id": "right", "file": "cup1/rightHand.bvh"}],
+//                 {"id": "right", "file": "cup1/rightHand.bvh"},
+//                 {"id": "body", "file": "cup1/body.bvh"}],
 //     "hands": [{"side": "left", "motion": "left"},            // hand map detected from the preset
 //               {"side": "right", "motion": "right", "hand_map": "rig/right_hand.json"}],
 //     "colliders": [{"name": "cup", "class": "cup", "mesh": "meshes/cup1.obj",
@@ -23,8 +24,8 @@
 // along the shape frame's z). The half-space is not offered here: it is unbounded, and segment
 // reference frames (index/features.cc) are placed at the centre of a collider's bounds.
 // Every motion and track must have the same frame count and frame time. Static/offset transforms
-// are in metres. Errors name the file and the field ("cup1.take.json: colliders[0].pose.file:
-// ...").
+// are in metres. Errors name the file and the field:
+//   "cup1.take.json: colliders[0].pose.file: ..."
 #pragma once
 
 #include <memory>

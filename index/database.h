@@ -1,5 +1,5 @@
-// The fingersynth database: one immutable, self-describing HDF5 file with the segmented capture, the
-// corrected finger variants per collider class, the wrist-trajectory features and their kNN
+// The fingersynth database: one immutable, self-describing HDF5 file with the segmented capture,
+// the corrected finger variants per collider class, the wrist-trajectory features and their kNN
 // indices. The layout (every group, dataset and attribute) is documented in
 // schemas/database_layout.md; tests/index/database_test.cc keeps that document and WriteDatabase()
 // in agreement.

@@ -1,6 +1,7 @@
 # proto: the wire protocol (fingersynth/v1/fingersynth.proto), its generated C++ messages and gRPC
-# stubs (fingersynth_proto), and the conversions between core types and messages
-# (fingersynth_proto_convert: convert.h). Only service/ and clients/ link these.
+# stubs (fingersynth_proto), and the conversions between engine types and messages
+# (fingersynth_proto_convert: convert.h for the core types, convert_rpc.h for each RPC's requests
+# and responses). Only service/ and clients/ link these.
 set(FS_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${FS_PROTO_OUT})
 find_program(FS_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
@@ -25,7 +26,9 @@ add_library(fingersynth::proto ALIAS fingersynth_proto)
 target_include_directories(fingersynth_proto SYSTEM PUBLIC ${FS_PROTO_OUT})
 target_link_libraries(fingersynth_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
 
-add_library(fingersynth_proto_convert STATIC convert.cc)
+# No engine (fingersynth::synth) here, so that clients do not link it: core, the index's headers
+# (plain structs: DatabaseContents, DatabaseSearchResult; no index library) and the option tables.
+add_library(fingersynth_proto_convert STATIC convert.cc convert_rpc.cc)
 add_library(fingersynth::proto_convert ALIAS fingersynth_proto_convert)
 target_link_libraries(fingersynth_proto_convert PUBLIC fingersynth::proto fingersynth::synth_options
-                      fingersynth::core PRIVATE fingersynth_warnings)
+                      fingersynth::core nlohmann_json::nlohmann_json PRIVATE fingersynth_warnings)

@@ -82,6 +82,35 @@ void MotionToProto(const Motion& motion, const std::string& id, pb::Motion* out)
   std::copy(ch.data(), ch.data() + ch.size(), out->mutable_channels()->mutable_data());
 }
 
+absl::Status ChannelsFromProto(const google::protobuf::RepeatedField<double>& values, int frames,
+                               const Skeleton& skeleton, const std::string& field,
+                               Motion::ChannelMatrix* out) {
+  const int cols = skeleton.num_channels();
+  const int64_t expected = static_cast<int64_t>(frames) * cols;
+  if (values.size() != expected) {
+    return Invalid(field, absl::StrCat("has ", values.size(), " values, expected ", frames,
+                                       " frames × ", cols, " channels = ", expected));
+  }
+  out->resize(frames, cols);  // after the size check: the message's values bound the allocation
+  std::copy(values.begin(), values.end(), out->data());
+  if (out->allFinite()) return absl::OkStatus();
+  for (int t = 0; t < frames; ++t) {
+    for (int c = 0; c < cols; ++c) {
+      if (std::isfinite((*out)(t, c))) continue;
+      // Name the joint and channel.
+      std::string what = absl::StrCat("channel ", c);
+      for (const Joint& j : skeleton.joints()) {
+        if (c >= j.first_channel && c < j.first_channel + static_cast<int>(j.channels.size())) {
+          what = absl::StrCat("channel ", c, " (", ChannelName(j.channels[c - j.first_channel]),
+                              " of joint '", j.name, "')");
+        }
+      }
+      return Invalid(field, absl::StrCat("frame ", t, ", ", what, " is not a finite number"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& field,
                                        const TakeLimits& limits) {
   const pb::Skeleton& sk = m.skeleton();
@@ -128,32 +157,9 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
     return absl::ResourceExhaustedError(absl::StrCat(field, ".num_frames: ", m.num_frames(),
                                                      " frames, above the limit of ", limits.max_frames));
   }
-  const int cols = skeleton.num_channels();
-  const int64_t expected = static_cast<int64_t>(m.num_frames()) * cols;
-  if (m.channels_size() != expected) {
-    return Invalid(field + ".channels", absl::StrCat("has ", m.channels_size(), " values, expected ",
-                                                     m.num_frames(), " frames × ", cols, " channels = ", expected));
-  }
-  Motion::ChannelMatrix ch(m.num_frames(), cols);
-  std::copy(m.channels().begin(), m.channels().end(), ch.data());
-  if (!ch.allFinite()) {
-  for (int t = 0; t < m.num_frames(); ++t) {
-    for (int c = 0; c < cols; ++c) {
-      const double v = ch(t, c);
-      if (!std::isfinite(v)) {
-        // Name the joint and channel.
-        std::string what = absl::StrCat("channel ", c);
-        for (const Joint& j : skeleton.joints()) {
-          if (c >= j.first_channel && c < j.first_channel + static_cast<int>(j.channels.size())) {
-            what = absl::StrCat("channel ", c, " (", ChannelName(j.channels[c - j.first_channel]),
-                                " of joint '", j.name, "')");
-          }
-        }
-        return Invalid(field + ".channels", absl::StrCat("frame ", t, ", ", what, " is not a finite number"));
-      }
-    }
-  }
-  }
+  Motion::ChannelMatrix ch;
+  FS_RETURN_IF_ERROR(
+      ChannelsFromProto(m.channels(), m.num_frames(), skeleton, field + ".channels", &ch));
   return Motion(std::move(skeleton), m.frame_time_s(), std::move(ch));
 }
 

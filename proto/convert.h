@@ -1,10 +1,14 @@
-// Conversions between core types and the fingersynth.v1 messages. Exact: doubles are copied bit for
-// bit and transforms travel as matrices, so a take loaded by a client, sent and rebuilt by the server
-// is the take the client loaded (the integration tests compare synthesis results for identity).
+// Conversions between core types and the fingersynth.v1 messages they travel in: takes, motions,
+// meshes, transforms, wrist trajectories, sides and the synthesis options. Exact: doubles are
+// copied bit for bit and transforms travel as matrices, so a take loaded by a client, sent and
+// rebuilt by the server is the take the client loaded (the integration tests compare synthesis
+// results for identity). The requests and responses of each RPC are proto/convert_rpc.h's.
 //
-// The message → core direction is the server's input validation: every error is InvalidArgument and
-// names the field path and, for bulk arrays, the frame ("take.motions[1].channels: frame 12, channel 3
-// (Yrotation of joint 'LeftHand') is not a finite number"); limits give ResourceExhausted.
+// The message → core direction is the server's input validation: every error is InvalidArgument
+// and names the field path and, for bulk arrays, the frame and channel:
+//   take.motions[1].channels: frame 12, channel 3 (Yrotation of joint 'LeftHand') is not a finite
+//   number
+// Limits give ResourceExhausted; a catalog class the server cannot resolve FailedPrecondition.
 #pragma once
 
 #include <functional>
@@ -49,6 +53,12 @@ struct TakeFromProtoOptions {
 };
 
 absl::StatusOr<Iso3> TransformFromProto(const pb::Transform& t, const std::string& field);
+// A motion's channel values (frames × skeleton.num_channels(), row-major) into *out, resized to
+// that shape once the count is right: InvalidArgument for another count, or naming the frame,
+// channel and joint of a value that is not finite.
+absl::Status ChannelsFromProto(const google::protobuf::RepeatedField<double>& values, int frames,
+                               const Skeleton& skeleton, const std::string& field,
+                               Motion::ChannelMatrix* out);
 absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& field,
                                        const TakeLimits& limits);
 absl::StatusOr<TriangleMesh> MeshFromProto(const pb::Mesh& m, const std::string& field,
@@ -60,16 +70,16 @@ void TrajectoryToProto(const WristTrajectory& t, pb::WristTrajectory* out);
 absl::StatusOr<WristTrajectory> TrajectoryFromProto(const pb::WristTrajectory& t,
                                                     const std::string& field, int max_frames);
 
-// Side names of the protocol: "left" / "right".
 // Synthesis options ↔ SynthesisOptions message, row by row of synth/option_table.h (reflection on
-// the message's field of the row's name; tests/proto/convert_test.cc checks every row has a field
-// of its type and every field a row). ToProto sets the fields whose value differs from `base`
+// the message's field of the row's name; tests/proto/options_convert_test.cc checks every row has a
+// field of its type and every field a row). ToProto sets the fields whose value differs from `base`
 // (all of them when base is null); FromProto sets, on top of *options, the fields the message has,
 // then validates the result (InvalidArgument naming "options.<field>").
 void SynthesisOptionsToProto(const synth::SynthesisOptions& options, const synth::SynthesisOptions* base,
                              pb::SynthesisOptions* out);
 absl::Status SynthesisOptionsFromProto(const pb::SynthesisOptions& msg, synth::SynthesisOptions* options);
 
+// Side names of the protocol: "left" / "right" (core's SideName the other way).
 absl::StatusOr<Side> SideFromProto(const std::string& side, const std::string& field);
 
 }  // namespace fingersynth::proto

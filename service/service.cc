@@ -1,18 +1,15 @@
 #include "service/service.h"
 
-#include "synth/option_table.h"
-
 #include <chrono>
-#include <cstdio>
 #include <climits>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
-
-#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_cat.h"
 #include "core/hash.h"
 #include "index/features.h"
+#include "synth/option_table.h"
 
 namespace fingersynth::service {
 namespace pb = ::fingersynth::v1;
@@ -144,47 +141,15 @@ grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext*, const
 
 grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
   if (grpc::Status s = Available(); !s.ok()) return s;
-  const DatabaseContents& c = db_->contents();
-  const nlohmann::json manifest = nlohmann::json::parse(c.manifest_json, nullptr, /*allow_exceptions=*/false);
-  out->set_name(manifest.is_object() && manifest.contains("name") && manifest["name"].is_string()
-                    ? manifest["name"].get<std::string>()
-                    : db_->path());
-  out->set_path(db_->path());
-  out->set_build_id(c.build_id);
-  out->set_num_segments(c.num_segments());
-  out->set_num_takes(static_cast<int>(c.takes.size()));
-  out->set_frame_time_s(c.takes.empty() ? 0 : c.takes.front().frame_time);
-  for (const DbHand& h : c.hands) {
-    if (!h.present) continue;
-    pb::HandInfo* hi = out->add_hands();
-    hi->set_side(SideName(h.side));
-    hi->set_num_joints(h.num_joints());
-    int segments = 0;
-    for (const DbSegment& s : c.segments) segments += s.hand == static_cast<int>(h.side);
-    hi->set_num_segments(segments);
-    int j0 = 0;
-    for (int f = 0; f < kNumFingers; ++f) {
-      hi->add_joints_per_finger(h.chain_lengths[f]);
-      double length = 0;  // base joint → last joint: the rest offsets of joints 1 … n−1
-      for (int j = j0 + 1; j < j0 + h.chain_lengths[f]; ++j) {
-        length += Vec3(h.rest_offsets[3 * j], h.rest_offsets[3 * j + 1], h.rest_offsets[3 * j + 2]).norm();
-      }
-      hi->add_chain_lengths_m(length);
-      j0 += h.chain_lengths[f];
-    }
-  }
-  for (const DbClass& k : c.classes) {
-    out->add_collider_classes(k.name);
-    if (!options_.catalog_root.empty()) out->add_catalog_classes(k.name);
-  }
-  out->set_feature_samples(c.features.samples);
-  out->set_feature_up_axis(c.features.up_axis);
-  out->set_max_frames(options_.max_frames);
-  out->set_max_work(options_.max_work);
-  out->set_max_in_flight(options_.max_in_flight);
-  out->set_max_receive_bytes(options_.ReceiveLimitBytes());
-  out->set_server_version("fingersynth-server 0.1");
-  out->set_server_instance(instance);
+  proto::ServerInfo info = proto::DescribeDatabase(db_->contents(), db_->path());
+  if (!options_.catalog_root.empty()) info.catalog_classes = info.collider_classes;
+  info.max_frames = options_.max_frames;
+  info.max_work = options_.max_work;
+  info.max_in_flight = options_.max_in_flight;
+  info.max_receive_bytes = options_.ReceiveLimitBytes();
+  info.server_version = "fingersynth-server 0.1";
+  info.server_instance = instance;
+  proto::DatabaseInfoToProto(info, out);
   return grpc::Status::OK;
 }
 
@@ -199,54 +164,31 @@ grpc::Status FingerSynthesisService::QueryNearestSegments(grpc::ServerContext*,
 
 grpc::Status FingerSynthesisService::Query(const pb::QueryNearestSegmentsRequest& request,
                                            pb::QueryNearestSegmentsResponse* out) const {
-  const pb::QueryNearestSegmentsRequest* req = &request;
   if (grpc::Status s = Available(); !s.ok()) return s;
-  auto side = proto::SideFromProto(req->side(), "side");
-  if (!side.ok()) return ToGrpc(side.status());
-  if (req->kind().empty()) return ToGrpc(absl::InvalidArgumentError("kind: \"free\" or a collider class"));
-  const SegmentKind kind = req->kind() == "free" ? SegmentKind::kFree : SegmentKind::kInteraction;
-  if (req->k() < 1 || req->k() > options_.max_query_k) {
-    return ToGrpc(absl::InvalidArgumentError(absl::StrCat("k: ", req->k(), " must be in [1, ", options_.max_query_k, "]")));
-  }
-  if (req->queries_size() == 0) return ToGrpc(absl::InvalidArgumentError("queries: none"));
-  if (req->queries_size() > options_.max_queries) {
-    return ToGrpc(absl::ResourceExhaustedError(absl::StrCat("queries: ", req->queries_size(),
-                                                            " trajectories, above the limit of ", options_.max_queries)));
-  }
-  const int partition = db_->FindPartition(*side, kind);
+  const proto::SegmentQueryLimits limits{.max_queries = options_.max_queries,
+                                         .max_k = options_.max_query_k,
+                                         .max_frames = options_.max_frames};
+  auto query = proto::SegmentQueryHeaderFromProto(request, limits);
+  if (!query.ok()) return ToGrpc(query.status());
+  const int partition = db_->FindPartition(query->side, query->kind);
   if (partition < 0) {
-    return ToGrpc(absl::FailedPreconditionError(absl::StrCat("the database has no ", req->side(), " ",
-                                                             SegmentKindName(kind), " segments")));
+    return ToGrpc(absl::FailedPreconditionError(absl::StrCat(
+        "the database has no ", request.side(), " ", SegmentKindName(query->kind), " segments")));
   }
-  const FeatureSpec& spec = db_->feature_spec();
+  // The trajectories one at a time into the raw features the index takes.
+  const int n = request.queries_size();
   const int dim = db_->raw_dim();
-  std::vector<float> raw(static_cast<size_t>(req->queries_size()) * dim);
-  for (int q = 0; q < req->queries_size(); ++q) {
-    auto t = proto::TrajectoryFromProto(req->queries(q), absl::StrCat("queries[", q, "]"), options_.max_frames);
+  std::vector<float> raw(static_cast<size_t>(n) * dim);
+  for (int q = 0; q < n; ++q) {
+    auto t = proto::QueryTrajectoryFromProto(request, q, limits);
     if (!t.ok()) return ToGrpc(t.status());
-    const std::vector<float> f = RawFeature(*t, spec);
+    const std::vector<float> f = RawFeature(*t, db_->feature_spec());
     std::copy(f.begin(), f.end(), raw.begin() + static_cast<size_t>(q) * dim);
   }
   DatabaseSearchResult result;
-  if (absl::Status s = db_->Search(partition, raw.data(), req->queries_size(), dim, req->k(), &result); !s.ok()) {
+  if (absl::Status s = db_->Search(partition, raw.data(), n, dim, query->k, &result); !s.ok())
     return ToGrpc(s);
-  }
-  const DatabaseContents& c = db_->contents();
-  for (int q = 0; q < req->queries_size(); ++q) {
-    pb::QueryResult* r = out->add_results();
-    for (int i = 0; i < req->k(); ++i) {
-      const int64_t id = result.segments[static_cast<size_t>(q) * req->k() + i];
-      if (id < 0) continue;
-      const DbSegment& seg = c.segments[id];
-      pb::SegmentMatch* m = r->add_matches();
-      m->set_segment_id(static_cast<int>(id));
-      m->set_distance(result.sq_dists[static_cast<size_t>(q) * req->k() + i]);
-      m->set_take(c.takes[seg.take].name);
-      m->set_frame_begin(seg.frame_begin);
-      m->set_frame_end(seg.frame_end);
-    }
-  }
-  return grpc::Status::OK;
+  return ToGrpc(proto::SearchResultToProto(result, n, query->k, db_->contents(), out));
 }
 
 grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb::SynthesizeRequest& req,
@@ -259,44 +201,29 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
                         absl::StrCat("more than ", options_.max_in_flight, " synthesis calls in flight"));
   }
   // Cheap limits first (before any mesh is built).
-  const pb::Take& t = req.take();
-  int64_t channels = 0;
-  int num_frames = 0;
-  for (const pb::Motion& m : t.motions()) {
-    num_frames = std::max(num_frames, m.num_frames());
-    for (const pb::Joint& j : m.skeleton().joints()) channels += j.channels_size();
-  }
-  for (const pb::ColliderSpec& c : t.colliders()) {
-    if (c.pose().has_track()) {
-      for (const pb::Joint& j : c.pose().track().motion().skeleton().joints()) channels += j.channels_size();
-    }
-  }
-  stats->frames = num_frames;
+  const proto::TakeSize size = proto::TakeSizeOfProto(req.take());
+  stats->frames = size.num_frames;
   const Clock::time_point t_convert = Clock::now();
-  if (num_frames > options_.max_frames) {
-    return ToGrpc(absl::ResourceExhaustedError(
-        absl::StrCat("take: ", num_frames, " frames, above the server's limit of ", options_.max_frames)));
+  if (size.num_frames > options_.max_frames) {
+    return ToGrpc(absl::ResourceExhaustedError(absl::StrCat(
+        "take: ", size.num_frames, " frames, above the server's limit of ", options_.max_frames)));
   }
-  if (channels > options_.max_channels) {
+  if (size.channels > options_.max_channels) {
     return ToGrpc(absl::ResourceExhaustedError(
-        absl::StrCat("take: ", channels, " channels per frame, above the server's limit of ", options_.max_channels)));
+        absl::StrCat("take: ", size.channels, " channels per frame, above the server's limit of ",
+                     options_.max_channels)));
   }
-  const int64_t work = static_cast<int64_t>(num_frames) * std::max(1, t.hands_size()) * std::max(1, t.colliders_size());
-  if (work > options_.max_work) {
+  if (const int64_t work = size.work(); work > options_.max_work) {
     return ToGrpc(absl::ResourceExhaustedError(absl::StrCat(
         "take: work frames × hands × colliders = ", work, ", above the server's budget of ", options_.max_work)));
   }
   // The request's options (synth/option_table.h, every one of them), then the take with its
   // meshes built at the request's grid cell.
   synth::SynthesisOptions options;
-  if (req.has_options()) {
-    const absl::Status parsed = proto::SynthesisOptionsFromProto(req.options(), &options);
-    if (!parsed.ok()) return ToGrpc(parsed);
-  }
   GeometryOptions request_geometry = geometry_;
-  if (req.options().has_collider_grid_cell_m()) {
-    request_geometry.distance_grid = options.collider_grid_cell_m > 0;
-    if (request_geometry.distance_grid) request_geometry.grid.cell_m = options.collider_grid_cell_m;
+  if (absl::Status parsed = proto::SynthesisOptionsFromRequest(req, &options, &request_geometry);
+      !parsed.ok()) {
+    return ToGrpc(parsed);
   }
   proto::TakeFromProtoOptions conv;
   conv.limits.max_frames = options_.max_frames;
@@ -315,7 +242,7 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
       return absl::NotFoundError("no class '" + cls + "' in the database's catalog");
     };
   }
-  auto take = proto::TakeFromProto(t, conv);
+  auto take = proto::TakeFromProto(req.take(), conv);
   if (!take.ok()) return ToGrpc(take.status());
   stats->convert_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_convert).count();
   const synth::Synthesizer* engine = engine_.get();
@@ -337,37 +264,12 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
     if (result.status().code() == absl::StatusCode::kCancelled) return Stopped(context);
     return ToGrpc(result.status());
   }
-  for (const synth::HandSynthesis& h : result->hands) {
-    if (req.skip_tracks()) break;
-    pb::FingerTrack* ft = out->add_tracks();
-    const TakeHand& th = take->hands[h.take_hand];
-    ft->set_side(SideName(th.side));
-    ft->set_motion(take->motions[th.motion].id);
-    const Motion& m = result->motions[th.motion];
-    for (int j : h.joints) ft->add_joints(m.skeleton().joint(j).name);
-    ft->set_num_frames(m.num_frames());
-    ft->mutable_rotations()->Reserve(4 * m.num_frames() * static_cast<int>(h.joints.size()));
-    for (int f = 0; f < m.num_frames(); ++f) {
-      for (int j : h.joints) {
-        const Quat q = m.LocalRotation(f, j);
-        ft->add_rotations(q.w());
-        ft->add_rotations(q.x());
-        ft->add_rotations(q.y());
-        ft->add_rotations(q.z());
-      }
-    }
-  }
-  for (size_t i = 0; i < result->motions.size(); ++i) {
-    pb::OutputMotion* om = out->add_motions();
-    om->set_id(take->motions[i].id);
-    const Motion::ChannelMatrix& ch = result->motions[i].channels();
-    if (!req.skip_channels()) {
-      om->mutable_channels()->Resize(static_cast<int>(ch.size()), 0.0);
-      std::copy(ch.data(), ch.data() + ch.size(), om->mutable_channels()->mutable_data());
-    }
-    if (req.return_bvh()) om->set_bvh(FormatBvh(result->motions[i]));
-  }
-  out->set_report_json(result->ReportJson(*take, *db_));
+  std::vector<proto::SynthesizedHand> hands;
+  for (const synth::HandSynthesis& h : result->hands) hands.push_back({h.take_hand, h.joints});
+  const absl::Status written = proto::SynthesizeResponseToProto(
+      *take, result->motions, hands, result->ReportJson(*take, *db_),
+      proto::ResponsePartsFromProto(req), out);
+  if (!written.ok()) return ToGrpc(written);
   stats->response_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_response).count();
   return grpc::Status::OK;
 }
@@ -414,21 +316,17 @@ grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context, const 
     if (Clock::now() - last < std::chrono::milliseconds(100)) return;
     last = Clock::now();
     pb::SynthesizeStreamMessage msg;
-    msg.mutable_progress()->set_stage(stage);
-    msg.mutable_progress()->set_fraction(fraction);
+    proto::ProgressToProto(stage, fraction, &msg);
     writer->Write(msg);
   };
   grpc::Status s = Run(context, *req, progress, &response, stats);
   if (!s.ok()) return s;
   const std::string data = response.SerializeAsString();
-  const size_t chunk = options_.stream_chunk_bytes;
-  const int count = static_cast<int>((data.size() + chunk - 1) / chunk);
-  for (int i = 0; i < std::max(count, 1); ++i) {
+  const int count = proto::ResultChunkCount(data.size(), options_.stream_chunk_bytes);
+  for (int i = 0; i < count; ++i) {
     if (context->IsCancelled()) return Stopped(context);
     pb::SynthesizeStreamMessage msg;
-    msg.mutable_chunk()->set_index(i);
-    msg.mutable_chunk()->set_count(std::max(count, 1));
-    msg.mutable_chunk()->set_data(data.substr(static_cast<size_t>(i) * chunk, chunk));
+    proto::ResultChunkToProto(data, options_.stream_chunk_bytes, i, &msg);
     if (!writer->Write(msg)) return Stopped(context);
   }
   return grpc::Status::OK;

@@ -1,12 +1,13 @@
 // The gRPC service: a thin, strict adapter over the synthesis engine (synth/) and the database's
-// index (index/). Validation happens before any work (proto/convert.h names the field and frame);
-// the database, its engine and the meshes of previous requests are shared read-only by all handler
-// threads.
+// index (index/). Each handler checks the server's limits, converts the request
+// (proto/convert_rpc.h, which validates it and names the field and frame) before any work, calls
+// the engine, converts its result into the response and maps the status; the database, its engine
+// and the meshes of previous requests are shared read-only by all handler threads.
 //
-// Status codes: INVALID_ARGUMENT (malformed input), FAILED_PRECONDITION (a rig or class the database
-// cannot serve), RESOURCE_EXHAUSTED (over max_frames, the per-request work budget or the in-flight
-// limit), UNAVAILABLE (before the database is loaded, and while draining), DEADLINE_EXCEEDED /
-// CANCELLED (checked between stages and inside step 7's loops).
+// Status codes: INVALID_ARGUMENT (malformed input), FAILED_PRECONDITION (a rig or class the
+// database cannot serve), RESOURCE_EXHAUSTED (over max_frames, the per-request work budget or the
+// in-flight limit), UNAVAILABLE (before the database is loaded, and while draining),
+// DEADLINE_EXCEEDED / CANCELLED (checked between stages and inside step 7's loops).
 #pragma once
 
 #include <atomic>
@@ -19,7 +20,7 @@
 #include <string>
 
 #include "fingersynth/v1/fingersynth.grpc.pb.h"
-#include "proto/convert.h"
+#include "proto/convert_rpc.h"
 #include "synth/synthesize.h"
 #include "synth/workspace.h"
 

@@ -2,11 +2,18 @@
 
 #include <thread>
 
-#include "absl/strings/str_cat.h"
-#include "absl/strings/str_split.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace fingersynth::client {
+namespace {
+
+// absl::Status → grpc::Status (the codes are the same).
+grpc::Status ToGrpc(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+}  // namespace
 
 std::string ChannelTarget(const std::string& target) {
   if (target.find(',') == std::string::npos) return target;
@@ -89,47 +96,32 @@ grpc::Status Client::SynthesizeStream(const pb::SynthesizeRequest& request, pb::
   SetDeadline(&context, deadline_s);
   auto reader = stub_->SynthesizeStream(&context, request);
   pb::SynthesizeStreamMessage msg;
-  std::string data;
-  int expected = -1, next = 0;
+  proto::ResultAssembler result;
   while (reader->Read(&msg)) {
+    absl::Status s;
     if (msg.has_progress()) {
-      if (progress) progress(msg.progress().stage(), msg.progress().fraction());
+      auto p = proto::ProgressFromProto(msg.progress());
+      if (p.ok() && progress) progress(p->stage, p->fraction);
+      s = p.status();
     } else if (msg.has_chunk()) {
-      if (msg.chunk().index() != next) {
-        context.TryCancel();
-        return grpc::Status(grpc::StatusCode::DATA_LOSS, absl::StrCat("chunk ", msg.chunk().index(), " arrived, expected ", next));
-      }
-      expected = msg.chunk().count();
-      data += msg.chunk().data();
-      ++next;
+      s = result.Add(msg.chunk());
+    }
+    if (!s.ok()) {
+      context.TryCancel();
+      return ToGrpc(s);
     }
   }
   grpc::Status s = reader->Finish();
   if (!s.ok()) return s;
-  if (expected < 0 || next != expected) {
-    return grpc::Status(grpc::StatusCode::DATA_LOSS, absl::StrCat("received ", next, " of ", expected, " chunks"));
-  }
-  if (!out->ParseFromString(data)) return grpc::Status(grpc::StatusCode::DATA_LOSS, "result does not parse");
-  return grpc::Status::OK;
+  return ToGrpc(result.Finish(out));
 }
 
 absl::StatusOr<std::vector<Motion>> OutputMotions(const Take& take, const pb::SynthesizeResponse& response) {
-  std::vector<Motion> out;
-  for (const TakeMotion& tm : take.motions) out.push_back(*tm.motion);
-  for (const pb::OutputMotion& om : response.motions()) {
-    int i = -1;
-    for (size_t k = 0; k < take.motions.size(); ++k) {
-      if (take.motions[k].id == om.id()) i = static_cast<int>(k);
-    }
-    if (i < 0) return absl::InvalidArgumentError("response motion '" + om.id() + "' is not in the take");
-    Motion::ChannelMatrix& ch = out[i].mutable_channels();
-    if (om.channels_size() != ch.size()) {
-      return absl::InvalidArgumentError(absl::StrCat("response motion '", om.id(), "' has ", om.channels_size(),
-                                                     " values, the take's has ", ch.size()));
-    }
-    std::copy(om.channels().begin(), om.channels().end(), ch.data());
-  }
-  return out;
+  std::vector<Motion> motions;
+  std::vector<std::string> bvh;
+  FS_RETURN_IF_ERROR(proto::OutputMotionsFromProto(
+      response, take, {.tracks = false, .channels = true, .bvh = false}, &motions, &bvh));
+  return motions;
 }
 
 }  // namespace fingersynth::client

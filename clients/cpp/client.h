@@ -1,4 +1,7 @@
-// C++ client of fingersynth-server: a channel over one or more addresses and typed calls.
+// C++ client of fingersynth-server: a channel over one or more addresses and typed calls. The
+// calls take and give the protocol's messages; proto/convert_rpc.h converts them from and to engine
+// types (SynthesizeRequestToProto, SynthesizeResponseFromProto, SegmentQueryToProto,
+// SearchResultFromProto, DatabaseInfoFromProto) and checks what the server sent.
 //
 // Targets: "HOST:PORT"; several comma-separated "HOST:PORT,HOST:PORT" (stateless replicas that all
 // load the same database file) or "dns:///name:port" use gRPC's own round_robin policy with
@@ -16,6 +19,7 @@
 
 #include "core/take.h"
 #include "fingersynth/v1/fingersynth.grpc.pb.h"
+#include "proto/convert_rpc.h"
 
 namespace fingersynth::client {
 
@@ -49,7 +53,9 @@ class Client {
                      pb::QueryNearestSegmentsResponse* out);
   grpc::Status Synthesize(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
                           std::optional<double> deadline_s = std::nullopt);
-  // Streaming: progress(stage, fraction) per progress message; chunks reassembled into `out`.
+  // Streaming: progress(stage, fraction) per progress message; chunks reassembled into `out`
+  // (proto::ResultAssembler). DATA_LOSS for chunks lost, reordered or unparsable, INVALID_ARGUMENT
+  // for a malformed progress message (proto::ProgressFromProto); the call is then cancelled.
   grpc::Status SynthesizeStream(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
                                 const std::function<void(const std::string&, double)>& progress = {},
                                 std::optional<double> deadline_s = std::nullopt);
@@ -64,7 +70,8 @@ class Client {
 };
 
 // The motions of `take` with the response's channels written (the synthesized output, as the
-// in-process engine returns it). InvalidArgument when the response does not fit the take.
+// in-process engine returns it): proto::OutputMotionsFromProto for a response with channels.
+// InvalidArgument, naming the field, when the response does not fit the take.
 absl::StatusOr<std::vector<Motion>> OutputMotions(const Take& take, const pb::SynthesizeResponse& response);
 
 }  // namespace fingersynth::client

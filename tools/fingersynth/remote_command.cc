@@ -9,7 +9,7 @@
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "index/features.h"
-#include "proto/convert.h"
+#include "proto/convert_rpc.h"
 #include "tools/fingersynth/commands.h"
 
 namespace fingersynth::cli {
@@ -31,15 +31,12 @@ int FailRpc(const grpc::Status& s) {
 int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s) {
   auto take = LoadTake(flags.take);
   if (!take.ok()) return Fail(std::string(take.status().message()));
-  pb::SynthesizeRequest request;
-  proto::TakeToProto(*take, request.mutable_take());
-  request.set_skip_tracks(true);  // the BVH files are written from the channels
   // Every option that differs from the engine's defaults travels (synth/option_table.h); the server
-  // keeps its shared engine for requests without any.
+  // keeps its shared engine for requests without any. The BVH files are written from the channels.
   const synth::SynthesisOptions defaults;
-  pb::SynthesisOptions options;
-  proto::SynthesisOptionsToProto(flags.options, &defaults, &options);
-  if (options.ByteSizeLong() > 0) *request.mutable_options() = options;
+  const proto::ResponseParts parts{.tracks = false, .channels = true, .bvh = false};
+  pb::SynthesizeRequest request;
+  proto::SynthesizeRequestToProto(*take, flags.options, &defaults, parts, &request);
   client::ClientOptions co;
   co.deadline_s = deadline_s;
   client::Client c(server, co);
@@ -55,8 +52,8 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
   }
   if (!s.ok()) return FailRpc(s);
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  auto motions = client::OutputMotions(*take, response);
-  if (!motions.ok()) return Fail(std::string(motions.status().message()));
+  auto output = proto::SynthesizeResponseFromProto(response, *take, parts);
+  if (!output.ok()) return Fail(absl::StrCat("server response: ", output.status().message()));
   std::error_code ec;
   std::filesystem::create_directories(flags.out, ec);
   if (ec) return Fail(absl::StrCat(flags.out, ": cannot create folder: ", ec.message()));
@@ -65,11 +62,13 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
     for (const TakeHand& h : take->hands) has_hand = has_hand || h.motion == static_cast<int>(m);
     if (!has_hand) continue;
     const std::string path = (std::filesystem::path(flags.out) / (take->motions[m].id + ".bvh")).string();
-    if (absl::Status w = WriteBvh((*motions)[m], path); !w.ok()) return Fail(std::string(w.message()));
+    if (absl::Status w = WriteBvh(output->motions[m], path); !w.ok())
+      return Fail(std::string(w.message()));
     std::printf("wrote %s\n", path.c_str());
   }
   const std::string report = (std::filesystem::path(flags.out) / "report.json").string();
-  if (absl::Status w = WriteFileAtomically(report, response.report_json()); !w.ok()) return Fail(std::string(w.message()));
+  if (absl::Status w = WriteFileAtomically(report, output->report_json); !w.ok())
+    return Fail(std::string(w.message()));
   std::printf("wrote %s\n", report.c_str());
   const double clip = take->num_frames() * take->frame_time();
   std::printf("%d frames (%.1f s) in %.3f s over RPC: %.1f× real time\n", take->num_frames(), clip, wall, clip / wall);
@@ -98,6 +97,9 @@ void RegisterRemoteCommands(CLI::App& app) {
       pb::DatabaseInfo info;
       const grpc::Status s = c.Info(&info);
       if (!s.ok()) std::exit(FailRpc(s));
+      if (auto checked = proto::DatabaseInfoFromProto(info); !checked.ok()) {
+        std::exit(Fail(absl::StrCat("server response: ", checked.status().message())));
+      }
       std::printf("%s", info.DebugString().c_str());
       std::exit(0);
     });
@@ -128,19 +130,27 @@ void RegisterRemoteCommands(CLI::App& app) {
       const int e = end < 0 ? std::min(take->num_frames(), begin + 60) : end;
       if (begin < 0 || e <= begin || e > take->num_frames()) std::exit(Fail("frames out of range"));
       client::Client c(server);
-      pb::DatabaseInfo info;
-      if (grpc::Status s = c.Info(&info); !s.ok()) std::exit(FailRpc(s));
+      pb::DatabaseInfo info_msg;
+      if (grpc::Status s = c.Info(&info_msg); !s.ok()) std::exit(FailRpc(s));
+      auto info = proto::DatabaseInfoFromProto(info_msg);
+      if (!info.ok()) std::exit(Fail(absl::StrCat("server response: ", info.status().message())));
+      proto::SegmentQuery query;
+      query.side = take->hands[hand].side;
+      query.kind = col < 0 ? SegmentKind::kFree : SegmentKind::kInteraction;
+      if (col >= 0) query.collider_class = take->colliders[col].class_name;
+      query.k = k;
+      query.trajectories.push_back(
+          SegmentWristTrajectory(*take, hand, col, begin, e, info->feature_up_axis));
       pb::QueryNearestSegmentsRequest req;
-      req.set_side(side);
-      req.set_kind(col < 0 ? "free" : take->colliders[col].class_name);
-      req.set_k(k);
-      proto::TrajectoryToProto(SegmentWristTrajectory(*take, hand, col, begin, e, info.feature_up_axis()),
-                               req.add_queries());
+      proto::SegmentQueryToProto(query, &req);
       pb::QueryNearestSegmentsResponse resp;
       if (grpc::Status s = c.Query(req, &resp); !s.ok()) std::exit(FailRpc(s));
-      for (const pb::SegmentMatch& m : resp.results(0).matches()) {
-        std::printf("segment %6d  distance %.6f  %s [%d, %d)\n", m.segment_id(), m.distance(), m.take().c_str(),
-                    m.frame_begin(), m.frame_end());
+      auto matches = proto::SearchResultFromProto(resp, 1, k);
+      if (!matches.ok())
+        std::exit(Fail(absl::StrCat("server response: ", matches.status().message())));
+      for (const proto::SegmentMatch& m : matches->front()) {
+        std::printf("segment %6d  distance %.6f  %s [%d, %d)\n", m.segment_id, m.distance,
+                    m.take.c_str(), m.frame_begin, m.frame_end);
       }
       std::exit(0);
     });
