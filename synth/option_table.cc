@@ -132,6 +132,15 @@ std::span<const char* const> OptionSpec::choices() const {
   return MethodChoices();
 }
 
+void OptionSpec::SetTestValue(SynthesisOptions* o) const {
+  switch (type) {
+    case OptionType::kInt: *Int(*o) = static_cast<int>(test_value); break;
+    case OptionType::kDouble: *Double(*o) = test_value; break;
+    case OptionType::kBool: *Bool(*o) = test_value != 0; break;
+    case OptionType::kString: *String(*o) = choices()[static_cast<size_t>(test_value)]; break;
+  }
+}
+
 double OptionSpec::Number(const SynthesisOptions& o) const {
   SynthesisOptions& m = const_cast<SynthesisOptions&>(o);  // field() only takes the address
   switch (type) {

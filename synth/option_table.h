@@ -54,6 +54,8 @@ struct OptionSpec {
   std::string FlagHelp() const;
   // kString: the allowed values (the method names).
   std::span<const char* const> choices() const;
+  // Sets the row to its test_value (for the parity and round-trip tests).
+  void SetTestValue(SynthesisOptions* o) const;
 };
 
 std::span<const OptionSpec> OptionTable();

@@ -48,12 +48,7 @@ TEST(OptionsMessage, EveryRowRoundTripsAndOnlyChangedOnesTravel) {
   for (const OptionSpec& s : synth::OptionTable()) {
     SCOPED_TRACE(s.name);
     synth::SynthesisOptions want;
-    switch (s.type) {
-      case OptionType::kInt: *s.Int(want) = static_cast<int>(s.test_value); break;
-      case OptionType::kDouble: *s.Double(want) = s.test_value; break;
-      case OptionType::kBool: *s.Bool(want) = s.test_value != 0; break;
-      case OptionType::kString: *s.String(want) = s.choices()[static_cast<size_t>(s.test_value)]; break;
-    }
+    s.SetTestValue(&want);
     pb::SynthesisOptions msg;
     SynthesisOptionsToProto(want, &defaults, &msg);
     std::vector<const gp::FieldDescriptor*> set;

@@ -15,12 +15,7 @@ namespace {
 // A copy of the defaults with one row set to its test value.
 SynthesisOptions WithTestValue(const OptionSpec& s) {
   SynthesisOptions o;
-  switch (s.type) {
-    case OptionType::kInt: *s.Int(o) = static_cast<int>(s.test_value); break;
-    case OptionType::kDouble: *s.Double(o) = s.test_value; break;
-    case OptionType::kBool: *s.Bool(o) = s.test_value != 0; break;
-    case OptionType::kString: *s.String(o) = s.choices()[static_cast<size_t>(s.test_value)]; break;
-  }
+  s.SetTestValue(&o);
   return o;
 }
 
