@@ -1,15 +1,16 @@
 // RPC benchmark (docs/performance.md): a real fingersynth-server on a loopback port, started here.
 //
-//   fingersynth-rpc-bench --db DB --take TAKE.json [--clients 1,2,4,8] [--queries 2000] [--repeats 5]
+//   fingersynth-rpc-bench --db DB --take TAKE.json [--clients 1,2,4,8] [--queries 2000]
+//                         [--repeats 5]
 //
 // 1. QueryNearestSegments: for each client count N, N threads (one channel each) issue --queries
 //    calls in all (one trajectory of a segment of the take each); latency p50 / p99 and QPS, beside
 //    the in-process Database::Search of the same queries (the baseline, same run).
 // 2. Synthesize: the take in process (Synthesizer::Run, meshes loaded once as the server caches
-//    them) and over RPC (unary Synthesize, warm server; the client's conversions included), median of
-//    --repeats each, alternating; the RPC overhead is their ratio − 1.
+//    them) and over RPC (unary Synthesize, warm server; the client's conversions included), median
+//    of --repeats each, alternating; the RPC overhead is their ratio − 1.
 // Every loop is bounded by its counts; the server is stopped with SIGTERM at the end. --server-arg
-// passes flags to the server (e.g. its allocator settings, to measure them against glibc's defaults).
+// passes flags to the server (e.g. its allocator settings, to compare them with glibc's defaults).
 #include <fcntl.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -38,7 +39,9 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+double Seconds(Clock::time_point a) {
+  return std::chrono::duration<double>(Clock::now() - a).count();
+}
 
 double Percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0;
@@ -49,7 +52,8 @@ double Percentile(std::vector<double> v, double p) {
 double Median(std::vector<double> v) { return Percentile(std::move(v), 0.5); }
 
 // Starts the server; returns its pid and port (0 on failure).
-pid_t StartServer(const std::string& bin, const std::string& db, const std::vector<std::string>& extra, int* port) {
+pid_t StartServer(const std::string& bin, const std::string& db,
+                  const std::vector<std::string>& extra, int* port) {
   std::vector<std::string> args = {bin, "--db", db, "--listen", "127.0.0.1:0"};
   args.insert(args.end(), extra.begin(), extra.end());
   std::vector<char*> argv;
@@ -89,13 +93,17 @@ int main(int argc, char** argv) {
   std::vector<int> clients = {1, 2, 4, 8};
   int queries = 2000, repeats = 9;
   app.add_option("--db", db_path, "Database")->required();
-  app.add_option("--take", take_path, "Take JSON (synthesized; its segments give the queries)")->required();
+  app.add_option("--take", take_path, "Take JSON (synthesized; its segments give the queries)")
+      ->required();
   app.add_option("--clients", clients, "Concurrent client counts")->delimiter(',');
-  app.add_option("--queries", queries, "QueryNearestSegments calls per client count")->check(CLI::Range(10, 1000000));
-  app.add_option("--repeats", repeats, "Synthesis runs each way (median)")->check(CLI::Range(1, 50));
+  app.add_option("--queries", queries, "QueryNearestSegments calls per client count")
+      ->check(CLI::Range(10, 1000000));
+  app.add_option("--repeats", repeats, "Synthesis runs each way (median)")
+      ->check(CLI::Range(1, 50));
   app.add_option("--server-bin", server_bin, "fingersynth-server binary");
   std::vector<std::string> server_args;
-  app.add_option("--server-arg", server_args, "Extra server flag (repeat), e.g. --server-arg=--malloc-arenas=0")
+  app.add_option("--server-arg", server_args,
+                 "Extra server flag (repeat), e.g. --server-arg=--malloc-arenas=0")
       ->allow_extra_args(false);
   app.add_option("--json", json_out, "Also write the figures here");
   CLI11_PARSE(app, argc, argv);
@@ -126,7 +134,8 @@ int main(int argc, char** argv) {
   std::vector<std::vector<float>> raws;
   const int window = std::max(2, static_cast<int>(1.0 / take->frame_time()));
   for (int b = 0; b + window <= take->num_frames() && requests.size() < 256; b += window / 4) {
-    const fs::WristTrajectory t = fs::SegmentWristTrajectory(*take, 0, -1, b, b + window, spec.up_axis);
+    const fs::WristTrajectory t =
+        fs::SegmentWristTrajectory(*take, 0, -1, b, b + window, spec.up_axis);
     pb::QueryNearestSegmentsRequest r;
     r.set_side(fs::SideName(take->hands[0].side));
     r.set_kind("free");
@@ -145,7 +154,8 @@ int main(int argc, char** argv) {
       (void)(*db)->Search(part, raws[i % raws.size()].data(), 1, (*db)->raw_dim(), 12, &res);
       lat.push_back(Seconds(t0));
     }
-    out["query_in_process"] = {{"p50_us", Percentile(lat, 0.5) * 1e6}, {"p99_us", Percentile(lat, 0.99) * 1e6}};
+    out["query_in_process"] = {{"p50_us", Percentile(lat, 0.5) * 1e6},
+                               {"p99_us", Percentile(lat, 0.99) * 1e6}};
     std::printf("query in process     p50 %8.1f µs  p99 %8.1f µs\n", Percentile(lat, 0.5) * 1e6,
                 Percentile(lat, 0.99) * 1e6);
   }
@@ -171,10 +181,13 @@ int main(int argc, char** argv) {
     std::vector<double> all;
     for (auto& v : lat) all.insert(all.end(), v.begin(), v.end());
     const double p50 = Percentile(all, 0.5), p99 = Percentile(all, 0.99);
-    std::printf("query rpc %2d clients  p50 %8.1f µs  p99 %8.1f µs  %8.0f QPS  (%d errors)\n", n, p50 * 1e6,
-                p99 * 1e6, queries / wall, errors.load());
-    out["query_rpc"].push_back({{"clients", n}, {"p50_us", p50 * 1e6}, {"p99_us", p99 * 1e6},
-                                {"qps", queries / wall}, {"errors", errors.load()}});
+    std::printf("query rpc %2d clients  p50 %8.1f µs  p99 %8.1f µs  %8.0f QPS  (%d errors)\n", n,
+                p50 * 1e6, p99 * 1e6, queries / wall, errors.load());
+    out["query_rpc"].push_back({{"clients", n},
+                                {"p50_us", p50 * 1e6},
+                                {"p99_us", p99 * 1e6},
+                                {"qps", queries / wall},
+                                {"errors", errors.load()}});
   }
 
   // 2. Synthesis: in process vs over RPC (warm: the first RPC call builds the server's mesh cache).
@@ -188,7 +201,8 @@ int main(int argc, char** argv) {
     grpc::Status s = probe.SynthesizeStream(request, &warm);
     if (!s.ok()) return fail("warm-up call: " + s.error_message());
   }
-  std::vector<double> local, remote, within, server_engine;  // within: call / the engine's own time in it − 1
+  std::vector<double> local, remote, within,
+      server_engine;                   // within: call / the engine's own time in it − 1
   for (int r = 0; r < repeats; ++r) {  // alternate, so that machine noise hits both alike
     auto t0 = Clock::now();
     auto result = (*engine)->Run(*take);
@@ -215,9 +229,15 @@ int main(int argc, char** argv) {
   {
     pb::SynthesizeResponse resp;
     (void)probe.Synthesize(request, &resp);
-    std::printf("request %.1f MB, response %.1f MB (tracks %.1f MB, report %.2f MB)\n", request.ByteSizeLong() / 1e6,
-                resp.ByteSizeLong() / 1e6, [&] { size_t b = 0; for (auto& t : resp.tracks()) b += t.ByteSizeLong(); return b / 1e6; }(),
-                resp.report_json().size() / 1e6);
+    std::printf(
+        "request %.1f MB, response %.1f MB (tracks %.1f MB, report %.2f MB)\n",
+        request.ByteSizeLong() / 1e6, resp.ByteSizeLong() / 1e6,
+        [&] {
+          size_t b = 0;
+          for (auto& t : resp.tracks()) b += t.ByteSizeLong();
+          return b / 1e6;
+        }(),
+        resp.report_json().size() / 1e6);
     out["request_bytes"] = request.ByteSizeLong();
     out["response_bytes"] = resp.ByteSizeLong();
   }
@@ -230,22 +250,34 @@ int main(int argc, char** argv) {
   const double added = Median(within);
   // This VM has slow phases (every stage ~30 % slower for seconds at a time) that hit single runs:
   // the fastest run of each kind is the one they spared.
-  const double best = *std::min_element(remote.begin(), remote.end()) / *std::min_element(local.begin(), local.end());
-  std::printf("synthesize %s (%d frames): in process %.3f s (%.1f× real time), RPC %.3f s (%.1f×): "
-              "overhead %+.1f %% (median of paired ratios %+.1f %%; best of each %+.1f %%; around the engine within each "
-              "call %+.1f %%)\n",
-              take->name.c_str(), take->num_frames(), l, clip / l, rm, clip / rm, (rm / l - 1) * 100,
-              (paired - 1) * 100, (best - 1) * 100, added * 100);
-  out["synthesize"] = {{"take", take->name}, {"frames", take->num_frames()}, {"in_process_s", l},
-                       {"rpc_s", rm}, {"overhead", rm / l - 1}, {"paired_overhead", paired - 1}, {"best_overhead", best - 1},
-                       {"overhead_within_call", added}, {"runs", repeats},
-                       {"per_run", {{"in_process_s", local}, {"rpc_s", remote}, {"server_engine_s", server_engine}}}};
+  const double best = *std::min_element(remote.begin(), remote.end()) /
+                      *std::min_element(local.begin(), local.end());
+  std::printf(
+      "synthesize %s (%d frames): in process %.3f s (%.1f× real time), RPC %.3f s (%.1f×): "
+      "overhead %+.1f %% (median of paired ratios %+.1f %%; best of each %+.1f %%; around the "
+      "engine within each "
+      "call %+.1f %%)\n",
+      take->name.c_str(), take->num_frames(), l, clip / l, rm, clip / rm, (rm / l - 1) * 100,
+      (paired - 1) * 100, (best - 1) * 100, added * 100);
+  out["synthesize"] = {
+      {"take", take->name},
+      {"frames", take->num_frames()},
+      {"in_process_s", l},
+      {"rpc_s", rm},
+      {"overhead", rm / l - 1},
+      {"paired_overhead", paired - 1},
+      {"best_overhead", best - 1},
+      {"overhead_within_call", added},
+      {"runs", repeats},
+      {"per_run",
+       {{"in_process_s", local}, {"rpc_s", remote}, {"server_engine_s", server_engine}}}};
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);
   out["server_exit"] = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   if (!json_out.empty()) {
-    if (absl::Status s = fs::WriteFileAtomically(json_out, out.dump(2)); !s.ok()) return fail(std::string(s.message()));
+    if (absl::Status s = fs::WriteFileAtomically(json_out, out.dump(2)); !s.ok())
+      return fail(std::string(s.message()));
   }
   return 0;
 }

@@ -1,6 +1,7 @@
 // Synthesis speed on one core: a take synthesized in process, per stage, as a real-time factor.
 //
-//   fingersynth-synth-bench --manifest examples/manipnet/manifest.json --take cyl_med3 [--repeats 5]
+//   fingersynth-synth-bench --manifest examples/manipnet/manifest.json --take cyl_med3
+//                           [--repeats 5]
 //   fingersynth-synth-bench --db db.h5 --take-file take.json
 //
 // With --manifest the database is built in memory without the take (leave-one-take-out, as in the
@@ -15,10 +16,10 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <atomic>
-#include <cstdlib>
-#include <new>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
+#include <new>
 #include <nlohmann/json.hpp>
 
 #include "core/file_io.h"
@@ -72,10 +73,13 @@ struct AllocCount {
 };
 
 using Clock = std::chrono::steady_clock;
-double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+double Seconds(Clock::time_point a) {
+  return std::chrono::duration<double>(Clock::now() - a).count();
+}
 
 fs::synth::SynthesisTimes Median(std::vector<fs::synth::SynthesisTimes> runs) {
-  std::sort(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.total < b.total; });
+  std::sort(runs.begin(), runs.end(),
+            [](const auto& a, const auto& b) { return a.total < b.total; });
   return runs[runs.size() / 2];
 }
 
@@ -97,7 +101,8 @@ int main(int argc, char** argv) {
   app.add_option("--take", take_name, "Take name in the manifest");
   app.add_option("--db", db_path, "Or: an existing database");
   app.add_option("--take-file", take_file, "With --db: the take JSON");
-  app.add_option("--repeats", repeats, "Synthesis runs (median reported)")->check(CLI::Range(1, 100));
+  app.add_option("--repeats", repeats, "Synthesis runs (median reported)")
+      ->check(CLI::Range(1, 100));
   app.add_option("--grid-cell-mm", grid_cell_mm, "Distance-grid cell of the take's colliders (mm)");
   app.add_option("--grid-max-points", grid_max_points, "Distance-grid corner budget per mesh");
   app.add_option("--final-refine-steps", synthesis.final_refine_steps,
@@ -120,7 +125,8 @@ int main(int argc, char** argv) {
       auto t = fs::ingest::LoadManifestTake(manifest, mt);
       if (t.ok() && t->name == take_name) manifest_take = &mt;
     }
-    if (manifest_take == nullptr) return Fail(absl::NotFoundError("no take " + take_name + " in " + manifest_path));
+    if (manifest_take == nullptr)
+      return Fail(absl::NotFoundError("no take " + take_name + " in " + manifest_path));
     fs::ingest::BuildOptions build;
     build.exclude_takes = {take_name};
     build.progress = false;
@@ -128,7 +134,8 @@ int main(int argc, char** argv) {
     const auto t0 = Clock::now();
     auto contents = fs::ingest::BuildContents(manifest, build, &report);
     if (!contents.ok()) return Fail(contents.status());
-    auto opened = fs::Database::FromContents(*std::move(contents), manifest.name + " without " + take_name);
+    auto opened =
+        fs::Database::FromContents(*std::move(contents), manifest.name + " without " + take_name);
     if (!opened.ok()) return Fail(opened.status());
     db = *opened;
     build_s = Seconds(t0);
@@ -143,8 +150,9 @@ int main(int argc, char** argv) {
     options.geometry.grid.cell_m = grid_cell_mm * 1e-3;
     options.geometry.grid.threads = 1;  // one core throughout
     options.geometry.grid.max_points = grid_max_points;
-    return manifest_take != nullptr ? fs::ingest::LoadManifestTake(manifest, *manifest_take, options)
-                                    : fs::LoadTake(take_file, options);
+    return manifest_take != nullptr
+               ? fs::ingest::LoadManifestTake(manifest, *manifest_take, options)
+               : fs::LoadTake(take_file, options);
   };
   auto engine = fs::synth::Synthesizer::Create(db, synthesis);
   if (!engine.ok()) return Fail(engine.status());
@@ -176,31 +184,36 @@ int main(int argc, char** argv) {
       auto fresh_result = (*engine)->Run(*take);
       if (!fresh_result.ok()) return Fail(fresh_result.status());
       const AllocCount fresh = AllocCount::Now().Since(before);
-      std::printf("allocations per call: reused workspace %ld (%.1f MB), fresh workspace %ld (%.1f MB)\n",
-                  reused.calls, reused.bytes / 1e6, fresh.calls, fresh.bytes / 1e6);
-      out["allocations"] = {{"reused_workspace", reused.calls}, {"reused_workspace_bytes", reused.bytes},
-                            {"fresh_workspace", fresh.calls}, {"fresh_workspace_bytes", fresh.bytes},
+      std::printf(
+          "allocations per call: reused workspace %ld (%.1f MB), fresh workspace %ld (%.1f MB)\n",
+          reused.calls, reused.bytes / 1e6, fresh.calls, fresh.bytes / 1e6);
+      out["allocations"] = {{"reused_workspace", reused.calls},
+                            {"reused_workspace_bytes", reused.bytes},
+                            {"fresh_workspace", fresh.calls},
+                            {"fresh_workspace_bytes", fresh.bytes},
                             {"fresh_workspace_total_s", fresh_result->times.total}};
     }
     const fs::synth::SynthesisTimes m = Median(runs);
     // This VM has slow phases (every stage ~30 % slower for seconds at a time): the fastest run is
     // the one they spared, printed beside the median.
-    const fs::synth::SynthesisTimes fastest =
-        *std::min_element(runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.total < b.total; });
+    const fs::synth::SynthesisTimes fastest = *std::min_element(
+        runs.begin(), runs.end(), [](const auto& a, const auto& b) { return a.total < b.total; });
     const char* name = grid ? "grid" : "exact";
     std::printf(
         "%-5s  load+geometry %.3f s | synthesis %.3f s = %.1f× real time for %d frames (%.1f s) | "
         "segment %.3f search %.3f cost %.3f graph %.3f combine %.3f correct %.3f smooth %.3f "
         "write %.3f | fastest of %zu runs %.3f s = %.1f×\n",
         name, load_s, m.total, clip / m.total, take->num_frames(), clip, m.segment, m.search,
-        m.cost, m.graph, m.combine, m.correct, m.smooth, m.write, runs.size(), fastest.total, clip / fastest.total);
+        m.cost, m.graph, m.combine, m.correct, m.smooth, m.write, runs.size(), fastest.total,
+        clip / fastest.total);
     out[name] = {{"load_and_geometry_s", load_s},
                  {"runs", runs.size()},
                  {"median", fs::synth::SynthesisTimesJson(m)},
                  {"fastest", fs::synth::SynthesisTimesJson(fastest)},
                  {"realtime_factor", clip / m.total},
                  {"realtime_factor_fastest", clip / fastest.total},
-                 {"run_totals_s", [&] {
+                 {"run_totals_s",
+                  [&] {
                     std::vector<double> t;
                     for (const auto& r : runs) t.push_back(r.total);
                     return t;

@@ -200,8 +200,7 @@ bool CapsuleGeometry::Inside(const Vec3& p) const { return SignedDistance(p) <= 
 
 CapsulePenetration CapsuleGeometry::CapsuleNear(const Vec3& a, const Vec3& b, double radius,
                                                 const CapsuleQueryOptions&) const {
-  const double s =
-      ClosestSegmentSegment(a, b, Vec3(0, 0, -half_length_), Vec3(0, 0, half_length_));
+  const double s = ClosestSegmentSegment(a, b, Vec3(0, 0, -half_length_), Vec3(0, 0, half_length_));
   return AtAxisPoint(*this, a, b, s, radius);
 }
 

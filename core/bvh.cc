@@ -1,7 +1,5 @@
 #include "core/bvh.h"
 
-#include "core/file_io.h"
-
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -24,6 +22,7 @@
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "core/file_io.h"
 #include "core/status.h"
 
 namespace fingersynth {
@@ -49,7 +48,7 @@ namespace {
 // Text is handled as absl::string_view: Debian's Abseil is built with its own string_view class,
 // which std::string_view does not convert to.
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Tokenizer: maximal runs of non-whitespace characters; '{' and '}' are tokens of their own. Lines
 // are counted at LF, CRLF and lone CR.
 
@@ -194,7 +193,7 @@ bool IsStructureKeyword(absl::string_view s) {
          Equals(s, "CHANNELS") || Equals(s, "ROOT") || Equals(s, "MOTION");
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Parser.
 
 class Parser {
@@ -546,7 +545,7 @@ class Parser {
   Skeleton skeleton_;
 };
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Writer.
 
 // Appends the shortest decimal (up to 17 significant digits) of stored / scale that reads back,
@@ -665,7 +664,6 @@ absl::Status CheckWritable(const Motion& motion) {
   }
   return absl::OkStatus();
 }
-
 
 }  // namespace
 

@@ -10,12 +10,12 @@
 #include <cstdlib>
 
 #if !defined(NDEBUG) || defined(FINGERSYNTH_ENABLE_DCHECK)
-#define FS_DCHECK(condition)                                                              \
-  do {                                                                                    \
-    if (!(condition)) {                                                                   \
+#define FS_DCHECK(condition)                                                                   \
+  do {                                                                                         \
+    if (!(condition)) {                                                                        \
       std::fprintf(stderr, "%s:%d: invariant violated: %s\n", __FILE__, __LINE__, #condition); \
-      std::abort();                                                                       \
-    }                                                                                     \
+      std::abort();                                                                            \
+    }                                                                                          \
   } while (false)
 #else
 #define FS_DCHECK(condition) \

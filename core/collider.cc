@@ -2,9 +2,8 @@
 
 namespace fingersynth {
 
-absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshCache::Get(const std::string& path,
-                                                                   const MeshLoadOptions& options,
-                                                                   const GeometryOptions& geometry) {
+absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshCache::Get(
+    const std::string& path, const MeshLoadOptions& options, const GeometryOptions& geometry) {
   const Key key{path,
                 options.unit_scale,
                 geometry.distance_grid,

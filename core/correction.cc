@@ -78,8 +78,9 @@ FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<
 
 // FindDeepest of the chain in pose q. The points and capsules are per-thread scratch: this runs for
 // every finger of every frame of a correction, and the clear case must not allocate for them.
-FingerDeepest FindDeepestAt(const HandModel& model, int finger, const Iso3& base, const std::vector<Quat>& q,
-                            std::span<const PlacedCollider> colliders, const CorrectionOptions& options) {
+FingerDeepest FindDeepestAt(const HandModel& model, int finger, const Iso3& base,
+                            const std::vector<Quat>& q, std::span<const PlacedCollider> colliders,
+                            const CorrectionOptions& options) {
   thread_local std::vector<Vec3> points;
   thread_local std::vector<Capsule> capsules;
   ChainPositions(model.chain(finger), base, q, &points);

@@ -59,8 +59,8 @@ struct CorrectionOptions {
 // A collider placed in the world at the frame being corrected.
 struct PlacedCollider {
   const ColliderGeometry* geometry = nullptr;  // not owned; outlives the PlacedCollider
-  Iso3 pose = Iso3::Identity();     // shape → world
-  Iso3 inverse = Iso3::Identity();  // world → shape
+  Iso3 pose = Iso3::Identity();                // shape → world
+  Iso3 inverse = Iso3::Identity();             // world → shape
   static PlacedCollider At(const ColliderGeometry* g, const Iso3& pose) {
     return {g, pose, pose.inverse()};
   }

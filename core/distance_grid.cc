@@ -70,8 +70,9 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
         float mn = INFINITY, mx = -INFINITY;
         bool finite = true;
         for (int c = 0; c < 8; ++c) {
-          const float v = g->values_[(static_cast<size_t>(z + (c >> 2)) * ny + y + ((c >> 1) & 1)) * nx +
-                                     x + (c & 1)];
+          const float v =
+              g->values_[(static_cast<size_t>(z + (c >> 2)) * ny + y + ((c >> 1) & 1)) * nx + x +
+                         (c & 1)];
           finite = finite && std::isfinite(v);
           mn = std::min(mn, v);
           mx = std::max(mx, v);

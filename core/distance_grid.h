@@ -23,8 +23,8 @@
 namespace fingersynth {
 
 struct DistanceGridOptions {
-  double cell_m = 0.002;    // finest cell size (metres), > 0
-  double margin_m = 0.03;   // grid extends this far beyond the mesh's bounding box (metres), ≥ 0
+  double cell_m = 0.002;   // finest cell size (metres), > 0
+  double margin_m = 0.03;  // grid extends this far beyond the mesh's bounding box (metres), ≥ 0
   // Upper bound on grid corners; coarser cells are used for large meshes (a table) to stay
   // within it. ≥ 8.
   int max_points = 1 << 19;
@@ -52,7 +52,7 @@ class DistanceGrid {
   double cell_ = 0, inv_cell_ = 0, error_bound_ = 0;
   Eigen::Vector3i n_ = Eigen::Vector3i::Zero();  // corners per axis
   std::vector<float> values_;                    // n.x × n.y × n.z, x fastest
-  std::vector<uint8_t> reliable_;                // per cell (n−1 per axis), 1 = Lipschitz-consistent
+  std::vector<uint8_t> reliable_;  // per cell (n−1 per axis), 1 = Lipschitz-consistent
 };
 
 }  // namespace fingersynth

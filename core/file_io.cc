@@ -4,8 +4,8 @@
 #include <unistd.h>
 
 #include <atomic>
-#include <chrono>
 #include <cerrno>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -18,10 +18,12 @@ std::string ErrnoText() { return std::strerror(errno); }
 // A unique, hidden temporary name in the target's folder (so the rename stays on one filesystem).
 std::string TempPathFor(const std::string& path) {
   static std::atomic<uint64_t> counter{0};
-  const uint64_t clock = static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  const uint64_t clock =
+      static_cast<uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
   const uint64_t tag = clock ^ (counter.fetch_add(1) * 0x9E3779B97F4A7C15ull);
   const std::filesystem::path target(path);
-  return (target.parent_path() / absl::StrCat(".", target.filename().string(), ".tmp-", ::getpid(), "-", tag))
+  return (target.parent_path() /
+          absl::StrCat(".", target.filename().string(), ".tmp-", ::getpid(), "-", tag))
       .string();
 }
 

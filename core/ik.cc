@@ -45,11 +45,11 @@
 //   are left out; steps are clamped to the limits; a step that does not reduce the residual is
 //   rejected (it still counts as an iteration) and the damping raised.
 // - Restarts. kStallIterations iterations without progress mean a local minimum of the distance
-//   within the limits (or an unreachable target). Up to options.max_restarts times, from the best pose so
-//   far: first the coordinates sitting at a limit are pushed back into the range (the usual trap: a
-//   hinge stretched against its lower limit while the solution needs it bent), then the best seeds
-//   of a coarse scan (every coordinate at its minimum, middle or maximum: 3^m poses, at most
-//   kMaxSeeds; the scan counts as one iteration) are refined in turn.
+//   within the limits (or an unreachable target). Up to options.max_restarts times, from the best
+//   pose so far: first the coordinates sitting at a limit are pushed back into the range (the usual
+//   trap: a hinge stretched against its lower limit while the solution needs it bent), then the
+//   best seeds of a coarse scan (every coordinate at its minimum, middle or maximum: 3^m poses, at
+//   most kMaxSeeds; the scan counts as one iteration) are refined in turn.
 // The best pose seen is returned. The loop stops when the residual is within tolerance, when
 // max_iterations is spent, or when the last restart has stalled (for an unreachable target the
 // result is then the closest point found, normally the closest point of the workspace).
@@ -1012,8 +1012,8 @@ bool WithinLimit(const JointLimit& limit, const Quat& q, double slack_rad) {
   return limit.kind != Kind::kTwoAxis || Excess(x.abd, limit.abd_min, limit.abd_max) <= slack_rad;
 }
 
-void ChainPositions(const FingerChainModel& chain, const Iso3& base, const std::vector<Quat>& local_rotations,
-                    std::vector<Vec3>* out) {
+void ChainPositions(const FingerChainModel& chain, const Iso3& base,
+                    const std::vector<Quat>& local_rotations, std::vector<Vec3>* out) {
   out->clear();
   const int n = chain.size();
   if (local_rotations.size() != chain.offsets.size()) return;

@@ -83,8 +83,8 @@ bool WithinLimit(const JointLimit& limit, const Quat& q, double slack_rad = 1e-9
 std::vector<Vec3> ChainPositions(const FingerChainModel& chain, const Iso3& base,
                                  const std::vector<Quat>& local_rotations);
 // The same into *out (cleared first; empty when the sizes differ), reusing its capacity.
-void ChainPositions(const FingerChainModel& chain, const Iso3& base, const std::vector<Quat>& local_rotations,
-                    std::vector<Vec3>* out);
+void ChainPositions(const FingerChainModel& chain, const Iso3& base,
+                    const std::vector<Quat>& local_rotations, std::vector<Vec3>* out);
 
 // Moves the fingertip to `target` (world). `initial` (n rotations) is the starting pose and
 // supplies the components the limits keep. Initial rotations outside their limits are clamped

@@ -22,8 +22,7 @@ void Progress::Draw(long done, const std::string& detail) {
   const double frac = static_cast<double>(done) / total_;
   const int width = 30, filled = static_cast<int>(frac * width);
   std::fprintf(stderr, "\r\033[K%-20s [%.*s%*s] %5.1f%%  %6.1fs  %.40s", label_.c_str(), filled,
-               "##############################", width - filled, "", 100 * frac, s,
-               detail.c_str());
+               "##############################", width - filled, "", 100 * frac, s, detail.c_str());
   std::fflush(stderr);
 }
 

@@ -108,8 +108,8 @@ ProximitySignal ComputeProximity(const Take& take, int hand_index, const HandMod
       } else {
         best = kInf;
         // Lower bounds first (the box distance outside the box, and with a distance grid its value
-        // minus the error bound), then exact queries in increasing order of bound until no sample can lower the
-        // minimum: the signal is exactly what querying every sample gives.
+        // minus the error bound), then exact queries in increasing order of bound until no sample
+        // can lower the minimum: the signal is exactly what querying every sample gives.
         const DistanceGrid* grid = g.grid();
         order.clear();
         for (size_t i = 0; i < samples.size(); ++i) {
@@ -119,7 +119,8 @@ ProximitySignal ComputeProximity(const Take& take, int hand_index, const HandMod
           const double box = g.bounds().exteriorDistance(local);
           double lb = box > 0 ? box : -kInf;
           double v = 0;
-          if (grid != nullptr && grid->Lookup(local, &v)) lb = std::max(lb, v - grid->error_bound());
+          if (grid != nullptr && grid->Lookup(local, &v))
+            lb = std::max(lb, v - grid->error_bound());
           order.emplace_back(lb - samples[i].radius, static_cast<int>(i));
         }
         std::sort(order.begin(), order.end());

@@ -20,7 +20,7 @@ namespace {
 
 using nlohmann::json;
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Deterministic randomness, independent of the standard library's distributions.
 class Rng {
  public:
@@ -55,7 +55,7 @@ Iso3 Pose3(const Vec3& p, const Quat& q) {
 // Meshes are z-up; the world is y-up.
 const Quat kZUpToYUp(Eigen::AngleAxisd(-kPi / 2, Vec3::UnitX()));
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Scene catalog.
 
 constexpr double kTableTop = 0.95;           // counter height, metres
@@ -146,7 +146,7 @@ absl::StatusOr<Catalog> MakeCatalog() {
   return c;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Timelines: wrist keys with hand shapes, interpolated along minimum-jerk profiles.
 
 struct ArmKey {
@@ -282,7 +282,7 @@ Iso3 RestWrist(const DemoRig& rig, const std::vector<Iso3>& g, int side) {
                HandOrientation(side, Vec3(0, -1, 0.08), Vec3(-mx, 0, 0)));
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Activities.
 
 void PlanRest(const DemoRig& rig, Plan* plan, int side) {
@@ -587,7 +587,7 @@ void AddLiftVias(ArmTrack* arm) {
   }
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // One take.
 
 struct TakeResult {

@@ -69,10 +69,14 @@ struct SegmentColumn {
   int32_t DbSegment::*field;
 };
 constexpr SegmentColumn kSegmentColumns[] = {
-    {"hand", &DbSegment::hand},         {"take", &DbSegment::take},
-    {"frame_begin", &DbSegment::frame_begin}, {"frame_end", &DbSegment::frame_end},
-    {"row_begin", &DbSegment::row_begin}, {"class", &DbSegment::class_id},
-    {"variant_row", &DbSegment::variant_row}, {"previous", &DbSegment::previous},
+    {"hand", &DbSegment::hand},
+    {"take", &DbSegment::take},
+    {"frame_begin", &DbSegment::frame_begin},
+    {"frame_end", &DbSegment::frame_end},
+    {"row_begin", &DbSegment::row_begin},
+    {"class", &DbSegment::class_id},
+    {"variant_row", &DbSegment::variant_row},
+    {"previous", &DbSegment::previous},
     {"next", &DbSegment::next},
 };
 
@@ -99,8 +103,8 @@ absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
   nlohmann::json skeleton = nlohmann::json::object();
   for (const DbHand& h : c.hands) {
     if (!h.present) continue;
-    skeleton[SideName(h.side)] = {{"wrist", h.wrist}, {"joints", h.joints},
-                                  {"chain_lengths", h.chain_lengths}};
+    skeleton[SideName(h.side)] = {
+        {"wrist", h.wrist}, {"joints", h.joints}, {"chain_lengths", h.chain_lengths}};
   }
   FS_RETURN_IF_ERROR(w.WriteAttribute("/", "skeleton", skeleton.dump()));
 
@@ -197,9 +201,9 @@ absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
     FS_RETURN_IF_ERROR(w.WriteDataset(g + "/basis", p.projection.basis,
                                       Dims({raw, p.projection.basis.empty() ? 0 : dim})));
     FS_RETURN_IF_ERROR(w.WriteDataset(g + "/features", p.features, Dims({n, dim})));
-    FS_RETURN_IF_ERROR(w.WriteDataset<uint8_t>(
-        g + "/knn", reinterpret_cast<const uint8_t*>(p.knn_blob.data()),
-        Dims({static_cast<int64_t>(p.knn_blob.size())})));
+    FS_RETURN_IF_ERROR(w.WriteDataset<uint8_t>(g + "/knn",
+                                               reinterpret_cast<const uint8_t*>(p.knn_blob.data()),
+                                               Dims({static_cast<int64_t>(p.knn_blob.size())})));
   }
   return w.Close();
 }
@@ -224,9 +228,10 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
   FS_ASSIGN_OR_RETURN(const int64_t major, r.ReadAttributeInt64("/", "format_version_major"));
   FS_ASSIGN_OR_RETURN(const int64_t minor, r.ReadAttributeInt64("/", "format_version_minor"));
   if (major != kDatabaseVersionMajor) {
-    return absl::UnimplementedError(absl::StrCat(
-        path, ": database format version ", major, ".", minor, " is not readable by this build (",
-        kDatabaseVersionMajor, ".", kDatabaseVersionMinor, "); rebuild it with fingersynth-ingest"));
+    return absl::UnimplementedError(absl::StrCat(path, ": database format version ", major, ".",
+                                                 minor, " is not readable by this build (",
+                                                 kDatabaseVersionMajor, ".", kDatabaseVersionMinor,
+                                                 "); rebuild it with fingersynth-ingest"));
   }
   FS_ASSIGN_OR_RETURN(c.build_id, r.ReadAttributeString("/", "build_id"));
   FS_ASSIGN_OR_RETURN(c.build_time, r.ReadAttributeString("/", "build_time"));
@@ -251,12 +256,12 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
   FS_ASSIGN_OR_RETURN(auto frame_time, Read<double>(r, "/takes/frame_time", {num_takes}));
   for (int64_t i = 0; i < num_takes; ++i) {
     const nlohmann::json& t = takes[i];
-    if (!t.is_object() || !t.contains("name") || !t["name"].is_string() ||
-        !t.contains("source") || !t["source"].is_string()) {
+    if (!t.is_object() || !t.contains("name") || !t["name"].is_string() || !t.contains("source") ||
+        !t["source"].is_string()) {
       return absl::DataLossError(absl::StrCat(path, ": /takes/catalog_json[", i, "]: malformed"));
     }
-    c.takes.push_back({t["name"].get<std::string>(), t["source"].get<std::string>(), frames[i],
-                       frame_time[i]});
+    c.takes.push_back(
+        {t["name"].get<std::string>(), t["source"].get<std::string>(), frames[i], frame_time[i]});
   }
 
   // Classes.
@@ -272,10 +277,10 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
     const nlohmann::json& k = classes[i];
     if (!k.is_object() || !k.contains("name") || !k["name"].is_string() || !k.contains("mesh") ||
         !k["mesh"].is_string()) {
-      return absl::DataLossError(
-          absl::StrCat(path, ": /classes/catalog_json[", i, "]: malformed"));
+      return absl::DataLossError(absl::StrCat(path, ": /classes/catalog_json[", i, "]: malformed"));
     }
-    c.classes.push_back({k["name"].get<std::string>(), k["mesh"].get<std::string>(),
+    c.classes.push_back({k["name"].get<std::string>(),
+                         k["mesh"].get<std::string>(),
                          {centres[3 * i], centres[3 * i + 1], centres[3 * i + 2]}});
   }
 
@@ -288,7 +293,8 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
     h.present = true;
     FS_ASSIGN_OR_RETURN(h.wrist, r.ReadAttributeString(g, "wrist"));
     FS_ASSIGN_OR_RETURN(const std::string joints_text, r.ReadAttributeString(g, "joints"));
-    FS_ASSIGN_OR_RETURN(nlohmann::json joints, ParseJson(joints_text, path + ": " + g + " @joints"));
+    FS_ASSIGN_OR_RETURN(nlohmann::json joints,
+                        ParseJson(joints_text, path + ": " + g + " @joints"));
     if (!joints.is_array()) return absl::DataLossError(path + ": " + g + " @joints: not an array");
     for (const auto& j : joints) {
       if (!j.is_string()) return absl::DataLossError(path + ": " + g + " @joints: not strings");
@@ -326,7 +332,8 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
       const int64_t v = static_cast<int64_t>(var.change.size());
       if (k == 0) h.num_variant_rows = static_cast<int>(v);
       if (v != h.num_variant_rows) {
-        return absl::DataLossError(path + ": " + vg + ": variant row counts differ between classes");
+        return absl::DataLossError(path + ": " + vg +
+                                   ": variant row counts differ between classes");
       }
       FS_ASSIGN_OR_RETURN(var.rotations, Read<float>(r, vg + "/rotations", {v, j, 4}));
       FS_ASSIGN_OR_RETURN(var.depth_before, Read<float>(r, vg + "/depth_before", {v}));
@@ -351,8 +358,7 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
   }
 
   // Features and partitions.
-  FS_ASSIGN_OR_RETURN(c.raw_features,
-                      Read<float>(r, "/features/raw", {s, c.features.raw_dim()}));
+  FS_ASSIGN_OR_RETURN(c.raw_features, Read<float>(r, "/features/raw", {s, c.features.raw_dim()}));
   if (HexHash(HashFloatMatrix(c.raw_features, s, c.features.raw_dim())) != feature_hash) {
     return absl::DataLossError(path + ": /features/raw does not match the root @feature_hash");
   }
@@ -422,9 +428,10 @@ absl::Status DatabaseContents::Validate() const {
     if (!h.present) continue;
     const std::string g = kHandGroups[hi];
     const size_t f = h.num_frames(), j = h.num_joints(), v = h.num_variant_rows;
-    if (h.frame_index.size() != f || h.frame_segment.size() != f || h.rotations.size() != f * j * 4 ||
-        h.wrist_position.size() != f * 3 || h.wrist_rotation.size() != f * 4 ||
-        h.rest_offsets.size() != j * 3 || h.variants.size() != classes.size()) {
+    if (h.frame_index.size() != f || h.frame_segment.size() != f ||
+        h.rotations.size() != f * j * 4 || h.wrist_position.size() != f * 3 ||
+        h.wrist_rotation.size() != f * 4 || h.rest_offsets.size() != j * 3 ||
+        h.variants.size() != classes.size()) {
       return absl::DataLossError(g + ": per-frame arrays disagree in length");
     }
     if (!AllFinite(h.rotations) || !AllFinite(h.wrist_position) || !AllFinite(h.wrist_rotation)) {
@@ -434,7 +441,8 @@ absl::Status DatabaseContents::Validate() const {
       if (h.frame_take[i] < 0 || h.frame_take[i] >= static_cast<int>(takes.size()) ||
           h.frame_index[i] < 0 || h.frame_index[i] >= takes[h.frame_take[i]].frames ||
           h.frame_segment[i] < 0 || h.frame_segment[i] >= s) {
-        return absl::DataLossError(absl::StrCat(g, ": frame row ", i, " refers outside the tables"));
+        return absl::DataLossError(
+            absl::StrCat(g, ": frame row ", i, " refers outside the tables"));
       }
     }
     for (size_t k = 0; k < h.variants.size(); ++k) {
@@ -465,8 +473,8 @@ absl::Status DatabaseContents::Validate() const {
     if (seg.row_begin < 0 || seg.row_begin + seg.length() > h.num_frames()) {
       return absl::DataLossError(where + ": rows outside the hand's frames");
     }
-    if (h.frame_take[seg.row_begin] != seg.take || h.frame_index[seg.row_begin] != seg.frame_begin ||
-        h.frame_segment[seg.row_begin] != i) {
+    if (h.frame_take[seg.row_begin] != seg.take ||
+        h.frame_index[seg.row_begin] != seg.frame_begin || h.frame_segment[seg.row_begin] != i) {
       return absl::DataLossError(where + ": rows do not match the hand's frame table");
     }
     if (seg.interaction()) {
@@ -518,8 +526,7 @@ absl::Status BuildPartitions(DatabaseContents* c) {
       const int n = static_cast<int>(p.segments.size());
       p.projection = FeatureProjection::Fit(x, n, raw, c->features);
       p.features = p.projection.Apply(x.data(), n);
-      FS_ASSIGN_OR_RETURN(KnnIndex index,
-                          KnnIndex::Build(p.features, n, p.projection.dim, c->knn));
+      FS_ASSIGN_OR_RETURN(KnnIndex index, KnnIndex::Build(p.features, n, p.projection.dim, c->knn));
       p.knn_blob = index.Serialize();
       p.index = std::make_shared<const KnnIndex>(std::move(index));
       c->partitions.push_back(std::move(p));
@@ -545,8 +552,8 @@ absl::StatusOr<std::shared_ptr<const Database>> Database::Open(const std::string
   FS_ASSIGN_OR_RETURN(DatabaseContents c, ReadContents(path));
   FS_RETURN_IF_ERROR(WithContext(c.Validate(), path));
   for (DbPartition& p : c.partitions) {
-    auto index = KnnIndex::Deserialize(p.knn_blob, p.features,
-                                       static_cast<int>(p.segments.size()), p.projection.dim);
+    auto index = KnnIndex::Deserialize(p.knn_blob, p.features, static_cast<int>(p.segments.size()),
+                                       p.projection.dim);
     if (!index.ok()) {
       return WithContext(index.status(), absl::StrCat(path, ": /index/", p.name(), "/knn"));
     }
@@ -590,11 +597,12 @@ absl::Status Database::Search(int partition, const float* raw_queries, int n, in
     return absl::InvalidArgumentError(absl::StrCat("Search: no partition ", partition));
   }
   if (dim != raw_dim()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("Search: query dimension ", dim, ", the database's features have ", raw_dim()));
+    return absl::InvalidArgumentError(absl::StrCat("Search: query dimension ", dim,
+                                                   ", the database's features have ", raw_dim()));
   }
   if (n < 0 || n > kMaxQueries) {
-    return absl::InvalidArgumentError(absl::StrCat("Search: ", n, " queries (0..", kMaxQueries, ")"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("Search: ", n, " queries (0..", kMaxQueries, ")"));
   }
   if (k <= 0 || k > kMaxK) {
     return absl::InvalidArgumentError(absl::StrCat("Search: k = ", k, " (1..", kMaxK, ")"));

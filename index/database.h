@@ -51,7 +51,7 @@ struct DbSegment {
   int32_t take = 0;         // DatabaseContents::takes index
   int32_t frame_begin = 0;  // frames [frame_begin, frame_end) of the take
   int32_t frame_end = 0;
-  int32_t row_begin = 0;    // first row of the hand's per-frame arrays; length() rows follow
+  int32_t row_begin = 0;  // first row of the hand's per-frame arrays; length() rows follow
   SegmentKind kind = SegmentKind::kFree;
   int32_t class_id = -1;     // DatabaseContents::classes index of its collider (-1 when free)
   int32_t variant_row = -1;  // first row of the hand's variant arrays (-1 when free)
@@ -63,8 +63,8 @@ struct DbSegment {
 
 // Corrected finger motion of the interaction frames of one hand against one class's canonical mesh.
 struct DbVariant {
-  std::vector<float> rotations;     // V × J × 4, corrected local rotations R* (w, x, y, z)
-  std::vector<float> change;        // V, Σ_j ‖R*_j − R_j‖ (Frobenius norms of matrix differences)
+  std::vector<float> rotations;  // V × J × 4, corrected local rotations R* (w, x, y, z)
+  std::vector<float> change;  // V, Σ_j ‖R*_j − R_j‖ (Frobenius norms of matrix differences)
   std::vector<float> depth_before;  // V, deepest capsule penetration before correction (m)
   std::vector<float> depth_after;   // V, after (m)
 };
@@ -73,19 +73,19 @@ struct DbVariant {
 struct DbHand {
   bool present = false;
   Side side = Side::kLeft;
-  std::string wrist;                                  // joint name
-  std::vector<std::string> joints;                    // J finger joint names
-  std::array<int, kNumFingers> chain_lengths = {};    // Σ = J
-  std::vector<float> rest_offsets;                    // J × 3, rest offsets of the joints (m)
+  std::string wrist;                                // joint name
+  std::vector<std::string> joints;                  // J finger joint names
+  std::array<int, kNumFingers> chain_lengths = {};  // Σ = J
+  std::vector<float> rest_offsets;                  // J × 3, rest offsets of the joints (m)
   // Per frame (F rows, all takes of this hand concatenated in take order).
-  std::vector<int32_t> frame_take;    // F
-  std::vector<int32_t> frame_index;   // F, the frame in its take
-  std::vector<int32_t> frame_segment; // F, the segment the frame belongs to
-  std::vector<float> rotations;       // F × J × 4, captured local finger rotations (w, x, y, z)
-  std::vector<float> wrist_position;  // F × 3, wrist in its segment's reference frame (m)
-  std::vector<float> wrist_rotation;  // F × 4, wrist rotation in that frame (w, x, y, z)
-  int num_variant_rows = 0;           // V
-  std::vector<DbVariant> variants;    // one per class (DatabaseContents::classes order)
+  std::vector<int32_t> frame_take;     // F
+  std::vector<int32_t> frame_index;    // F, the frame in its take
+  std::vector<int32_t> frame_segment;  // F, the segment the frame belongs to
+  std::vector<float> rotations;        // F × J × 4, captured local finger rotations (w, x, y, z)
+  std::vector<float> wrist_position;   // F × 3, wrist in its segment's reference frame (m)
+  std::vector<float> wrist_rotation;   // F × 4, wrist rotation in that frame (w, x, y, z)
+  int num_variant_rows = 0;            // V
+  std::vector<DbVariant> variants;     // one per class (DatabaseContents::classes order)
 
   int num_frames() const { return static_cast<int>(frame_take.size()); }
   int num_joints() const { return static_cast<int>(joints.size()); }
@@ -100,7 +100,7 @@ struct DbTake {
 
 struct DbClass {
   std::string name;
-  std::string mesh;  // canonical mesh file as named by the manifest
+  std::string mesh;                          // canonical mesh file as named by the manifest
   std::array<double, 3> centre = {0, 0, 0};  // its bounds centre in its own frame (m)
 };
 
@@ -110,19 +110,19 @@ struct DbPartition {
   SegmentKind kind = SegmentKind::kFree;
   std::vector<int32_t> segments;  // n segment ids; index row i = segments[i]
   FeatureProjection projection;
-  std::vector<float> features;    // n × projection.dim
-  std::string knn_blob;           // KnnIndex::Serialize()
+  std::vector<float> features;  // n × projection.dim
+  std::string knn_blob;         // KnnIndex::Serialize()
   std::shared_ptr<const KnnIndex> index;
-  std::string name() const;       // e.g. "left_interaction"
+  std::string name() const;  // e.g. "left_interaction"
 };
 
 struct DatabaseContents {
   // Provenance (root attributes).
-  std::string build_id;     // unique per build
-  std::string build_time;   // UTC, ISO 8601
-  std::string generator;    // e.g. "fingersynth-ingest 0.1"
-  std::string manifest_hash;  // FNV-1a 64 (hex) of the manifest text
-  std::string manifest_json;  // the manifest text
+  std::string build_id;           // unique per build
+  std::string build_time;         // UTC, ISO 8601
+  std::string generator;          // e.g. "fingersynth-ingest 0.1"
+  std::string manifest_hash;      // FNV-1a 64 (hex) of the manifest text
+  std::string manifest_json;      // the manifest text
   std::string build_params_json;  // effective build parameters (all defaults filled in)
   std::string hand_model_json;    // hand model options used for the corrections
   FeatureSpec features;

@@ -21,7 +21,8 @@ absl::Status FeatureSpec::Validate() const {
   if (position_weight == 0 && rotation_weight == 0) {
     return absl::InvalidArgumentError("features: position_weight and rotation_weight are both 0");
   }
-  if (up_axis < 0 || up_axis > 2) return absl::InvalidArgumentError("features.up_axis must be 0..2");
+  if (up_axis < 0 || up_axis > 2)
+    return absl::InvalidArgumentError("features.up_axis must be 0..2");
   if (!(pca_variance > 0 && pca_variance <= 1)) {
     return absl::InvalidArgumentError("features.pca_variance must be in (0, 1]");
   }
@@ -36,8 +37,9 @@ std::string FeatureSpec::ToJson() const {
                       {"up_axis", up_axis},
                       {"pca_variance", pca_variance},
                       {"max_dims", max_dims},
-                      {"layout", "per sample: position·w_p/√n (3), rotation matrix·w_r/√n (9, "
-                                 "column-major)"}};
+                      {"layout",
+                       "per sample: position·w_p/√n (3), rotation matrix·w_r/√n (9, "
+                       "column-major)"}};
   return j.dump();
 }
 
@@ -100,8 +102,8 @@ Iso3 SegmentReferenceFrame(const Take& take, int hand, int collider, int begin, 
   return HeadingFrame(motion.GlobalTransform(t, root), up_axis);
 }
 
-WristTrajectory SegmentWristTrajectory(const Take& take, int hand, int collider, int begin,
-                                       int end, int up_axis) {
+WristTrajectory SegmentWristTrajectory(const Take& take, int hand, int collider, int begin, int end,
+                                       int up_axis) {
   const TakeHand& h = take.hands[hand];
   const Motion& motion = take.motion_of(h);
   WristTrajectory out;
@@ -142,8 +144,8 @@ std::vector<float> RawFeature(const WristTrajectory& trajectory, const FeatureSp
   return out;
 }
 
-FeatureProjection FeatureProjection::Fit(const std::vector<float>& features, int rows,
-                                         int raw_dim, const FeatureSpec& spec) {
+FeatureProjection FeatureProjection::Fit(const std::vector<float>& features, int rows, int raw_dim,
+                                         const FeatureSpec& spec) {
   FeatureProjection p;
   p.raw_dim = raw_dim;
   p.dim = raw_dim;

@@ -27,17 +27,17 @@
 #include <string>
 #include <vector>
 
+#include "core/json_util.h"
 #include "core/math.h"
 #include "core/motion.h"
-#include "core/json_util.h"
 #include "core/status.h"
 #include "core/take.h"
 
 namespace fingersynth {
 
 struct FeatureSpec {
-  int samples = 8;               // resampled wrist poses per segment, ≥ 2
-  double position_weight = 1.0;  // w_p: cost per metre of wrist position difference, ≥ 0
+  int samples = 8;                // resampled wrist poses per segment, ≥ 2
+  double position_weight = 1.0;   // w_p: cost per metre of wrist position difference, ≥ 0
   double rotation_weight = 0.15;  // w_r: cost per unit Frobenius norm of rotation difference, ≥ 0
   int up_axis = 1;  // world up axis for heading frames: 0 = x, 1 = y (BVH convention), 2 = z
   // Principal components kept per index partition: the fewest that explain this fraction of the
@@ -66,12 +66,11 @@ Iso3 HeadingFrame(const Iso3& transform, int up_axis);
 
 // Reference frame (reference → world) of frame t of a segment [begin, end) of a take's hand.
 // `collider` indexes take.colliders for an interaction segment, -1 for a free one.
-Iso3 SegmentReferenceFrame(const Take& take, int hand, int collider, int begin, int t,
-                           int up_axis);
+Iso3 SegmentReferenceFrame(const Take& take, int hand, int collider, int begin, int t, int up_axis);
 
 // The wrist trajectory of frames [begin, end) in the segment's reference frame.
-WristTrajectory SegmentWristTrajectory(const Take& take, int hand, int collider, int begin,
-                                       int end, int up_axis);
+WristTrajectory SegmentWristTrajectory(const Take& take, int hand, int collider, int begin, int end,
+                                       int up_axis);
 
 // Raw feature (spec.raw_dim() floats) of a trajectory with ≥ 1 poses.
 std::vector<float> RawFeature(const WristTrajectory& trajectory, const FeatureSpec& spec);
@@ -79,18 +78,15 @@ std::vector<float> RawFeature(const WristTrajectory& trajectory, const FeatureSp
 // A linear projection y = Bᵀ (x − mean) (identity when basis is empty).
 struct FeatureProjection {
   int raw_dim = 0;
-  int dim = 0;                // output dimension (raw_dim when there is no basis)
-  std::vector<float> mean;    // raw_dim
-  std::vector<float> basis;   // raw_dim × dim, row-major (column k = k-th principal axis)
-  double kept_variance = 1;   // fraction of the training variance kept
+  int dim = 0;               // output dimension (raw_dim when there is no basis)
+  std::vector<float> mean;   // raw_dim
+  std::vector<float> basis;  // raw_dim × dim, row-major (column k = k-th principal axis)
+  double kept_variance = 1;  // fraction of the training variance kept
 
   // Fits on rows × raw_dim features (row-major) following the spec's pca_variance / max_dims.
   static FeatureProjection Fit(const std::vector<float>& features, int rows, int raw_dim,
                                const FeatureSpec& spec);
   std::vector<float> Apply(const float* raw, int rows) const;
 };
-
-
-
 
 }  // namespace fingersynth

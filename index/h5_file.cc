@@ -547,7 +547,8 @@ absl::StatusOr<H5Reader> H5Reader::Open(const std::string& path) {
   const bool regular = fstat(fileno(f), &st) == 0 && S_ISREG(st.st_mode);
   std::fclose(f);
   if (!regular) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": not a regular file (an HDF5 file must be seekable)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(path, ": not a regular file (an HDF5 file must be seekable)"));
   }
   Hdf5Lock lock;
   auto impl = std::make_unique<Impl>();

@@ -117,8 +117,8 @@ class H5Writer {
 // What an object is, for layout checks and inspection tools.
 struct ObjectInfo {
   bool is_group = false;
-  std::string dtype;            // datasets: "float32", "int64", "uint8", ...; groups: ""
-  std::vector<uint64_t> dims;   // datasets
+  std::string dtype;           // datasets: "float32", "int64", "uint8", ...; groups: ""
+  std::vector<uint64_t> dims;  // datasets
   // Attribute name → type: "string", "int64", "float64", or "int64[]" / "float64[]" for 1-D.
   std::vector<std::pair<std::string, std::string>> attributes;  // sorted by name
 };

@@ -127,11 +127,11 @@ void CorrectSegment(const Take& take, int h, const HandModel& model, const Segme
         pose.translate(-classes[k].centre);
         const PlacedCollider placed = PlacedCollider::At(classes[k].geometry.get(), pose);
         motion.GlobalTransforms(t, &globals);
-        var.depth_before[row0 + i] = static_cast<float>(
-            PosePenetration(model, globals, {&placed, 1}, params.correction));
+        var.depth_before[row0 + i] =
+            static_cast<float>(PosePenetration(model, globals, {&placed, 1}, params.correction));
         scratch.GlobalTransforms(0, &globals);
-        var.depth_after[row0 + i] = static_cast<float>(
-            PosePenetration(model, globals, {&placed, 1}, params.correction));
+        var.depth_after[row0 + i] =
+            static_cast<float>(PosePenetration(model, globals, {&placed, 1}, params.correction));
         var.change[row0 + i] = static_cast<float>(change);
       }
     }
@@ -166,7 +166,8 @@ absl::StatusOr<LoadedTake> LoadForBuild(const Manifest& manifest, const Manifest
   for (const TakeHand& th : take.hands) {
     const int side = th.side == Side::kLeft ? 0 : 1;
     if (sides[side]) {
-      return absl::InvalidArgumentError(absl::StrCat(mt.name, ": two ", SideName(th.side), " hands"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(mt.name, ": two ", SideName(th.side), " hands"));
     }
     sides[side] = true;
     FS_ASSIGN_OR_RETURN(HandModel model,
@@ -205,8 +206,7 @@ absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestT
   TakeResult out;
   const Take& take = *loaded.take;
   const std::vector<HandModel>& models = loaded.models;
-  out.take = {take.name, mt.file.empty() ? mt.name : mt.file, take.num_frames(),
-              take.frame_time()};
+  out.take = {take.name, mt.file.empty() ? mt.name : mt.file, take.num_frames(), take.frame_time()};
   out.times.load = only_hand == 0 ? loaded.seconds : 0.0;
   auto t0 = Clock::now();
 
@@ -223,17 +223,18 @@ absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestT
       hand.chain_lengths[f] = static_cast<int>(th.resolved.fingers[f].size());
       for (int j : th.resolved.fingers[f]) {
         hand.joints.push_back(skel.joint(j).name);
-        for (int d = 0; d < 3; ++d) hand.rest_offsets.push_back(static_cast<float>(skel.joint(j).offset[d]));
+        for (int d = 0; d < 3; ++d)
+          hand.rest_offsets.push_back(static_cast<float>(skel.joint(j).offset[d]));
       }
     }
     const int num_joints = static_cast<int>(hand.joints.size());
 
     // Segmentation.
     t0 = Clock::now();
-    FS_ASSIGN_OR_RETURN(hand.segments,
-                        WithContext(SegmentHand(take, static_cast<int>(h), models[h],
-                                                params.segmentation),
-                                    absl::StrCat(mt.name, ": ", SideName(th.side), " hand")));
+    FS_ASSIGN_OR_RETURN(
+        hand.segments,
+        WithContext(SegmentHand(take, static_cast<int>(h), models[h], params.segmentation),
+                    absl::StrCat(mt.name, ": ", SideName(th.side), " hand")));
     for (const Segment& s : hand.segments) {
       hand.segment_class.push_back(
           s.interaction() ? manifest.FindClass(take.colliders[s.collider].class_name) : -1);
@@ -257,7 +258,8 @@ absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestT
       const WristTrajectory traj = SegmentWristTrajectory(take, static_cast<int>(h), s.collider,
                                                           s.begin, s.end, params.features.up_axis);
       for (int i = 0; i < traj.size(); ++i) {
-        for (int d = 0; d < 3; ++d) hand.wrist_position.push_back(static_cast<float>(traj.positions[i][d]));
+        for (int d = 0; d < 3; ++d)
+          hand.wrist_position.push_back(static_cast<float>(traj.positions[i][d]));
         float q[4];
         PutQuat(traj.rotations[i], q);
         hand.wrist_rotation.insert(hand.wrist_rotation.end(), q, q + 4);
@@ -376,8 +378,7 @@ absl::Status Append(const TakeResult& r, int take_index, const std::string& take
       to.change.insert(to.change.end(), from.change.begin(), from.change.end());
       to.depth_before.insert(to.depth_before.end(), from.depth_before.begin(),
                              from.depth_before.end());
-      to.depth_after.insert(to.depth_after.end(), from.depth_after.begin(),
-                            from.depth_after.end());
+      to.depth_after.insert(to.depth_after.end(), from.depth_after.begin(), from.depth_after.end());
     }
     h.num_variant_rows = variant_row;
     (void)num_joints;
@@ -403,8 +404,7 @@ std::string BuildReport::Summary() const {
   line("load", times.load, hand_frames, "hand-frames");
   line("segment", times.segment, hand_frames, "hand-frames");
   line("features", times.features, hand_frames, "hand-frames");
-  line("correct", times.correct, static_cast<double>(variant_frames) * classes,
-       "hand-frame×class");
+  line("correct", times.correct, static_cast<double>(variant_frames) * classes, "hand-frame×class");
   line("index", times.index, segments, "segments");
   line("write", times.write, hand_frames, "hand-frames");
   absl::StrAppend(&s, absl::StrFormat("  wall      %8.2f s\n", wall_seconds));
@@ -433,9 +433,9 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   c.features = params.features;
   c.knn = params.knn;
   std::random_device rd;
-  c.build_id = HexHash(Fnv1a(c.build_time.data(), c.build_time.size(),
-                             Fnv1a(c.manifest_hash.data(), c.manifest_hash.size(),
-                                   (uint64_t{rd()} << 32) ^ rd())));
+  c.build_id = HexHash(
+      Fnv1a(c.build_time.data(), c.build_time.size(),
+            Fnv1a(c.manifest_hash.data(), c.manifest_hash.size(), (uint64_t{rd()} << 32) ^ rd())));
 
   // Canonical meshes of the class catalog.
   const auto classes0 = Clock::now();
@@ -451,7 +451,8 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
     FS_ASSIGN_OR_RETURN(auto g, WithContext(MeshGeometry::Build(std::move(mesh), geo), where));
     ClassGeometry cg{g, g->bounds().center()};
     classes.push_back(cg);
-    c.classes.push_back({mc.name, mc.mesh_as_written, {cg.centre.x(), cg.centre.y(), cg.centre.z()}});
+    c.classes.push_back(
+        {mc.name, mc.mesh_as_written, {cg.centre.x(), cg.centre.y(), cg.centre.z()}});
   }
 
   rep.times.classes = Since(classes0);
@@ -466,7 +467,8 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   if (selected.empty()) {
     return absl::InvalidArgumentError(manifest.path + ": no take is in the selected splits");
   }
-  int jobs = options.jobs > 0 ? options.jobs : static_cast<int>(std::thread::hardware_concurrency());
+  int jobs =
+      options.jobs > 0 ? options.jobs : static_cast<int>(std::thread::hardware_concurrency());
   jobs = std::clamp(jobs, 1, std::max(1, static_cast<int>(selected.size())));
   rep.jobs = jobs;
 
@@ -491,7 +493,8 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   // first error reported does not depend on the number of jobs).
   std::vector<absl::StatusOr<LoadedTake>> loaded;
   loaded.reserve(selected.size());
-  for (size_t i = 0; i < selected.size(); ++i) loaded.emplace_back(absl::UnknownError("not loaded"));
+  for (size_t i = 0; i < selected.size(); ++i)
+    loaded.emplace_back(absl::UnknownError("not loaded"));
   parallel(selected.size(), [&](size_t i) {
     loaded[i] = LoadForBuild(manifest, *selected[i], &mesh_cache);
     return loaded[i].ok();
@@ -555,7 +558,8 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
                    [](const Unit& a, const Unit& b) { return a.frames > b.frames; });
   std::vector<absl::StatusOr<TakeResult>> unit_results;
   unit_results.reserve(units.size());
-  for (size_t u = 0; u < units.size(); ++u) unit_results.emplace_back(absl::UnknownError("not processed"));
+  for (size_t u = 0; u < units.size(); ++u)
+    unit_results.emplace_back(absl::UnknownError("not processed"));
   std::vector<std::atomic<int>> remaining(included.size());
   for (const Unit& u : units) remaining[u.n].fetch_add(1);
   std::atomic<long> done{0};
@@ -572,8 +576,8 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
     const long d = ++done;
     if (options.progress) {
       progress.Message(absl::StrFormat(
-          "  [%3d/%d] %-28s %-5s %6d frames %4d segments (%d interaction) %6.2f s", d,
-          units.size(), s.name, side, s.frames, s.segments, s.interaction_segments, s.seconds));
+          "  [%3d/%d] %-28s %-5s %6d frames %4d segments (%d interaction) %6.2f s", d, units.size(),
+          s.name, side, s.frames, s.segments, s.interaction_segments, s.seconds));
       progress.Update(d, s.name);
     }
     return true;

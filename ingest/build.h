@@ -51,8 +51,8 @@ struct TakeSummary {
 
 struct BuildReport {
   std::vector<TakeSummary> takes;
-  long hand_frames = 0;      // Σ over takes and hands of frames
-  long variant_frames = 0;   // Σ interaction hand-frames
+  long hand_frames = 0;     // Σ over takes and hands of frames
+  long variant_frames = 0;  // Σ interaction hand-frames
   int classes = 0;
   int segments = 0, interaction_segments = 0;
   StageTimes times;

@@ -67,8 +67,9 @@ std::string Describe(const Database& db) {
     absl::StrAppend(&s, "    segments:");
     for (const auto& [k, n] : count) absl::StrAppend(&s, " ", k, " ", n);
     const Summary l = Summarize(lengths);
-    absl::StrAppend(&s, absl::StrFormat("\n    segment length (frames): mean %.1f, median %.0f, max %.0f\n",
-                                        l.mean, l.p50, l.max));
+    absl::StrAppend(
+        &s, absl::StrFormat("\n    segment length (frames): mean %.1f, median %.0f, max %.0f\n",
+                            l.mean, l.p50, l.max));
     for (size_t k = 0; k < c.classes.size(); ++k) {
       const DbVariant& v = h.variants[k];
       std::vector<double> change(v.change.begin(), v.change.end());
@@ -83,16 +84,15 @@ std::string Describe(const Database& db) {
     }
   }
   absl::StrAppend(&s, "  features: ", c.features.ToJson(), "\n  index: ");
-  absl::StrAppend(&s, "backend ", c.knn.backend, ", trees ", c.knn.trees, ", checks ",
-                  c.knn.checks, "\n");
+  absl::StrAppend(&s, "backend ", c.knn.backend, ", trees ", c.knn.trees, ", checks ", c.knn.checks,
+                  "\n");
   for (const DbPartition& p : c.partitions) {
     absl::StrAppend(
-        &s, absl::StrFormat("    %-18s %6d segments, %2d dims (%.1f%% of variance), hash %s\n",
-                            p.name(), p.segments.size(), p.projection.dim,
-                            100 * p.projection.kept_variance,
-                            HexHash(HashFloatMatrix(p.features,
-                                                    static_cast<int64_t>(p.segments.size()),
-                                                    p.projection.dim))));
+        &s, absl::StrFormat(
+                "    %-18s %6d segments, %2d dims (%.1f%% of variance), hash %s\n", p.name(),
+                p.segments.size(), p.projection.dim, 100 * p.projection.kept_variance,
+                HexHash(HashFloatMatrix(p.features, static_cast<int64_t>(p.segments.size()),
+                                        p.projection.dim))));
   }
   return s;
 }

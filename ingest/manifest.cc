@@ -48,19 +48,18 @@ absl::Status BuildParams::Validate() const {
 }
 
 std::string BuildParams::ToJson() const {
-  nlohmann::json j = {
-      {"splits", splits},
-      {"segmentation", SegmentationOptionsToJson(segmentation)},
-      {"correction", CorrectionOptionsToJson(correction)},
-      {"hand_model", HandModelOptionsToJson(hand_model)},
-      {"features", FeatureJson(features)},
-      {"index", nlohmann::json::parse(KnnParamsToJson(knn))},
-      {"variant_stride", variant_stride},
-      {"distance_grid",
-       {{"enabled", canonical_geometry.distance_grid},
-        {"cell_m", canonical_geometry.grid.cell_m},
-        {"margin_m", canonical_geometry.grid.margin_m},
-        {"max_points", canonical_geometry.grid.max_points}}}};
+  nlohmann::json j = {{"splits", splits},
+                      {"segmentation", SegmentationOptionsToJson(segmentation)},
+                      {"correction", CorrectionOptionsToJson(correction)},
+                      {"hand_model", HandModelOptionsToJson(hand_model)},
+                      {"features", FeatureJson(features)},
+                      {"index", nlohmann::json::parse(KnnParamsToJson(knn))},
+                      {"variant_stride", variant_stride},
+                      {"distance_grid",
+                       {{"enabled", canonical_geometry.distance_grid},
+                        {"cell_m", canonical_geometry.grid.cell_m},
+                        {"margin_m", canonical_geometry.grid.margin_m},
+                        {"max_points", canonical_geometry.grid.max_points}}}};
   return j.dump(2);
 }
 
@@ -139,8 +138,9 @@ int Manifest::FindClass(const std::string& name) const {
 
 absl::StatusOr<Take> LoadManifestTake(const Manifest& manifest, const ManifestTake& take,
                                       const TakeLoadOptions& options) {
-  return take.inline_json.empty() ? LoadTake(take.file, options)
-                                  : ParseTake(take.inline_json, take.name, manifest.base_dir, options);
+  return take.inline_json.empty()
+             ? LoadTake(take.file, options)
+             : ParseTake(take.inline_json, take.name, manifest.base_dir, options);
 }
 
 absl::StatusOr<Manifest> LoadManifest(const std::string& path) {

@@ -24,8 +24,8 @@
 #include "core/hand_model.h"
 #include "core/json_util.h"
 #include "core/segmentation.h"
-#include "core/take.h"
 #include "core/status.h"
+#include "core/take.h"
 #include "index/features.h"
 #include "index/knn_index.h"
 
@@ -53,7 +53,8 @@ struct BuildParams {
 };
 
 // Reads build parameters from the manifest's "build" object (`context` names it in errors).
-absl::StatusOr<BuildParams> ParseBuildParams(const nlohmann::json& build, const std::string& context);
+absl::StatusOr<BuildParams> ParseBuildParams(const nlohmann::json& build,
+                                             const std::string& context);
 
 struct ManifestTake {
   std::string file;         // resolved take JSON path ("" for an inline take)

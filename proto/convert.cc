@@ -1,11 +1,10 @@
 #include "proto/convert.h"
 
-#include "synth/option_table.h"
-
 #include <cmath>
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "synth/option_table.h"
 
 namespace fingersynth::proto {
 namespace {
@@ -46,19 +45,23 @@ void TransformToProto(const Iso3& t, pb::Transform* out) {
 
 absl::StatusOr<Iso3> TransformFromProto(const pb::Transform& t, const std::string& field) {
   if (t.m_size() != 12) {
-    return Invalid(field + ".m", absl::StrCat("needs 12 values (3 × 4, row-major), got ", t.m_size()));
+    return Invalid(field + ".m",
+                   absl::StrCat("needs 12 values (3 × 4, row-major), got ", t.m_size()));
   }
   Iso3 out = Iso3::Identity();
   for (int r = 0; r < 3; ++r) {
     for (int c = 0; c < 4; ++c) {
       const double v = t.m(4 * r + c);
-      if (!std::isfinite(v)) return Invalid(field + ".m", absl::StrCat("value ", 4 * r + c, " is not finite"));
+      if (!std::isfinite(v))
+        return Invalid(field + ".m", absl::StrCat("value ", 4 * r + c, " is not finite"));
       out.matrix()(r, c) = v;
     }
   }
   const Eigen::Matrix3d rtr = out.linear().transpose() * out.linear();
-  if ((rtr - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 || out.linear().determinant() < 0) {
-    return Invalid(field + ".m", "the rotation part is not a rotation (orthonormal, determinant 1)");
+  if ((rtr - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-6 ||
+      out.linear().determinant() < 0) {
+    return Invalid(field + ".m",
+                   "the rotation part is not a rotation (orthonormal, determinant 1)");
   }
   return out;
 }
@@ -116,8 +119,8 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
   const pb::Skeleton& sk = m.skeleton();
   if (sk.joints_size() == 0) return Invalid(field + ".skeleton", "has no joints");
   if (sk.joints_size() > limits.max_joints) {
-    return absl::ResourceExhaustedError(absl::StrCat(field, ".skeleton: ", sk.joints_size(),
-                                                     " joints, above the limit of ", limits.max_joints));
+    return absl::ResourceExhaustedError(absl::StrCat(
+        field, ".skeleton: ", sk.joints_size(), " joints, above the limit of ", limits.max_joints));
   }
   std::vector<Joint> joints;
   std::set<std::string> names;
@@ -129,16 +132,19 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
     if (j.name.empty()) return Invalid(jf + ".name", "empty");
     if (!names.insert(j.name).second) return Invalid(jf + ".name", "'" + j.name + "' used twice");
     if (pj.parent() < -1 || pj.parent() >= i) {
-      return Invalid(jf + ".parent", absl::StrCat(pj.parent(), " must be -1 or the index of an earlier joint"));
+      return Invalid(jf + ".parent",
+                     absl::StrCat(pj.parent(), " must be -1 or the index of an earlier joint"));
     }
     j.parent = pj.parent();
     FS_ASSIGN_OR_RETURN(j.offset, Vec3FromProto(pj.offset(), jf + ".offset"));
     if (pj.channels_size() > 6) return Invalid(jf + ".channels", "more than 6 channels");
     std::set<int> seen;
     for (int c = 0; c < pj.channels_size(); ++c) {
-      FS_ASSIGN_OR_RETURN(const ChannelType t, ChannelFromName(pj.channels(c), absl::StrCat(jf, ".channels[", c, "]")));
+      FS_ASSIGN_OR_RETURN(const ChannelType t,
+                          ChannelFromName(pj.channels(c), absl::StrCat(jf, ".channels[", c, "]")));
       if (!seen.insert(static_cast<int>(t)).second) {
-        return Invalid(absl::StrCat(jf, ".channels[", c, "]"), "'" + pj.channels(c) + "' used twice");
+        return Invalid(absl::StrCat(jf, ".channels[", c, "]"),
+                       "'" + pj.channels(c) + "' used twice");
       }
       j.channels.push_back(t);
     }
@@ -152,10 +158,11 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
   if (!(m.frame_time_s() > 0) || !std::isfinite(m.frame_time_s())) {
     return Invalid(field + ".frame_time_s", "must be a finite number > 0");
   }
-  if (m.num_frames() <= 0) return Invalid(field + ".num_frames", "a motion needs at least one frame");
+  if (m.num_frames() <= 0)
+    return Invalid(field + ".num_frames", "a motion needs at least one frame");
   if (m.num_frames() > limits.max_frames) {
-    return absl::ResourceExhaustedError(absl::StrCat(field, ".num_frames: ", m.num_frames(),
-                                                     " frames, above the limit of ", limits.max_frames));
+    return absl::ResourceExhaustedError(absl::StrCat(
+        field, ".num_frames: ", m.num_frames(), " frames, above the limit of ", limits.max_frames));
   }
   Motion::ChannelMatrix ch;
   FS_RETURN_IF_ERROR(
@@ -183,9 +190,9 @@ absl::StatusOr<TriangleMesh> MeshFromProto(const pb::Mesh& m, const std::string&
   if (m.faces_size() % 3 != 0) return Invalid(field + ".faces", "needs 3 indices per triangle");
   const int nv = m.vertices_size() / 3, nf = m.faces_size() / 3;
   if (nv > limits.max_mesh_vertices || nf > limits.max_mesh_faces) {
-    return absl::ResourceExhaustedError(absl::StrCat(field, ": ", nv, " vertices / ", nf,
-                                                     " faces, above the limits of ", limits.max_mesh_vertices,
-                                                     " / ", limits.max_mesh_faces));
+    return absl::ResourceExhaustedError(
+        absl::StrCat(field, ": ", nv, " vertices / ", nf, " faces, above the limits of ",
+                     limits.max_mesh_vertices, " / ", limits.max_mesh_faces));
   }
   if (nf == 0) return Invalid(field + ".faces", "a mesh needs at least one triangle");
   TriangleMesh mesh;
@@ -193,14 +200,16 @@ absl::StatusOr<TriangleMesh> MeshFromProto(const pb::Mesh& m, const std::string&
   mesh.vertices.resize(nv);
   for (int i = 0; i < nv; ++i) {
     mesh.vertices[i] = Vec3(m.vertices(3 * i), m.vertices(3 * i + 1), m.vertices(3 * i + 2));
-    if (!mesh.vertices[i].allFinite()) return Invalid(field + ".vertices", absl::StrCat("vertex ", i, " is not finite"));
+    if (!mesh.vertices[i].allFinite())
+      return Invalid(field + ".vertices", absl::StrCat("vertex ", i, " is not finite"));
   }
   mesh.faces.resize(nf);
   for (int f = 0; f < nf; ++f) {
     for (int k = 0; k < 3; ++k) {
       const int idx = m.faces(3 * f + k);
       if (idx < 0 || idx >= nv) {
-        return Invalid(field + ".faces", absl::StrCat("triangle ", f, " refers to vertex ", idx, " of ", nv));
+        return Invalid(field + ".faces",
+                       absl::StrCat("triangle ", f, " refers to vertex ", idx, " of ", nv));
       }
       mesh.faces[f][k] = idx;
     }
@@ -265,8 +274,8 @@ absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptio
   take.source = "take";
   if (msg.motions_size() == 0) return Invalid("take.motions", "a take needs at least one motion");
   if (msg.motions_size() > limits.max_motions) {
-    return absl::ResourceExhaustedError(absl::StrCat("take.motions: ", msg.motions_size(),
-                                                     " motions, above the limit of ", limits.max_motions));
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "take.motions: ", msg.motions_size(), " motions, above the limit of ", limits.max_motions));
   }
   auto find_motion = [&](const std::string& id) -> int {
     for (size_t i = 0; i < take.motions.size(); ++i) {
@@ -317,7 +326,8 @@ absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptio
   }
   if (msg.colliders_size() > limits.max_colliders) {
     return absl::ResourceExhaustedError(absl::StrCat("take.colliders: ", msg.colliders_size(),
-                                                     " colliders, above the limit of ", limits.max_colliders));
+                                                     " colliders, above the limit of ",
+                                                     limits.max_colliders));
   }
   std::set<std::string> collider_names;
   for (int i = 0; i < msg.colliders_size(); ++i) {
@@ -327,7 +337,8 @@ absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptio
     col.class_name = pc.class_name();
     if (col.class_name.empty()) return Invalid(field + ".class_name", "empty");
     col.name = pc.name().empty() ? col.class_name : pc.name();
-    if (!collider_names.insert(col.name).second) return Invalid(field + ".name", "'" + col.name + "' used twice");
+    if (!collider_names.insert(col.name).second)
+      return Invalid(field + ".name", "'" + col.name + "' used twice");
     if (pc.has_mesh()) {
       FS_ASSIGN_OR_RETURN(TriangleMesh mesh, MeshFromProto(pc.mesh(), field + ".mesh", limits));
       auto geometry = options.build_mesh ? options.build_mesh(std::move(mesh))
@@ -340,11 +351,13 @@ absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptio
       col.mesh_path = field + ".mesh";
     } else if (pc.geometry_case() == pb::ColliderSpec::kCatalogClass) {
       if (!options.catalog) {
-        return absl::FailedPreconditionError(absl::StrCat(field, ".catalog_class: this server has no mesh catalog"));
+        return absl::FailedPreconditionError(
+            absl::StrCat(field, ".catalog_class: this server has no mesh catalog"));
       }
       auto geometry = options.catalog(pc.catalog_class());
       if (!geometry.ok()) {
-        return absl::FailedPreconditionError(absl::StrCat(field, ".catalog_class: ", geometry.status().message()));
+        return absl::FailedPreconditionError(
+            absl::StrCat(field, ".catalog_class: ", geometry.status().message()));
       }
       col.geometry = *geometry;
       col.mesh_path = "catalog:" + pc.catalog_class();
@@ -356,28 +369,34 @@ absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptio
     switch (ps.source_case()) {
       case pb::PoseSource::kStaticPose: {
         col.pose.kind = ColliderPoseSource::Kind::kStatic;
-        FS_ASSIGN_OR_RETURN(col.pose.offset, TransformFromProto(ps.static_pose(), pf + ".static_pose"));
+        FS_ASSIGN_OR_RETURN(col.pose.offset,
+                            TransformFromProto(ps.static_pose(), pf + ".static_pose"));
         break;
       }
       case pb::PoseSource::kJoint: {
         col.pose.kind = ColliderPoseSource::Kind::kJoint;
         col.pose.motion = find_motion(ps.joint().motion());
-        if (col.pose.motion < 0) return Invalid(pf + ".joint.motion", "no motion with id '" + ps.joint().motion() + "'");
+        if (col.pose.motion < 0)
+          return Invalid(pf + ".joint.motion", "no motion with id '" + ps.joint().motion() + "'");
         col.pose.joint_name = ps.joint().joint();
         col.pose.joint = take.motions[col.pose.motion].motion->skeleton().Find(col.pose.joint_name);
-        if (col.pose.joint < 0) return Invalid(pf + ".joint.joint", "no joint '" + col.pose.joint_name + "'");
+        if (col.pose.joint < 0)
+          return Invalid(pf + ".joint.joint", "no joint '" + col.pose.joint_name + "'");
         if (ps.joint().has_offset()) {
-          FS_ASSIGN_OR_RETURN(col.pose.offset, TransformFromProto(ps.joint().offset(), pf + ".joint.offset"));
+          FS_ASSIGN_OR_RETURN(col.pose.offset,
+                              TransformFromProto(ps.joint().offset(), pf + ".joint.offset"));
         }
         break;
       }
       case pb::PoseSource::kTrack: {
         col.pose.kind = ColliderPoseSource::Kind::kTrack;
-        FS_ASSIGN_OR_RETURN(Motion track, MotionFromProto(ps.track().motion(), pf + ".track.motion", limits));
+        FS_ASSIGN_OR_RETURN(Motion track,
+                            MotionFromProto(ps.track().motion(), pf + ".track.motion", limits));
         col.pose.track = std::make_shared<const Motion>(std::move(track));
         col.pose.track_path = pf + ".track";
         if (ps.track().has_offset()) {
-          FS_ASSIGN_OR_RETURN(col.pose.offset, TransformFromProto(ps.track().offset(), pf + ".track.offset"));
+          FS_ASSIGN_OR_RETURN(col.pose.offset,
+                              TransformFromProto(ps.track().offset(), pf + ".track.offset"));
         }
         break;
       }
@@ -409,28 +428,34 @@ absl::StatusOr<WristTrajectory> TrajectoryFromProto(const pb::WristTrajectory& t
   const int n = t.positions_size() / 3;
   if (n == 0) return Invalid(field, "a trajectory needs at least one frame");
   if (n > max_frames) {
-    return absl::ResourceExhaustedError(absl::StrCat(field, ": ", n, " frames, above the limit of ", max_frames));
+    return absl::ResourceExhaustedError(
+        absl::StrCat(field, ": ", n, " frames, above the limit of ", max_frames));
   }
   if (t.rotations_size() != 4 * n) {
-    return Invalid(field + ".rotations", absl::StrCat("needs 4 values per frame (", 4 * n, "), got ", t.rotations_size()));
+    return Invalid(field + ".rotations", absl::StrCat("needs 4 values per frame (", 4 * n,
+                                                      "), got ", t.rotations_size()));
   }
   WristTrajectory out;
   out.positions.resize(n);
   out.rotations.resize(n);
   for (int i = 0; i < n; ++i) {
     out.positions[i] = Vec3(t.positions(3 * i), t.positions(3 * i + 1), t.positions(3 * i + 2));
-    if (!out.positions[i].allFinite()) return Invalid(field + ".positions", absl::StrCat("frame ", i, " is not finite"));
-    const Quat q(t.rotations(4 * i), t.rotations(4 * i + 1), t.rotations(4 * i + 2), t.rotations(4 * i + 3));
+    if (!out.positions[i].allFinite())
+      return Invalid(field + ".positions", absl::StrCat("frame ", i, " is not finite"));
+    const Quat q(t.rotations(4 * i), t.rotations(4 * i + 1), t.rotations(4 * i + 2),
+                 t.rotations(4 * i + 3));
     const double norm = q.norm();
-    if (!std::isfinite(norm)) return Invalid(field + ".rotations", absl::StrCat("frame ", i, " is not finite"));
-    if (norm < 1e-6) return Invalid(field + ".rotations", absl::StrCat("frame ", i, " is a zero-norm quaternion"));
+    if (!std::isfinite(norm))
+      return Invalid(field + ".rotations", absl::StrCat("frame ", i, " is not finite"));
+    if (norm < 1e-6)
+      return Invalid(field + ".rotations", absl::StrCat("frame ", i, " is a zero-norm quaternion"));
     out.rotations[i] = q.normalized();
   }
   return out;
 }
 
-void SynthesisOptionsToProto(const synth::SynthesisOptions& options, const synth::SynthesisOptions* base,
-                             pb::SynthesisOptions* out) {
+void SynthesisOptionsToProto(const synth::SynthesisOptions& options,
+                             const synth::SynthesisOptions* base, pb::SynthesisOptions* out) {
   const google::protobuf::Descriptor* d = out->GetDescriptor();
   const google::protobuf::Reflection* r = out->GetReflection();
   for (const synth::OptionSpec& s : synth::OptionTable()) {
@@ -439,25 +464,42 @@ void SynthesisOptionsToProto(const synth::SynthesisOptions& options, const synth
     if (base != nullptr && s.Json(options) == s.Json(*base)) continue;
     auto& o = const_cast<synth::SynthesisOptions&>(options);  // field() only takes the address
     switch (s.type) {
-      case synth::OptionType::kInt: r->SetInt32(out, f, *s.Int(o)); break;
-      case synth::OptionType::kDouble: r->SetDouble(out, f, *s.Double(o)); break;
-      case synth::OptionType::kBool: r->SetBool(out, f, *s.Bool(o)); break;
-      case synth::OptionType::kString: r->SetString(out, f, *s.String(o)); break;
+      case synth::OptionType::kInt:
+        r->SetInt32(out, f, *s.Int(o));
+        break;
+      case synth::OptionType::kDouble:
+        r->SetDouble(out, f, *s.Double(o));
+        break;
+      case synth::OptionType::kBool:
+        r->SetBool(out, f, *s.Bool(o));
+        break;
+      case synth::OptionType::kString:
+        r->SetString(out, f, *s.String(o));
+        break;
     }
   }
 }
 
-absl::Status SynthesisOptionsFromProto(const pb::SynthesisOptions& msg, synth::SynthesisOptions* options) {
+absl::Status SynthesisOptionsFromProto(const pb::SynthesisOptions& msg,
+                                       synth::SynthesisOptions* options) {
   const google::protobuf::Descriptor* d = msg.GetDescriptor();
   const google::protobuf::Reflection* r = msg.GetReflection();
   for (const synth::OptionSpec& s : synth::OptionTable()) {
     const google::protobuf::FieldDescriptor* f = d->FindFieldByName(s.name);
     if (f == nullptr || !r->HasField(msg, f)) continue;
     switch (s.type) {
-      case synth::OptionType::kInt: *s.Int(*options) = r->GetInt32(msg, f); break;
-      case synth::OptionType::kDouble: *s.Double(*options) = r->GetDouble(msg, f); break;
-      case synth::OptionType::kBool: *s.Bool(*options) = r->GetBool(msg, f); break;
-      case synth::OptionType::kString: *s.String(*options) = r->GetString(msg, f); break;
+      case synth::OptionType::kInt:
+        *s.Int(*options) = r->GetInt32(msg, f);
+        break;
+      case synth::OptionType::kDouble:
+        *s.Double(*options) = r->GetDouble(msg, f);
+        break;
+      case synth::OptionType::kBool:
+        *s.Bool(*options) = r->GetBool(msg, f);
+        break;
+      case synth::OptionType::kString:
+        *s.String(*options) = r->GetString(msg, f);
+        break;
     }
   }
   return WithContext(options->Validate(), "options");

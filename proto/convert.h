@@ -16,9 +16,9 @@
 #include <string>
 
 #include "core/take.h"
-#include "synth/options.h"
 #include "fingersynth/v1/fingersynth.pb.h"
 #include "index/features.h"
+#include "synth/options.h"
 
 namespace fingersynth::proto {
 
@@ -33,8 +33,8 @@ void TakeToProto(const Take& take, pb::Take* out);
 
 // --- message → core (the server) ---
 struct TakeLimits {
-  int max_frames = 200000;        // per motion (and track)
-  int max_joints = 1024;          // per skeleton
+  int max_frames = 200000;  // per motion (and track)
+  int max_joints = 1024;    // per skeleton
   int max_motions = 16;
   int max_colliders = 64;
   int max_mesh_vertices = 2000000;  // per inline mesh
@@ -75,9 +75,10 @@ absl::StatusOr<WristTrajectory> TrajectoryFromProto(const pb::WristTrajectory& t
 // field of its type and every field a row). ToProto sets the fields whose value differs from `base`
 // (all of them when base is null); FromProto sets, on top of *options, the fields the message has,
 // then validates the result (InvalidArgument naming "options.<field>").
-void SynthesisOptionsToProto(const synth::SynthesisOptions& options, const synth::SynthesisOptions* base,
-                             pb::SynthesisOptions* out);
-absl::Status SynthesisOptionsFromProto(const pb::SynthesisOptions& msg, synth::SynthesisOptions* options);
+void SynthesisOptionsToProto(const synth::SynthesisOptions& options,
+                             const synth::SynthesisOptions* base, pb::SynthesisOptions* out);
+absl::Status SynthesisOptionsFromProto(const pb::SynthesisOptions& msg,
+                                       synth::SynthesisOptions* options);
 
 // Side names of the protocol: "left" / "right" (core's SideName the other way).
 absl::StatusOr<Side> SideFromProto(const std::string& side, const std::string& field);

@@ -7,28 +7,32 @@
 namespace fingersynth::service {
 
 namespace {
-constexpr int kMaxRetainMib = 2047;         // mallopt takes an int number of bytes
-constexpr int kMaxMmapThresholdMib = 32;    // glibc's HEAP_MAX_SIZE / 2 on 64-bit machines
+constexpr int kMaxRetainMib = 2047;       // mallopt takes an int number of bytes
+constexpr int kMaxMmapThresholdMib = 32;  // glibc's HEAP_MAX_SIZE / 2 on 64-bit machines
 }  // namespace
 
 absl::Status AllocatorOptions::Validate() const {
   if (arenas < 0 || arenas > 1024) {
-    return absl::InvalidArgumentError(absl::StrCat("malloc arenas must be in [0, 1024], got ", arenas));
+    return absl::InvalidArgumentError(
+        absl::StrCat("malloc arenas must be in [0, 1024], got ", arenas));
   }
   if (retain_mib < 0 || retain_mib > kMaxRetainMib) {
-    return absl::InvalidArgumentError(absl::StrCat("retained memory must be in [0, ", kMaxRetainMib, "] MiB, got ", retain_mib));
+    return absl::InvalidArgumentError(
+        absl::StrCat("retained memory must be in [0, ", kMaxRetainMib, "] MiB, got ", retain_mib));
   }
   if (mmap_threshold_mib < 0 || mmap_threshold_mib > kMaxMmapThresholdMib) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("mmap threshold must be in [0, ", kMaxMmapThresholdMib, "] MiB, got ", mmap_threshold_mib));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "mmap threshold must be in [0, ", kMaxMmapThresholdMib, "] MiB, got ", mmap_threshold_mib));
   }
   return absl::OkStatus();
 }
 
 std::string AllocatorOptions::Describe() const {
-  auto value = [](int v, const char* unit) { return v == 0 ? std::string("glibc default") : absl::StrCat(v, unit); };
-  return absl::StrCat("malloc arenas ", value(arenas, ""), ", retain ", value(retain_mib, " MiB"), ", mmap above ",
-                      value(mmap_threshold_mib, " MiB"));
+  auto value = [](int v, const char* unit) {
+    return v == 0 ? std::string("glibc default") : absl::StrCat(v, unit);
+  };
+  return absl::StrCat("malloc arenas ", value(arenas, ""), ", retain ", value(retain_mib, " MiB"),
+                      ", mmap above ", value(mmap_threshold_mib, " MiB"));
 }
 
 absl::Status ConfigureAllocator(const AllocatorOptions& options) {
@@ -37,10 +41,13 @@ absl::Status ConfigureAllocator(const AllocatorOptions& options) {
     return absl::InternalError(absl::StrCat("mallopt(M_ARENA_MAX, ", options.arenas, ") refused"));
   }
   if (options.retain_mib > 0 && mallopt(M_TRIM_THRESHOLD, options.retain_mib << 20) != 1) {
-    return absl::InternalError(absl::StrCat("mallopt(M_TRIM_THRESHOLD, ", options.retain_mib, " MiB) refused"));
+    return absl::InternalError(
+        absl::StrCat("mallopt(M_TRIM_THRESHOLD, ", options.retain_mib, " MiB) refused"));
   }
-  if (options.mmap_threshold_mib > 0 && mallopt(M_MMAP_THRESHOLD, options.mmap_threshold_mib << 20) != 1) {
-    return absl::InternalError(absl::StrCat("mallopt(M_MMAP_THRESHOLD, ", options.mmap_threshold_mib, " MiB) refused"));
+  if (options.mmap_threshold_mib > 0 &&
+      mallopt(M_MMAP_THRESHOLD, options.mmap_threshold_mib << 20) != 1) {
+    return absl::InternalError(
+        absl::StrCat("mallopt(M_MMAP_THRESHOLD, ", options.mmap_threshold_mib, " MiB) refused"));
   }
   return absl::OkStatus();
 }

@@ -1,11 +1,12 @@
-// The server's memory allocator settings (glibc malloc), applied once at start-up before any thread.
+// The server's memory allocator settings (glibc malloc), applied at start-up before any thread.
 //
 // Why: a synthesis call allocates and frees tens of megabytes (the request and response messages,
-// the engine's per-frame buffers). With glibc's defaults, allocations above a (dynamic) threshold are
-// fresh mmap()s and freed memory above 128 KiB at the top of a heap goes back to the kernel, so every
-// call pays ~10 000 page faults for memory the previous call just returned, and each gRPC handler
-// thread starts its own empty arena. Measured on the RPC benchmark (docs/performance.md, "Service"):
-// the engine ran ~10 % slower inside the server than in process; with these defaults it runs alike.
+// the engine's per-frame buffers). With glibc's defaults, allocations above a (dynamic) threshold
+// are fresh mmap()s and freed memory above 128 KiB at the top of a heap goes back to the kernel, so
+// every call pays ~10 000 page faults for memory the previous call just returned, and each gRPC
+// handler thread starts its own empty arena. Measured on the RPC benchmark (docs/performance.md,
+// "Service"): the engine ran ~10 % slower inside the server than in process; with these defaults
+// it runs alike.
 #pragma once
 
 #include <string>

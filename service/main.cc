@@ -2,11 +2,11 @@
 //
 //   fingersynth-server --db db.h5 --listen 127.0.0.1:50051 [--threads N] [--max-frames N] ...
 //
-// Starts listening at once (grpc.health.v1 says NOT_SERVING and every call is UNAVAILABLE), loads and
-// verifies the database, then reports SERVING. It prints "listening on HOST:PORT" on stdout when the
-// port is bound (with port 0 the kernel picks one: tests read it from there or from --port-file).
-// SIGTERM / SIGINT: health NOT_SERVING, new calls UNAVAILABLE, in-flight calls drain for up to
-// --grace-s seconds, exit 0.
+// Starts listening at once (grpc.health.v1 says NOT_SERVING and every call is UNAVAILABLE), loads
+// and verifies the database, then reports SERVING. It prints "listening on HOST:PORT" on stdout
+// when the port is bound (with port 0 the kernel picks one: tests read it from there or from
+// --port-file). SIGTERM / SIGINT: health NOT_SERVING, new calls UNAVAILABLE, in-flight calls drain
+// for up to --grace-s seconds, exit 0.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -32,26 +32,38 @@ int main(int argc, char** argv) {
   double grace_s = 10.0;
   fs::service::ServiceOptions o;
   app.add_option("--db", db_path, "Database file (fingersynth-ingest build)")->required();
-  app.add_option("--listen", listen, "Address to listen on (port 0: any free port)")->capture_default_str();
+  app.add_option("--listen", listen, "Address to listen on (port 0: any free port)")
+      ->capture_default_str();
   app.add_option("--port-file", port_file, "Write the bound port here once listening");
-  app.add_option("--threads", threads, "Polling threads of the server (0 = number of cores)")->capture_default_str();
-  app.add_option("--max-frames", o.max_frames, "Frames per motion of a request")->capture_default_str();
-  app.add_option("--max-channels", o.max_channels, "Channel values per frame of a request")->capture_default_str();
-  app.add_option("--max-work", o.max_work, "Per-request budget: frames × hands × colliders")->capture_default_str();
-  app.add_option("--max-in-flight", o.max_in_flight, "Concurrent synthesis calls")->capture_default_str();
-  app.add_option("--max-mesh-vertices", o.max_mesh_vertices, "Vertices per inline mesh")->capture_default_str();
-  app.add_option("--max-mesh-faces", o.max_mesh_faces, "Triangles per inline mesh")->capture_default_str();
+  app.add_option("--threads", threads, "Polling threads of the server (0 = number of cores)")
+      ->capture_default_str();
+  app.add_option("--max-frames", o.max_frames, "Frames per motion of a request")
+      ->capture_default_str();
+  app.add_option("--max-channels", o.max_channels, "Channel values per frame of a request")
+      ->capture_default_str();
+  app.add_option("--max-work", o.max_work, "Per-request budget: frames × hands × colliders")
+      ->capture_default_str();
+  app.add_option("--max-in-flight", o.max_in_flight, "Concurrent synthesis calls")
+      ->capture_default_str();
+  app.add_option("--max-mesh-vertices", o.max_mesh_vertices, "Vertices per inline mesh")
+      ->capture_default_str();
+  app.add_option("--max-mesh-faces", o.max_mesh_faces, "Triangles per inline mesh")
+      ->capture_default_str();
   app.add_option("--grid-cell-mm", o.grid_cell_m, "Distance-grid cell of request meshes (mm)")
       ->capture_default_str()
       ->transform([](std::string s) { return std::to_string(std::stod(s) * 1e-3); });
-  app.add_option("--catalog-root", o.catalog_root,
-                 "Folder the database's class meshes are named relative to (enables catalog_class)");
-  app.add_option("--grace-s", grace_s, "Drain time for in-flight calls on SIGTERM")->capture_default_str();
+  app.add_option(
+      "--catalog-root", o.catalog_root,
+      "Folder the database's class meshes are named relative to (enables catalog_class)");
+  app.add_option("--grace-s", grace_s, "Drain time for in-flight calls on SIGTERM")
+      ->capture_default_str();
   fs::service::AllocatorOptions memory;
-  app.add_option("--malloc-arenas", memory.arenas, "malloc arenas for all threads (0 = glibc default)")
+  app.add_option("--malloc-arenas", memory.arenas,
+                 "malloc arenas for all threads (0 = glibc default)")
       ->capture_default_str();
   app.add_option("--retain-mib", memory.retain_mib,
-                 "Freed memory kept for the next call instead of returned to the kernel (MiB; 0 = glibc default)")
+                 "Freed memory kept for the next call instead of returned to the kernel (MiB; 0 = "
+                 "glibc default)")
       ->capture_default_str();
   app.add_option("--mmap-threshold-mib", memory.mmap_threshold_mib,
                  "Allocations above this are fresh mmaps (MiB, at most 32; 0 = glibc default)")
@@ -80,10 +92,11 @@ int main(int argc, char** argv) {
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(o.ReceiveLimitBytes());
   builder.SetMaxSendMessageSize(INT_MAX);
-  // Takes are megabytes: let HTTP/2 flow control open the window wide at once instead of growing it.
+  // Takes are megabytes: let HTTP/2 flow control open the window wide at once, not grow it.
   builder.AddChannelArgument("grpc.http2.lookahead_bytes", 16 << 20);
   builder.AddChannelArgument("grpc.http2.max_frame_size", 4 << 20);
-  const int n = threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int n =
+      threads > 0 ? threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   builder.SetSyncServerOption(grpc::ServerBuilder::SyncServerOption::MAX_POLLERS, n);
   // gRPC's sync server refuses calls ("Server Threadpool Exhausted") beyond its thread budget: make
   // room for every admitted synthesis call plus the pollers and the cheap calls (health, info,
@@ -131,9 +144,10 @@ int main(int argc, char** argv) {
   }
   if (!stop.load()) {
     health->SetServingStatus(true);
-    std::fprintf(stderr, "fingersynth-server: %s loaded in %.2f s; SERVING on %s:%d (%s)\n", db_path.c_str(),
-                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), host.c_str(),
-                 port, memory.Describe().c_str());
+    std::fprintf(stderr, "fingersynth-server: %s loaded in %.2f s; SERVING on %s:%d (%s)\n",
+                 db_path.c_str(),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                 host.c_str(), port, memory.Describe().c_str());
   }
   server->Wait();
   waiter.join();

@@ -62,12 +62,15 @@ absl::Status ServiceOptions::Validate() const {
   if (max_work < 1) return absl::InvalidArgumentError("max_work must be ≥ 1");
   if (max_in_flight < 1) return absl::InvalidArgumentError("max_in_flight must be ≥ 1");
   if (max_queries < 1 || max_query_k < 1 || max_query_k > Database::kMaxK) {
-    return absl::InvalidArgumentError(absl::StrCat("max_queries ≥ 1, max_query_k in [1, ", Database::kMaxK, "]"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_queries ≥ 1, max_query_k in [1, ", Database::kMaxK, "]"));
   }
-  if (max_mesh_vertices < 3 || max_mesh_faces < 1) return absl::InvalidArgumentError("mesh limits too small");
+  if (max_mesh_vertices < 3 || max_mesh_faces < 1)
+    return absl::InvalidArgumentError("mesh limits too small");
   if (!(grid_cell_m > 0)) return absl::InvalidArgumentError("grid_cell_m must be > 0");
   if (mesh_cache_entries < 0) return absl::InvalidArgumentError("mesh_cache_entries must be ≥ 0");
-  if (stream_chunk_bytes < 1024) return absl::InvalidArgumentError("stream_chunk_bytes must be ≥ 1024");
+  if (stream_chunk_bytes < 1024)
+    return absl::InvalidArgumentError("stream_chunk_bytes must be ≥ 1024");
   return absl::OkStatus();
 }
 
@@ -77,9 +80,11 @@ int ServiceOptions::ReceiveLimitBytes() const {
   return bytes >= INT_MAX ? INT_MAX : static_cast<int>(bytes);
 }
 
-absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(TriangleMesh mesh, const GeometryOptions& geometry) {
+absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(
+    TriangleMesh mesh, const GeometryOptions& geometry) {
   // The same mesh at another grid cell is another entry.
-  const std::string key = absl::StrCat(MeshKey(mesh), geometry.distance_grid ? geometry.grid.cell_m : 0.0);
+  const std::string key =
+      absl::StrCat(MeshKey(mesh), geometry.distance_grid ? geometry.grid.cell_m : 0.0);
   {
     std::lock_guard<std::mutex> lock(mu_);
     auto it = meshes_.find(key);
@@ -91,7 +96,8 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(Triang
   // Built outside the lock (a distance grid takes a while); two requests with the same new mesh
   // may both build it, and the second insert is dropped.
   const std::string source = mesh.source;
-  FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> g, MeshGeometry::Build(std::move(mesh), geometry));
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> g,
+                      MeshGeometry::Build(std::move(mesh), geometry));
   if (capacity_ == 0) return g;
   std::lock_guard<std::mutex> lock(mu_);
   if (meshes_.count(key) == 0) {
@@ -110,7 +116,8 @@ size_t MeshContentCache::size() const {
   return meshes_.size();
 }
 
-FingerSynthesisService::FingerSynthesisService(ServiceOptions options) : options_(std::move(options)) {
+FingerSynthesisService::FingerSynthesisService(ServiceOptions options)
+    : options_(std::move(options)) {
   geometry_.distance_grid = true;
   geometry_.grid.cell_m = options_.grid_cell_m;
   meshes_ = std::make_unique<MeshContentCache>(options_.mesh_cache_entries);
@@ -126,12 +133,15 @@ absl::Status FingerSynthesisService::Load(const std::string& db_path) {
 }
 
 grpc::Status FingerSynthesisService::Available() const {
-  if (draining_.load()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server is shutting down");
-  if (!ready_.load()) return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the database is still loading");
+  if (draining_.load())
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the server is shutting down");
+  if (!ready_.load())
+    return grpc::Status(grpc::StatusCode::UNAVAILABLE, "the database is still loading");
   return grpc::Status::OK;
 }
 
-grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext*, const pb::GetDatabaseInfoRequest*,
+grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext*,
+                                                     const pb::GetDatabaseInfoRequest*,
                                                      pb::DatabaseInfo* out) {
   const Clock::time_point t0 = Clock::now();
   grpc::Status s = Info(out);
@@ -153,9 +163,9 @@ grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
   return grpc::Status::OK;
 }
 
-grpc::Status FingerSynthesisService::QueryNearestSegments(grpc::ServerContext*,
-                                                          const pb::QueryNearestSegmentsRequest* req,
-                                                          pb::QueryNearestSegmentsResponse* out) {
+grpc::Status FingerSynthesisService::QueryNearestSegments(
+    grpc::ServerContext*, const pb::QueryNearestSegmentsRequest* req,
+    pb::QueryNearestSegmentsResponse* out) {
   const Clock::time_point t0 = Clock::now();
   grpc::Status s = Query(*req, out);
   Log("QueryNearestSegments", {}, s, t0);
@@ -191,14 +201,16 @@ grpc::Status FingerSynthesisService::Query(const pb::QueryNearestSegmentsRequest
   return ToGrpc(proto::SearchResultToProto(result, n, query->k, db_->contents(), out));
 }
 
-grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb::SynthesizeRequest& req,
+grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
+                                         const pb::SynthesizeRequest& req,
                                          const std::function<void(const char*, double)>& progress,
                                          pb::SynthesizeResponse* out, CallStats* stats) {
   if (grpc::Status s = Available(); !s.ok()) return s;
   InFlight slot(&in_flight_, options_.max_in_flight);
   if (!slot.admitted()) {
-    return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
-                        absl::StrCat("more than ", options_.max_in_flight, " synthesis calls in flight"));
+    return grpc::Status(
+        grpc::StatusCode::RESOURCE_EXHAUSTED,
+        absl::StrCat("more than ", options_.max_in_flight, " synthesis calls in flight"));
   }
   // Cheap limits first (before any mesh is built).
   const proto::TakeSize size = proto::TakeSizeOfProto(req.take());
@@ -214,8 +226,9 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
                      options_.max_channels)));
   }
   if (const int64_t work = size.work(); work > options_.max_work) {
-    return ToGrpc(absl::ResourceExhaustedError(absl::StrCat(
-        "take: work frames × hands × colliders = ", work, ", above the server's budget of ", options_.max_work)));
+    return ToGrpc(absl::ResourceExhaustedError(
+        absl::StrCat("take: work frames × hands × colliders = ", work,
+                     ", above the server's budget of ", options_.max_work)));
   }
   // The request's options (synth/option_table.h, every one of them), then the take with its
   // meshes built at the request's grid cell.
@@ -233,11 +246,13 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
     return meshes_->Get(std::move(mesh), request_geometry);
   };
   if (!options_.catalog_root.empty()) {
-    conv.catalog = [this, request_geometry](const std::string& cls) -> absl::StatusOr<std::shared_ptr<const MeshGeometry>> {
+    conv.catalog =
+        [this, request_geometry](
+            const std::string& cls) -> absl::StatusOr<std::shared_ptr<const MeshGeometry>> {
       for (const DbClass& k : db_->contents().classes) {
         if (k.name != cls) continue;
-        return catalog_->Get((std::filesystem::path(options_.catalog_root) / k.mesh).string(), MeshLoadOptions{},
-                             request_geometry);
+        return catalog_->Get((std::filesystem::path(options_.catalog_root) / k.mesh).string(),
+                             MeshLoadOptions{}, request_geometry);
       }
       return absl::NotFoundError("no class '" + cls + "' in the database's catalog");
     };
@@ -249,13 +264,16 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context, const pb:
   std::shared_ptr<const synth::Synthesizer> custom;
   if (OptionsJson(options) != OptionsJson(synth::SynthesisOptions{})) {
     auto e = synth::Synthesizer::Create(db_, options);
-    if (!e.ok()) return ToGrpc(absl::InvalidArgumentError(absl::StrCat("options: ", e.status().message())));
+    if (!e.ok())
+      return ToGrpc(absl::InvalidArgumentError(absl::StrCat("options: ", e.status().message())));
     custom = *e;
     engine = custom.get();
   }
-  auto cancelled = [context]() { return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now(); };
+  auto cancelled = [context]() {
+    return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now();
+  };
   const Clock::time_point t_engine = Clock::now();
-  // A workspace of the pool (one per concurrent call, reused across calls: a call allocates little).
+  // A workspace of the pool (one per concurrent call, reused across calls: calls allocate little).
   const synth::WorkspacePool::Handle workspace = workspaces_.Acquire();
   auto result = engine->Run(*take, synth::RunControl{progress, cancelled}, workspace.get());
   stats->engine_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_engine).count();
@@ -279,16 +297,19 @@ void FingerSynthesisService::Log(const char* method, const CallStats& st, const 
   const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   std::string stages;
   if (st.frames > 0) {
-    stages = absl::StrCat(" convert_ms=", static_cast<int>(st.convert_ms), " engine_ms=", static_cast<int>(st.engine_ms),
+    stages = absl::StrCat(" convert_ms=", static_cast<int>(st.convert_ms),
+                          " engine_ms=", static_cast<int>(st.engine_ms),
                           " response_ms=", static_cast<int>(st.response_ms));
   }
   std::lock_guard<std::mutex> lock(log_mu_);
-  std::fprintf(stderr, "fingersynth-server: method=%s frames=%d status=%s ms=%.1f%s%s%s\n", method, st.frames,
-               absl::StatusCodeToString(static_cast<absl::StatusCode>(s.error_code())).c_str(), ms, stages.c_str(), s.ok() ? "" : " error=",
-               s.ok() ? "" : s.error_message().c_str());
+  std::fprintf(stderr, "fingersynth-server: method=%s frames=%d status=%s ms=%.1f%s%s%s\n", method,
+               st.frames,
+               absl::StatusCodeToString(static_cast<absl::StatusCode>(s.error_code())).c_str(), ms,
+               stages.c_str(), s.ok() ? "" : " error=", s.ok() ? "" : s.error_message().c_str());
 }
 
-grpc::Status FingerSynthesisService::Synthesize(grpc::ServerContext* context, const pb::SynthesizeRequest* req,
+grpc::Status FingerSynthesisService::Synthesize(grpc::ServerContext* context,
+                                                const pb::SynthesizeRequest* req,
                                                 pb::SynthesizeResponse* out) {
   const Clock::time_point t0 = Clock::now();
   CallStats stats;
@@ -297,8 +318,9 @@ grpc::Status FingerSynthesisService::Synthesize(grpc::ServerContext* context, co
   return s;
 }
 
-grpc::Status FingerSynthesisService::SynthesizeStream(grpc::ServerContext* context, const pb::SynthesizeRequest* req,
-                                                      grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer) {
+grpc::Status FingerSynthesisService::SynthesizeStream(
+    grpc::ServerContext* context, const pb::SynthesizeRequest* req,
+    grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer) {
   const Clock::time_point t0 = Clock::now();
   CallStats stats;
   grpc::Status s = Stream(context, *req, writer, &stats);
@@ -306,8 +328,10 @@ grpc::Status FingerSynthesisService::SynthesizeStream(grpc::ServerContext* conte
   return s;
 }
 
-grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context, const pb::SynthesizeRequest& request,
-                                            grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer, CallStats* stats) {
+grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context,
+                                            const pb::SynthesizeRequest& request,
+                                            grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer,
+                                            CallStats* stats) {
   const pb::SynthesizeRequest* req = &request;
   pb::SynthesizeResponse response;
   Clock::time_point last = Clock::now() - std::chrono::seconds(1);

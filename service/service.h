@@ -38,8 +38,8 @@ struct ServiceOptions {
   int max_query_k = 1024;
   int max_mesh_vertices = 1000000;  // per inline mesh
   int max_mesh_faces = 2000000;
-  double grid_cell_m = 0.002;       // distance-grid cell of the colliders (as `fingersynth synthesize`)
-  int mesh_cache_entries = 32;      // meshes kept between requests (by content)
+  double grid_cell_m = 0.002;   // distance-grid cell of the colliders (as `fingersynth synthesize`)
+  int mesh_cache_entries = 32;  // meshes kept between requests (by content)
   size_t stream_chunk_bytes = 1 << 20;  // SynthesizeStream result chunk size
   std::string catalog_root;  // folder the database's class meshes are named relative to ("" = none)
   absl::Status Validate() const;
@@ -53,14 +53,17 @@ struct ServiceOptions {
 class MeshContentCache {
  public:
   explicit MeshContentCache(int capacity) : capacity_(capacity) {}
-  absl::StatusOr<std::shared_ptr<const MeshGeometry>> Get(TriangleMesh mesh, const GeometryOptions& geometry);
+  absl::StatusOr<std::shared_ptr<const MeshGeometry>> Get(TriangleMesh mesh,
+                                                          const GeometryOptions& geometry);
   size_t size() const;
 
  private:
   mutable std::mutex mu_;
   int capacity_;
   std::list<std::string> order_;  // most recent first
-  std::map<std::string, std::pair<std::shared_ptr<const MeshGeometry>, std::list<std::string>::iterator>> meshes_;
+  std::map<std::string,
+           std::pair<std::shared_ptr<const MeshGeometry>, std::list<std::string>::iterator>>
+      meshes_;
 };
 
 class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::Service {
@@ -74,7 +77,8 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   void StartDraining() { draining_.store(true); }
   std::string instance;  // reported in DatabaseInfo.server_instance (host:port, pid)
 
-  grpc::Status GetDatabaseInfo(grpc::ServerContext* context, const v1::GetDatabaseInfoRequest* request,
+  grpc::Status GetDatabaseInfo(grpc::ServerContext* context,
+                               const v1::GetDatabaseInfoRequest* request,
                                v1::DatabaseInfo* response) override;
   grpc::Status QueryNearestSegments(grpc::ServerContext* context,
                                     const v1::QueryNearestSegmentsRequest* request,
@@ -98,7 +102,8 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   grpc::Status Stream(grpc::ServerContext* context, const v1::SynthesizeRequest& request,
                       grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer, CallStats* stats);
   // One line per request on stderr: method, frames, status, milliseconds.
-  void Log(const char* method, const CallStats& stats, const grpc::Status& s, Clock::time_point t0) const;
+  void Log(const char* method, const CallStats& stats, const grpc::Status& s,
+           Clock::time_point t0) const;
   mutable std::mutex log_mu_;
   // Validation, conversion and the run itself, shared by both synthesis calls.
   grpc::Status Run(grpc::ServerContext* context, const v1::SynthesizeRequest& request,

@@ -20,7 +20,8 @@ void WarpFrame(const Source& src, int n, int i, int num_joints, Quat* out) {
 }
 
 void WarpInto(const Source& src, int n, int num_joints, Quat* out) {
-  for (int i = 0; i < n; ++i) WarpFrame(src, n, i, num_joints, out + static_cast<size_t>(i) * num_joints);
+  for (int i = 0; i < n; ++i)
+    WarpFrame(src, n, i, num_joints, out + static_cast<size_t>(i) * num_joints);
 }
 
 JoinState EndState(const Source& src, int n, double dt, bool start) {

@@ -24,7 +24,8 @@ struct Source {
     if (variant_class >= 0) {
       FS_DCHECK(variant_class < static_cast<int>(hand->variants.size()));
       const size_t at = static_cast<size_t>(segment->variant_row + i) * j4;
-      FS_DCHECK(i >= 0 && i < length() && at + j4 <= hand->variants[variant_class].rotations.size());
+      FS_DCHECK(i >= 0 && i < length() &&
+                at + j4 <= hand->variants[variant_class].rotations.size());
       return &hand->variants[variant_class].rotations[at];
     }
     const size_t at = static_cast<size_t>(segment->row_begin + i) * j4;

@@ -23,9 +23,10 @@ using Ranked = std::vector<std::pair<double, int>>;  // (cost, segment id), sort
 // CorrectFinger on each finger of one frame's J rotations (thumb … pinky), given the hand's global
 // transforms; visit(result) per finger.
 template <class Visit>
-void ForEachFingerCorrection(const HandModel& model, const std::vector<Iso3>& globals, const Quat* q,
-                             std::span<const PlacedCollider> colliders, const CorrectionOptions& options,
-                             std::vector<Quat>* rot, Visit visit) {
+void ForEachFingerCorrection(const HandModel& model, const std::vector<Iso3>& globals,
+                             const Quat* q, std::span<const PlacedCollider> colliders,
+                             const CorrectionOptions& options, std::vector<Quat>* rot,
+                             Visit visit) {
   int j0 = 0;
   for (int f = 0; f < kNumFingers; ++f) {
     const int n = static_cast<int>(model.joints(f).size());
@@ -40,7 +41,8 @@ void ForEachFingerCorrection(const HandModel& model, const std::vector<Iso3>& gl
 int PickPartition(const HandContext& ctx, Segment* seg) {
   const Database& db = ctx.database;
   const Side side = ctx.side();
-  int partition = db.FindPartition(side, seg->interaction() ? SegmentKind::kInteraction : SegmentKind::kFree);
+  int partition =
+      db.FindPartition(side, seg->interaction() ? SegmentKind::kInteraction : SegmentKind::kFree);
   if (partition < 0) {
     seg->collider = -1;
     partition = db.FindPartition(side, SegmentKind::kFree);
@@ -78,12 +80,14 @@ void RankBySegmentCost(const HandContext& ctx, const WristTrajectory& traj, int 
     for (int i = 0; i < m; ++i) {
       const size_t r = static_cast<size_t>(s.row_begin + i);
       FS_DCHECK(3 * r + 2 < dh.wrist_position.size() && 4 * r + 3 < dh.wrist_rotation.size());
-      cand.positions[i] = Vec3(dh.wrist_position[3 * r], dh.wrist_position[3 * r + 1], dh.wrist_position[3 * r + 2]);
+      cand.positions[i] = Vec3(dh.wrist_position[3 * r], dh.wrist_position[3 * r + 1],
+                               dh.wrist_position[3 * r + 2]);
       cand.rotations[i] = ReadQuat(&dh.wrist_rotation[4 * r]);
     }
     std::span<const float> change;
     if (variant_class >= 0) {
-      FS_DCHECK(s.variant_row + m <= static_cast<int64_t>(dh.variants[variant_class].change.size()));
+      FS_DCHECK(s.variant_row + m <=
+                static_cast<int64_t>(dh.variants[variant_class].change.size()));
       change = std::span<const float>(&dh.variants[variant_class].change[s.variant_row], m);
     }
     ranked->emplace_back(SegmentCost(traj, cand, change, ctx.options.cost), static_cast<int>(id));
@@ -93,7 +97,8 @@ void RankBySegmentCost(const HandContext& ctx, const WristTrajectory& traj, int 
 
 // A class without variants: w_c × the correction the warped candidate needs against the actual
 // collider, measured every query_correction_stride frames; re-sorted.
-void AddQueryTimeCorrection(const HandContext& ctx, const Segment& seg, Workspace* ws, Ranked* ranked) {
+void AddQueryTimeCorrection(const HandContext& ctx, const Segment& seg, Workspace* ws,
+                            Ranked* ranked) {
   const SynthesisOptions& o = ctx.options;
   const int J = ctx.num_joints;
   const int n = seg.length();
@@ -155,8 +160,9 @@ void AddPenetrationProbes(const HandContext& ctx, const Segment& seg, int varian
       Quat* q = warped.data() + static_cast<size_t>(i) * J;
       WarpFrame(src, n, i, J, q);
       double d = 0;
-      ForEachFingerCorrection(ctx.model, frames[p].second, q, frames[p].first, measure, &ws->finger,
-                              [&](const FingerCorrection& fc) { d = std::max(d, fc.depth_before); });
+      ForEachFingerCorrection(
+          ctx.model, frames[p].second, q, frames[p].first, measure, &ws->finger,
+          [&](const FingerCorrection& fc) { d = std::max(d, fc.depth_before); });
       depth += d;
     }
     cost += o.penetration_weight * depth / probes;
@@ -178,10 +184,12 @@ absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment, Wor
         database.path(), ": no ", SideName(ctx.side()), "-hand segments to synthesize from"));
   }
   const bool interaction_partition = db.partitions[partition].kind == SegmentKind::kInteraction;
-  const WristTrajectory traj = SegmentWristTrajectory(
-      ctx.input, ctx.hand, interaction_partition ? seg.collider : -1, seg.begin, seg.end, db.features.up_axis);
+  const WristTrajectory traj =
+      SegmentWristTrajectory(ctx.input, ctx.hand, interaction_partition ? seg.collider : -1,
+                             seg.begin, seg.end, db.features.up_axis);
   const std::vector<float> raw = RawFeature(traj, db.features);
-  FS_RETURN_IF_ERROR(database.Search(partition, raw.data(), 1, database.raw_dim(), o.search_k, &ws->found));
+  FS_RETURN_IF_ERROR(
+      database.Search(partition, raw.data(), 1, database.raw_dim(), o.search_k, &ws->found));
   ctx.times->search += Seconds(t0);
   t0 = Clock::now();
   layer->input = seg;
@@ -190,7 +198,8 @@ absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment, Wor
   layer->variant_class = interaction_partition && use_variants && cls >= 0 ? cls : -1;
   Ranked& ranked = ws->ranked;
   RankBySegmentCost(ctx, traj, layer->variant_class, ws, &ranked);
-  if (ranked.empty()) return absl::InternalError(absl::StrCat(database.path(), ": kNN returned no candidates"));
+  if (ranked.empty())
+    return absl::InternalError(absl::StrCat(database.path(), ": kNN returned no candidates"));
   // The geometry check below looks at the probe_k cheapest; the layer keeps keep_k of them.
   const int probe_k = o.penetration_weight > 0 ? std::max(o.keep_k, o.probe_k) : o.keep_k;
   if (static_cast<int>(ranked.size()) > probe_k) ranked.resize(probe_k);

@@ -41,7 +41,8 @@ void WarpLayer(const HandContext& ctx, const CandidateLayer& layer, const Path& 
   std::vector<Quat>& extra = ws->warped;
   extra.resize(static_cast<size_t>(n) * J);
   for (int i : others) {
-    WarpInto(Source{&ctx.db_hand, &segments[layer.ids[i]], layer.variant_class}, n, J, extra.data());
+    WarpInto(Source{&ctx.db_hand, &segments[layer.ids[i]], layer.variant_class}, n, J,
+             extra.data());
     for (size_t k = 0; k < sum.size(); ++k) sum[k] += SameHemisphere(extra[k], out[k]).coeffs();
   }
   for (size_t k = 0; k < sum.size(); ++k) out[k].coeffs() = sum[k].normalized();
@@ -74,8 +75,8 @@ void BlendJoins(const HandContext& ctx, const CandidateLayers& layers, Track* tr
 
 }  // namespace
 
-CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& layers, const Path& path,
-                                 Workspace* ws) {
+CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& layers,
+                                 const Path& path, Workspace* ws) {
   CombinedMotion out;
   StartTrack(ctx, &out);
   for (size_t l = 0; l < layers.layers.size(); ++l) {

@@ -10,8 +10,8 @@
 
 namespace fingersynth::synth {
 
-CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& layers, const Path& path,
-                                 Workspace* ws);
+CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& layers,
+                                 const Path& path, Workspace* ws);
 // The mean pose on every frame.
 CombinedMotion HoldMeanPose(const HandContext& ctx);
 

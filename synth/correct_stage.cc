@@ -66,7 +66,7 @@ struct CorrectionPass {
 struct PassSettings {
   const CorrectionOptions* options;
   bool measure_only;
-  double accept_m;  // fallbacks start for fingers left deeper than this
+  double accept_m;                // fallbacks start for fingers left deeper than this
   const std::vector<char>* mask;  // frames examined (a subset of FrameGeometry::reachable)
 };
 
@@ -76,16 +76,20 @@ struct PassSettings {
 // Returns false (and leaves fc alone) when the mean pose is not clear.
 bool ShrinkTowardMean(const HandContext& ctx, int f, int j0, const Iso3& base,
                       std::span<const PlacedCollider> colliders, const CorrectionOptions& opt,
-                      const std::vector<Quat>& rot, Workspace* ws, FingerCorrection* fc, double* depth) {
+                      const std::vector<Quat>& rot, Workspace* ws, FingerCorrection* fc,
+                      double* depth) {
   const int n = static_cast<int>(rot.size());
   CorrectionOptions measure = opt;
   measure.tolerance_m = std::numeric_limits<double>::infinity();
   std::vector<Quat>& start = ws->finger_start;
   auto blend = [&](double u) {
     start.resize(n);
-    for (int j = 0; j < n; ++j) start[j] = rot[j].slerp(u, SameHemisphere(ctx.mean_pose[j0 + j], rot[j]));
+    for (int j = 0; j < n; ++j)
+      start[j] = rot[j].slerp(u, SameHemisphere(ctx.mean_pose[j0 + j], rot[j]));
   };
-  auto clear = [&]() { return CorrectFinger(ctx.model, f, base, start, colliders, measure).depth_before; };
+  auto clear = [&]() {
+    return CorrectFinger(ctx.model, f, base, start, colliders, measure).depth_before;
+  };
   blend(1.0);
   if (clear() > opt.tolerance_m) return false;
   double lo = 0, hi = 1;
@@ -104,8 +108,9 @@ bool ShrinkTowardMean(const HandContext& ctx, int f, int j0, const Iso3& base,
 // same finger in the previous output frame (continuity), the mean pose, the rest pose (flat), each
 // corrected; the first within accept_m wins, else the shallowest. Returns the fallbacks taken.
 int TryFallbacks(const HandContext& ctx, int t, int f, int j0, const Iso3& base,
-                 std::span<const PlacedCollider> colliders, const PassSettings& s, const Track& track,
-                 Workspace* ws, FingerCorrection* fc, double* depth, bool* replace) {
+                 std::span<const PlacedCollider> colliders, const PassSettings& s,
+                 const Track& track, Workspace* ws, FingerCorrection* fc, double* depth,
+                 bool* replace) {
   const int n = static_cast<int>(ctx.model.joints(f).size());
   std::vector<Quat>& start = ws->finger_start;
   int taken = 0;
@@ -133,8 +138,8 @@ int TryFallbacks(const HandContext& ctx, int t, int f, int j0, const Iso3& base,
 
 // Corrects (or, with measure_only, just measures) every masked frame of the track; per-frame
 // deepest penetration before/after into the given vectors (when non-null; unmasked frames get 0).
-CorrectionPass CorrectTrack(const HandContext& ctx, const PassSettings& s, Workspace* ws, Track* track,
-                            std::vector<double>* before, std::vector<double>* after) {
+CorrectionPass CorrectTrack(const HandContext& ctx, const PassSettings& s, Workspace* ws,
+                            Track* track, std::vector<double>* before, std::vector<double>* after) {
   CorrectionPass pass;
   CorrectionOptions opt = *s.options;
   if (s.measure_only) opt.tolerance_m = std::numeric_limits<double>::infinity();
@@ -167,7 +172,8 @@ CorrectionPass CorrectTrack(const HandContext& ctx, const PassSettings& s, Works
         ShrinkTowardMean(ctx, f, j0, base, colliders, opt, rot, ws, &fc, &depth);
       }
       if (!s.measure_only && depth > s.accept_m) {
-        pass.fallbacks += TryFallbacks(ctx, t, f, j0, base, colliders, settings, *track, ws, &fc, &depth, &replace);
+        pass.fallbacks += TryFallbacks(ctx, t, f, j0, base, colliders, settings, *track, ws, &fc,
+                                       &depth, &replace);
       }
       if (replace) {
         std::copy(fc.rotations.begin(), fc.rotations.end(), q + j0);
@@ -230,9 +236,11 @@ void SmoothTrack(const HandContext& ctx, Workspace* ws, Track* track) {
   std::vector<Quat>& one = ws->joint_track;
   one.resize(track->frames);
   for (int j = 0; j < track->joints; ++j) {
-    for (int t = 0; t < track->frames; ++t) one[t] = track->q[static_cast<size_t>(t) * track->joints + j];
+    for (int t = 0; t < track->frames; ++t)
+      one[t] = track->q[static_cast<size_t>(t) * track->joints + j];
     const std::vector<Quat> s = SmoothRotationTrack(one, ctx.dt, ctx.options.smoother);
-    for (int t = 0; t < track->frames; ++t) track->q[static_cast<size_t>(t) * track->joints + j] = s[t];
+    for (int t = 0; t < track->frames; ++t)
+      track->q[static_cast<size_t>(t) * track->joints + j] = s[t];
   }
   ctx.times->smooth += Seconds(t0);
 }
@@ -240,7 +248,8 @@ void SmoothTrack(const HandContext& ctx, Workspace* ws, Track* track) {
 // One smoother + correction round after the first correction; false once the output is within
 // max_penetration_m.
 bool CorrectionRound(const HandContext& ctx, const PassSettings& pass_settings, int spread,
-                     double tolerance, Workspace* ws, CorrectedMotion* out, std::vector<bool>* touched) {
+                     double tolerance, Workspace* ws, CorrectedMotion* out,
+                     std::vector<bool>* touched) {
   Track& track = out->track;
   const int F = track.frames;
   SmoothTrack(ctx, ws, &track);
@@ -260,7 +269,8 @@ bool CorrectionRound(const HandContext& ctx, const PassSettings& pass_settings, 
     near.assign(F, 0);
     const std::vector<char>& reachable = ws->frames.reachable;
     for (int t : pass.changed_frames) {
-      for (int k = std::max(0, t - spread); k <= std::min(F - 1, t + spread); ++k) near[k] = reachable[k];
+      for (int k = std::max(0, t - spread); k <= std::min(F - 1, t + spread); ++k)
+        near[k] = reachable[k];
     }
     std::vector<double>& after = ws->depth_verify;
     after = out->depth_after;
@@ -313,12 +323,15 @@ absl::StatusOr<CorrectedMotion> CorrectMotion(const HandContext& ctx, CombinedMo
     return out;
   }
   const PassSettings settings{&final_options, false, accept, &reachable};
-  const CorrectionPass pass = CorrectTrack(ctx, settings, ws, &out.track, &out.depth_before, &out.depth_after);
+  const CorrectionPass pass =
+      CorrectTrack(ctx, settings, ws, &out.track, &out.depth_before, &out.depth_after);
   out.fallbacks += pass.fallbacks;
-  for (int t = 0; t < F; ++t) touched[t] = touched[t] || out.depth_before[t] > final_options.tolerance_m;
+  for (int t = 0; t < F; ++t)
+    touched[t] = touched[t] || out.depth_before[t] > final_options.tolerance_m;
   ctx.times->correct += Seconds(t0);
   for (int r = 0; r < o.max_rounds && o.smooth; ++r) {
-    if (!CorrectionRound(ctx, settings, spread, final_options.tolerance_m, ws, &out, &touched)) break;
+    if (!CorrectionRound(ctx, settings, spread, final_options.tolerance_m, ws, &out, &touched))
+      break;
     ctx.Report("correct", 0.6 + 0.4 * (r + 1) / (o.max_rounds + 1));
     FS_RETURN_IF_ERROR(ctx.Stop("correct"));
   }

@@ -57,7 +57,8 @@ absl::StatusOr<TakeEvaluation> EvaluateTake(
     const Method& method = methods[i];
     if (progress) progress(method.name, static_cast<double>(i) / methods.size());
     SynthesisOptions options = method.options;
-    FS_ASSIGN_OR_RETURN(std::shared_ptr<const Synthesizer> engine, Synthesizer::Create(db, options));
+    FS_ASSIGN_OR_RETURN(std::shared_ptr<const Synthesizer> engine,
+                        Synthesizer::Create(db, options));
     absl::StatusOr<SynthesisResult> result = engine->Run(take);
     if (!result.ok()) return WithContext(result.status(), method.name);
     MethodResult mr;
@@ -73,8 +74,9 @@ absl::StatusOr<TakeEvaluation> EvaluateTake(
     mo.counting = *engine->options().correction;
     for (size_t h = 0; h < take.hands.size(); ++h) {
       const TakeHand& th = take.hands[h];
-      FS_ASSIGN_OR_RETURN(HandModel model, HandModel::Build(take.motion_of(th).skeleton(),
-                                                            th.resolved, *engine->options().hand_model));
+      FS_ASSIGN_OR_RETURN(HandModel model,
+                          HandModel::Build(take.motion_of(th).skeleton(), th.resolved,
+                                           *engine->options().hand_model));
       FS_ASSIGN_OR_RETURN(HandMetrics hm, CompareHand(take, static_cast<int>(h), model,
                                                       result->motions[th.motion], mo));
       mr.hands.push_back(std::move(hm));

@@ -6,7 +6,6 @@
 
 namespace fingersynth::synth {
 
-
 double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidate,
                    std::span<const float> change, const CostWeights& weights) {
   const int n = input.size(), m = candidate.size();
@@ -19,9 +18,9 @@ double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidat
     const double a = u - i0;
     const Vec3 p = (1 - a) * candidate.positions[i0] + a * candidate.positions[i1];
     const Quat q = candidate.rotations[i0].slerp(a, candidate.rotations[i1]);
-    double term = weights.position * (input.positions[t] - p).norm() +
-                  weights.rotation *
-                      (input.rotations[t].toRotationMatrix() - q.toRotationMatrix()).norm();
+    double term =
+        weights.position * (input.positions[t] - p).norm() +
+        weights.rotation * (input.rotations[t].toRotationMatrix() - q.toRotationMatrix()).norm();
     if (!change.empty()) {
       term += weights.correction * ((1 - a) * change[i0] + a * change[i1]);
     }
@@ -29,7 +28,6 @@ double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidat
   }
   return total / n;
 }
-
 
 double TransitionCost(const JoinState& a, const JoinState& b, bool consecutive,
                       const TransitionWeights& weights) {
@@ -53,17 +51,19 @@ absl::StatusOr<GraphPath> ShortestPath(const std::vector<std::vector<double>>& u
   const int layers = static_cast<int>(unary.size());
   for (int l = 0; l < layers; ++l) {
     if (unary[l].empty()) {
-      return absl::InvalidArgumentError(absl::StrCat("motion graph layer ", l, " has no candidates"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("motion graph layer ", l, " has no candidates"));
     }
   }
   for (int l = 0; l < layers; ++l) {
     for (double c : unary[l]) {
       if (!std::isfinite(c)) {
-        return absl::InvalidArgumentError(absl::StrCat("segment cost in layer ", l, " is not finite"));
+        return absl::InvalidArgumentError(
+            absl::StrCat("segment cost in layer ", l, " is not finite"));
       }
     }
   }
-  // best[l][j]: cheapest cost of a path ending in candidate j of layer l; from[l][j]: its predecessor.
+  // best[l][j]: cheapest cost of a path ending in candidate j of layer l; from[l][j]: its parent.
   std::vector<std::vector<double>> best(layers);
   std::vector<std::vector<int>> from(layers);
   // table[l][i * k + j]: transition(l, i, j), evaluated once for both passes.

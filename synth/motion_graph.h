@@ -18,11 +18,9 @@
 
 #include "core/status.h"
 #include "index/features.h"
-
 #include "synth/weights.h"
 
 namespace fingersynth::synth {
-
 
 // `change` (optional: empty = no correction term) holds the candidate's per-frame correction
 // magnitude, one value per frame of `candidate`. Both trajectories need ≥ 1 frame.

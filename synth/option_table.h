@@ -16,11 +16,11 @@
 // and are not rows: unset, they are the database's.
 #pragma once
 
+#include <nlohmann/json.hpp>
 #include <span>
 #include <string>
 
 #include "absl/status/status.h"
-#include <nlohmann/json.hpp>
 #include "synth/options.h"
 
 namespace fingersynth::synth {
@@ -34,10 +34,11 @@ struct OptionSpec {
   double min, max;   // range of the engine value (int and double); doubles must also be finite
   bool min_open;     // (min, …] instead of [min, …]
   bool max_open;     // […, max) instead of […, max]
-  const char* flag;  // command-line flag, e.g. "--max-penetration-mm" ("--no-smooth" for a negated bool)
-  double flag_scale; // engine value = flag value × flag_scale
+  const char*
+      flag;  // command-line flag, e.g. "--max-penetration-mm" ("--no-smooth" for a negated bool)
+  double flag_scale;  // engine value = flag value × flag_scale
   const char* help;
-  double test_value; // a valid non-default value (parity tests); for kString an index into choices
+  double test_value;  // a valid non-default value (parity tests); for kString an index into choices
   void* (*field)(SynthesisOptions&);
 
   int* Int(SynthesisOptions& o) const { return static_cast<int*>(field(o)); }

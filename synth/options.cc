@@ -19,7 +19,8 @@ absl::Status SynthesisOptions::Validate() const {
   FS_RETURN_IF_ERROR(WithContext(smoother.Validate(), "smoother"));
   if (keep_k > search_k) return absl::InvalidArgumentError("keep_k must be in [1, search_k]");
   if (probe_k > search_k) return absl::InvalidArgumentError("probe_k must be in [1, search_k]");
-  if (average_candidates > keep_k) return absl::InvalidArgumentError("average_candidates must be in [1, keep_k]");
+  if (average_candidates > keep_k)
+    return absl::InvalidArgumentError("average_candidates must be in [1, keep_k]");
   if (final_tolerance_m >= max_penetration_m) {
     return absl::InvalidArgumentError("final_tolerance_m must be in [0, max_penetration_m)");
   }

@@ -43,7 +43,8 @@ absl::StatusOr<Path> MotionGraphPath(const HandContext& ctx, const CandidateLaye
   path.cost = graph.cost;
   path.rank = ctx.options.average_by_path ? std::move(graph.through) : std::move(unary);
   path.transition_cost.assign(L, 0.0);
-  for (int l = 1; l < L; ++l) path.transition_cost[l] = transition(l, path.choice[l - 1], path.choice[l]);
+  for (int l = 1; l < L; ++l)
+    path.transition_cost[l] = transition(l, path.choice[l - 1], path.choice[l]);
   return path;
 }
 

@@ -31,13 +31,13 @@ struct Workspace;
 struct SynthesisTimes {  // seconds
   double prepare = 0;    // rig checks, input fingers replaced by the mean pose
   double segment = 0;
-  double search = 0;     // features + kNN
-  double cost = 0;       // exact re-ranking (and query-time correction)
-  double graph = 0;      // transition costs + shortest path
+  double search = 0;  // features + kNN
+  double cost = 0;    // exact re-ranking (and query-time correction)
+  double graph = 0;   // transition costs + shortest path
   double combine = 0;
   double correct = 0;
   double smooth = 0;
-  double write = 0;      // rotations into the output motions' channels
+  double write = 0;  // rotations into the output motions' channels
   double total = 0;
 };
 
@@ -91,9 +91,9 @@ struct CandidateLayer {
   Segment input;  // the input segment (a free one when the database has no interaction segments)
   std::string collider_class;  // "" for a free segment
   bool class_has_variants = false;
-  int variant_class = -1;  // the variant the candidates' rotations come from (-1: captured)
-  std::vector<int> ids;        // DatabaseContents::segments indices
-  std::vector<double> cost;    // their segment costs (ascending)
+  int variant_class = -1;    // the variant the candidates' rotations come from (-1: captured)
+  std::vector<int> ids;      // DatabaseContents::segments indices
+  std::vector<double> cost;  // their segment costs (ascending)
 };
 struct CandidateLayers {
   std::vector<CandidateLayer> layers;

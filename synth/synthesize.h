@@ -18,8 +18,8 @@
 #pragma once
 
 #include <functional>
-#include <nlohmann/json.hpp>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -34,21 +34,21 @@ namespace fingersynth::synth {
 
 // What was chosen for one input segment.
 struct SegmentChoice {
-  Segment input;                 // frames and collider of the input segment
-  std::string collider_class;    // "" for a free segment
+  Segment input;               // frames and collider of the input segment
+  std::string collider_class;  // "" for a free segment
   bool class_has_variants = false;
-  int candidates = 0;            // size of the layer
-  int db_segment = -1;           // chosen DatabaseContents::segments index
-  double segment_cost = 0;       // its exact segment cost
-  double transition_cost = 0;    // from the previous segment's choice (0 for the first)
-  double nearest_cost = 0;       // the cheapest segment cost of the layer
+  int candidates = 0;          // size of the layer
+  int db_segment = -1;         // chosen DatabaseContents::segments index
+  double segment_cost = 0;     // its exact segment cost
+  double transition_cost = 0;  // from the previous segment's choice (0 for the first)
+  double nearest_cost = 0;     // the cheapest segment cost of the layer
 };
 
 struct HandSynthesis {
   int take_hand = 0;  // index into Take::hands
   Side side = Side::kRight;
-  int num_joints = 0;  // J, the finger joints (chains thumb … pinky, base → last)
-  std::vector<int> joints;            // their joint indices in the hand's motion
+  int num_joints = 0;       // J, the finger joints (chains thumb … pinky, base → last)
+  std::vector<int> joints;  // their joint indices in the hand's motion
   std::vector<SegmentChoice> segments;
   double path_cost = 0;
   std::vector<Quat> rotations;  // F × J output local rotations
@@ -60,8 +60,7 @@ struct HandSynthesis {
   int fallbacks = 0;         // (frame, finger) corrections restarted from a fallback pose
 };
 
-
-// The stage times as JSON ({"prepare": s, …, "total": s}), as the report, eval and bench print them.
+// The stage times as JSON ({"prepare": s, …, "total": s}), as report, eval and bench print them.
 nlohmann::json SynthesisTimesJson(const SynthesisTimes& times);
 
 struct SynthesisResult {
@@ -70,8 +69,8 @@ struct SynthesisResult {
   std::vector<Motion> motions;
   std::vector<HandSynthesis> hands;
   SynthesisTimes times;
-  std::string method;          // the method that ran
-  nlohmann::json options;      // the effective options (synth/option_table.h's OptionsJson)
+  std::string method;      // the method that ran
+  nlohmann::json options;  // the effective options (synth/option_table.h's OptionsJson)
   // The JSON report: method and options, segments, chosen candidates (take, frames), costs,
   // penetration before/after, time per stage.
   std::string ReportJson(const Take& take, const Database& db) const;
@@ -95,9 +94,9 @@ class Synthesizer {
   // scratch memory reused across calls (one run at a time per workspace); null = a fresh one.
   absl::StatusOr<SynthesisResult> Run(const Take& take, const RunControl& control,
                                       Workspace* ws = nullptr) const;
-  absl::StatusOr<SynthesisResult> Run(
-      const Take& take, const std::function<void(const char*, double)>& progress = {},
-      const std::function<bool()>& cancelled = {}) const {
+  absl::StatusOr<SynthesisResult> Run(const Take& take,
+                                      const std::function<void(const char*, double)>& progress = {},
+                                      const std::function<bool()>& cancelled = {}) const {
     return Run(take, RunControl{progress, cancelled});
   }
 
@@ -115,7 +114,7 @@ class Synthesizer {
   absl::Status CheckRig(const Take& take, int hand) const;
 
   // What Run does before and around the stages, for callers that run stages alone (tests, tools):
-  // the checked, prepared take, and one hand's context (it refers to `input`, which must outlive it).
+  // the checked, prepared take, and one hand's context (it points into `input`).
   absl::StatusOr<PreparedInput> Prepare(const Take& take) const;
   HandContext Context(const PreparedInput& input, int hand, const StageChoices& stages,
                       const RunControl& control, SynthesisTimes* times) const;

@@ -9,8 +9,8 @@ namespace fingersynth::synth {
 // Segment cost, per frame after time normalisation (Bitan et al.):
 //   w_p‖P^I − P^D‖ + w_r‖R^I − R^D‖_F + w_c Σ_j‖R*_j − R_j‖.
 struct CostWeights {
-  double position = 1.0;     // w_p, per metre of wrist position difference; ≥ 0
-  double rotation = 0.15;    // w_r, per unit Frobenius norm of wrist rotation difference; ≥ 0
+  double position = 1.0;   // w_p, per metre of wrist position difference; ≥ 0
+  double rotation = 0.15;  // w_r, per unit Frobenius norm of wrist rotation difference; ≥ 0
   double correction = 0.05;  // w_c, per unit of Σ_j ‖R*_j − R_j‖ of the candidate's variant; ≥ 0
   absl::Status Validate() const;
 };

@@ -25,7 +25,7 @@ Client::Client(const std::string& target, ClientOptions options) : options_(opti
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(options_.max_receive_bytes);
   args.SetMaxSendMessageSize(options_.max_send_bytes);
-  // Takes are megabytes: let HTTP/2 flow control open the window wide at once instead of growing it.
+  // Takes are megabytes: let HTTP/2 flow control open the window wide at once, not grow it.
   args.SetInt("grpc.http2.lookahead_bytes", 16 << 20);
   args.SetInt("grpc.http2.max_frame_size", 4 << 20);
   // round_robin over every resolved address, skipping replicas whose health check fails.
@@ -33,7 +33,8 @@ Client::Client(const std::string& target, ClientOptions options) : options_(opti
     args.SetServiceConfigJSON(
         R"({"loadBalancingConfig": [{"round_robin": {}}], "healthCheckConfig": {"serviceName": ""}})");
   }
-  channel_ = grpc::CreateCustomChannel(ChannelTarget(target), grpc::InsecureChannelCredentials(), args);
+  channel_ =
+      grpc::CreateCustomChannel(ChannelTarget(target), grpc::InsecureChannelCredentials(), args);
   stub_ = pb::FingerSynthesis::NewStub(channel_);
 }
 
@@ -53,7 +54,8 @@ grpc::Status Client::Health(std::string* status_name) {
   grpc::health::v1::HealthCheckResponse response;
   grpc::Status s = stub->Check(&context, request, &response);
   if (!s.ok()) return s;
-  const std::string name = grpc::health::v1::HealthCheckResponse::ServingStatus_Name(response.status());
+  const std::string name =
+      grpc::health::v1::HealthCheckResponse::ServingStatus_Name(response.status());
   if (status_name) *status_name = name;
   if (response.status() != grpc::health::v1::HealthCheckResponse::SERVING) {
     return grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is " + name);
@@ -62,7 +64,8 @@ grpc::Status Client::Health(std::string* status_name) {
 }
 
 bool Client::WaitUntilServing(double timeout_s) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(timeout_s * 1e6));
+  const auto end = std::chrono::steady_clock::now() +
+                   std::chrono::microseconds(static_cast<int64_t>(timeout_s * 1e6));
   while (std::chrono::steady_clock::now() < end) {
     if (Health().ok()) return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -76,7 +79,8 @@ grpc::Status Client::Info(pb::DatabaseInfo* out) {
   return stub_->GetDatabaseInfo(&context, pb::GetDatabaseInfoRequest(), out);
 }
 
-grpc::Status Client::Query(const pb::QueryNearestSegmentsRequest& request, pb::QueryNearestSegmentsResponse* out) {
+grpc::Status Client::Query(const pb::QueryNearestSegmentsRequest& request,
+                           pb::QueryNearestSegmentsResponse* out) {
   grpc::ClientContext context;
   SetDeadline(&context, std::nullopt);
   return stub_->QueryNearestSegments(&context, request, out);
@@ -89,9 +93,10 @@ grpc::Status Client::Synthesize(const pb::SynthesizeRequest& request, pb::Synthe
   return stub_->Synthesize(&context, request, out);
 }
 
-grpc::Status Client::SynthesizeStream(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
-                                      const std::function<void(const std::string&, double)>& progress,
-                                      std::optional<double> deadline_s) {
+grpc::Status Client::SynthesizeStream(
+    const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
+    const std::function<void(const std::string&, double)>& progress,
+    std::optional<double> deadline_s) {
   grpc::ClientContext context;
   SetDeadline(&context, deadline_s);
   auto reader = stub_->SynthesizeStream(&context, request);
@@ -116,7 +121,8 @@ grpc::Status Client::SynthesizeStream(const pb::SynthesizeRequest& request, pb::
   return ToGrpc(result.Finish(out));
 }
 
-absl::StatusOr<std::vector<Motion>> OutputMotions(const Take& take, const pb::SynthesizeResponse& response) {
+absl::StatusOr<std::vector<Motion>> OutputMotions(const Take& take,
+                                                  const pb::SynthesizeResponse& response) {
   std::vector<Motion> motions;
   std::vector<std::string> bvh;
   FS_RETURN_IF_ERROR(proto::OutputMotionsFromProto(

@@ -56,9 +56,10 @@ class Client {
   // Streaming: progress(stage, fraction) per progress message; chunks reassembled into `out`
   // (proto::ResultAssembler). DATA_LOSS for chunks lost, reordered or unparsable, INVALID_ARGUMENT
   // for a malformed progress message (proto::ProgressFromProto); the call is then cancelled.
-  grpc::Status SynthesizeStream(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
-                                const std::function<void(const std::string&, double)>& progress = {},
-                                std::optional<double> deadline_s = std::nullopt);
+  grpc::Status SynthesizeStream(
+      const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
+      const std::function<void(const std::string&, double)>& progress = {},
+      std::optional<double> deadline_s = std::nullopt);
 
   const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
 
@@ -72,6 +73,7 @@ class Client {
 // The motions of `take` with the response's channels written (the synthesized output, as the
 // in-process engine returns it): proto::OutputMotionsFromProto for a response with channels.
 // InvalidArgument, naming the field, when the response does not fit the take.
-absl::StatusOr<std::vector<Motion>> OutputMotions(const Take& take, const pb::SynthesizeResponse& response);
+absl::StatusOr<std::vector<Motion>> OutputMotions(const Take& take,
+                                                  const pb::SynthesizeResponse& response);
 
 }  // namespace fingersynth::client

@@ -314,8 +314,8 @@ double InscribedError(const TriangleMesh& m, const Vec3& c0, const Vec3& c1, dou
 struct Pair {
   const ColliderGeometry* analytic;
   std::shared_ptr<const MeshGeometry> mesh;
-  double error;   // e
-  Vec3 extent;    // half-size of the test region
+  double error;  // e
+  Vec3 extent;   // half-size of the test region
 };
 
 void CompareWithMesh(const Pair& pair, unsigned seed) {
@@ -375,8 +375,7 @@ TEST(AnalyticVersusMeshTest, SphereAgainstUvSphereMeshes) {
   const double r = 0.04;
   const auto sphere = Sphere(r);
   // The test suite's own UV sphere (48 stacks, 96 slices) and the library's tessellation.
-  for (const TriangleMesh& tess :
-       {testing::MakeSphereMesh(r), TessellateCapsule(r, 0, 48, 96)}) {
+  for (const TriangleMesh& tess : {testing::MakeSphereMesh(r), TessellateCapsule(r, 0, 48, 96)}) {
     Pair pair{sphere.get(), Mesh(tess), InscribedError(tess, Vec3::Zero(), Vec3::Zero(), r),
               Vec3::Constant(r + 0.02)};
     // The header's analytic bound r (1 − cos(π / 2·48) cos(π / 96)) ≈ 43 µm holds.

@@ -136,7 +136,7 @@ std::string ReadText(const fs::path& p) {
   return ss.str();
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 1. Forward kinematics against a hand-computed chain.
 
 TEST(BvhReadTest, ForwardKinematicsMatchesHandComputedChain) {
@@ -272,7 +272,7 @@ TEST(BvhWriteTest, WritesInDepthFirstOrderWhateverTheJointOrder) {
   EXPECT_EQ(*sk.joint(2).end_site, Vec3(0, 0.5, 0));
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 2. Read → write → read of every real BVH.
 
 struct DataFile {
@@ -388,7 +388,7 @@ TEST(BvhRoundTripTest, ParseTimeOfTheLargestManipNetFile) {
             << " frames): " << best * 1e3 << " ms; FormatBvh: " << format_s * 1e3 << " ms\n";
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 3. ManipNet conventions.
 
 TEST(BvhManipNetTest, UnitScaleGivesMetres) {
@@ -430,7 +430,7 @@ TEST(BvhManipNetTest, UnitScaleGivesMetres) {
   EXPECT_LT((cup_pos - wrist).norm(), 0.5);
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 4. Bad input: file name and line in the message; never a crash.
 
 TEST(BvhErrorTest, MessagesNameFileAndLine) {
@@ -612,7 +612,7 @@ TEST(BvhErrorTest, RandomCorruptionNeverCrashes) {
   }
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 5. CRLF, tabs, scientific notation and wrapped frame lines.
 
 TEST(BvhReadTest, MessyFormattingParsesToTheSameValues) {
@@ -681,7 +681,7 @@ TEST(BvhReadTest, RealFileWithCrlfAndWrappedFramesParsesIdentically) {
   EXPECT_EQ(a->channels(), b->channels());
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 6. WriteBvh is atomic.
 
 TEST(BvhWriteTest, AtomicWrite) {
@@ -744,7 +744,7 @@ TEST(BvhWriteTest, AtomicWrite) {
   fs::remove_all(dir);
 }
 
-// ---------------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // 7. SetLocalRotation round trip on a real clip with values beyond 180°.
 
 // True if the joint's three rotation channels are at gimbal lock (middle angle ±90°) at this frame:

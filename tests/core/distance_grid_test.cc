@@ -61,8 +61,9 @@ TEST(DistanceGrid, CoarsensToStayWithinMaxPointsAndMarksBrokenCells) {
   o.margin_m = 0;
   o.max_points = 20000;
   // A function that jumps (like an open mesh's sign flip) across x = 0.
-  auto grid = DistanceGrid::Build([](const Vec3& p) { return p.x() < 0 ? -0.1 : 0.1; },
-                                  Eigen::AlignedBox3d(Vec3::Constant(-0.1), Vec3::Constant(0.1)), o);
+  auto grid =
+      DistanceGrid::Build([](const Vec3& p) { return p.x() < 0 ? -0.1 : 0.1; },
+                          Eigen::AlignedBox3d(Vec3::Constant(-0.1), Vec3::Constant(0.1)), o);
   EXPECT_LE(grid->num_points(), 20000);
   EXPECT_GT(grid->cell(), 0.001);
   double v = 0;

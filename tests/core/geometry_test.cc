@@ -40,7 +40,7 @@ std::atomic<long> g_allocations{0};
 namespace fingersynth {
 namespace {
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Test meshes with known geometry.
 
 // Icosphere of radius r centred at c: vertices on the sphere, faces counter-clockwise from outside.
@@ -148,7 +148,7 @@ double BruteForceDistance(const TriangleMesh& mesh, const Vec3& p) {
   return best;
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 
 TEST(GeometryTest, BuildRejectsInvalidMeshes) {
   TriangleMesh empty;
@@ -609,7 +609,7 @@ TEST(GeometryTest, QueriesDoNotAllocate) {
   EXPECT_TRUE(std::isfinite(sum));
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Real data.
 
 TEST(RealGeometryTest, AllMeshesBuild) {

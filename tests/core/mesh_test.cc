@@ -306,7 +306,7 @@ TEST(ObjTest, NeverCrashesOnTruncatedOrGarbageInput) {
   }
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Files: OBJ through LoadMesh, and OFF, STL and PLY through CGAL.
 
 class MeshFileTest : public ::testing::Test {
@@ -605,7 +605,7 @@ TEST_F(MeshFileTest, MutatedFilesNeverCrash) {
   EXPECT_NE(Msg(mesh.status()).find("non-finite"), std::string::npos) << mesh.status();
 }
 
-// ---------------------------------------------------------------------------------------------------
+// -------------------------------------------------------------------------------------------------
 // Real data (../shared/data).
 
 TEST(RealMeshTest, ManipNetMeshes) {

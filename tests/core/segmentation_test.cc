@@ -82,7 +82,8 @@ TEST(SegmentationTest, ProximityWithADistanceGridIsExactlyTheTreesProximity) {
   ASSERT_TRUE(exact.ok() && gridded.ok());
   ASSERT_NE(gridded->colliders[0].geometry->grid(), nullptr);
   for (int h = 0; h < 2; ++h) {
-    auto model = HandModel::Build(exact->motion_of(exact->hands[h]).skeleton(), exact->hands[h].resolved);
+    auto model =
+        HandModel::Build(exact->motion_of(exact->hands[h]).skeleton(), exact->hands[h].resolved);
     ASSERT_TRUE(model.ok());
     const ProximitySignal a = ComputeProximity(*exact, h, *model);
     const ProximitySignal b = ComputeProximity(*gridded, h, *model);

@@ -21,9 +21,9 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string TempDir() {
-  const fs::path p = fs::temp_directory_path() /
-                     ("fs_db_test_" + std::to_string(::getpid()) + "_" +
-                      ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  const fs::path p =
+      fs::temp_directory_path() / ("fs_db_test_" + std::to_string(::getpid()) + "_" +
+                                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
   fs::create_directories(p);
   return p.string();
 }

@@ -36,7 +36,8 @@ TEST(Features, SquaredDistanceIsTheRmsOfTheCostTerms) {
     double expected = 0;
     for (int i = 0; i < spec.samples; ++i) {
       const double dp = (a.positions[i] - b.positions[i]).norm();
-      const double dr = (a.rotations[i].toRotationMatrix() - b.rotations[i].toRotationMatrix()).norm();
+      const double dr =
+          (a.rotations[i].toRotationMatrix() - b.rotations[i].toRotationMatrix()).norm();
       expected += spec.position_weight * spec.position_weight * dp * dp +
                   spec.rotation_weight * spec.rotation_weight * dr * dr;
     }
@@ -104,9 +105,9 @@ Take MakeTake(const Iso3& world, std::shared_ptr<const MeshGeometry> sphere) {
   for (int t = 0; t < m.num_frames(); ++t) {
     Iso3 root = Iso3::Identity();
     root.translation() = Vec3(0.01 * t, 1.0 + 0.002 * t, -0.005 * t);
-    root.linear() = (Eigen::AngleAxisd(0.02 * t, Vec3::UnitY()) *
-                     Eigen::AngleAxisd(0.1, Vec3::UnitX()))
-                        .toRotationMatrix();
+    root.linear() =
+        (Eigen::AngleAxisd(0.02 * t, Vec3::UnitY()) * Eigen::AngleAxisd(0.1, Vec3::UnitX()))
+            .toRotationMatrix();
     root = world * root;
     m.mutable_channels()(t, 0) = root.translation().x();
     m.mutable_channels()(t, 1) = root.translation().y();
@@ -161,11 +162,13 @@ TEST(Features, ReferenceFramesMakeFeaturesInvariantToWorldPlacementAndHeading) {
   EXPECT_TRUE(ref.translation().isApprox(Vec3(0.31, 1.02, 0.1), 1e-9));
   // A moving world yaw between frames does not change the heading-relative trajectory of a free
   // segment, but does change the world trajectory (the check is not vacuous).
-  EXPECT_FALSE(a.motion_of(a.hands[0]).GlobalTransform(10, a.hands[0].resolved.wrist)
-                   .translation()
-                   .isApprox(b.motion_of(b.hands[0]).GlobalTransform(10, b.hands[0].resolved.wrist)
-                                 .translation(),
-                             1e-3));
+  EXPECT_FALSE(
+      a.motion_of(a.hands[0])
+          .GlobalTransform(10, a.hands[0].resolved.wrist)
+          .translation()
+          .isApprox(
+              b.motion_of(b.hands[0]).GlobalTransform(10, b.hands[0].resolved.wrist).translation(),
+              1e-3));
 }
 
 TEST(Features, ProjectionKeepsDistancesAndFindsTheSubspace) {
@@ -224,7 +227,8 @@ TEST(Features, SpecJsonRoundTripsAndRejectsBadValues) {
   EXPECT_EQ(back->ToJson(), s.ToJson());
   EXPECT_FALSE(FeatureSpec::FromJson(R"({"samples": 1})", "spec").ok());
   EXPECT_FALSE(FeatureSpec::FromJson(R"({"sample": 4})", "spec").ok());
-  EXPECT_FALSE(FeatureSpec::FromJson(R"({"position_weight": 0, "rotation_weight": 0})", "spec").ok());
+  EXPECT_FALSE(
+      FeatureSpec::FromJson(R"({"position_weight": 0, "rotation_weight": 0})", "spec").ok());
 }
 
 }  // namespace

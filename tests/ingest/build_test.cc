@@ -24,8 +24,8 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string TempDir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("fs_ingest_test_" + std::to_string(::getpid()) +
-                                                  "_" + name);
+  const fs::path p =
+      fs::temp_directory_path() / ("fs_ingest_test_" + std::to_string(::getpid()) + "_" + name);
   fs::remove_all(p);
   fs::create_directories(p);
   return p.string();
@@ -168,7 +168,8 @@ TEST(Build, VariantStrideCorrectsEveryNthFrameExactlyAndInterpolatesBetween) {
         if (on_stride) {
           ++same;
           for (int x = 0; x < j * 4; ++x) {
-            ASSERT_EQ(a.variants[k].rotations[row * j * 4 + x], b.variants[k].rotations[row * j * 4 + x]);
+            ASSERT_EQ(a.variants[k].rotations[row * j * 4 + x],
+                      b.variants[k].rotations[row * j * 4 + x]);
           }
           EXPECT_EQ(a.variants[k].depth_after[row], b.variants[k].depth_after[row]);
         } else {
@@ -209,7 +210,8 @@ TEST(Build, UnknownClassAndMismatchedSkeletonsAreErrors) {
       std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/cup1.take.json";
   // cup1's collider class "cup" is not in this catalog.
   auto m = ParseManifest(R"({"takes": [{"file": ")" + cup1 + R"("}],
-      "classes": {"mug": {"mesh": ")" + testing::DataPath("manipnet/meshes/mug1.obj") +
+      "classes": {"mug": {"mesh": ")" +
+                             testing::DataPath("manipnet/meshes/mug1.obj") +
                              R"(", "unit_scale": 0.1}}})",
                          dir + "/m.json");
   ASSERT_TRUE(m.ok()) << m.status();
@@ -221,17 +223,27 @@ TEST(Build, UnknownClassAndMismatchedSkeletonsAreErrors) {
   // A Mixamo demo take (3 thumb joints) and a ManipNet take (4) in one database.
   Manifest demo = DemoManifest();
   auto mixed = ParseManifest(R"({"takes": [{"file": ")" + demo.takes[0].file + R"("},
-                                           {"file": ")" + cup1 + R"("}],
-      "classes": {"cup": {"mesh": ")" + testing::DataPath("manipnet/meshes/cup1.obj") +
+                                           {"file": ")" +
+                                 cup1 + R"("}],
+      "classes": {"cup": {"mesh": ")" +
+                                 testing::DataPath("manipnet/meshes/cup1.obj") +
                                  R"(", "unit_scale": 0.1},
-                  "head": {"mesh": ")" + DemoSession() + R"(/meshes/head.obj"},
-                  "table": {"mesh": ")" + DemoSession() + R"(/meshes/table.obj"},
-                  "hand": {"mesh": ")" + DemoSession() + R"(/meshes/palm_right.obj"},
-                  "mug": {"mesh": ")" + DemoSession() + R"(/meshes/mug_m.obj"},
-                  "ball": {"mesh": ")" + DemoSession() + R"(/meshes/ball_m.obj"},
-                  "bottle": {"mesh": ")" + DemoSession() + R"(/meshes/bottle_m.obj"},
-                  "box": {"mesh": ")" + DemoSession() + R"(/meshes/box_m.obj"},
-                  "can": {"mesh": ")" + DemoSession() + R"(/meshes/can_m.obj"}}})",
+                  "head": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/head.obj"},
+                  "table": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/table.obj"},
+                  "hand": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/palm_right.obj"},
+                  "mug": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/mug_m.obj"},
+                  "ball": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/ball_m.obj"},
+                  "bottle": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/bottle_m.obj"},
+                  "box": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/box_m.obj"},
+                  "can": {"mesh": ")" +
+                                 DemoSession() + R"(/meshes/can_m.obj"}}})",
                              dir + "/m2.json");
   ASSERT_TRUE(mixed.ok()) << mixed.status();
   auto c2 = BuildContents(*mixed, o, nullptr);
@@ -246,7 +258,8 @@ TEST(Build, CapturedCupContactsFallInInteractionSegments) {
   const std::string cup1 =
       std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/cup1.take.json";
   auto m = ParseManifest(R"({"takes": [{"file": ")" + cup1 + R"("}],
-      "classes": {"cup": {"mesh": ")" + testing::DataPath("manipnet/meshes/cup1.obj") +
+      "classes": {"cup": {"mesh": ")" +
+                             testing::DataPath("manipnet/meshes/cup1.obj") +
                              R"(", "unit_scale": 0.1}}})",
                          dir + "/m.json");
   ASSERT_TRUE(m.ok()) << m.status();

@@ -72,20 +72,19 @@ TEST(Manifest, ErrorsNameTheMember) {
               "unknown member \"bogus\"");
   ExpectError(R"({"takes": [{"file": "a", "slpit": "x"}], )" + classes + "}",
               "takes[0]: unknown member \"slpit\"");
-  ExpectError(R"({"takes": [{"file": "a", "split": "test"}], )" + classes + "}",
-              "takes[0]: split");
+  ExpectError(R"({"takes": [{"file": "a", "split": "test"}], )" + classes + "}", "takes[0]: split");
   ExpectError(R"({"takes": [{}], )" + classes + "}", "exactly one of \"file\" and \"take\"");
   ExpectError(R"({"takes": [{"file": "a"}], "classes": {"cup/x": {"mesh": "c.obj"}}})",
               "classes.cup/x");
   ExpectError(R"({"takes": [{"file": "a"}], "classes": {"cup": {}}})", "classes.cup: mesh");
   ExpectError(R"({"takes": [{"file": "a"}], "classes": {"cup": {"mesh": "c", "unit_scale": 0}}})",
               "classes.cup: unit_scale");
-  ExpectError(R"({"takes": [{"file": "a"}], )" + classes +
-                  R"(, "build": {"features": {"samples": 1}}})",
-              "build: features: samples: 1 is outside [2, 256]");
-  ExpectError(R"({"takes": [{"file": "a"}], )" + classes +
-                  R"(, "build": {"index": {"backend": "hnsw"}}})",
-              "build: index: backend");
+  ExpectError(
+      R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"features": {"samples": 1}}})",
+      "build: features: samples: 1 is outside [2, 256]");
+  ExpectError(
+      R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"index": {"backend": "hnsw"}}})",
+      "build: index: backend");
   ExpectError(R"({"takes": [{"file": "a"}], )" + classes +
                   R"(, "build": {"segmentation": {"enter_m": 0.05, "exit_m": 0.01}}})",
               "build.segmentation");
@@ -94,9 +93,9 @@ TEST(Manifest, ErrorsNameTheMember) {
               "build: correction: unknown member \"tolerance_mm\"");
   ExpectError(R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"splits": ["x"]}})",
               "build.splits: unknown split \"x\"");
-  ExpectError(R"({"takes": [{"file": "a"}], )" + classes +
-                  R"(, "build": {"features": {"samples": "8"}}})",
-              "samples: must be an integer");
+  ExpectError(
+      R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"features": {"samples": "8"}}})",
+      "samples: must be an integer");
 }
 
 TEST(Manifest, MissingFileIsNamed) {

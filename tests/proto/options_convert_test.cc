@@ -18,10 +18,14 @@ using synth::OptionType;
 
 gp::FieldDescriptor::CppType CppTypeOf(OptionType t) {
   switch (t) {
-    case OptionType::kInt: return gp::FieldDescriptor::CPPTYPE_INT32;
-    case OptionType::kDouble: return gp::FieldDescriptor::CPPTYPE_DOUBLE;
-    case OptionType::kBool: return gp::FieldDescriptor::CPPTYPE_BOOL;
-    case OptionType::kString: return gp::FieldDescriptor::CPPTYPE_STRING;
+    case OptionType::kInt:
+      return gp::FieldDescriptor::CPPTYPE_INT32;
+    case OptionType::kDouble:
+      return gp::FieldDescriptor::CPPTYPE_DOUBLE;
+    case OptionType::kBool:
+      return gp::FieldDescriptor::CPPTYPE_BOOL;
+    case OptionType::kString:
+      return gp::FieldDescriptor::CPPTYPE_STRING;
   }
   return gp::FieldDescriptor::CPPTYPE_MESSAGE;
 }
@@ -39,7 +43,8 @@ TEST(OptionsMessage, HasOneOptionalFieldPerRowAndNoOther) {
     EXPECT_FALSE(f->is_repeated());
   }
   for (int i = 0; i < d->field_count(); ++i) {
-    EXPECT_TRUE(rows.count(d->field(i)->name())) << d->field(i)->name() << " has no row in the option table";
+    EXPECT_TRUE(rows.count(d->field(i)->name()))
+        << d->field(i)->name() << " has no row in the option table";
   }
 }
 

@@ -1,7 +1,7 @@
 // Bit-identical output across engine changes: every evaluation method on the demo evaluation split
-// and on the ManipNet leave-one-take-out is fingerprinted (synth/evaluate.h: the bytes of every output
-// channel, and the report without its timings) and compared with fingerprints recorded before the
-// change, in tests/data/golden/synth_outputs_<split>.json.
+// and on the ManipNet leave-one-take-out is fingerprinted (synth/evaluate.h: the bytes of every
+// output channel, and the report without its timings) and compared with fingerprints recorded
+// before the change, in tests/data/golden/synth_outputs_<split>.json.
 //
 // The databases are built with the exact kNN backend: Debian's FLANN 1.9.2 shuffles its kd-tree
 // builds with std::random_device, so two builds of the default index can return different
@@ -82,8 +82,11 @@ nlohmann::json Fingerprints(const std::string& manifest_path, bool leave_one_out
     for (const MethodResult& m : ev->methods) {
       out[takes[i].name][m.method] = {{"output", m.output_hash}, {"report", m.report_hash}};
       // FINGERSYNTH_GOLDEN_DUMP=DIR: the reports too, to see what differs.
-      if (const std::string dump = Env("FINGERSYNTH_GOLDEN_DUMP"); !dump.empty() && !m.report_json.empty()) {
-        EXPECT_TRUE(WriteFileAtomically(dump + "/" + takes[i].name + "." + m.method + ".json", m.report_json).ok());
+      if (const std::string dump = Env("FINGERSYNTH_GOLDEN_DUMP");
+          !dump.empty() && !m.report_json.empty()) {
+        EXPECT_TRUE(WriteFileAtomically(dump + "/" + takes[i].name + "." + m.method + ".json",
+                                        m.report_json)
+                        .ok());
       }
     }
   }

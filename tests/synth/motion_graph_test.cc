@@ -87,7 +87,8 @@ TEST(ShortestPath, MatchesBruteForceEnumeration) {
     for (int l = 0; l < layers; ++l) {
       ASSERT_EQ(path->through[l].size(), unary[l].size());
       for (size_t i = 0; i < unary[l].size(); ++i) {
-        EXPECT_NEAR(path->through[l][i], through[l][i], 1e-12) << "trial " << trial << " layer " << l;
+        EXPECT_NEAR(path->through[l][i], through[l][i], 1e-12)
+            << "trial " << trial << " layer " << l;
       }
       EXPECT_NEAR(path->through[l][path->choice[l]], path->cost, 1e-12);
     }
@@ -105,9 +106,9 @@ TEST(ShortestPath, BadInput) {
   auto zero = [](int, int, int) { return 0.0; };
   EXPECT_FALSE(ShortestPath({{1.0}, {}}, zero).ok());
   EXPECT_FALSE(ShortestPath({{1.0}, {std::nan("")}}, zero).ok());
-  EXPECT_FALSE(
-      ShortestPath({{1.0}, {1.0}}, [](int, int, int) { return std::numeric_limits<double>::infinity(); })
-          .ok());
+  EXPECT_FALSE(ShortestPath({{1.0}, {1.0}}, [](int, int, int) {
+                 return std::numeric_limits<double>::infinity();
+               }).ok());
   auto empty = ShortestPath({}, zero);
   ASSERT_TRUE(empty.ok());
   EXPECT_TRUE(empty->choice.empty());
@@ -167,7 +168,8 @@ TEST(TransitionCost, GraphOverRandomJoinStatesMatchesBruteForce) {
     const int layers = 2 + trial % 4, joints = 3;
     std::vector<std::vector<double>> unary(layers);
     std::vector<std::vector<JoinState>> starts(layers), ends(layers);
-    std::vector<std::vector<int>> next(layers);  // candidate i of layer l "continues" into next[l][i]
+    std::vector<std::vector<int>> next(
+        layers);  // candidate i of layer l "continues" into next[l][i]
     for (int l = 0; l < layers; ++l) {
       const int k = 1 + (trial + l) % 4;
       for (int i = 0; i < k; ++i) {

@@ -1,13 +1,14 @@
 // The option table (synth/option_table.h) against the SynthesisOptions struct it describes: every
 // row points at its own field, its test value is valid and not the default, its documented range is
 // what validation enforces, and JSON round-trips every row.
+#include "synth/option_table.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <set>
 
 #include "synth/method.h"
-#include "synth/option_table.h"
 
 namespace fingersynth::synth {
 namespace {
@@ -73,7 +74,8 @@ TEST(OptionTable, ValidationEnforcesEachDocumentedRange) {
     EXPECT_NE(std::string(below.message()).find(s.name), std::string::npos) << below;
     EXPECT_EQ(set(s.min).ok(), !s.min_open);
     if (std::isfinite(s.max)) {
-      EXPECT_FALSE(set(s.max + (s.type == OptionType::kInt ? 1 : 1e-9 * std::max(1.0, s.max))).ok());
+      EXPECT_FALSE(
+          set(s.max + (s.type == OptionType::kInt ? 1 : 1e-9 * std::max(1.0, s.max))).ok());
       EXPECT_EQ(set(s.max).ok(), !s.max_open);
     }
     if (s.type == OptionType::kDouble) {

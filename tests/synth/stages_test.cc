@@ -52,7 +52,8 @@ class Stages : public ::testing::Test {
     ASSERT_TRUE(prepared.ok()) << prepared.status();
     input_ = std::make_unique<PreparedInput>(*std::move(prepared));
     stages_ = stages;
-    ctx_ = std::make_unique<HandContext>(engine_->Context(*input_, hand_, stages_, control_, &times_));
+    ctx_ =
+        std::make_unique<HandContext>(engine_->Context(*input_, hand_, stages_, control_, &times_));
   }
   // The hand that grasps the ball (the one with contact segments).
   void PickGraspingHand() {
@@ -119,16 +120,20 @@ TEST_F(Stages, LayersHoldTheExactSegmentCostsInOrder) {
     const DbSegment& s = db.segments[layer.ids[0]];
     EXPECT_EQ(s.hand, ctx_->side() == Side::kLeft ? 0 : 1);
     const bool interaction = s.kind == SegmentKind::kInteraction;
-    const WristTrajectory in = SegmentWristTrajectory(input_->take, hand_, interaction ? layer.input.collider : -1,
-                                                      layer.input.begin, layer.input.end, db.features.up_axis);
+    const WristTrajectory in =
+        SegmentWristTrajectory(input_->take, hand_, interaction ? layer.input.collider : -1,
+                               layer.input.begin, layer.input.end, db.features.up_axis);
     WristTrajectory cand;
     for (int i = 0; i < s.length(); ++i) {
       const size_t r = static_cast<size_t>(s.row_begin + i);
-      cand.positions.emplace_back(dh.wrist_position[3 * r], dh.wrist_position[3 * r + 1], dh.wrist_position[3 * r + 2]);
+      cand.positions.emplace_back(dh.wrist_position[3 * r], dh.wrist_position[3 * r + 1],
+                                  dh.wrist_position[3 * r + 2]);
       cand.rotations.push_back(ReadQuat(&dh.wrist_rotation[4 * r]));
     }
     std::span<const float> change;
-    if (layer.variant_class >= 0) change = {&dh.variants[layer.variant_class].change[s.variant_row], static_cast<size_t>(s.length())};
+    if (layer.variant_class >= 0)
+      change = {&dh.variants[layer.variant_class].change[s.variant_row],
+                static_cast<size_t>(s.length())};
     EXPECT_DOUBLE_EQ(layer.cost[0], SegmentCost(in, cand, change, options.cost));
   }
   // Captured rotations: no variant anywhere.
@@ -157,16 +162,19 @@ TEST_F(Stages, TheGraphPathCostsItsUnaryPlusTransitionsAndBeatsTheCheapestChoice
     const Source b{&ctx_->db_hand, &segs[ls[l].ids[j]], ls[l].variant_class};
     return TransitionCost(EndState(a, ls[l - 1].input.length(), ctx_->dt, false),
                           EndState(b, ls[l].input.length(), ctx_->dt, true),
-                          segs[ls[l - 1].ids[i]].next == ls[l].ids[j], engine_->options().transition);
+                          segs[ls[l - 1].ids[i]].next == ls[l].ids[j],
+                          engine_->options().transition);
   };
   auto total = [&](const std::vector<int>& choice) {
     double c = ls[0].cost[choice[0]];
-    for (size_t l = 1; l < ls.size(); ++l) c += ls[l].cost[choice[l]] + transition(l, choice[l - 1], choice[l]);
+    for (size_t l = 1; l < ls.size(); ++l)
+      c += ls[l].cost[choice[l]] + transition(l, choice[l - 1], choice[l]);
     return c;
   };
   EXPECT_NEAR(graph->cost, total(graph->choice), 1e-9 * std::max(1.0, graph->cost));
   for (size_t l = 1; l < ls.size(); ++l) {
-    EXPECT_DOUBLE_EQ(graph->transition_cost[l], transition(l, graph->choice[l - 1], graph->choice[l]));
+    EXPECT_DOUBLE_EQ(graph->transition_cost[l],
+                     transition(l, graph->choice[l - 1], graph->choice[l]));
   }
   EXPECT_LE(graph->cost, total(std::vector<int>(ls.size(), 0)) + 1e-12);
   StageChoices cheapest;
@@ -194,12 +202,14 @@ TEST_F(Stages, ASingleCandidateCombinesToItsTimeWarpAndTheMeanPoseIsHeld) {
   ASSERT_EQ(combined.track.frames, take_.num_frames());
   for (size_t l = 0; l < layers->layers.size(); ++l) {
     const CandidateLayer& layer = layers->layers[l];
-    const Source src{&ctx_->db_hand, &db_->contents().segments[layer.ids[path->choice[l]]], layer.variant_class};
+    const Source src{&ctx_->db_hand, &db_->contents().segments[layer.ids[path->choice[l]]],
+                     layer.variant_class};
     std::vector<Quat> want(static_cast<size_t>(layer.input.length()) * J);
     WarpInto(src, layer.input.length(), J, want.data());
     for (int i = 0; i < layer.input.length(); ++i) {
       for (int j = 0; j < J; ++j) {
-        EXPECT_EQ(combined.track.Frame(layer.input.begin + i)[j].coeffs(), want[static_cast<size_t>(i) * J + j].coeffs());
+        EXPECT_EQ(combined.track.Frame(layer.input.begin + i)[j].coeffs(),
+                  want[static_cast<size_t>(i) * J + j].coeffs());
       }
     }
   }
@@ -207,7 +217,8 @@ TEST_F(Stages, ASingleCandidateCombinesToItsTimeWarpAndTheMeanPoseIsHeld) {
   const CombinedMotion mean = HoldMeanPose(*ctx_);
   EXPECT_TRUE(mean.held);
   for (int t = 0; t < mean.track.frames; t += 17) {
-    for (int j = 0; j < J; ++j) EXPECT_EQ(mean.track.Frame(t)[j].coeffs(), ctx_->mean_pose[j].coeffs());
+    for (int j = 0; j < J; ++j)
+      EXPECT_EQ(mean.track.Frame(t)[j].coeffs(), ctx_->mean_pose[j].coeffs());
   }
 }
 
@@ -224,7 +235,8 @@ TEST_F(Stages, CorrectionMeetsItsBoundMeasureOnlyMeasuresAndNoneLeavesTheMotion)
   double before = 0, after = 0;
   for (double d : corrected->depth_before) before = std::max(before, d);
   for (double d : corrected->depth_after) after = std::max(after, d);
-  EXPECT_GT(before, options.max_penetration_m) << "this take must give step 7 work (or the test proves nothing)";
+  EXPECT_GT(before, options.max_penetration_m)
+      << "this take must give step 7 work (or the test proves nothing)";
   if (corrected->rounds < options.max_rounds) {
     EXPECT_LE(after, options.max_penetration_m);
   }
@@ -245,7 +257,8 @@ TEST_F(Stages, CorrectionMeetsItsBoundMeasureOnlyMeasuresAndNoneLeavesTheMotion)
   ASSERT_TRUE(untouched.ok());
   EXPECT_TRUE(untouched->depth_after.empty());
   ASSERT_EQ(untouched->track.q.size(), combined.track.q.size());
-  for (size_t k = 0; k < combined.track.q.size(); ++k) EXPECT_EQ(untouched->track.q[k].coeffs(), combined.track.q[k].coeffs());
+  for (size_t k = 0; k < combined.track.q.size(); ++k)
+    EXPECT_EQ(untouched->track.q[k].coeffs(), combined.track.q[k].coeffs());
 }
 
 TEST_F(Stages, AReusedWorkspaceGivesTheSameOutput) {

@@ -1,6 +1,8 @@
 // The synthesis engine against the full demo database (ctest fixture ingest_demo_db; paths in
-// FINGERSYNTH_DEMO_DB / FINGERSYNTH_DEMO_DIR): self-synthesis, the correction loop's guarantee checked
-// independently, bad inputs and rig refusal.
+// FINGERSYNTH_DEMO_DB / FINGERSYNTH_DEMO_DIR): self-synthesis, the correction loop's guarantee
+// checked independently, bad inputs and rig refusal.
+#include "synth/synthesize.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -11,7 +13,6 @@
 #include "core/correction.h"
 #include "synth/evaluate.h"
 #include "synth/metrics.h"
-#include "synth/synthesize.h"
 
 namespace fingersynth::synth {
 namespace {
@@ -59,7 +60,8 @@ MetricSummary Score(const Take& take, const SynthesisResult& result, const Synth
   mo.counting = *engine.options().correction;
   for (size_t h = 0; h < take.hands.size(); ++h) {
     const TakeHand& th = take.hands[h];
-    auto model = HandModel::Build(take.motion_of(th).skeleton(), th.resolved, *engine.options().hand_model);
+    auto model =
+        HandModel::Build(take.motion_of(th).skeleton(), th.resolved, *engine.options().hand_model);
     EXPECT_TRUE(model.ok());
     auto m = CompareHand(take, static_cast<int>(h), *model, result.motions[th.motion], mo);
     EXPECT_TRUE(m.ok()) << m.status();
@@ -131,7 +133,10 @@ TEST_F(DemoSynthesis, CancellationStopsTheRunAtEveryStage) {
   // Cancel after the n-th poll, for n up to the number of polls of a whole run: every stage's
   // check returns CANCELLED, and a run that is never cancelled polls more than a few times.
   int polls = 0;
-  auto full = (*engine)->Run(take, {}, [&] { ++polls; return false; });
+  auto full = (*engine)->Run(take, {}, [&] {
+    ++polls;
+    return false;
+  });
   ASSERT_TRUE(full.ok()) << full.status();
   ASSERT_GT(polls, 5);
   for (int n : {1, 2, polls / 2, polls - 1, polls}) {
@@ -152,7 +157,8 @@ TEST_F(DemoSynthesis, OutputChangesOnlyFingerChannels) {
   for (const TakeHand& h : take.hands) {
     for (int j : h.resolved.FingerJoints()) {
       const Joint& joint = take.motion_of(h).skeleton().joint(j);
-      for (size_t c = 0; c < joint.channels.size(); ++c) finger_channel[joint.first_channel + c] = true;
+      for (size_t c = 0; c < joint.channels.size(); ++c)
+        finger_channel[joint.first_channel + c] = true;
     }
   }
   const auto& in = take.motions[0].motion->channels();
@@ -292,8 +298,10 @@ TEST(TakeInput, HandMapMissingAFingerAndBadMeshIndicesAreRefusedAtLoad) {
   // A hand map without its pinky.
   const std::string map_json =
       "{\"side\": \"left\", \"wrist\": \"LeftHand\", \"fingers\": {\"thumb\": [\"LeftHandThumb1\", "
-      "\"LeftHandThumb2\", \"LeftHandThumb3\"], \"index\": [\"LeftHandIndex1\", \"LeftHandIndex2\", "
-      "\"LeftHandIndex3\"], \"middle\": [\"LeftHandMiddle1\", \"LeftHandMiddle2\", \"LeftHandMiddle3\"], "
+      "\"LeftHandThumb2\", \"LeftHandThumb3\"], \"index\": [\"LeftHandIndex1\", "
+      "\"LeftHandIndex2\", "
+      "\"LeftHandIndex3\"], \"middle\": [\"LeftHandMiddle1\", \"LeftHandMiddle2\", "
+      "\"LeftHandMiddle3\"], "
       "\"ring\": [\"LeftHandRing1\", \"LeftHandRing2\", \"LeftHandRing3\"]}}";
   auto map = ParseHandMapJson(map_json, "left.hand_map.json");
   ASSERT_FALSE(map.ok());
@@ -307,7 +315,8 @@ TEST_F(DemoSynthesis, EvaluationRunsEveryMethodOnTheSameTake) {
   ASSERT_EQ(ev->methods.size(), 6u);
   std::vector<std::string> names;
   for (const MethodResult& m : ev->methods) names.push_back(m.method);
-  EXPECT_EQ(names, (std::vector<std::string>{"full", "no_correction", "no_graph", "nearest", "jhs12", "mean_pose"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"full", "no_correction", "no_graph", "nearest",
+                                             "jhs12", "mean_pose"}));
   for (const MethodResult& m : ev->methods) {
     SCOPED_TRACE(m.method);
     EXPECT_EQ(m.summary.frames, take.num_frames() * static_cast<int>(take.hands.size()));

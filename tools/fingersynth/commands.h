@@ -32,7 +32,7 @@ struct SynthesizeFlags {
 };
 void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* flags);
 
-// `synthesize --server ADDR`: the take over RPC (SynthesizeStream), outputs as in process. Exit code.
+// `synthesize --server ADDR`: the take over RPC (SynthesizeStream), outputs as in process.
 int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s);
 
 }  // namespace fingersynth::cli

@@ -4,11 +4,11 @@
 #include <nlohmann/json.hpp>
 
 #include "core/correction.h"
+#include "core/progress.h"
 #include "core/segmentation.h"
 #include "core/stats.h"
 #include "core/take.h"
 #include "tools/fingersynth/commands.h"
-#include "core/progress.h"
 
 namespace fingersynth::cli {
 namespace {
@@ -189,7 +189,8 @@ int RunCorrect(const std::string& path, const std::string& out_dir,
     const std::vector<int> finger_joints = hand.resolved.FingerJoints();
     const Motion& captured = take.motion_of(hand);
     for (int t = 0; t < captured.num_frames(); ++t) {
-      for (int j : finger_joints) angle += GeodesicAngle(captured.LocalRotation(t, j), out.LocalRotation(t, j));
+      for (int j : finger_joints)
+        angle += GeodesicAngle(captured.LocalRotation(t, j), out.LocalRotation(t, j));
     }
     angle *= kRadToDeg / std::max<size_t>(1, finger_joints.size() * captured.num_frames());
     const Summary before = Summarize(stats->depth_before), after = Summarize(stats->depth_after);

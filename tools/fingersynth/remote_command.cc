@@ -28,7 +28,8 @@ int FailRpc(const grpc::Status& s) {
 
 }  // namespace
 
-int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s) {
+int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
+                        double deadline_s) {
   auto take = LoadTake(flags.take);
   if (!take.ok()) return Fail(std::string(take.status().message()));
   // Every option that differs from the engine's defaults travels (synth/option_table.h); the server
@@ -61,7 +62,8 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
     bool has_hand = false;
     for (const TakeHand& h : take->hands) has_hand = has_hand || h.motion == static_cast<int>(m);
     if (!has_hand) continue;
-    const std::string path = (std::filesystem::path(flags.out) / (take->motions[m].id + ".bvh")).string();
+    const std::string path =
+        (std::filesystem::path(flags.out) / (take->motions[m].id + ".bvh")).string();
     if (absl::Status w = WriteBvh(output->motions[m], path); !w.ok())
       return Fail(std::string(w.message()));
     std::printf("wrote %s\n", path.c_str());
@@ -71,7 +73,8 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
     return Fail(std::string(w.message()));
   std::printf("wrote %s\n", report.c_str());
   const double clip = take->num_frames() * take->frame_time();
-  std::printf("%d frames (%.1f s) in %.3f s over RPC: %.1f× real time\n", take->num_frames(), clip, wall, clip / wall);
+  std::printf("%d frames (%.1f s) in %.3f s over RPC: %.1f× real time\n", take->num_frames(), clip,
+              wall, clip / wall);
   return 0;
 }
 
@@ -85,7 +88,9 @@ void RegisterRemoteCommands(CLI::App& app) {
       client::Client c(server, {.health_checked = false});
       std::string status = "UNREACHABLE";
       const grpc::Status s = c.Health(&status);
-      std::printf("%s: %s\n", server.c_str(), s.ok() ? "SERVING" : (status == "UNREACHABLE" ? s.error_message().c_str() : status.c_str()));
+      std::printf("%s: %s\n", server.c_str(),
+                  s.ok() ? "SERVING"
+                         : (status == "UNREACHABLE" ? s.error_message().c_str() : status.c_str()));
       std::exit(s.ok() ? 0 : 1);
     });
   }
@@ -105,15 +110,18 @@ void RegisterRemoteCommands(CLI::App& app) {
     });
   }
   {
-    auto* cmd = app.add_subcommand("query", "k nearest database segments of a stretch of a take's wrist motion");
+    auto* cmd = app.add_subcommand(
+        "query", "k nearest database segments of a stretch of a take's wrist motion");
     static std::string take_path, side = "right", collider;
     static int begin = 0, end = -1, k = 5;
     cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
     cmd->add_option("--take", take_path, "Take JSON file")->required();
     cmd->add_option("--side", side, "Hand: left or right")->capture_default_str();
     cmd->add_option("--begin", begin, "First frame")->capture_default_str();
-    cmd->add_option("--end", end, "One past the last frame (-1: begin + 60)")->capture_default_str();
-    cmd->add_option("--collider", collider, "Collider name: an interaction query in its frame (default: free)");
+    cmd->add_option("--end", end, "One past the last frame (-1: begin + 60)")
+        ->capture_default_str();
+    cmd->add_option("--collider", collider,
+                    "Collider name: an interaction query in its frame (default: free)");
     cmd->add_option("--k", k, "Matches")->capture_default_str();
     cmd->callback([&]() {
       auto take = LoadTake(take_path);
@@ -126,7 +134,8 @@ void RegisterRemoteCommands(CLI::App& app) {
       for (size_t c = 0; c < take->colliders.size(); ++c) {
         if (take->colliders[c].name == collider) col = static_cast<int>(c);
       }
-      if (!collider.empty() && col < 0) std::exit(Fail("no collider '" + collider + "' in " + take_path));
+      if (!collider.empty() && col < 0)
+        std::exit(Fail("no collider '" + collider + "' in " + take_path));
       const int e = end < 0 ? std::min(take->num_frames(), begin + 60) : end;
       if (begin < 0 || e <= begin || e > take->num_frames()) std::exit(Fail("frames out of range"));
       client::Client c(server);

@@ -11,10 +11,14 @@ namespace {
 std::string Escape(const std::string& s) {
   std::string o;
   for (char c : s) {
-    if (c == '<') o += "&lt;";
-    else if (c == '>') o += "&gt;";
-    else if (c == '&') o += "&amp;";
-    else o += c;
+    if (c == '<')
+      o += "&lt;";
+    else if (c == '>')
+      o += "&gt;";
+    else if (c == '&')
+      o += "&amp;";
+    else
+      o += c;
   }
   return o;
 }
@@ -42,7 +46,8 @@ std::string SvgPlot(const std::string& title, const std::vector<PlotPanel>& pane
   const double width = 1000, panel_h = 220, left = 70, right = 160, top = 40, gap = 50;
   const double height = top + panels.size() * (panel_h + gap);
   std::string svg = "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" + Num(width) +
-                    "\" height=\"" + Num(height) + "\" font-family=\"sans-serif\" font-size=\"12\">\n";
+                    "\" height=\"" + Num(height) +
+                    "\" font-family=\"sans-serif\" font-size=\"12\">\n";
   svg += "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
   svg += "<text x=\"" + Num(width / 2) + "\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">" +
          Escape(title) + "</text>\n";
@@ -63,7 +68,9 @@ std::string SvgPlot(const std::string& title, const std::vector<PlotPanel>& pane
     ymax *= 1.05;
     const double xmax = std::max<double>(1, n - 1) * dx;
     auto X = [&](double x) { return left + plot_w * x / xmax; };
-    auto Y = [&](double y) { return y0 + panel_h - panel_h * (y - panel.y_min) / (ymax - panel.y_min); };
+    auto Y = [&](double y) {
+      return y0 + panel_h - panel_h * (y - panel.y_min) / (ymax - panel.y_min);
+    };
     svg += "<text x=\"" + Num(left) + "\" y=\"" + Num(y0 - 8) + "\" font-size=\"13\">" +
            Escape(panel.title) + "</text>\n";
     svg += "<rect x=\"" + Num(left) + "\" y=\"" + Num(y0) + "\" width=\"" + Num(plot_w) +
@@ -106,8 +113,8 @@ std::string SvgPlot(const std::string& title, const std::vector<PlotPanel>& pane
       svg += "<line x1=\"" + Num(left + plot_w + 10) + "\" x2=\"" + Num(left + plot_w + 30) +
              "\" y1=\"" + Num(ly - 4) + "\" y2=\"" + Num(ly - 4) + "\" stroke=\"" + s.colour +
              "\" stroke-width=\"2\"/>\n";
-      svg += "<text x=\"" + Num(left + plot_w + 35) + "\" y=\"" + Num(ly) + "\">" + Escape(s.label) +
-             "</text>\n";
+      svg += "<text x=\"" + Num(left + plot_w + 35) + "\" y=\"" + Num(ly) + "\">" +
+             Escape(s.label) + "</text>\n";
     }
   }
   svg += "</svg>\n";

@@ -28,7 +28,8 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
   FS_ASSIGN_OR_RETURN(Take take, LoadTake(flags.take, load));
   std::error_code ec;
   std::filesystem::create_directories(flags.out, ec);
-  if (ec) return absl::InternalError(absl::StrCat(flags.out, ": cannot create folder: ", ec.message()));
+  if (ec)
+    return absl::InternalError(absl::StrCat(flags.out, ": cannot create folder: ", ec.message()));
   absl::StatusOr<synth::SynthesisResult> result;
   {
     Progress progress(absl::StrCat("synthesize ", take.name), 1000);
@@ -42,7 +43,8 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
     bool has_hand = false;
     for (const TakeHand& h : take.hands) has_hand = has_hand || h.motion == static_cast<int>(m);
     if (!has_hand) continue;
-    const std::string path = (std::filesystem::path(flags.out) / (take.motions[m].id + ".bvh")).string();
+    const std::string path =
+        (std::filesystem::path(flags.out) / (take.motions[m].id + ".bvh")).string();
     FS_RETURN_IF_ERROR(WriteBvh(result->motions[m], path));
     std::printf("wrote %s\n", path.c_str());
   }
@@ -52,16 +54,18 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
   const synth::SynthesisTimes& t = result->times;
   for (const synth::HandSynthesis& h : result->hands) {
     const Summary before = Summarize(h.depth_before), after = Summarize(h.depth_after);
-    std::printf("  %s hand: %zu segments, %d frames corrected; penetration max %.2f → %.2f mm, "
-                "p95 %.2f → %.2f mm\n",
-                SideName(h.side), h.segments.size(), h.frames_corrected, before.max * 1e3,
-                after.max * 1e3, before.p95 * 1e3, after.p95 * 1e3);
+    std::printf(
+        "  %s hand: %zu segments, %d frames corrected; penetration max %.2f → %.2f mm, "
+        "p95 %.2f → %.2f mm\n",
+        SideName(h.side), h.segments.size(), h.frames_corrected, before.max * 1e3, after.max * 1e3,
+        before.p95 * 1e3, after.p95 * 1e3);
   }
   const double clip = take.num_frames() * take.frame_time();
-  std::printf("%d frames (%.1f s) in %.3f s: %.1f× real time (segment %.3f, search %.3f, cost %.3f, "
-              "graph %.3f, combine %.3f, correct %.3f, smooth %.3f, write %.3f s)\n",
-              take.num_frames(), clip, t.total, clip / t.total, t.segment, t.search, t.cost,
-              t.graph, t.combine, t.correct, t.smooth, t.write);
+  std::printf(
+      "%d frames (%.1f s) in %.3f s: %.1f× real time (segment %.3f, search %.3f, cost %.3f, "
+      "graph %.3f, combine %.3f, correct %.3f, smooth %.3f, write %.3f s)\n",
+      take.num_frames(), clip, t.total, clip / t.total, t.segment, t.search, t.cost, t.graph,
+      t.combine, t.correct, t.smooth, t.write);
   return absl::OkStatus();
 }
 
@@ -72,18 +76,23 @@ void RegisterSynthCommands(CLI::App& app) {
   static SynthesizeFlags flags;
   static std::string server;
   static double deadline_s = 600;
-  auto* db = cmd->add_option("--db", flags.db, "Database (fingersynth-ingest build): synthesize in process");
-  auto* srv = cmd->add_option("--server", server,
-                              "Or: a fingersynth-server (HOST:PORT, several comma-separated, or dns:///NAME:PORT)");
+  auto* db = cmd->add_option("--db", flags.db,
+                             "Database (fingersynth-ingest build): synthesize in process");
+  auto* srv = cmd->add_option(
+      "--server", server,
+      "Or: a fingersynth-server (HOST:PORT, several comma-separated, or dns:///NAME:PORT)");
   db->excludes(srv);
-  cmd->add_option("--deadline-s", deadline_s, "With --server: the call's deadline (seconds)")->capture_default_str();
-  cmd->add_option("--take", flags.take, "Take JSON file (its finger channels are ignored)")->required();
+  cmd->add_option("--deadline-s", deadline_s, "With --server: the call's deadline (seconds)")
+      ->capture_default_str();
+  cmd->add_option("--take", flags.take, "Take JSON file (its finger channels are ignored)")
+      ->required();
   cmd->add_option("--out", flags.out, "Output folder: one BVH per hand motion file + report.json")
       ->required();
   AddSynthesisOptions(cmd, &flags);
   cmd->callback([&]() {
     if (!server.empty()) std::exit(RunRemoteSynthesize(flags, server, deadline_s));
-    if (flags.db.empty()) std::exit(Fail(absl::InvalidArgumentError("synthesize needs --db or --server")));
+    if (flags.db.empty())
+      std::exit(Fail(absl::InvalidArgumentError("synthesize needs --db or --server")));
     const absl::Status s = RunSynthesize(flags);
     std::exit(s.ok() ? 0 : Fail(s));
   });
@@ -119,7 +128,9 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
       }
       case synth::OptionType::kString: {
         std::vector<std::string> choices(s.choices().begin(), s.choices().end());
-        cmd->add_option(s.flag, *s.String(o), help)->check(CLI::IsMember(choices))->capture_default_str();
+        cmd->add_option(s.flag, *s.String(o), help)
+            ->check(CLI::IsMember(choices))
+            ->capture_default_str();
         break;
       }
     }
