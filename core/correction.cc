@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "core/check.h"
+
 namespace fingersynth {
 
 absl::Status CorrectionOptions::Validate() const {
@@ -93,22 +95,43 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
                                const std::vector<Quat>& rotations,
                                std::span<const PlacedCollider> colliders,
                                const CorrectionOptions& options) {
-  const FingerChainModel& chain = model.chain(finger);
   FingerCorrection out;
-  out.rotations = rotations;
+  CorrectFinger(model, finger, base, rotations, colliders, options, &out);
+  return out;
+}
+
+void CorrectFinger(const HandModel& model, int finger, const Iso3& base,
+                   const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                   const CorrectionOptions& options, FingerCorrection* result) {
+  FS_DCHECK(&rotations != &result->rotations);
+  const FingerChainModel& chain = model.chain(finger);
+  FingerCorrection& out = *result;
+  out.rotations.assign(rotations.begin(), rotations.end());
+  out.passes = 0;
+  out.ik_iterations = 0;
   FingerDeepest deepest = FindDeepestAt(model, finger, base, out.rotations, colliders, options);
   out.depth_before = deepest.pen.depth;
   if (!(deepest.pen.depth > options.tolerance_m)) {  // nothing to do (the common case)
     out.depth_after = deepest.pen.depth;
     out.change.assign(rotations.size(), 0.0);
-    return out;
+    return;
   }
-  std::vector<Quat> best_rotations = out.rotations;
+  // Per-thread scratch: a penetrating finger is corrected on many frames of a call, and its
+  // buffers keep their capacity from one finger to the next.
+  struct Scratch {
+    std::vector<Quat> best_rotations, sub_initial, best_pose, candidate, opened;
+    FingerChainModel sub;
+    std::vector<Iso3> frames;
+  };
+  thread_local Scratch scratch;
+  std::vector<Quat>& best_rotations = scratch.best_rotations;
+  best_rotations = out.rotations;
   double best_depth = deepest.pen.depth;
   const int n = chain.size();
-  FingerChainModel sub;
-  std::vector<Quat> sub_initial;
-  std::vector<Iso3> frames(n);
+  FingerChainModel& sub = scratch.sub;
+  std::vector<Quat>& sub_initial = scratch.sub_initial;
+  std::vector<Iso3>& frames = scratch.frames;
+  frames.resize(n);
   while (deepest.pen.depth > options.tolerance_m && out.passes < options.max_passes_per_finger) {
     ++out.passes;
     int bone = deepest.bone;
@@ -133,9 +156,10 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
     // Each candidate is judged by the penetration it leaves (the target is only a guide: a one- or
     // two-joint sub-chain usually cannot reach a 3-D point exactly but may still clear the
     // surface).
-    std::vector<Quat> best_pose = out.rotations;
+    std::vector<Quat>& best_pose = scratch.best_pose;
+    best_pose = out.rotations;
     FingerDeepest best_after = deepest;
-    std::vector<Quat> candidate;
+    std::vector<Quat>& candidate = scratch.candidate;
     for (int first = bone; first >= 0; --first) {
       sub.offsets.assign(chain.offsets.begin() + first, chain.offsets.begin() + bone + 1);
       sub.limits.assign(chain.limits.begin() + first, chain.limits.begin() + bone + 1);
@@ -175,8 +199,9 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
     // limits). Fall back to opening the finger: scale every joint's flexion toward zero (flat, or
     // flex_min when zero is outside the limit) by t ∈ [0, 1] from the original pose, and bisect for
     // the smallest t that clears the surface, so the finger ends touching it.
-    auto opened = [&](double t) {
-      std::vector<Quat> q = rotations;
+    auto opened = [&](double t) -> const std::vector<Quat>& {
+      std::vector<Quat>& q = scratch.opened;
+      q = rotations;
       for (int j = 0; j < n; ++j) {
         const JointLimit& lim = chain.limits[j];
         if (lim.kind == JointLimit::Kind::kFree) continue;
@@ -209,7 +234,6 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
   out.change.resize(rotations.size());
   for (size_t j = 0; j < rotations.size(); ++j)
     out.change[j] = RotationDifferenceNorm(rotations[j], out.rotations[j]);
-  return out;
 }
 
 HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int frame,
@@ -231,6 +255,13 @@ HandCorrection CorrectHandPose(const HandModel& model, const Motion& motion, int
 
 std::vector<PlacedCollider> PlaceColliders(const Take& take, int hand, int frame) {
   std::vector<PlacedCollider> placed;
+  PlaceColliders(take, hand, frame, &placed);
+  return placed;
+}
+
+void PlaceColliders(const Take& take, int hand, int frame, std::vector<PlacedCollider>* out) {
+  std::vector<PlacedCollider>& placed = *out;
+  placed.clear();
   const TakeHand& h = take.hands[hand];
   const Skeleton& sk = take.motion_of(h).skeleton();
   for (int c = 0; c < static_cast<int>(take.colliders.size()); ++c) {
@@ -241,18 +272,17 @@ std::vector<PlacedCollider> PlaceColliders(const Take& take, int hand, int frame
     }
     placed.push_back(PlacedCollider::At(col.geometry.get(), take.ColliderPose(c, frame)));
   }
-  return placed;
 }
 
 double PosePenetration(const HandModel& model, const std::vector<Iso3>& globals,
                        std::span<const PlacedCollider> colliders,
                        const CorrectionOptions& options) {
   std::vector<Capsule> scratch;
+  std::vector<Vec3> points;
   double depth = 0;
   for (int f = 0; f < kNumFingers; ++f) {
-    depth = std::max(
-        depth, FindDeepest(model, f, model.FingerPoints(globals, f), colliders, options, &scratch)
-                   .pen.depth);
+    model.FingerPoints(globals, f, &points);
+    depth = std::max(depth, FindDeepest(model, f, points, colliders, options, &scratch).pen.depth);
   }
   return depth;
 }

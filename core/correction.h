@@ -110,10 +110,17 @@ FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& b
                                const std::vector<Quat>& rotations,
                                std::span<const PlacedCollider> colliders,
                                const CorrectionOptions& options = {});
+// The same into *out (every field overwritten), reusing its vectors' capacity: a finger that needs
+// no correction (the common case) then allocates nothing. `rotations` must not alias out's.
+void CorrectFinger(const HandModel& model, int finger, const Iso3& base,
+                   const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                   const CorrectionOptions& options, FingerCorrection* out);
 
 // Colliders of a take placed at a frame, for one hand: every collider except those attached to the
 // hand's own joints.
 std::vector<PlacedCollider> PlaceColliders(const Take& take, int hand, int frame);
+// The same into *out (cleared first), reusing its capacity.
+void PlaceColliders(const Take& take, int hand, int frame, std::vector<PlacedCollider>* out);
 
 // Deepest finger-capsule penetration of a pose (metres), counted as the correction counts it.
 double PosePenetration(const HandModel& model, const std::vector<Iso3>& globals,

@@ -183,12 +183,18 @@ std::vector<Quat> HandModel::ChainRotations(const Motion& motion, int frame, int
 }
 
 std::vector<Vec3> HandModel::FingerPoints(const std::vector<Iso3>& globals, int finger) const {
-  const std::vector<int>& c = hand_.fingers[finger];
   std::vector<Vec3> p;
-  p.reserve(c.size() + 1);
-  for (int j : c) p.push_back(globals[j].translation());
-  p.push_back(globals[c.back()] * chains_[finger].tip_offset);
+  p.reserve(hand_.fingers[finger].size() + 1);
+  FingerPoints(globals, finger, &p);
   return p;
+}
+
+void HandModel::FingerPoints(const std::vector<Iso3>& globals, int finger,
+                             std::vector<Vec3>* out) const {
+  const std::vector<int>& c = hand_.fingers[finger];
+  out->clear();
+  for (int j : c) out->push_back(globals[j].translation());
+  out->push_back(globals[c.back()] * chains_[finger].tip_offset);
 }
 
 void HandModel::FingerCapsules(int finger, const std::vector<Vec3>& points,
@@ -201,7 +207,11 @@ void HandModel::FingerCapsules(int finger, const std::vector<Vec3>& points,
 
 void HandModel::Capsules(const std::vector<Iso3>& globals, std::vector<Capsule>* out) const {
   out->clear();
-  for (int f = 0; f < kNumFingers; ++f) FingerCapsules(f, FingerPoints(globals, f), out);
+  std::vector<Vec3> points;
+  for (int f = 0; f < kNumFingers; ++f) {
+    FingerPoints(globals, f, &points);
+    FingerCapsules(f, points, out);
+  }
 }
 
 std::array<Vec3, kNumFingers> HandModel::Fingertips(const std::vector<Iso3>& globals) const {

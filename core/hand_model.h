@@ -78,6 +78,8 @@ class HandModel {
   std::vector<Quat> ChainRotations(const Motion& motion, int frame, int finger) const;
   // Joint positions and fingertip of a finger (n + 1 points) from global transforms.
   std::vector<Vec3> FingerPoints(const std::vector<Iso3>& globals, int finger) const;
+  // The same into *out (cleared first), reusing its capacity.
+  void FingerPoints(const std::vector<Iso3>& globals, int finger, std::vector<Vec3>* out) const;
   // All bone capsules (appended to out, which is cleared first).
   void Capsules(const std::vector<Iso3>& globals, std::vector<Capsule>* out) const;
   // Capsules of one finger from its chain points (as returned by ChainPositions / FingerPoints).

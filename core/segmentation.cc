@@ -19,8 +19,9 @@ struct HandSample {
 void HandSamples(const HandModel& model, const std::vector<Iso3>& globals,
                  std::vector<HandSample>* out) {
   out->clear();
+  thread_local std::vector<Vec3> pts;  // every frame of every take: reuse the buffer
   for (int f = 0; f < kNumFingers; ++f) {
-    const std::vector<Vec3> pts = model.FingerPoints(globals, f);
+    model.FingerPoints(globals, f, &pts);
     for (size_t i = 0; i + 1 < pts.size(); ++i) {
       const double r = model.radius(f, static_cast<int>(i));
       out->push_back({pts[i], r});

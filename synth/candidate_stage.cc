@@ -21,17 +21,18 @@ double Seconds(Clock::time_point since) {
 using Ranked = std::vector<std::pair<double, int>>;  // (cost, segment id), sorted when ranked
 
 // CorrectFinger on each finger of one frame's J rotations (thumb … pinky), given the hand's global
-// transforms; visit(result) per finger.
+// transforms; visit(result) per finger (the result lives in the workspace until the next finger).
 template <class Visit>
 void ForEachFingerCorrection(const HandModel& model, const std::vector<Iso3>& globals,
                              const Quat* q, std::span<const PlacedCollider> colliders,
-                             const CorrectionOptions& options, std::vector<Quat>* rot,
-                             Visit visit) {
+                             const CorrectionOptions& options, Workspace* ws, Visit visit) {
   int j0 = 0;
   for (int f = 0; f < kNumFingers; ++f) {
     const int n = static_cast<int>(model.joints(f).size());
-    rot->assign(q + j0, q + j0 + n);
-    visit(CorrectFinger(model, f, model.ChainBase(globals, f), *rot, colliders, options));
+    ws->finger.assign(q + j0, q + j0 + n);
+    CorrectFinger(model, f, model.ChainBase(globals, f), ws->finger, colliders, options,
+                  &ws->finger_fc);
+    visit(ws->finger_fc);
     j0 += n;
   }
 }
@@ -113,8 +114,8 @@ void AddQueryTimeCorrection(const HandContext& ctx, const Segment& seg, Workspac
       WarpFrame(src, n, i, J, q);
       const int t = seg.begin + i;
       ctx.motion.GlobalTransforms(t, &ws->globals);
-      const std::vector<PlacedCollider> colliders = PlaceColliders(ctx.input, ctx.hand, t);
-      ForEachFingerCorrection(ctx.model, ws->globals, q, colliders, *o.correction, &ws->finger,
+      PlaceColliders(ctx.input, ctx.hand, t, &ws->placed);
+      ForEachFingerCorrection(ctx.model, ws->globals, q, ws->placed, *o.correction, ws,
                               [&](const FingerCorrection& fc) {
                                 for (double c : fc.change) sum += c;
                               });
@@ -147,7 +148,7 @@ void AddPenetrationProbes(const HandContext& ctx, const Segment& seg, int varian
   for (int p = 0; p < probes; ++p) {
     at[p] = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
     ctx.motion.GlobalTransforms(seg.begin + at[p], &frames[p].second);
-    frames[p].first = PlaceColliders(ctx.input, ctx.hand, seg.begin + at[p]);
+    PlaceColliders(ctx.input, ctx.hand, seg.begin + at[p], &frames[p].first);
     any = any || !frames[p].first.empty();
   }
   if (!any) return;
@@ -161,7 +162,7 @@ void AddPenetrationProbes(const HandContext& ctx, const Segment& seg, int varian
       WarpFrame(src, n, i, J, q);
       double d = 0;
       ForEachFingerCorrection(
-          ctx.model, frames[p].second, q, frames[p].first, measure, &ws->finger,
+          ctx.model, frames[p].second, q, frames[p].first, measure, ws,
           [&](const FingerCorrection& fc) { d = std::max(d, fc.depth_before); });
       depth += d;
     }

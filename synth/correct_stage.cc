@@ -21,7 +21,9 @@ double Seconds(Clock::time_point since) {
 // within its reach sphere (centred on its first joint, which the finger's own rotations do not
 // move; radius the chain's bone lengths plus the fingertip plus its thickest capsule). For
 // reachable frames: the placed colliders and each finger's chain base.
-void ComputeFrameGeometry(const HandContext& ctx, FrameGeometry* g, std::vector<Iso3>* globals) {
+void ComputeFrameGeometry(const HandContext& ctx, Workspace* ws) {
+  FrameGeometry* g = &ws->frames;
+  std::vector<Iso3>* globals = &ws->globals;
   const HandModel& model = ctx.model;
   std::array<double, kNumFingers> reach{};
   for (int f = 0; f < kNumFingers; ++f) {
@@ -37,8 +39,9 @@ void ComputeFrameGeometry(const HandContext& ctx, FrameGeometry* g, std::vector<
   g->colliders.resize(F);
   for (auto& c : g->colliders) c.clear();
   g->bases.resize(F);
+  std::vector<PlacedCollider>& colliders = ws->placed;
   for (int t = 0; t < F; ++t) {
-    std::vector<PlacedCollider> colliders = PlaceColliders(ctx.input, ctx.hand, t);
+    PlaceColliders(ctx.input, ctx.hand, t, &colliders);
     if (colliders.empty()) continue;
     ctx.motion.GlobalTransforms(t, globals);
     for (int f = 0; f < kNumFingers; ++f) g->bases[t][f] = model.ChainBase(*globals, f);
@@ -51,7 +54,7 @@ void ComputeFrameGeometry(const HandContext& ctx, FrameGeometry* g, std::vector<
         }
       }
     }
-    if (g->reachable[t]) g->colliders[t] = std::move(colliders);
+    if (g->reachable[t]) g->colliders[t].assign(colliders.begin(), colliders.end());
   }
 }
 
@@ -88,7 +91,8 @@ bool ShrinkTowardMean(const HandContext& ctx, int f, int j0, const Iso3& base,
       start[j] = rot[j].slerp(u, SameHemisphere(ctx.mean_pose[j0 + j], rot[j]));
   };
   auto clear = [&]() {
-    return CorrectFinger(ctx.model, f, base, start, colliders, measure).depth_before;
+    CorrectFinger(ctx.model, f, base, start, colliders, measure, &ws->finger_alt_fc);
+    return ws->finger_alt_fc.depth_before;
   };
   blend(1.0);
   if (clear() > opt.tolerance_m) return false;
@@ -124,10 +128,11 @@ int TryFallbacks(const HandContext& ctx, int t, int f, int j0, const Iso3& base,
     } else {
       start.assign(n, Quat::Identity());
     }
-    FingerCorrection alt_fc = CorrectFinger(ctx.model, f, base, start, colliders, *s.options);
+    FingerCorrection& alt_fc = ws->finger_alt_fc;
+    CorrectFinger(ctx.model, f, base, start, colliders, *s.options, &alt_fc);
     const double alt_depth = alt_fc.passes > 0 ? alt_fc.depth_after : alt_fc.depth_before;
     if (alt_depth < *depth) {
-      *fc = std::move(alt_fc);
+      std::swap(*fc, alt_fc);
       *depth = alt_depth;
       *replace = true;
       ++taken;
@@ -164,7 +169,8 @@ CorrectionPass CorrectTrack(const HandContext& ctx, const PassSettings& s, Works
       const int n = static_cast<int>(ctx.model.joints(f).size());
       const Iso3& base = geo.bases[t][f];
       rot.assign(q + j0, q + j0 + n);
-      FingerCorrection fc = CorrectFinger(ctx.model, f, base, rot, colliders, opt);
+      FingerCorrection& fc = ws->finger_fc;
+      CorrectFinger(ctx.model, f, base, rot, colliders, opt, &fc);
       d_before = std::max(d_before, fc.depth_before);
       double depth = fc.passes > 0 ? fc.depth_after : fc.depth_before;
       bool replace = fc.passes > 0;
@@ -305,7 +311,7 @@ absl::StatusOr<CorrectedMotion> CorrectMotion(const HandContext& ctx, CombinedMo
   out.held = false;
   Clock::time_point t0 = Clock::now();
   std::vector<bool> touched(F, false);
-  ComputeFrameGeometry(ctx, &ws->frames, &ws->globals);
+  ComputeFrameGeometry(ctx, ws);
   CorrectionOptions final_options = *o.correction;
   final_options.tolerance_m = o.final_tolerance_m;
   final_options.capsule.refine_steps = o.final_refine_steps;
