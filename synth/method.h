@@ -3,7 +3,8 @@
 // sentence, and one choice for each of the five stages of synth/pipeline.md's composition:
 //
 //   step 1   segmentation   contact + wrist speed (the poster)  |  wrist speed only (JHS12)
-//   step 3   retrieval      database segments  |  none: the database's mean pose held still
+//   step 3   retrieval      database segments  |  none: the database's mean pose held still  |
+//                           database frames, per input frame (steps 3–6, synth/frame_stage.h)
 //            rotations      corrected variant R* of the input's class  |  captured R (JHS12)
 //   4–5      path           motion graph  |  cheapest candidate per segment
 //   6        combination    average of the layer's best  |  the chosen candidate alone
@@ -22,7 +23,7 @@
 namespace fingersynth::synth {
 
 enum class SegmentationChoice { kContact, kWristSpeed };
-enum class RetrievalChoice { kDatabase, kMeanPose };
+enum class RetrievalChoice { kDatabase, kMeanPose, kNearestFrames };
 enum class RotationChoice { kVariants, kCaptured };
 enum class PathChoice { kMotionGraph, kCheapest };
 enum class CombinationChoice { kAverage, kChosenOnly };

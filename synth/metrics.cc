@@ -30,6 +30,20 @@ unsigned Contacts(const HandModel& model, const std::vector<Iso3>& globals,
   return bits;
 }
 
+// Mean angular speed of joint tracks (rad/s): the angle between consecutive frames' local
+// rotations over the frame time, averaged over joints and steps.
+double MeanSpeed(const Motion& m, const std::vector<int>& joints, long* samples) {
+  const int F = m.num_frames();
+  double sum = 0;
+  long n = 0;
+  for (int j : joints) {
+    for (int t = 0; t + 1 < F; ++t, ++n)
+      sum += GeodesicAngle(m.LocalRotation(t, j), m.LocalRotation(t + 1, j));
+  }
+  *samples = n;
+  return n > 0 ? sum / n / m.frame_time() : 0;
+}
+
 // Mean angular jerk of joint tracks: third finite differences of the rotations as rotation vectors
 // (the second difference of the per-step angular velocity log(q_t⁻¹ q_{t+1}) / dt, over dt²).
 double MeanJerk(const Motion& m, const std::vector<int>& joints, long* samples) {
@@ -80,10 +94,10 @@ absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const Han
   const Motion& cap = capture.motion_of(th);
   if (output.num_frames() != cap.num_frames() ||
       output.skeleton().num_joints() != cap.skeleton().num_joints()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        capture.source, ": the output has ", output.num_frames(), " frames and ",
-        output.skeleton().num_joints(), " joints, the capture ", cap.num_frames(), " and ",
-        cap.skeleton().num_joints()));
+    return absl::InvalidArgumentError(
+        absl::StrCat(capture.source, ": the output has ", output.num_frames(), " frames and ",
+                     output.skeleton().num_joints(), " joints, the capture ", cap.num_frames(),
+                     " and ", cap.skeleton().num_joints()));
   }
   std::vector<int> joints;
   for (int f = 0; f < kNumFingers; ++f) {
@@ -101,7 +115,8 @@ absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const Han
     cap.GlobalTransforms(t, &gc);
     output.GlobalTransforms(t, &go);
     double angle = 0;
-    for (int j : joints) angle += GeodesicAngle(cap.LocalRotation(t, j), output.LocalRotation(t, j));
+    for (int j : joints)
+      angle += GeodesicAngle(cap.LocalRotation(t, j), output.LocalRotation(t, j));
     m.angle_error_deg[t] = angle / joints.size() * kRadToDeg;
     const std::array<Vec3, kNumFingers> tc = model.Fingertips(gc), to = model.Fingertips(go);
     const Iso3 wc = gc[wrist].inverse(), wo = go[wrist].inverse();
@@ -121,14 +136,19 @@ absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const Han
   m.jerk = MeanJerk(output, joints, &n);
   m.capture_jerk = MeanJerk(cap, joints, &n);
   m.jerk_samples = n;
+  m.speed = MeanSpeed(output, joints, &n);
+  m.capture_speed = MeanSpeed(cap, joints, &n);
+  m.speed_samples = n;
   return m;
 }
 
-MetricSummary Summarize(const std::vector<const HandMetrics*>& hands, const MetricOptions& options) {
+MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
+                        const MetricOptions& options) {
   MetricSummary s;
   std::vector<double> pen, cap;
   double angle = 0, tip = 0, jerk = 0, cjerk = 0;
-  long tp = 0, fp = 0, fn = 0, jn = 0;
+  double speed = 0, cspeed = 0;
+  long tp = 0, fp = 0, fn = 0, jn = 0, sn = 0;
   for (const HandMetrics* h : hands) {
     s.frames += h->frames;
     for (double v : h->angle_error_deg) angle += v;
@@ -141,6 +161,9 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands, const Metr
     jerk += h->jerk * h->jerk_samples;
     cjerk += h->capture_jerk * h->jerk_samples;
     jn += h->jerk_samples;
+    speed += h->speed * h->speed_samples;
+    cspeed += h->capture_speed * h->speed_samples;
+    sn += h->speed_samples;
   }
   if (s.frames == 0) return s;
   s.angle_error_deg = angle / s.frames;
@@ -159,6 +182,11 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands, const Metr
     s.jerk = jerk / jn;
     s.capture_jerk = cjerk / jn;
     s.jerk_ratio = s.capture_jerk > 0 ? s.jerk / s.capture_jerk : 0;
+  }
+  if (sn > 0) {
+    s.speed_deg_s = speed / sn * kRadToDeg;
+    s.capture_speed_deg_s = cspeed / sn * kRadToDeg;
+    s.speed_ratio = s.capture_speed_deg_s > 0 ? s.speed_deg_s / s.capture_speed_deg_s : 0;
   }
   return s;
 }

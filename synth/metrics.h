@@ -8,11 +8,13 @@
 // - penetration: the deepest finger-capsule penetration into the take's colliders (metres), counted
 //   as the collision correction counts it (the palm part of each finger's first bone excluded),
 //   for the output and, for reference, for the capture itself;
-// - contact: a fingertip is in contact when the sphere of its last bone's radius around it is within
-//   contact_distance_m of a collider surface; precision / recall of the output's contacts against
-//   the capture's, over all (frame, finger) pairs.
+// - contact: a fingertip is in contact when the sphere of its last bone's radius around it is
+//   within contact_distance_m of a collider surface; precision / recall of the output's contacts
+//   against the capture's, over all (frame, finger) pairs.
 // Over the take: angular jerk, the mean norm of the third finite difference of each joint's
-// rotation (rad/s³), for the output and the capture.
+// rotation (rad/s³), for the output and the capture; angular speed, the mean angle between
+// consecutive frames' local rotations over the frame time (the speed ratio output ÷ capture tells
+// a hand that moves like the capture, 1, from one held still, 0).
 #pragma once
 
 #include <string>
@@ -41,6 +43,10 @@ struct HandMetrics {
   double jerk = 0, capture_jerk = 0;  // mean angular jerk (rad/s³)
   // Sums for pooling hands and takes (jerk pooled by its sample count).
   long jerk_samples = 0;
+  // Mean angular speed of the finger joints (rad/s; consecutive frames' local rotations), pooled
+  // by its sample count like jerk.
+  double speed = 0, capture_speed = 0;
+  long speed_samples = 0;
 };
 
 // `output` is the synthesized motion of the hand's motion file (same skeleton and frames as the
@@ -54,12 +60,16 @@ struct MetricSummary {
   double angle_error_deg = 0;     // mean over frames
   double fingertip_error_mm = 0;  // mean over frames
   double penetration_mean_mm = 0, penetration_p95_mm = 0, penetration_max_mm = 0;
-  double frames_over_pct = 0;     // % of frames deeper than penetration_report_m
+  double frames_over_pct = 0;  // % of frames deeper than penetration_report_m
   double capture_penetration_mean_mm = 0, capture_penetration_p95_mm = 0,
          capture_penetration_max_mm = 0;
   double contact_precision = 0, contact_recall = 0;
   double jerk = 0, capture_jerk = 0, jerk_ratio = 0;
+  // Mean finger joint speed (°/s) of the output and of the capture, and their ratio: a hand held
+  // still scores 0, one as lively as the capture 1.
+  double speed_deg_s = 0, capture_speed_deg_s = 0, speed_ratio = 0;
 };
-MetricSummary Summarize(const std::vector<const HandMetrics*>& hands, const MetricOptions& options = {});
+MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
+                        const MetricOptions& options = {});
 
 }  // namespace fingersynth::synth

@@ -23,12 +23,13 @@ constexpr OptionType TypeOf() {
   if constexpr (std::is_same_v<T, std::string>) return OptionType::kString;
 }
 
-// One row: name, SynthesisOptions member, unit, [min, max] (open ends), flag, flag scale, test value, help.
-#define FS_OPTION(name, member, unit, min, max, min_open, max_open, flag, scale, test, help)                    \
-  OptionSpec {                                                                                               \
-    name, TypeOf<std::remove_cvref_t<decltype(std::declval<SynthesisOptions&>().member)>>(), unit, min, max, \
-        min_open, max_open, flag, scale, help, test,                                                         \
-        +[](SynthesisOptions& o) -> void* { return &o.member; }                                              \
+// One row: name, SynthesisOptions member, unit, [min, max] (open ends), flag, flag scale, test
+// value, help.
+#define FS_OPTION(name, member, unit, min, max, min_open, max_open, flag, scale, test, help)       \
+  OptionSpec {                                                                                     \
+    name, TypeOf<std::remove_cvref_t<decltype(std::declval<SynthesisOptions&>().member)>>(), unit, \
+        min, max, min_open, max_open, flag, scale, help, test,                                     \
+        +[](SynthesisOptions& o) -> void* { return &o.member; }                                    \
   }
 
 // clang-format off
@@ -70,6 +71,12 @@ const OptionSpec kOptions[] = {
             "Average the candidates with the cheapest paths through them (graph min-marginals)"),
   FS_OPTION("blend_s", blend_s, "s", 0, 10, false, false, "--blend-s", 1, 0.2,
             "Blend length at each join"),
+  // The nearest_frame baseline (steps 3–6 frame by frame).
+  FS_OPTION("nearest_frame_k", nearest_frame_k, "", 1, 4096, false, false, "--nearest-frame-k", 1, 8,
+            "nearest_frame baseline: database frames averaged per input frame"),
+  FS_OPTION("nearest_frame_blend", nearest_frame_blend, "", 0, 1, false, false,
+            "--nearest-frame-blend", 1, 0.25,
+            "nearest_frame baseline: slerp of their average toward the mean pose (0 … 1)"),
   // Step 7: final correction and smoother.
   FS_OPTION("smooth", smooth, "", 0, 1, false, false, "--no-smooth", 1, 0,
             "Skip the RTS smoother"),
@@ -134,20 +141,32 @@ std::span<const char* const> OptionSpec::choices() const {
 
 void OptionSpec::SetTestValue(SynthesisOptions* o) const {
   switch (type) {
-    case OptionType::kInt: *Int(*o) = static_cast<int>(test_value); break;
-    case OptionType::kDouble: *Double(*o) = test_value; break;
-    case OptionType::kBool: *Bool(*o) = test_value != 0; break;
-    case OptionType::kString: *String(*o) = choices()[static_cast<size_t>(test_value)]; break;
+    case OptionType::kInt:
+      *Int(*o) = static_cast<int>(test_value);
+      break;
+    case OptionType::kDouble:
+      *Double(*o) = test_value;
+      break;
+    case OptionType::kBool:
+      *Bool(*o) = test_value != 0;
+      break;
+    case OptionType::kString:
+      *String(*o) = choices()[static_cast<size_t>(test_value)];
+      break;
   }
 }
 
 double OptionSpec::Number(const SynthesisOptions& o) const {
   SynthesisOptions& m = const_cast<SynthesisOptions&>(o);  // field() only takes the address
   switch (type) {
-    case OptionType::kInt: return *Int(m);
-    case OptionType::kDouble: return *Double(m);
-    case OptionType::kBool: return *Bool(m) ? 1 : 0;
-    case OptionType::kString: break;
+    case OptionType::kInt:
+      return *Int(m);
+    case OptionType::kDouble:
+      return *Double(m);
+    case OptionType::kBool:
+      return *Bool(m) ? 1 : 0;
+    case OptionType::kString:
+      break;
   }
   return 0;
 }
@@ -155,10 +174,14 @@ double OptionSpec::Number(const SynthesisOptions& o) const {
 nlohmann::json OptionSpec::Json(const SynthesisOptions& o) const {
   SynthesisOptions& m = const_cast<SynthesisOptions&>(o);
   switch (type) {
-    case OptionType::kInt: return *Int(m);
-    case OptionType::kDouble: return *Double(m);
-    case OptionType::kBool: return *Bool(m);
-    case OptionType::kString: return *String(m);
+    case OptionType::kInt:
+      return *Int(m);
+    case OptionType::kDouble:
+      return *Double(m);
+    case OptionType::kBool:
+      return *Bool(m);
+    case OptionType::kString:
+      return *String(m);
   }
   return nullptr;
 }
@@ -192,9 +215,12 @@ std::string OptionSpec::FlagHelp() const {
   std::string h = help;
   if (type == OptionType::kInt || type == OptionType::kDouble) {
     // The flag's unit: the engine's, or millimetres for a metre option given in mm.
-    const std::string flag_unit = flag_scale == 1 ? unit : (std::string(unit) == "m" && flag_scale == 1e-3) ? "mm"
-                                                                 : absl::StrCat(unit, " × ", flag_scale);
-    absl::StrAppend(&h, " (", RangeText(*this, flag_scale), flag_unit.empty() ? "" : " ", flag_unit, ")");
+    const std::string flag_unit = flag_scale == 1 ? unit
+                                  : (std::string(unit) == "m" && flag_scale == 1e-3)
+                                      ? "mm"
+                                      : absl::StrCat(unit, " × ", flag_scale);
+    absl::StrAppend(&h, " (", RangeText(*this, flag_scale), flag_unit.empty() ? "" : " ", flag_unit,
+                    ")");
   } else if (type == OptionType::kString) {
     std::string names;
     for (const char* c : choices()) absl::StrAppend(&names, names.empty() ? "" : ", ", c);
@@ -212,16 +238,19 @@ absl::Status ValidateOptionRanges(const SynthesisOptions& o) {
       if (!known) {
         std::string names;
         for (const char* c : s.choices()) absl::StrAppend(&names, names.empty() ? "" : ", ", c);
-        return absl::InvalidArgumentError(absl::StrCat(s.name, ": unknown value \"", v, "\" (known: ", names, ")"));
+        return absl::InvalidArgumentError(
+            absl::StrCat(s.name, ": unknown value \"", v, "\" (known: ", names, ")"));
       }
       continue;
     }
     if (s.type == OptionType::kBool) continue;
     const double v = s.Number(o);
-    const bool ok = std::isfinite(v) && (s.min_open ? v > s.min : v >= s.min) && (s.max_open ? v < s.max : v <= s.max);
+    const bool ok = std::isfinite(v) && (s.min_open ? v > s.min : v >= s.min) &&
+                    (s.max_open ? v < s.max : v <= s.max);
     if (!ok) {
-      return absl::InvalidArgumentError(absl::StrCat(s.name, " must be ", s.type == OptionType::kDouble ? "finite and " : "",
-                                                     "in ", RangeText(s), ", got ", v));
+      return absl::InvalidArgumentError(
+          absl::StrCat(s.name, " must be ", s.type == OptionType::kDouble ? "finite and " : "",
+                       "in ", RangeText(s), ", got ", v));
     }
   }
   return absl::OkStatus();
@@ -237,7 +266,8 @@ absl::Status OptionsFromJson(const nlohmann::json& json, SynthesisOptions* optio
   if (!json.is_object()) return absl::InvalidArgumentError("options: expected an object");
   for (const auto& [key, value] : json.items()) {
     const OptionSpec* s = FindOption(key);
-    if (s == nullptr) return absl::InvalidArgumentError(absl::StrCat("options: unknown option \"", key, "\""));
+    if (s == nullptr)
+      return absl::InvalidArgumentError(absl::StrCat("options: unknown option \"", key, "\""));
     FS_RETURN_IF_ERROR(s->SetJson(value, options));
   }
   return absl::OkStatus();

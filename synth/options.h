@@ -32,9 +32,9 @@ struct SynthesisOptions {
   // knows the canonical mesh at the database's own wrist pose): each candidate's fingers, warped
   // onto the input segment, are placed on the input's wrist at penetration_probes evenly spaced
   // frames and their deepest finger-capsule penetration into the input's actual colliders is
-  // measured; penetration_weight × the mean depth (metres) is added to the segment cost. 0 disables.
+  // measured; penetration_weight × the mean depth (metres) is the added cost; 0: off.
   double penetration_weight = 100.0;  // ≥ 0
-  int penetration_probes = 3;        // ≥ 1
+  int penetration_probes = 3;         // ≥ 1
   int probe_k = 32;  // candidates checked (the cheapest by segment cost); in [1, search_k]
   TransitionWeights transition;
   // Query-time correction of candidates for classes without variants: every this many frames.
@@ -52,6 +52,12 @@ struct SynthesisOptions {
   // leave-one-take-out it raises it from 13.48° to 13.57°, so it is off by default.
   bool average_by_path = false;
 
+  // The nearest_frame baseline (synth/frame_stage.h): database frames averaged per input frame, and
+  // how far their average is slerped toward the database's mean pose (0: not at all, 1: the mean
+  // pose). Other methods ignore both.
+  int nearest_frame_k = 32;          // in [1, 4096]
+  double nearest_frame_blend = 0.5;  // in [0, 1]
+
   bool smooth = true;  // step 7's RTS smoother
   RtsOptions smoother;
   // Step 7 ends when no frame's deepest finger-capsule penetration exceeds this (metres); > 0. The
@@ -60,10 +66,10 @@ struct SynthesisOptions {
   // Step 7's correction pushes penetrating capsules out until they are at most this deep (metres;
   // overrides correction->tolerance_m there); in [0, max_penetration_m).
   double final_tolerance_m = 0.0005;
-  // Golden-section refinement steps of step 7's capsule queries (CapsuleQueryOptions; the database's
-  // own correction parameters keep theirs). Fewer is faster; the deepest point along each bone is
-  // then located less precisely (2 and 3 measure the same quality on both evaluations, 2 is 3 %
-  // cheaper; docs/performance.md). In [0, 200].
+  // Golden-section refinement steps of step 7's capsule queries (CapsuleQueryOptions; the
+  // database's own correction parameters keep theirs). Fewer is faster; the deepest point along
+  // each bone is then located less precisely (2 and 3 measure the same quality on both evaluations,
+  // 2 is 3 % cheaper; docs/performance.md). In [0, 200].
   int final_refine_steps = 2;
   // Step 7 first tries to clear a penetrating finger by moving it toward the database's mean pose
   // (bisection with this many steps on slerp(R, mean, s), when the mean pose itself is clear):

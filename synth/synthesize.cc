@@ -10,8 +10,9 @@
 #include "synth/candidate_source.h"
 #include "synth/candidate_stage.h"
 #include "synth/combine_stage.h"
-#include "synth/option_table.h"
 #include "synth/correct_stage.h"
+#include "synth/frame_stage.h"
+#include "synth/option_table.h"
 #include "synth/path_stage.h"
 #include "synth/segment_stage.h"
 #include "synth/workspace.h"
@@ -59,7 +60,6 @@ void WriteTrack(const std::vector<int>& joints, const Track& track, Motion* moti
   }
 }
 
-
 absl::Status CheckFinite(const Take& take) {
   for (const TakeMotion& m : take.motions) {
     const Motion::ChannelMatrix& ch = m.motion->channels();
@@ -67,8 +67,8 @@ absl::Status CheckFinite(const Take& take) {
     for (int t = 0; t < ch.rows(); ++t) {
       for (int c = 0; c < ch.cols(); ++c) {
         if (!std::isfinite(ch(t, c))) {
-          return absl::InvalidArgumentError(absl::StrCat(
-              m.path, ": frame ", t, ", channel ", c, " is not a finite number"));
+          return absl::InvalidArgumentError(
+              absl::StrCat(m.path, ": frame ", t, ", channel ", c, " is not a finite number"));
         }
       }
     }
@@ -104,14 +104,16 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
   if (!s->options_.segmentation) {
     SegmentationOptions seg;
     if (params.contains("segmentation")) {
-      FS_RETURN_IF_ERROR(SegmentationOptionsFromJson(params["segmentation"], ctx + ".segmentation", &seg));
+      FS_RETURN_IF_ERROR(
+          SegmentationOptionsFromJson(params["segmentation"], ctx + ".segmentation", &seg));
     }
     s->options_.segmentation = seg;
   }
   if (!s->options_.correction) {
     CorrectionOptions cor;
     if (params.contains("correction")) {
-      FS_RETURN_IF_ERROR(CorrectionOptionsFromJson(params["correction"], ctx + ".correction", &cor));
+      FS_RETURN_IF_ERROR(
+          CorrectionOptionsFromJson(params["correction"], ctx + ".correction", &cor));
     }
     s->options_.correction = cor;
   }
@@ -134,7 +136,8 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
     for (int j = 0; j < J; ++j) ref[j] = ReadQuat(&h.rotations[4 * j]);
     for (int t = 0; t < h.num_frames(); ++t) {
       for (int j = 0; j < J; ++j) {
-        const Quat q = SameHemisphere(ReadQuat(&h.rotations[(static_cast<size_t>(t) * J + j) * 4]), ref[j]);
+        const Quat q =
+            SameHemisphere(ReadQuat(&h.rotations[(static_cast<size_t>(t) * J + j) * 4]), ref[j]);
         sum[j] += Eigen::Vector4d(q.w(), q.x(), q.y(), q.z());
       }
     }
@@ -152,27 +155,29 @@ absl::Status Synthesizer::CheckRig(const Take& take, int hand) const {
   const DbHand& dh = db_->contents().hands[SideIndex(th.side)];
   const std::string who = absl::StrCat(take.source, ": ", SideName(th.side), " hand");
   if (!dh.present) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        who, ": the database ", db_->path(), " has no ", SideName(th.side),
-        "-hand capture (mirroring / retargeting is not supported yet)"));
+    return absl::FailedPreconditionError(
+        absl::StrCat(who, ": the database ", db_->path(), " has no ", SideName(th.side),
+                     "-hand capture (mirroring / retargeting is not supported yet)"));
   }
   std::array<int, kNumFingers> lengths;
-  for (int f = 0; f < kNumFingers; ++f) lengths[f] = static_cast<int>(th.resolved.fingers[f].size());
+  for (int f = 0; f < kNumFingers; ++f)
+    lengths[f] = static_cast<int>(th.resolved.fingers[f].size());
   if (lengths != dh.chain_lengths) {
     auto list = [](const std::array<int, kNumFingers>& a) {
       return absl::StrCat(a[0], "/", a[1], "/", a[2], "/", a[3], "/", a[4]);
     };
-    return absl::FailedPreconditionError(absl::StrCat(
-        who, ": the rig differs from the database's: finger chains of ", list(lengths),
-        " joints (thumb/index/middle/ring/pinky) against ", list(dh.chain_lengths),
-        "; retargeting to another hand rig is not supported yet"));
+    return absl::FailedPreconditionError(
+        absl::StrCat(who, ": the rig differs from the database's: finger chains of ", list(lengths),
+                     " joints (thumb/index/middle/ring/pinky) against ", list(dh.chain_lengths),
+                     "; retargeting to another hand rig is not supported yet"));
   }
   const Skeleton& skel = take.motion_of(th).skeleton();
   int j = 0;
   for (int f = 0; f < kNumFingers; ++f) {
     for (int joint : th.resolved.fingers[f]) {
       const double mine = skel.joint(joint).offset.norm();
-      const Vec3 theirs(dh.rest_offsets[3 * j], dh.rest_offsets[3 * j + 1], dh.rest_offsets[3 * j + 2]);
+      const Vec3 theirs(dh.rest_offsets[3 * j], dh.rest_offsets[3 * j + 1],
+                        dh.rest_offsets[3 * j + 2]);
       const double ref = theirs.norm();
       const double diff = std::abs(mine - ref);
       if (diff > options_.rig_tolerance * ref && diff > options_.rig_tolerance_min_m) {
@@ -195,12 +200,14 @@ absl::StatusOr<PreparedInput> PrepareInput(const Take& take, const HandModelOpti
   PreparedInput p{take, {}, {}};
   std::vector<std::shared_ptr<Motion>> copies(take.motions.size());
   for (const TakeHand& th : take.hands) {
-    FS_ASSIGN_OR_RETURN(HandModel model,
-                        WithContext(HandModel::Build(take.motion_of(th).skeleton(), th.resolved, hand_model),
-                                    absl::StrCat(take.source, ": ", SideName(th.side), " hand")));
+    FS_ASSIGN_OR_RETURN(
+        HandModel model,
+        WithContext(HandModel::Build(take.motion_of(th).skeleton(), th.resolved, hand_model),
+                    absl::StrCat(take.source, ": ", SideName(th.side), " hand")));
     p.joints.push_back(FlatJoints(model));
     p.models.push_back(std::move(model));
-    if (!copies[th.motion]) copies[th.motion] = std::make_shared<Motion>(*take.motions[th.motion].motion);
+    if (!copies[th.motion])
+      copies[th.motion] = std::make_shared<Motion>(*take.motions[th.motion].motion);
     HoldPose(p.joints.back(), engine.mean_pose(th.side), copies[th.motion].get());
   }
   for (size_t m = 0; m < copies.size(); ++m) {
@@ -213,7 +220,8 @@ absl::StatusOr<PreparedInput> PrepareInput(const Take& take, const HandModelOpti
 
 absl::StatusOr<PreparedInput> Synthesizer::Prepare(const Take& take) const {
   FS_RETURN_IF_ERROR(CheckTake(take));
-  for (int h = 0; h < static_cast<int>(take.hands.size()); ++h) FS_RETURN_IF_ERROR(CheckRig(take, h));
+  for (int h = 0; h < static_cast<int>(take.hands.size()); ++h)
+    FS_RETURN_IF_ERROR(CheckRig(take, h));
   return PrepareInput(take, *options_.hand_model, *this);
 }
 
@@ -221,10 +229,20 @@ HandContext Synthesizer::Context(const PreparedInput& input, int h, const StageC
                                  const RunControl& control, SynthesisTimes* times) const {
   const TakeHand& th = input.take.hands[h];
   const DbHand& dh = db_->contents().hands[SideIndex(th.side)];
-  return HandContext{input.take,     h,      input.models[h], input.take.motion_of(th),
-                     *db_,           dh,     dh.num_joints(), input.take.frame_time(),
-                     mean_pose(th.side), options_, stages, control,
-                     static_cast<int>(input.take.hands.size()), times};
+  return HandContext{input.take,
+                     h,
+                     input.models[h],
+                     input.take.motion_of(th),
+                     *db_,
+                     dh,
+                     dh.num_joints(),
+                     input.take.frame_time(),
+                     mean_pose(th.side),
+                     options_,
+                     stages,
+                     control,
+                     static_cast<int>(input.take.hands.size()),
+                     times};
 }
 
 namespace {
@@ -263,6 +281,35 @@ absl::StatusOr<CombinedMotion> Retrieve(const HandContext& ctx, Workspace* ws, H
   return combined;
 }
 
+// Steps 1 and 3–6 of the nearest_frame baseline: segmentation, then retrieval frame by frame.
+absl::StatusOr<CombinedMotion> RetrieveFrames(const HandContext& ctx, Workspace* ws) {
+  SynthesisTimes& times = *ctx.times;
+  Clock::time_point t0 = Clock::now();
+  ctx.Report("segment", 0.0);
+  FS_RETURN_IF_ERROR(ctx.Stop("segment"));
+  FS_ASSIGN_OR_RETURN(const InputSegments segments, SegmentInput(ctx));
+  times.segment += Seconds(t0);
+  ctx.Report("search", 0.2);
+  t0 = Clock::now();
+  FS_ASSIGN_OR_RETURN(CombinedMotion combined, NearestFrames(ctx, segments, ws));
+  times.search += Seconds(t0);
+  return combined;
+}
+
+// Steps 3–6 as the method chooses them.
+absl::StatusOr<CombinedMotion> RetrieveAndCombine(const HandContext& ctx, Workspace* ws,
+                                                  HandSynthesis* hs) {
+  switch (ctx.stages.retrieval) {
+    case RetrievalChoice::kDatabase:
+      return Retrieve(ctx, ws, hs);
+    case RetrievalChoice::kMeanPose:
+      return synth::HoldMeanPose(ctx);
+    case RetrievalChoice::kNearestFrames:
+      return RetrieveFrames(ctx, ws);
+  }
+  return absl::InternalError("unknown retrieval choice");
+}
+
 }  // namespace
 
 absl::StatusOr<SynthesisResult> Synthesizer::Run(const Take& take, const RunControl& control,
@@ -276,7 +323,8 @@ absl::StatusOr<SynthesisResult> Synthesizer::HoldMeanPose(const Take& take) cons
 }
 
 absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const MethodSpec& method,
-                                                       const RunControl& control, Workspace* ws) const {
+                                                       const RunControl& control,
+                                                       Workspace* ws) const {
   const StageChoices& stages = method.stages;
   const Clock::time_point t_all = Clock::now();
   Workspace local;
@@ -299,9 +347,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
     hs.side = th.side;
     hs.num_joints = dh.num_joints();
     hs.joints = input.joints[h];
-    FS_ASSIGN_OR_RETURN(CombinedMotion combined, stages.retrieval == RetrievalChoice::kDatabase
-                                                     ? Retrieve(ctx, ws, &hs)
-                                                     : synth::HoldMeanPose(ctx));
+    FS_ASSIGN_OR_RETURN(CombinedMotion combined, RetrieveAndCombine(ctx, ws, &hs));
     FS_ASSIGN_OR_RETURN(CorrectedMotion corrected, CorrectMotion(ctx, std::move(combined), ws));
     hs.depth_before = std::move(corrected.depth_before);
     hs.depth_after = std::move(corrected.depth_after);
@@ -310,8 +356,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
     hs.fallbacks = corrected.fallbacks;
     const Clock::time_point t0 = Clock::now();
     if (corrected.held) {
-      HoldPose(hs.joints, std::vector<Quat>(corrected.track.Frame(0), corrected.track.Frame(0) + hs.num_joints),
-               &result.motions[th.motion]);
+      HoldPose(
+          hs.joints,
+          std::vector<Quat>(corrected.track.Frame(0), corrected.track.Frame(0) + hs.num_joints),
+          &result.motions[th.motion]);
     } else {
       WriteTrack(hs.joints, corrected.track, &result.motions[th.motion]);
     }
@@ -403,7 +451,8 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
 
 absl::StatusOr<SynthesisResult> Synthesize(std::shared_ptr<const Database> db, const Take& take,
                                            const SynthesisOptions& options) {
-  FS_ASSIGN_OR_RETURN(std::shared_ptr<const Synthesizer> s, Synthesizer::Create(std::move(db), options));
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const Synthesizer> s,
+                      Synthesizer::Create(std::move(db), options));
   return s->Run(take);
 }
 

@@ -32,16 +32,21 @@ struct Workspace {
   DatabaseSearchResult found;
   WristTrajectory candidate_trajectory;
   std::vector<std::pair<double, int>> ranked;
+  std::vector<PlacedCollider> placed;
   std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>> probe_frames;
   std::vector<int> probe_at;
   // Steps 3 and 6: warped candidate rotations, their quaternion sums, the averaged candidates.
   std::vector<Quat> warped;
   std::vector<Eigen::Vector4d> quat_sum;
   std::vector<int> others;
+  // The nearest_frame baseline's queries and their neighbours.
+  std::vector<float> frame_queries, frame_dists;
+  std::vector<int64_t> frame_ids;
   // Step 7.
   FrameGeometry frames;
   Track smoothed;
   std::vector<Quat> finger, finger_start, joint_track;
+  FingerCorrection finger_fc, finger_alt_fc;  // CorrectFinger's results, capacity kept
   std::vector<Vec3> spread_delta, spread_out;
   std::vector<double> depth_scratch, depth_verify;
   std::vector<char> near;

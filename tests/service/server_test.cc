@@ -1,9 +1,10 @@
-// Integration tests against the real fingersynth-server binary on ephemeral loopback ports.
-// The demo database comes from the ctest fixture (FINGERSYNTH_DEMO_DB); the ManipNet database is
-// built here from ../shared/data by fingersynth-ingest (fails under CI=true when the data is missing).
+// Integration tests against the real fingersynth-server binary on ephemeral loopback ports. The
+// demo database comes from the ctest fixture (FINGERSYNTH_DEMO_DB); the ManipNet database is built
+// here from ../shared/data by fingersynth-ingest (fails under CI=true when the data is missing).
 #include <fcntl.h>
-#include <sys/stat.h>
+#include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -12,15 +13,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 #include <string>
-#include <mutex>
-#include <set>
 #include <thread>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "clients/cpp/client.h"
 #include "core/bvh.h"
@@ -43,7 +42,8 @@ std::string Env(const char* name) {
 }
 
 std::string TempDir(const std::string& name) {
-  const fsys::path p = fsys::temp_directory_path() / ("fingersynth_service_test_" + std::to_string(getpid())) / name;
+  const fsys::path p =
+      fsys::temp_directory_path() / ("fingersynth_service_test_" + std::to_string(getpid())) / name;
   fsys::create_directories(p);
   return p.string();
 }
@@ -62,7 +62,8 @@ class ServerProcess {
       const int err = open(log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       dup2(err, 2);
       close(out[0]);
-      std::vector<std::string> args = {FINGERSYNTH_SERVER_BIN, "--db", db, "--listen", "127.0.0.1:0", "--threads", "4"};
+      std::vector<std::string> args = {FINGERSYNTH_SERVER_BIN, "--db",      db, "--listen",
+                                       "127.0.0.1:0",          "--threads", "4"};
       args.insert(args.end(), extra.begin(), extra.end());
       std::vector<char*> argv;
       for (std::string& a : args) argv.push_back(a.data());
@@ -101,7 +102,8 @@ class ServerProcess {
   }
   // The exit status once it exits by itself (or -1 after the timeout).
   int Wait(double timeout_s) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(timeout_s * 1e6));
+    const auto end = std::chrono::steady_clock::now() +
+                     std::chrono::microseconds(static_cast<int64_t>(timeout_s * 1e6));
     while (std::chrono::steady_clock::now() < end) {
       int status = 0;
       if (waitpid(pid_, &status, WNOHANG) == pid_) {
@@ -178,8 +180,9 @@ void ExpectSameMotions(const std::vector<Motion>& a, const std::vector<Motion>& 
   for (size_t i = 0; i < a.size(); ++i) {
     ASSERT_EQ(a[i].channels().rows(), b[i].channels().rows());
     ASSERT_EQ(a[i].channels().cols(), b[i].channels().cols());
-    EXPECT_TRUE(a[i].channels() == b[i].channels()) << "motion " << i << " differs; max |Δ| = "
-                                                    << (a[i].channels() - b[i].channels()).cwiseAbs().maxCoeff();
+    EXPECT_TRUE(a[i].channels() == b[i].channels())
+        << "motion " << i
+        << " differs; max |Δ| = " << (a[i].channels() - b[i].channels()).cwiseAbs().maxCoeff();
   }
 }
 
@@ -213,7 +216,9 @@ TEST_F(DemoServer, SynthesisOverRpcIsIdenticalToInProcess) {
   pb::SynthesizeResponse unary, streamed;
   ASSERT_TRUE(c.Synthesize(RequestFor(*take), &unary).ok());
   int progress = 0;
-  ASSERT_TRUE(c.SynthesizeStream(RequestFor(*take), &streamed, [&](const std::string&, double) { ++progress; }).ok());
+  ASSERT_TRUE(c.SynthesizeStream(RequestFor(*take), &streamed, [&](const std::string&, double) {
+                 ++progress;
+               }).ok());
   auto a = client::OutputMotions(*take, unary);
   auto b = client::OutputMotions(*take, streamed);
   ASSERT_TRUE(a.ok() && b.ok());
@@ -222,7 +227,8 @@ TEST_F(DemoServer, SynthesisOverRpcIsIdenticalToInProcess) {
   EXPECT_GT(progress, 0);
   // The finger tracks agree with the written channels, and the report parses.
   ASSERT_EQ(unary.tracks_size(), static_cast<int>(take->hands.size()));
-  EXPECT_EQ(unary.tracks(0).rotations_size(), 4 * unary.tracks(0).num_frames() * unary.tracks(0).joints_size());
+  EXPECT_EQ(unary.tracks(0).rotations_size(),
+            4 * unary.tracks(0).num_frames() * unary.tracks(0).joints_size());
   EXPECT_TRUE(nlohmann::json::accept(unary.report_json()));
 }
 
@@ -233,8 +239,10 @@ TEST_F(DemoServer, SynthesisOverRpcIsIdenticalToInProcess) {
 TEST_F(DemoServer, EveryFlagGivesTheSameOutputInProcessAndOverTheServer) {
   const std::string take = DemoTakePath("009_gesture");
   const std::string dir = TempDir("flags");
-  auto run = [&](const std::string& where, const std::vector<std::string>& flag, const std::string& out) {
-    std::string cmd = std::string(FINGERSYNTH_CLI_BIN) + " synthesize " + where + " --take " + take + " --out " + out;
+  auto run = [&](const std::string& where, const std::vector<std::string>& flag,
+                 const std::string& out) {
+    std::string cmd = std::string(FINGERSYNTH_CLI_BIN) + " synthesize " + where + " --take " +
+                      take + " --out " + out;
     for (const std::string& a : flag) cmd += " " + a;
     cmd += " >" + out + ".log 2>&1";
     return std::system(cmd.c_str());
@@ -249,9 +257,14 @@ TEST_F(DemoServer, EveryFlagGivesTheSameOutputInProcessAndOverTheServer) {
   for (const synth::OptionSpec& o : synth::OptionTable()) {
     std::vector<std::string> flag = {o.flag};
     switch (o.type) {
-      case synth::OptionType::kBool: break;  // the flag alone flips the default
-      case synth::OptionType::kString: flag.push_back(o.choices()[static_cast<size_t>(o.test_value)]); break;
-      case synth::OptionType::kInt: flag.push_back(std::to_string(static_cast<int>(o.test_value))); break;
+      case synth::OptionType::kBool:
+        break;  // the flag alone flips the default
+      case synth::OptionType::kString:
+        flag.push_back(o.choices()[static_cast<size_t>(o.test_value)]);
+        break;
+      case synth::OptionType::kInt:
+        flag.push_back(std::to_string(static_cast<int>(o.test_value)));
+        break;
       case synth::OptionType::kDouble: {
         char b[64];
         std::snprintf(b, sizeof b, "%.17g", o.test_value / o.flag_scale);
@@ -268,7 +281,8 @@ TEST_F(DemoServer, EveryFlagGivesTheSameOutputInProcessAndOverTheServer) {
     ASSERT_EQ(run("--server " + server_->address(), flag, remote), 0) << read(remote + ".log");
     const std::string bvh = read(local + "/body.bvh");
     ASSERT_FALSE(bvh.empty());
-    EXPECT_TRUE(bvh == read(remote + "/body.bvh")) << "the output differs in process and over the server";
+    EXPECT_TRUE(bvh == read(remote + "/body.bvh"))
+        << "the output differs in process and over the server";
     const nlohmann::json report = nlohmann::json::parse(read(remote + "/report.json"));
     const nlohmann::json local_report = nlohmann::json::parse(read(local + "/report.json"));
     EXPECT_EQ(report["options"], local_report["options"]);
@@ -276,10 +290,18 @@ TEST_F(DemoServer, EveryFlagGivesTheSameOutputInProcessAndOverTheServer) {
     if (o == nullptr) continue;
     const nlohmann::json& got = report["options"][name];
     switch (o->type) {
-      case synth::OptionType::kDouble: EXPECT_NEAR(got.get<double>(), o->test_value, 1e-12 * std::abs(o->test_value)); break;
-      case synth::OptionType::kInt: EXPECT_EQ(got.get<int>(), static_cast<int>(o->test_value)); break;
-      case synth::OptionType::kBool: EXPECT_EQ(got.get<bool>(), o->test_value != 0); break;
-      case synth::OptionType::kString: EXPECT_EQ(got.get<std::string>(), o->choices()[static_cast<size_t>(o->test_value)]); break;
+      case synth::OptionType::kDouble:
+        EXPECT_NEAR(got.get<double>(), o->test_value, 1e-12 * std::abs(o->test_value));
+        break;
+      case synth::OptionType::kInt:
+        EXPECT_EQ(got.get<int>(), static_cast<int>(o->test_value));
+        break;
+      case synth::OptionType::kBool:
+        EXPECT_EQ(got.get<bool>(), o->test_value != 0);
+        break;
+      case synth::OptionType::kString:
+        EXPECT_EQ(got.get<std::string>(), o->choices()[static_cast<size_t>(o->test_value)]);
+        break;
     }
   }
 }
@@ -326,7 +348,8 @@ TEST_F(DemoServer, QueryNearestSegmentsEqualsTheDatabase) {
     const int n = 6;
     for (int q = 0; q < n; ++q) {
       const int begin = q * 20, end = begin + 30;
-      const WristTrajectory t = SegmentWristTrajectory(*take, 0, collider, begin, end, (*db)->feature_spec().up_axis);
+      const WristTrajectory t =
+          SegmentWristTrajectory(*take, 0, collider, begin, end, (*db)->feature_spec().up_axis);
       proto::TrajectoryToProto(t, req.add_queries());
       // What the server computes from the message (the trajectory as it arrives).
       auto back = proto::TrajectoryFromProto(req.queries(q), "q", 1000);
@@ -336,7 +359,8 @@ TEST_F(DemoServer, QueryNearestSegmentsEqualsTheDatabase) {
     }
     pb::QueryNearestSegmentsResponse resp;
     ASSERT_TRUE(c.Query(req, &resp).ok());
-    const int part = (*db)->FindPartition(take->hands[0].side, collider < 0 ? SegmentKind::kFree : SegmentKind::kInteraction);
+    const int part = (*db)->FindPartition(
+        take->hands[0].side, collider < 0 ? SegmentKind::kFree : SegmentKind::kInteraction);
     ASSERT_GE(part, 0);
     DatabaseSearchResult expected;
     ASSERT_TRUE((*db)->Search(part, raw.data(), n, (*db)->raw_dim(), 7, &expected).ok());
@@ -345,7 +369,8 @@ TEST_F(DemoServer, QueryNearestSegmentsEqualsTheDatabase) {
       ASSERT_EQ(resp.results(q).matches_size(), 7);
       for (int i = 0; i < 7; ++i) {
         EXPECT_EQ(resp.results(q).matches(i).segment_id(), expected.segments[q * 7 + i]);
-        EXPECT_EQ(static_cast<float>(resp.results(q).matches(i).distance()), expected.sq_dists[q * 7 + i]);
+        EXPECT_EQ(static_cast<float>(resp.results(q).matches(i).distance()),
+                  expected.sq_dists[q * 7 + i]);
       }
     }
   }
@@ -378,7 +403,8 @@ TEST_F(DemoServer, EightConcurrentClientsGetTheSequentialResults) {
         bool eq = r.motions_size() == reference.motions_size();
         for (int m = 0; eq && m < r.motions_size(); ++m) {
           eq = std::equal(r.motions(m).channels().begin(), r.motions(m).channels().end(),
-                          reference.motions(m).channels().begin(), reference.motions(m).channels().end());
+                          reference.motions(m).channels().begin(),
+                          reference.motions(m).channels().end());
         }
         same += eq;
       }
@@ -414,7 +440,8 @@ TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
   };
   {  // A NaN channel value: the field and the frame.
     pb::SynthesizeRequest req = RequestFor(take);
-    const int cols = static_cast<int>(req.take().motions(0).channels_size() / req.take().motions(0).num_frames());
+    const int cols = static_cast<int>(req.take().motions(0).channels_size() /
+                                      req.take().motions(0).num_frames());
     req.mutable_take()->mutable_motions(0)->set_channels(17 * cols + 4, std::nan(""));
     expect(req, grpc::StatusCode::INVALID_ARGUMENT, "take.motions[0].channels: frame 17");
   }
@@ -437,7 +464,8 @@ TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
   }
   {  // A rotation that is not one.
     pb::SynthesizeRequest req = RequestFor(take);
-    pb::Transform* t = req.mutable_take()->mutable_colliders(0)->mutable_pose()->mutable_static_pose();
+    pb::Transform* t =
+        req.mutable_take()->mutable_colliders(0)->mutable_pose()->mutable_static_pose();
     t->clear_m();
     for (int i = 0; i < 12; ++i) t->add_m(i % 5 == 0 ? 2.0 : 0.0);
     expect(req, grpc::StatusCode::INVALID_ARGUMENT, "not a rotation");
@@ -465,7 +493,8 @@ TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
     pb::QueryNearestSegmentsResponse r;
     const grpc::Status s = c.Query(q, &r);
     EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-    EXPECT_NE(s.error_message().find("queries[0].rotations: frame 0 is a zero-norm quaternion"), std::string::npos)
+    EXPECT_NE(s.error_message().find("queries[0].rotations: frame 0 is a zero-norm quaternion"),
+              std::string::npos)
         << s.error_message();
   }
   EXPECT_TRUE(c.Health().ok());
@@ -476,7 +505,7 @@ TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
   auto take = LoadTake(DemoTakePath("029_grasp_ball"));
   ASSERT_TRUE(take.ok());
   // The database path is a FIFO: the server binds, then its loader blocks opening the file until
-  // this test writes to it — a server that is listening but not ready, for as long as the test needs.
+  // this test writes to it — a server listening but not ready, for as long as the test needs.
   const std::string fifo = TempDir("fifo") + "/db.h5";
   fsys::remove(fifo);
   ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
@@ -519,7 +548,8 @@ TEST(Server, InvalidAllocatorSettingsAreRefusedAtStartUp) {
   ServerProcess server(DemoDb(), {"--mmap-threshold-mib", "64"});  // glibc's maximum is 32
   EXPECT_EQ(server.port(), 0);
   EXPECT_EQ(server.Wait(30), 2) << server.Log();
-  EXPECT_NE(server.Log().find("mmap threshold must be in [0, 32] MiB, got 64"), std::string::npos) << server.Log();
+  EXPECT_NE(server.Log().find("mmap threshold must be in [0, 32] MiB, got 64"), std::string::npos)
+      << server.Log();
 }
 
 TEST(Server, OversizedRequestsAreResourceExhausted) {
@@ -548,7 +578,7 @@ TEST(Server, OverTheInFlightLimitIsResourceExhausted) {
   auto take = LoadTake(DemoTakePath("029_grasp_ball"));
   ASSERT_TRUE(take.ok());
   const pb::SynthesizeRequest request = RequestFor(*take);
-  // Two calls at once, repeated until they overlapped (bounded): one of an overlapping pair is refused.
+  // Two calls at once, repeated until they overlap (bounded): one of the pair is refused.
   bool refused = false;
   for (int round = 0; round < 10 && !refused; ++round) {
     grpc::Status a, b;
@@ -587,7 +617,9 @@ TEST(Server, SigtermDuringACallDrainsItAndExitsZero) {
   });
   // Wait until the server has the call (its log shows no line yet; the take takes ~1 s).
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  EXPECT_EQ(server.Terminate(), 0) << server.Log();
+  // The server exits once the call is done: allow for the call itself (tens of seconds under
+  // ThreadSanitizer on a loaded machine), still within the grace period.
+  EXPECT_EQ(server.Terminate(/*timeout_s=*/240), 0) << server.Log();
   call.join();
   EXPECT_TRUE(s.ok()) << "the in-flight call should drain: " << s.error_message();
   EXPECT_NE(server.Log().find("draining"), std::string::npos);
@@ -618,11 +650,13 @@ TEST(Server, ManipNetTakeOverRpcIsIdenticalToInProcess) {
   FS_REQUIRE_DATA("manipnet/cyl_med3");
   const std::string dir = TempDir("manipnet");
   const std::string db = dir + "/manipnet_no_cyl_med3.h5";
-  const std::string manifest = std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/manifest.json";
-  const std::string cmd = std::string(FINGERSYNTH_INGEST_BIN) + " build --manifest " + manifest + " --out " + db +
-                          " --exclude cyl_med3 --quiet --jobs 2";
+  const std::string manifest =
+      std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/manifest.json";
+  const std::string cmd = std::string(FINGERSYNTH_INGEST_BIN) + " build --manifest " + manifest +
+                          " --out " + db + " --exclude cyl_med3 --quiet --jobs 2";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
-  const std::string take_path = std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/cyl_med3.take.json";
+  const std::string take_path =
+      std::string(FINGERSYNTH_SOURCE_DIR) + "/examples/manipnet/cyl_med3.take.json";
   const std::vector<Motion> expected = InProcess(db, take_path);
   ServerProcess server(db);
   client::Client c(server.address());
@@ -662,8 +696,9 @@ TEST(Server, PythonClientRoundTrips) {
     maps += std::string(" --hand-map ") + SideName(h.side) + "=" + path;
   }
   const std::string cmd = "PYTHONPATH=" + std::string(FINGERSYNTH_PYTHON_DIR) +
-                          " /usr/bin/python3 -m fingersynth_client synthesize --server " + server.address() +
-                          " --take " + take_path + maps + " --out " + dir + "/out 2>" + dir + "/py.log";
+                          " /usr/bin/python3 -m fingersynth_client synthesize --server " +
+                          server.address() + " --take " + take_path + maps + " --out " + dir +
+                          "/out 2>" + dir + "/py.log";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   const std::vector<Motion> expected = InProcess(DemoDb(), take_path);
   for (size_t m = 0; m < take->motions.size(); ++m) {

@@ -1,5 +1,5 @@
-// Evaluation metrics against known answers: a capture compared with itself, a known rotation offset,
-// known contacts against an analytic box.
+// Evaluation metrics against known answers: a capture compared with itself, a known rotation
+// offset, known contacts against an analytic box.
 #include "synth/metrics.h"
 
 #include <gtest/gtest.h>
@@ -45,7 +45,8 @@ TEST(Metrics, AKnownRotationOffsetGivesItsAngle) {
   // One joint (the index PIP) turned by 12° about its x axis on every frame: mean over J joints.
   const int joint = th.resolved.fingers[1][1];
   const Quat turn(Eigen::AngleAxisd(12 * kDegToRad, Vec3::UnitX()));
-  for (int t = 0; t < out.num_frames(); ++t) out.SetLocalRotation(t, joint, out.LocalRotation(t, joint) * turn);
+  for (int t = 0; t < out.num_frames(); ++t)
+    out.SetLocalRotation(t, joint, out.LocalRotation(t, joint) * turn);
   auto m = CompareHand(take, 1, *model, out);
   ASSERT_TRUE(m.ok());
   const int J = static_cast<int>(th.resolved.FingerJoints().size());
@@ -54,6 +55,39 @@ TEST(Metrics, AKnownRotationOffsetGivesItsAngle) {
   // displacement (≤ 2 sin(6°) × its distance to the PIP) / 5.
   EXPECT_GT(Summarize({&*m}).fingertip_error_mm, 0.1);
   EXPECT_LT(Summarize({&*m}).fingertip_error_mm, 2 * std::sin(6 * kDegToRad) * 60 / 5);
+}
+
+TEST(Metrics, SpeedIsTheCapturesForItselfZeroHeldStillAndKnownForAConstantSpin) {
+  FS_REQUIRE_DATA("manipnet/cup1/rightHand.bvh");
+  const Take take = LoadCup1();
+  const TakeHand& th = take.hands[1];
+  auto model = HandModel::Build(take.motion_of(th).skeleton(), th.resolved);
+  ASSERT_TRUE(model.ok());
+  const Motion& cap = take.motion_of(th);
+  auto same = CompareHand(take, 1, *model, cap);
+  ASSERT_TRUE(same.ok());
+  const MetricSummary s = Summarize({&*same});
+  EXPECT_GT(s.capture_speed_deg_s, 1.0);  // captured fingers move
+  EXPECT_NEAR(s.speed_ratio, 1.0, 1e-12);
+  // Every finger joint held at its frame-0 rotation: speed 0.
+  Motion still = cap;
+  const std::vector<int> joints = th.resolved.FingerJoints();
+  for (int t = 0; t < still.num_frames(); ++t) {
+    for (int j : joints) still.SetLocalRotation(t, j, cap.LocalRotation(0, j));
+  }
+  auto held = CompareHand(take, 1, *model, still);
+  ASSERT_TRUE(held.ok());
+  EXPECT_NEAR(Summarize({&*held}).speed_deg_s, 0.0, 1e-9);  // acos rounding of equal rotations
+  EXPECT_NEAR(Summarize({&*held}).speed_ratio, 0.0, 1e-9);
+  // Every finger joint spinning at a constant 2° per frame about x: speed 2° / frame_time.
+  Motion spin = cap;
+  for (int t = 0; t < spin.num_frames(); ++t) {
+    const Quat q(Eigen::AngleAxisd(2 * t * kDegToRad, Vec3::UnitX()));
+    for (int j : joints) spin.SetLocalRotation(t, j, q);
+  }
+  auto spun = CompareHand(take, 1, *model, spin);
+  ASSERT_TRUE(spun.ok());
+  EXPECT_NEAR(Summarize({&*spun}).speed_deg_s, 2.0 / cap.frame_time(), 1e-6);
 }
 
 TEST(Metrics, MismatchedOutputIsRefused) {

@@ -13,6 +13,7 @@
 #include "synth/candidate_stage.h"
 #include "synth/combine_stage.h"
 #include "synth/correct_stage.h"
+#include "synth/frame_stage.h"
 #include "synth/motion_graph.h"
 #include "synth/path_stage.h"
 #include "synth/segment_stage.h"
@@ -219,6 +220,48 @@ TEST_F(Stages, ASingleCandidateCombinesToItsTimeWarpAndTheMeanPoseIsHeld) {
   for (int t = 0; t < mean.track.frames; t += 17) {
     for (int j = 0; j < J; ++j)
       EXPECT_EQ(mean.track.Frame(t)[j].coeffs(), ctx_->mean_pose[j].coeffs());
+  }
+}
+
+// The take is in the demo database: with one neighbour and no blend, nearly every frame's nearest
+// database frame is the frame itself (distance 0), so its captured rotations come back (floats);
+// a blend of 1 gives the mean pose on every frame.
+TEST_F(Stages, NearestFramesOfATakeInTheDatabaseAreItsOwnFramesAndBlendOneIsTheMeanPose) {
+  bool in_db = false;
+  for (const DbTake& t : db_->contents().takes) in_db = in_db || t.name == take_.name;
+  ASSERT_TRUE(in_db) << take_.name << " should be in the demo database";
+  SynthesisOptions options;
+  options.nearest_frame_k = 1;
+  options.nearest_frame_blend = 0;
+  StageChoices stages;
+  stages.retrieval = RetrievalChoice::kNearestFrames;
+  Start(options, stages);
+  auto segments = SegmentInput(*ctx_);
+  ASSERT_TRUE(segments.ok());
+  auto own = NearestFrames(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(own.ok()) << own.status();
+  ASSERT_EQ(own->track.frames, take_.num_frames());
+  const TakeHand& th = take_.hands[hand_];
+  const std::vector<int> joints = th.resolved.FingerJoints();
+  ASSERT_EQ(static_cast<int>(joints.size()), own->track.joints);
+  int same = 0;
+  for (int t = 0; t < own->track.frames; ++t) {
+    double worst = 0;
+    for (size_t j = 0; j < joints.size(); ++j) {
+      worst = std::max(worst, GeodesicAngle(own->track.Frame(t)[j],
+                                            take_.motion_of(th).LocalRotation(t, joints[j])));
+    }
+    same += worst < 1e-3 * kDegToRad * 10;  // float storage: ~1e-5°
+  }
+  EXPECT_GE(same, 0.9 * own->track.frames) << same << " of " << own->track.frames;
+  options.nearest_frame_blend = 1;
+  Start(options, stages);
+  auto mean = NearestFrames(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(mean.ok());
+  for (int t = 0; t < mean->track.frames; t += 7) {
+    for (int j = 0; j < mean->track.joints; ++j) {
+      EXPECT_LT(GeodesicAngle(mean->track.Frame(t)[j], ctx_->mean_pose[j]), 1e-9) << t << " " << j;
+    }
   }
 }
 

@@ -312,11 +312,12 @@ TEST_F(DemoSynthesis, EvaluationRunsEveryMethodOnTheSameTake) {
   const Take take = LoadDemoTake("029_grasp_ball");
   auto ev = EvaluateTake(db_, take, StandardMethods({}));
   ASSERT_TRUE(ev.ok()) << ev.status();
-  ASSERT_EQ(ev->methods.size(), 6u);
+  ASSERT_EQ(ev->methods.size(), 8u);
   std::vector<std::string> names;
   for (const MethodResult& m : ev->methods) names.push_back(m.method);
-  EXPECT_EQ(names, (std::vector<std::string>{"full", "no_correction", "no_graph", "nearest",
-                                             "jhs12", "mean_pose"}));
+  EXPECT_EQ(names,
+            (std::vector<std::string>{"full", "no_correction", "no_graph", "nearest", "jhs12",
+                                      "mean_pose", "mean_pose_corrected", "nearest_frame"}));
   for (const MethodResult& m : ev->methods) {
     SCOPED_TRACE(m.method);
     EXPECT_EQ(m.summary.frames, take.num_frames() * static_cast<int>(take.hands.size()));

@@ -1,9 +1,9 @@
 // `fingersynth eval`: the evaluation protocol of ../shared/DESIGN.md (synth/evaluate.h) with its
 // outputs: results.json, results.csv, results.md and one SVG figure per take.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <algorithm>
 #include <map>
 #include <nlohmann/json.hpp>
 
@@ -20,7 +20,9 @@ namespace fingersynth::cli {
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Seconds(Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); }
+double Seconds(Clock::time_point a) {
+  return std::chrono::duration<double>(Clock::now() - a).count();
+}
 
 struct EvalFlags {
   SynthesizeFlags synth;
@@ -54,7 +56,10 @@ nlohmann::json SummaryJson(const synth::MetricSummary& s) {
           {"contact_recall", s.contact_recall},
           {"jerk", s.jerk},
           {"capture_jerk", s.capture_jerk},
-          {"jerk_ratio", s.jerk_ratio}};
+          {"jerk_ratio", s.jerk_ratio},
+          {"speed_deg_s", s.speed_deg_s},
+          {"capture_speed_deg_s", s.capture_speed_deg_s},
+          {"speed_ratio", s.speed_ratio}};
 }
 
 const char* Colour(const std::string& method) {
@@ -78,7 +83,8 @@ void Series(const synth::MethodResult& m, std::vector<double>* angle, std::vecto
     for (int t = 0; t < F && t < h.frames; ++t) {
       (*angle)[t] += h.angle_error_deg[t] / m.hands.size();
       (*pen)[t] = std::max((*pen)[t], h.penetration_m[t] * 1e3);
-      if (capture_pen) (*capture_pen)[t] = std::max((*capture_pen)[t], h.capture_penetration_m[t] * 1e3);
+      if (capture_pen)
+        (*capture_pen)[t] = std::max((*capture_pen)[t], h.capture_penetration_m[t] * 1e3);
     }
   }
 }
@@ -91,7 +97,8 @@ std::string TakePlot(const synth::TakeEvaluation& ev) {
     std::vector<double> a, p;
     Series(m, &a, &p, cap.empty() ? &cap : nullptr);
     angle.series.push_back({m.method, Colour(m.method), a});
-    if (m.method == "full" || m.method == "no_correction") pen.series.push_back({m.method, Colour(m.method), p});
+    if (m.method == "full" || m.method == "no_correction")
+      pen.series.push_back({m.method, Colour(m.method), p});
   }
   pen.series.push_back({"capture", "#d62728", cap});
   return SvgPlot("fingersynth eval: " + ev.take, {angle, pen}, ev.frame_time);
@@ -109,8 +116,8 @@ std::string FramesCsv(const synth::TakeEvaluation& ev) {
       const synth::HandMetrics& hm = m.hands[h];
       const char* side = h < m.sides.size() ? SideName(m.sides[h]) : "";
       for (int t = 0; t < hm.frames; ++t) {
-        std::snprintf(b, sizeof b, "%d,%.5f,%zu,%s,%s,%.4f,%.3f,%.4f,%.4f\n", t, t * ev.frame_time, h,
-                      side, m.method.c_str(), hm.angle_error_deg[t], hm.fingertip_error_mm[t],
+        std::snprintf(b, sizeof b, "%d,%.5f,%zu,%s,%s,%.4f,%.3f,%.4f,%.4f\n", t, t * ev.frame_time,
+                      h, side, m.method.c_str(), hm.angle_error_deg[t], hm.fingertip_error_mm[t],
                       hm.penetration_m[t] * 1e3, hm.capture_penetration_m[t] * 1e3);
         csv += b;
       }
@@ -124,7 +131,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(fs::path(flags.out) / "plots", ec);
-  if (ec) return absl::InternalError(absl::StrCat(flags.out, ": cannot create folder: ", ec.message()));
+  if (ec)
+    return absl::InternalError(absl::StrCat(flags.out, ": cannot create folder: ", ec.message()));
   const auto overall = synth::PoolMethods(takes);
   nlohmann::json j;
   j["mode"] = mode;
@@ -134,17 +142,18 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   std::string csv =
       "take,method,frames,angle_error_deg,fingertip_error_mm,penetration_mean_mm,"
       "penetration_p95_mm,penetration_max_mm,frames_over_1mm_pct,capture_penetration_p95_mm,"
-      "capture_penetration_max_mm,contact_precision,contact_recall,jerk_ratio,synthesis_s,"
-      "frames_per_s\n";
-  auto row = [&](const std::string& take, const std::string& method,
-                 const synth::MetricSummary& s, double secs) {
+      "capture_penetration_max_mm,contact_precision,contact_recall,jerk_ratio,speed_ratio,"
+      "synthesis_s,frames_per_s\n";
+  auto row = [&](const std::string& take, const std::string& method, const synth::MetricSummary& s,
+                 double secs) {
     char b[512];
-    std::snprintf(b, sizeof b, "%s,%s,%d,%.4f,%.3f,%.4f,%.4f,%.4f,%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.1f\n",
-                  take.c_str(), method.c_str(), s.frames, s.angle_error_deg, s.fingertip_error_mm,
-                  s.penetration_mean_mm, s.penetration_p95_mm, s.penetration_max_mm,
-                  s.frames_over_pct, s.capture_penetration_p95_mm, s.capture_penetration_max_mm,
-                  s.contact_precision, s.contact_recall, s.jerk_ratio, secs,
-                  secs > 0 ? s.frames / secs : 0.0);
+    std::snprintf(
+        b, sizeof b,
+        "%s,%s,%d,%.4f,%.3f,%.4f,%.4f,%.4f,%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.1f\n",
+        take.c_str(), method.c_str(), s.frames, s.angle_error_deg, s.fingertip_error_mm,
+        s.penetration_mean_mm, s.penetration_p95_mm, s.penetration_max_mm, s.frames_over_pct,
+        s.capture_penetration_p95_mm, s.capture_penetration_max_mm, s.contact_precision,
+        s.contact_recall, s.jerk_ratio, s.speed_ratio, secs, secs > 0 ? s.frames / secs : 0.0);
     csv += b;
   };
   std::map<std::string, double> method_seconds;
@@ -172,7 +181,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   }
   j["overall"] = nlohmann::json::array();
   for (const auto& [method, s] : overall) {
-    j["overall"].push_back({{"method", method}, {"summary", SummaryJson(s)},
+    j["overall"].push_back({{"method", method},
+                            {"summary", SummaryJson(s)},
                             {"synthesis_seconds", method_seconds[method]}});
     row("ALL", method, s, method_seconds[method]);
   }
@@ -185,22 +195,25 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   }
   nlohmann::json checks = nlohmann::json::array();
   std::string md = "# fingersynth eval (" + mode + ")\n\n";
-  md += "| method | angle error (°) | fingertip error (mm) | penetration mean / p95 / max (mm) | "
-        "frames > 1 mm | contact P / R | jerk ÷ capture | synthesis (s) |\n";
-  md += "|---|---:|---:|---:|---:|---:|---:|---:|\n";
+  md +=
+      "| method | angle error (°) | fingertip error (mm) | penetration mean / p95 / max (mm) | "
+      "frames > 1 mm | contact P / R | jerk ÷ capture | speed ÷ capture | synthesis (s) |\n";
+  md += "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   char b[512];
   for (const auto& [method, s] : overall) {
-    std::snprintf(b, sizeof b, "| %s | %.2f | %.1f | %.2f / %.2f / %.2f | %.2f %% | %.2f / %.2f | %.2f | %.1f |\n",
-                  method.c_str(), s.angle_error_deg, s.fingertip_error_mm, s.penetration_mean_mm,
-                  s.penetration_p95_mm, s.penetration_max_mm, s.frames_over_pct,
-                  s.contact_precision, s.contact_recall, s.jerk_ratio, method_seconds[method]);
+    std::snprintf(
+        b, sizeof b,
+        "| %s | %.2f | %.1f | %.2f / %.2f / %.2f | %.2f %% | %.2f / %.2f | %.2f | %.2f | %.1f |\n",
+        method.c_str(), s.angle_error_deg, s.fingertip_error_mm, s.penetration_mean_mm,
+        s.penetration_p95_mm, s.penetration_max_mm, s.frames_over_pct, s.contact_precision,
+        s.contact_recall, s.jerk_ratio, s.speed_ratio, method_seconds[method]);
     md += b;
   }
   if (!overall.empty()) {
     const synth::MetricSummary& c = overall.front().second;
-    std::snprintf(b, sizeof b, "| (capture itself) | 0 | 0 | %.2f / %.2f / %.2f | | 1 / 1 | 1 | |\n",
-                  c.capture_penetration_mean_mm, c.capture_penetration_p95_mm,
-                  c.capture_penetration_max_mm);
+    std::snprintf(
+        b, sizeof b, "| (capture itself) | 0 | 0 | %.2f / %.2f / %.2f | | 1 / 1 | 1 | 1 | |\n",
+        c.capture_penetration_mean_mm, c.capture_penetration_p95_mm, c.capture_penetration_max_mm);
     md += b;
   }
   if (full != nullptr) {
@@ -213,7 +226,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
       // The ablations are reported below, not checked: they are parts of the method, not baselines.
       if (method == "full" || method == "no_correction" || method == "no_graph") continue;
       std::snprintf(b, sizeof b, "%.3f° vs %.3f°", full->angle_error_deg, s.angle_error_deg);
-      check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg, b);
+      check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg,
+            b);
     }
     if (no_corr != nullptr) {
       const double cost = full->angle_error_deg - no_corr->angle_error_deg;
@@ -222,38 +236,47 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
       check("final correction costs ≤ 1° of angle error", cost <= 1.0, b);
     }
     std::snprintf(b, sizeof b, "max %.3f mm", full->penetration_max_mm);
-    check("output max penetration ≤ 1 mm on every frame", full->penetration_max_mm <= 1.0 + 1e-9, b);
+    check("output max penetration ≤ 1 mm on every frame", full->penetration_max_mm <= 1.0 + 1e-9,
+          b);
     std::snprintf(b, sizeof b, "%.2f×", full->jerk_ratio);
     check("jerk ≤ 1.5× the capture's", full->jerk_ratio <= 1.5, b);
     for (const auto& [method, s] : overall) {
       if (method != "no_graph") continue;
-      std::snprintf(b, sizeof b, "%.3f° with the graph vs %.3f° without (%+.3f°)", full->angle_error_deg,
-                    s.angle_error_deg, full->angle_error_deg - s.angle_error_deg);
+      std::snprintf(b, sizeof b, "%.3f° with the graph vs %.3f° without (%+.3f°)",
+                    full->angle_error_deg, s.angle_error_deg,
+                    full->angle_error_deg - s.angle_error_deg);
       md += absl::StrCat("- ablation (reported, not a check): the motion graph: ", b, "\n");
       j["ablations"]["motion_graph_deg"] = full->angle_error_deg - s.angle_error_deg;
     }
   }
   j["checks"] = checks;
-  md += "\n## Per take (full method)\n\n| take | frames | angle error (°) | fingertip (mm) | max penetration (mm) | "
-        "capture max penetration (mm) | contact P / R | jerk ÷ capture | frames/s |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+  md +=
+      "\n## Per take (full method)\n\n| take | frames | angle error (°) | fingertip (mm) | max "
+      "penetration (mm) | "
+      "capture max penetration (mm) | contact P / R | jerk ÷ capture | frames/s "
+      "|\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const synth::TakeEvaluation& ev : takes) {
     for (const synth::MethodResult& m : ev.methods) {
       if (m.method != "full") continue;
       const synth::MetricSummary& s = m.summary;
-      std::snprintf(b, sizeof b, "| %s | %d | %.2f | %.1f | %.2f | %.2f | %.2f / %.2f | %.2f | %.0f |\n",
-                    ev.take.c_str(), ev.frames, s.angle_error_deg, s.fingertip_error_mm,
-                    s.penetration_max_mm, s.capture_penetration_max_mm, s.contact_precision,
-                    s.contact_recall, s.jerk_ratio, m.times.total > 0 ? ev.frames / m.times.total : 0.0);
+      std::snprintf(
+          b, sizeof b, "| %s | %d | %.2f | %.1f | %.2f | %.2f | %.2f / %.2f | %.2f | %.0f |\n",
+          ev.take.c_str(), ev.frames, s.angle_error_deg, s.fingertip_error_mm, s.penetration_max_mm,
+          s.capture_penetration_max_mm, s.contact_precision, s.contact_recall, s.jerk_ratio,
+          m.times.total > 0 ? ev.frames / m.times.total : 0.0);
       md += b;
     }
   }
-  md += "\nPlots: `plots/<take>.svg`; per-frame figures: `plots/<take>.frames.csv`; reports of the "
-        "full method: `plots/<take>.report.json`.\n";
-  FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.json").string(), j.dump(2)));
+  md +=
+      "\nPlots: `plots/<take>.svg`; per-frame figures: `plots/<take>.frames.csv`; reports of the "
+      "full method: `plots/<take>.report.json`.\n";
+  FS_RETURN_IF_ERROR(
+      WriteFileAtomically((fs::path(flags.out) / "results.json").string(), j.dump(2)));
   FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.csv").string(), csv));
   FS_RETURN_IF_ERROR(WriteFileAtomically((fs::path(flags.out) / "results.md").string(), md));
   std::printf("%s", md.c_str());
-  std::printf("\nwrote %s/results.{json,csv,md} and %s/plots/\n", flags.out.c_str(), flags.out.c_str());
+  std::printf("\nwrote %s/results.{json,csv,md} and %s/plots/\n", flags.out.c_str(),
+              flags.out.c_str());
   return absl::OkStatus();
 }
 
@@ -267,7 +290,8 @@ absl::Status RunEval(EvalFlags flags) {
     methods = synth::StandardMethods(flags.synth.options);
   }
   for (const std::string& name : flags.methods) {
-    FS_ASSIGN_OR_RETURN(const synth::MethodSpec* spec, WithContext(synth::FindMethod(name), "eval --methods"));
+    FS_ASSIGN_OR_RETURN(const synth::MethodSpec* spec,
+                        WithContext(synth::FindMethod(name), "eval --methods"));
     methods.push_back({spec->name, flags.synth.options});
     methods.back().options.method = spec->name;
   }
@@ -279,12 +303,11 @@ absl::Status RunEval(EvalFlags flags) {
   std::string mode;
   auto evaluate = [&](std::shared_ptr<const Database> db, const Take& take, Progress* progress,
                       long base) -> absl::Status {
-    FS_ASSIGN_OR_RETURN(synth::TakeEvaluation ev,
-                        synth::EvaluateTake(db, take, methods, metrics,
-                                            [&](const std::string& method, double f) {
-                                              progress->Update(base + static_cast<long>(f * 100),
-                                                               take.name + ": " + method);
-                                            }));
+    FS_ASSIGN_OR_RETURN(
+        synth::TakeEvaluation ev,
+        synth::EvaluateTake(db, take, methods, metrics, [&](const std::string& method, double f) {
+          progress->Update(base + static_cast<long>(f * 100), take.name + ": " + method);
+        }));
     results.push_back(std::move(ev));
     return absl::OkStatus();
   };
@@ -298,8 +321,8 @@ absl::Status RunEval(EvalFlags flags) {
       eval_takes.push_back(std::move(t));
     }
     if (eval_takes.empty()) {
-      return absl::InvalidArgumentError(absl::StrCat(flags.manifest, ": no takes in split \"",
-                                                     flags.split, "\""));
+      return absl::InvalidArgumentError(
+          absl::StrCat(flags.manifest, ": no takes in split \"", flags.split, "\""));
     }
     Progress progress("eval", static_cast<long>(eval_takes.size()) * 100);
     ingest::BuildOptions build;
@@ -311,10 +334,12 @@ absl::Status RunEval(EvalFlags flags) {
         progress.Update(static_cast<long>(i) * 100, eval_takes[i].name + ": database");
         build.exclude_takes = {eval_takes[i].name};
         ingest::BuildReport report;
-        FS_ASSIGN_OR_RETURN(DatabaseContents contents, ingest::BuildContents(manifest, build, &report));
-        FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db,
-                            Database::FromContents(std::move(contents),
-                                                   absl::StrCat(manifest.name, " without ", eval_takes[i].name)));
+        FS_ASSIGN_OR_RETURN(DatabaseContents contents,
+                            ingest::BuildContents(manifest, build, &report));
+        FS_ASSIGN_OR_RETURN(
+            std::shared_ptr<const Database> db,
+            Database::FromContents(std::move(contents),
+                                   absl::StrCat(manifest.name, " without ", eval_takes[i].name)));
         FS_RETURN_IF_ERROR(evaluate(db, eval_takes[i], &progress, static_cast<long>(i) * 100));
       }
     } else {
@@ -322,9 +347,11 @@ absl::Status RunEval(EvalFlags flags) {
       for (const Take& t : eval_takes) build.exclude_takes.push_back(t.name);
       progress.Update(0, "database");
       ingest::BuildReport report;
-      FS_ASSIGN_OR_RETURN(DatabaseContents contents, ingest::BuildContents(manifest, build, &report));
+      FS_ASSIGN_OR_RETURN(DatabaseContents contents,
+                          ingest::BuildContents(manifest, build, &report));
       FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db,
-                          Database::FromContents(std::move(contents), manifest.name + " without split " + flags.split));
+                          Database::FromContents(std::move(contents),
+                                                 manifest.name + " without split " + flags.split));
       for (size_t i = 0; i < eval_takes.size(); ++i) {
         FS_RETURN_IF_ERROR(evaluate(db, eval_takes[i], &progress, static_cast<long>(i) * 100));
       }
@@ -338,8 +365,9 @@ absl::Status RunEval(EvalFlags flags) {
       FS_ASSIGN_OR_RETURN(Take t, LoadTake(flags.takes[i], load));
       for (const DbTake& dt : db->contents().takes) {
         if (dt.name == t.name) {
-          progress.Message(absl::StrCat("warning: take ", t.name,
-                                        " is in the database: this measures recall, not synthesis"));
+          progress.Message(
+              absl::StrCat("warning: take ", t.name,
+                           " is in the database: this measures recall, not synthesis"));
         }
       }
       FS_RETURN_IF_ERROR(evaluate(db, t, &progress, static_cast<long>(i) * 100));
@@ -353,7 +381,8 @@ absl::Status RunEval(EvalFlags flags) {
 
 void RegisterEvalCommands(CLI::App& app) {
   auto* cmd = app.add_subcommand(
-      "eval", "Evaluate synthesis against captured fingers, with the baselines (DESIGN.md protocol)");
+      "eval",
+      "Evaluate synthesis against captured fingers, with the baselines (DESIGN.md protocol)");
   static EvalFlags flags;
   cmd->add_option("--manifest", flags.manifest, "Database manifest (builds the databases itself)");
   cmd->add_flag("--leave-one-out", flags.leave_one_out,
@@ -367,16 +396,19 @@ void RegisterEvalCommands(CLI::App& app) {
   cmd->add_option("--contact-mm", flags.contact_mm, "Fingertip contact distance (mm)")
       ->capture_default_str();
   cmd->add_option("--methods", flags.methods,
-                  "Methods to run (default: the evaluation's; --method is then ignored): " + synth::MethodNames())
+                  "Methods to run (default: the evaluation's; --method is then ignored): " +
+                      synth::MethodNames())
       ->delimiter(',');
   AddSynthesisOptions(cmd, &flags.synth);
   cmd->callback([&]() {
     absl::Status s;
     const int modes = !flags.manifest.empty() + !flags.synth.db.empty();
     if (modes != 1) {
-      s = absl::InvalidArgumentError("eval: give either --manifest (with --leave-one-out or --split) or --db with --takes");
+      s = absl::InvalidArgumentError(
+          "eval: give either --manifest (with --leave-one-out or --split) or --db with --takes");
     } else if (!flags.manifest.empty() && flags.leave_one_out == !flags.split.empty()) {
-      s = absl::InvalidArgumentError("eval --manifest: give exactly one of --leave-one-out and --split");
+      s = absl::InvalidArgumentError(
+          "eval --manifest: give exactly one of --leave-one-out and --split");
     } else if (!flags.synth.db.empty() && flags.takes.empty()) {
       s = absl::InvalidArgumentError("eval --db: give the takes to evaluate with --takes");
     } else {

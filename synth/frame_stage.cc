@@ -1,0 +1,127 @@
+#include "synth/frame_stage.h"
+
+#include <algorithm>
+#include <array>
+#include <optional>
+
+#include "absl/strings/str_cat.h"
+#include "core/check.h"
+#include "index/features.h"
+#include "index/knn_index.h"
+#include "synth/workspace.h"
+
+namespace fingersynth::synth {
+
+void FramePoseFeature(const Vec3& wrist_position, const Quat& wrist_rotation, double w_p,
+                      double w_r, float* out) {
+  const Eigen::Matrix3d rt = wrist_rotation.normalized().toRotationMatrix().transpose();
+  const Vec3 p = -(rt * wrist_position);
+  for (int i = 0; i < 3; ++i) out[i] = static_cast<float>(w_p * p[i]);
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) out[3 + 3 * r + c] = static_cast<float>(w_r * rt(r, c));
+  }
+}
+
+namespace {
+
+constexpr int kDim = kFramePoseFeatureDim;
+
+// The database's frames of one kind as an exact kNN index over their pose features.
+struct FrameIndex {
+  std::vector<int> frames;  // index row → database frame
+  std::optional<KnnIndex> index;
+};
+
+absl::StatusOr<std::array<FrameIndex, 2>> BuildFrameIndexes(const HandContext& ctx) {
+  const DbHand& dh = ctx.db_hand;
+  const DatabaseContents& db = ctx.database.contents();
+  const double w_p = db.features.position_weight, w_r = db.features.rotation_weight;
+  std::array<FrameIndex, 2> out;  // [free, interaction]
+  std::array<std::vector<float>, 2> data;
+  for (int f = 0; f < dh.num_frames(); ++f) {
+    const int seg = dh.frame_segment[f];
+    FS_DCHECK(seg >= 0 && seg < db.num_segments());
+    const int kind = db.segments[seg].interaction() ? 1 : 0;
+    out[kind].frames.push_back(f);
+    const float* p = &dh.wrist_position[static_cast<size_t>(f) * 3];
+    const float* q = &dh.wrist_rotation[static_cast<size_t>(f) * 4];
+    data[kind].resize(data[kind].size() + kDim);
+    FramePoseFeature(Vec3(p[0], p[1], p[2]), Quat(q[0], q[1], q[2], q[3]), w_p, w_r,
+                     data[kind].data() + data[kind].size() - kDim);
+  }
+  KnnParams exact;
+  exact.backend = KnnParams::kExact;
+  for (int kind = 0; kind < 2; ++kind) {
+    const int n = static_cast<int>(out[kind].frames.size());
+    if (n == 0) continue;
+    FS_ASSIGN_OR_RETURN(KnnIndex index, KnnIndex::Build(std::move(data[kind]), n, kDim, exact));
+    out[kind].index = std::move(index);
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const InputSegments& segments,
+                                             Workspace* ws) {
+  const DbHand& dh = ctx.db_hand;
+  const DatabaseContents& db = ctx.database.contents();
+  const int J = ctx.num_joints;
+  const double w_p = db.features.position_weight, w_r = db.features.rotation_weight;
+  const double blend = ctx.options.nearest_frame_blend;
+  CombinedMotion out;
+  out.track.frames = ctx.input.num_frames();
+  out.track.joints = J;
+  out.track.q.resize(static_cast<size_t>(out.track.frames) * J);
+  FS_ASSIGN_OR_RETURN(const auto indexes, BuildFrameIndexes(ctx));
+  std::vector<float>& queries = ws->frame_queries;
+  std::vector<int64_t>& ids = ws->frame_ids;
+  std::vector<float>& dists = ws->frame_dists;
+  std::vector<Eigen::Vector4d>& sum = ws->quat_sum;
+  for (const Segment& seg : segments.segments) {
+    FS_RETURN_IF_ERROR(ctx.Stop("nearest frames"));
+    // The segment's kind, else the other one when the database has no frames of it.
+    int kind = seg.interaction() ? 1 : 0;
+    if (!indexes[kind].index) kind = 1 - kind;
+    const int collider = kind == 1 ? seg.collider : -1;
+    const int n = seg.length();
+    if (!indexes[kind].index) {  // an empty database hand: the mean pose
+      for (int t = seg.begin; t < seg.end; ++t)
+        std::copy(ctx.mean_pose.begin(), ctx.mean_pose.end(), out.track.Frame(t));
+      continue;
+    }
+    const WristTrajectory traj = SegmentWristTrajectory(ctx.input, ctx.hand, collider, seg.begin,
+                                                        seg.end, db.features.up_axis);
+    queries.resize(static_cast<size_t>(n) * kDim);
+    for (int i = 0; i < n; ++i) {
+      FramePoseFeature(traj.positions[i], traj.rotations[i], w_p, w_r, &queries[i * kDim]);
+    }
+    const FrameIndex& fi = indexes[kind];
+    const int k = std::min<int>(ctx.options.nearest_frame_k, static_cast<int>(fi.frames.size()));
+    FS_RETURN_IF_ERROR(fi.index->Search(queries.data(), n, kDim, k, &ids, &dists));
+    sum.resize(J);
+    for (int i = 0; i < n; ++i) {
+      Quat* q = out.track.Frame(seg.begin + i);
+      for (int j = 0; j < J; ++j) sum[j].setZero();
+      for (int m = 0; m < k; ++m) {
+        const int64_t row = ids[static_cast<size_t>(i) * k + m];
+        FS_DCHECK(row >= 0 && row < static_cast<int64_t>(fi.frames.size()));
+        const int frame = fi.frames[row];
+        const float* r = &dh.rotations[static_cast<size_t>(frame) * J * 4];
+        for (int j = 0; j < J; ++j) {
+          Eigen::Vector4d v(r[4 * j + 1], r[4 * j + 2], r[4 * j + 3], r[4 * j]);  // x y z w
+          if (m > 0 && v.dot(sum[j]) < 0) v = -v;  // one hemisphere (the first neighbour's)
+          sum[j] += v;
+        }
+      }
+      for (int j = 0; j < J; ++j) {
+        Quat avg;
+        avg.coeffs() = sum[j].normalized();
+        q[j] = avg.slerp(blend, SameHemisphere(ctx.mean_pose[j], avg));
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace fingersynth::synth
