@@ -26,6 +26,11 @@ void Progress::Draw(long done, const std::string& detail) {
   std::fflush(stderr);
 }
 
+void Progress::SetTotal(long total) {
+  std::lock_guard<std::mutex> lock(mu_);
+  total_ = total > 0 ? total : 1;
+}
+
 void Progress::Update(long done, const std::string& detail) {
   if (!tty_) return;
   std::lock_guard<std::mutex> lock(mu_);

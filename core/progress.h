@@ -16,6 +16,8 @@ class Progress {
   ~Progress();
   // `done` of `total`; `detail` (optional) is shown after the bar. Redraws at most every 100 ms.
   void Update(long done, const std::string& detail = "");
+  // Changes the total (work discovered as it goes).
+  void SetTotal(long total);
   // Prints a line above the bar.
   void Message(const std::string& line);
   void Finish();

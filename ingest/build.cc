@@ -437,11 +437,20 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
       Fnv1a(c.build_time.data(), c.build_time.size(),
             Fnv1a(c.manifest_hash.data(), c.manifest_hash.size(), (uint64_t{rd()} << 32) ^ rd())));
 
+  // The database's class catalog: the manifest's without options.exclude_classes. Takes are
+  // checked against the whole manifest when loaded and against this catalog once the excluded
+  // takes are known.
+  Manifest catalog = manifest;
+  for (const std::string& x : options.exclude_classes) {
+    const int k = catalog.FindClass(x);
+    if (k < 0) return absl::InvalidArgumentError("--exclude-class: no class named \"" + x + "\"");
+    catalog.classes.erase(catalog.classes.begin() + k);
+  }
   // Canonical meshes of the class catalog.
   const auto classes0 = Clock::now();
   MeshCache mesh_cache;
   std::vector<ClassGeometry> classes;
-  for (const ManifestClass& mc : manifest.classes) {
+  for (const ManifestClass& mc : catalog.classes) {
     MeshLoadOptions mo;
     mo.unit_scale = mc.unit_scale;
     const std::string where = manifest.path + ": classes." + mc.name;
@@ -518,6 +527,13 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
           absl::StrCat(selected[i]->name, ": take name \"", take.name, "\" is used twice"));
     }
     names.push_back(take.name);
+    for (const Collider& col : take.colliders) {
+      if (catalog.FindClass(col.class_name) < 0) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            selected[i]->name, ": collider \"", col.name, "\" has class \"", col.class_name,
+            "\", which is excluded from the catalog; exclude the take too"));
+      }
+    }
     for (const TakeHand& th : take.hands) {
       const int side = th.side == Side::kLeft ? 0 : 1;
       const auto chains = ChainLengths(th);
@@ -567,7 +583,7 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   parallel(units.size(), [&](size_t u) {
     const Unit& unit = units[u];
     const size_t i = included[unit.n];
-    unit_results[u] = ProcessTake(manifest, *selected[i], *loaded[i], classes, unit.hand);
+    unit_results[u] = ProcessTake(catalog, *selected[i], *loaded[i], classes, unit.hand);
     const bool ok = unit_results[u].ok();
     const std::string side = SideName(loaded[i]->take->hands[unit.hand].side);
     if (remaining[unit.n].fetch_sub(1) == 1) loaded[i]->take.reset();  // no longer needed

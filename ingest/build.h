@@ -26,7 +26,11 @@ namespace fingersynth::ingest {
 struct BuildOptions {
   int jobs = 0;                            // worker threads; 0 = all hardware threads
   std::vector<std::string> exclude_takes;  // take names left out (leave-one-take-out evaluation)
-  bool progress = true;                    // progress display on a terminal (stderr)
+  // Classes left out of the database's catalog (the unseen-class protocol: no variants for them,
+  // so their colliders take the query-time path). A take kept in the database must not use one
+  // (InvalidArgument naming both): leave such takes out too.
+  std::vector<std::string> exclude_classes;
+  bool progress = true;  // progress display on a terminal (stderr)
   std::string generator = "fingersynth-ingest";
 };
 

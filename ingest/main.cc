@@ -1,6 +1,7 @@
 // fingersynth-ingest: builds the database file from a manifest, and describes a database file.
 //
 //   fingersynth-ingest build --manifest M.json --out db.h5 [--jobs N] [--exclude TAKE]...
+//                            [--exclude-class CLASS]...
 //   fingersynth-ingest inspect db.h5
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -16,7 +17,8 @@ namespace fingersynth::ingest {
 namespace {
 
 int RunBuild(const std::string& manifest_path, const std::string& out, int jobs,
-             const std::vector<std::string>& exclude, bool quiet) {
+             const std::vector<std::string>& exclude,
+             const std::vector<std::string>& exclude_classes, bool quiet) {
   absl::StatusOr<Manifest> manifest = LoadManifest(manifest_path);
   if (!manifest.ok()) {
     std::fprintf(stderr, "fingersynth-ingest: %s\n", manifest.status().ToString().c_str());
@@ -25,6 +27,7 @@ int RunBuild(const std::string& manifest_path, const std::string& out, int jobs,
   BuildOptions options;
   options.jobs = jobs;
   options.exclude_takes = exclude;
+  options.exclude_classes = exclude_classes;
   options.progress = !quiet;
   BuildReport report;
   const absl::Status s = BuildDatabase(*manifest, out, options, &report);
@@ -123,6 +126,9 @@ int main(int argc, char** argv) {
   build->add_option("--out", out, "database file to write (atomically)")->required();
   build->add_option("--jobs", jobs, "worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
   build->add_option("--exclude", exclude, "leave a take out (by name; repeatable)");
+  std::vector<std::string> exclude_classes;
+  build->add_option("--exclude-class", exclude_classes,
+                    "leave a class out of the catalog (no variants for it; repeatable)");
   build->add_flag("--quiet", quiet, "no progress and no summary");
   CLI::App* inspect = app.add_subcommand("inspect", "describe a database file");
   inspect->add_option("database", inspect_path, "db.h5")->required();
@@ -131,6 +137,7 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
-  if (*build) return fingersynth::ingest::RunBuild(manifest, out, jobs, exclude, quiet);
+  if (*build)
+    return fingersynth::ingest::RunBuild(manifest, out, jobs, exclude, exclude_classes, quiet);
   return fingersynth::ingest::RunInspect(inspect_path);
 }

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "core/file_io.h"
 #include "core/progress.h"
@@ -13,6 +14,7 @@
 #include "ingest/manifest.h"
 #include "synth/evaluate.h"
 #include "synth/method.h"
+#include "synth/protocol.h"
 #include "tools/fingersynth/commands.h"
 #include "tools/fingersynth/svg_plot.h"
 
@@ -34,6 +36,9 @@ struct EvalFlags {
   int jobs = 0;
   double contact_mm = 5.0;
   std::vector<std::string> methods;  // subset of StandardMethods (default all)
+  bool unseen_class = false;
+  std::vector<std::string> select;  // "name=v1,v2,…", nested selection
+  int max_grid = 64;
 };
 
 int Fail(const absl::Status& s) {
@@ -127,7 +132,8 @@ std::string FramesCsv(const synth::TakeEvaluation& ev) {
 }
 
 absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
-                          const std::vector<synth::TakeEvaluation>& takes, double wall) {
+                          const std::vector<synth::TakeEvaluation>& takes,
+                          const nlohmann::json& protocol, double wall) {
   namespace fs = std::filesystem;
   std::error_code ec;
   fs::create_directories(fs::path(flags.out) / "plots", ec);
@@ -138,6 +144,9 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   j["mode"] = mode;
   j["wall_seconds"] = wall;
   j["contact_distance_mm"] = flags.contact_mm;
+  j["unseen_class"] = flags.unseen_class;
+  j["select"] = flags.select;
+  if (!protocol.is_null()) j["folds"] = protocol;
   j["takes"] = nlohmann::json::array();
   std::string csv =
       "take,method,frames,angle_error_deg,fingertip_error_mm,penetration_mean_mm,"
@@ -295,68 +304,76 @@ absl::Status RunEval(EvalFlags flags) {
     methods.push_back({spec->name, flags.synth.options});
     methods.back().options.method = spec->name;
   }
+  synth::ProtocolOptions protocol;
+  protocol.unseen_class = flags.unseen_class;
+  protocol.max_grid = flags.max_grid;
+  protocol.jobs = flags.jobs > 0
+                      ? flags.jobs
+                      : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  protocol.metrics = metrics;
+  for (const std::string& text : flags.select) {
+    FS_ASSIGN_OR_RETURN(synth::SelectionParam p, synth::ParseSelection(text));
+    protocol.select.push_back(std::move(p));
+  }
   MeshCache cache;
   TakeLoadOptions load;
   load.mesh_cache = &cache;
   load.geometry = flags.synth.geometry;
   std::vector<synth::TakeEvaluation> results;
   std::string mode;
-  auto evaluate = [&](std::shared_ptr<const Database> db, const Take& take, Progress* progress,
-                      long base) -> absl::Status {
-    FS_ASSIGN_OR_RETURN(
-        synth::TakeEvaluation ev,
-        synth::EvaluateTake(db, take, methods, metrics, [&](const std::string& method, double f) {
-          progress->Update(base + static_cast<long>(f * 100), take.name + ": " + method);
-        }));
-    results.push_back(std::move(ev));
-    return absl::OkStatus();
-  };
+  nlohmann::json protocol_json;
   if (!flags.manifest.empty()) {
     FS_ASSIGN_OR_RETURN(ingest::Manifest manifest, ingest::LoadManifest(flags.manifest));
-    // The takes to evaluate (names are needed to exclude them from their database).
-    std::vector<Take> eval_takes;
+    // Every take of the manifest (the folds need their names and classes, the selection their
+    // captures); the split's or all of them are tested.
+    std::vector<Take> takes;
+    std::vector<int> test;
     for (const ingest::ManifestTake& mt : manifest.takes) {
-      if (!flags.leave_one_out && mt.split != flags.split) continue;
       FS_ASSIGN_OR_RETURN(Take t, ingest::LoadManifestTake(manifest, mt, load));
-      eval_takes.push_back(std::move(t));
+      if (flags.leave_one_out || mt.split == flags.split)
+        test.push_back(static_cast<int>(takes.size()));
+      takes.push_back(std::move(t));
     }
-    if (eval_takes.empty()) {
+    if (test.empty()) {
       return absl::InvalidArgumentError(
           absl::StrCat(flags.manifest, ": no takes in split \"", flags.split, "\""));
     }
-    Progress progress("eval", static_cast<long>(eval_takes.size()) * 100);
+    const std::vector<synth::ProtocolTake> ptakes = synth::ProtocolTakes(takes);
+    std::vector<synth::Fold> folds;
+    if (flags.leave_one_out) {
+      mode = "leave-one-take-out, " + manifest.name;
+      folds = synth::LeaveOneOutFolds(ptakes, flags.unseen_class);
+    } else {
+      mode = "split " + flags.split + ", " + manifest.name;
+      folds = {synth::SplitFold(ptakes, test, flags.unseen_class)};
+    }
+    if (flags.unseen_class) mode += ", unseen class";
+    if (!protocol.select.empty()) mode += ", nested selection";
     ingest::BuildOptions build;
     build.jobs = flags.jobs;
     build.progress = false;
-    if (flags.leave_one_out) {
-      mode = "leave-one-take-out, " + manifest.name;
-      for (size_t i = 0; i < eval_takes.size(); ++i) {
-        progress.Update(static_cast<long>(i) * 100, eval_takes[i].name + ": database");
-        build.exclude_takes = {eval_takes[i].name};
-        ingest::BuildReport report;
-        FS_ASSIGN_OR_RETURN(DatabaseContents contents,
-                            ingest::BuildContents(manifest, build, &report));
-        FS_ASSIGN_OR_RETURN(
-            std::shared_ptr<const Database> db,
-            Database::FromContents(std::move(contents),
-                                   absl::StrCat(manifest.name, " without ", eval_takes[i].name)));
-        FS_RETURN_IF_ERROR(evaluate(db, eval_takes[i], &progress, static_cast<long>(i) * 100));
-      }
-    } else {
-      mode = "split " + flags.split + ", " + manifest.name;
-      for (const Take& t : eval_takes) build.exclude_takes.push_back(t.name);
-      progress.Update(0, "database");
+    Progress progress("eval", 1);
+    auto builder =
+        [&](const synth::DatabaseRequest& r) -> absl::StatusOr<std::shared_ptr<const Database>> {
+      progress.Message("database " + r.Label());
+      ingest::BuildOptions b = build;
+      b.exclude_takes = r.exclude_takes;
+      b.exclude_classes = r.exclude_classes;
       ingest::BuildReport report;
-      FS_ASSIGN_OR_RETURN(DatabaseContents contents,
-                          ingest::BuildContents(manifest, build, &report));
-      FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db,
-                          Database::FromContents(std::move(contents),
-                                                 manifest.name + " without split " + flags.split));
-      for (size_t i = 0; i < eval_takes.size(); ++i) {
-        FS_RETURN_IF_ERROR(evaluate(db, eval_takes[i], &progress, static_cast<long>(i) * 100));
-      }
-    }
+      FS_ASSIGN_OR_RETURN(DatabaseContents contents, ingest::BuildContents(manifest, b, &report));
+      return Database::FromContents(std::move(contents), manifest.name + " " + r.Label());
+    };
+    FS_ASSIGN_OR_RETURN(std::vector<synth::FoldResult> folds_done,
+                        synth::RunProtocol(ptakes, folds, methods, protocol, builder,
+                                           [&](long done, long total, const std::string& what) {
+                                             progress.SetTotal(total);
+                                             progress.Update(done, what);
+                                           }));
     progress.Finish();
+    protocol_json = synth::ProtocolJson(ptakes, folds_done);
+    for (synth::FoldResult& fr : folds_done) {
+      for (synth::TakeEvaluation& ev : fr.evaluations) results.push_back(std::move(ev));
+    }
   } else {
     mode = "database " + flags.synth.db;
     FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(flags.synth.db));
@@ -370,11 +387,17 @@ absl::Status RunEval(EvalFlags flags) {
                            " is in the database: this measures recall, not synthesis"));
         }
       }
-      FS_RETURN_IF_ERROR(evaluate(db, t, &progress, static_cast<long>(i) * 100));
+      const long base = static_cast<long>(i) * 100;
+      FS_ASSIGN_OR_RETURN(
+          synth::TakeEvaluation ev,
+          synth::EvaluateTake(db, t, methods, metrics, [&](const std::string& method, double f) {
+            progress.Update(base + static_cast<long>(f * 100), t.name + ": " + method);
+          }));
+      results.push_back(std::move(ev));
     }
     progress.Finish();
   }
-  return WriteOutputs(flags, mode, results, Seconds(t_start));
+  return WriteOutputs(flags, mode, results, protocol_json, Seconds(t_start));
 }
 
 }  // namespace
@@ -399,6 +422,18 @@ void RegisterEvalCommands(CLI::App& app) {
                   "Methods to run (default: the evaluation's; --method is then ignored): " +
                       synth::MethodNames())
       ->delimiter(',');
+  cmd->add_flag(
+      "--unseen-class", flags.unseen_class,
+      "With --manifest: each fold also removes its test takes' collider classes from the "
+      "database's catalog (and every take using them): the query-time path of a new object");
+  cmd->add_option(
+      "--select", flags.select,
+      "Nested selection of a synthesis option: NAME=v1,v2,… (a row of the option table, "
+      "engine units; repeatable: the grid is the product), chosen per fold and method on "
+      "the inner leave-one-out of the fold's training takes");
+  cmd->add_option("--max-grid", flags.max_grid, "Largest --select grid allowed")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 4096));
   AddSynthesisOptions(cmd, &flags.synth);
   cmd->callback([&]() {
     absl::Status s;
@@ -409,6 +444,9 @@ void RegisterEvalCommands(CLI::App& app) {
     } else if (!flags.manifest.empty() && flags.leave_one_out == !flags.split.empty()) {
       s = absl::InvalidArgumentError(
           "eval --manifest: give exactly one of --leave-one-out and --split");
+    } else if (!flags.synth.db.empty() && (flags.unseen_class || !flags.select.empty())) {
+      s = absl::InvalidArgumentError(
+          "eval --db: --unseen-class and --select need --manifest (they build their databases)");
     } else if (!flags.synth.db.empty() && flags.takes.empty()) {
       s = absl::InvalidArgumentError("eval --db: give the takes to evaluate with --takes");
     } else {
