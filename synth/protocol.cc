@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <limits>
 #include <mutex>
 #include <set>
 #include <thread>
@@ -223,165 +224,223 @@ int LeakedFrames(const Database& db, const Take& test) {
   return leaked;
 }
 
+namespace {
+
+struct InnerFold {
+  int take;  // the inner test take
+  DatabaseRequest request;
+};
+
+// One protocol run: the folds, their inner folds and the database cache they share.
+class ProtocolRun {
+ public:
+  ProtocolRun(const std::vector<ProtocolTake>& takes, const std::vector<Method>& methods,
+              const ProtocolOptions& options, const DatabaseBuilder& build,
+              const std::function<void(long, long, const std::string&)>& progress)
+      : takes_(takes),
+        methods_(methods),
+        options_(options),
+        build_(build),
+        progress_(progress),
+        grid_(Grid(options.select)) {}
+
+  absl::StatusOr<std::vector<FoldResult>> Run(const std::vector<Fold>& folds);
+
+ private:
+  absl::Status PlanInnerFolds(const std::vector<Fold>& folds);
+  absl::StatusOr<std::shared_ptr<const Database>> GetDatabase(const DatabaseRequest& r);
+  // The methods with each one's grid point chosen on fold f's inner folds (recorded in fr).
+  absl::StatusOr<std::vector<Method>> Select(size_t f, FoldResult* fr);
+  absl::Status EvaluateTests(const Fold& fold, const std::vector<Method>& methods, FoldResult* fr);
+  void DropDatabasesUnusedAfter(const std::vector<Fold>& folds, size_t f);
+  absl::StatusOr<Method> WithPoint(const Method& m, const nlohmann::json& point) const;
+  void Tick(const std::string& what);
+
+  const std::vector<ProtocolTake>& takes_;
+  const std::vector<Method>& methods_;
+  const ProtocolOptions& options_;
+  const DatabaseBuilder& build_;
+  const std::function<void(long, long, const std::string&)>& progress_;
+  const std::vector<nlohmann::json> grid_;
+  std::map<DatabaseRequest, std::shared_ptr<const Database>> cache_;
+  std::vector<std::vector<InnerFold>> inner_;  // per fold
+  std::mutex progress_mu_;
+  long done_ = 0, total_ = 0;
+};
+
+absl::StatusOr<std::shared_ptr<const Database>> ProtocolRun::GetDatabase(const DatabaseRequest& r) {
+  auto it = cache_.find(r);
+  if (it != cache_.end()) return it->second;
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, build_(r));
+  cache_.emplace(r, db);
+  return db;
+}
+
+absl::StatusOr<Method> ProtocolRun::WithPoint(const Method& m, const nlohmann::json& point) const {
+  Method out = m;
+  FS_RETURN_IF_ERROR(OptionsFromJson(point, &out.options));
+  return out;
+}
+
+void ProtocolRun::Tick(const std::string& what) {
+  std::lock_guard<std::mutex> lock(progress_mu_);
+  ++done_;
+  if (progress_) progress_(done_, total_, what);
+}
+
+// The inner folds of each outer fold: its training takes, each left out in turn.
+absl::Status ProtocolRun::PlanInnerFolds(const std::vector<Fold>& folds) {
+  inner_.assign(folds.size(), {});
+  for (size_t f = 0; f < folds.size(); ++f) {
+    total_ += static_cast<long>(folds[f].test.size());
+    if (options_.select.empty()) continue;
+    const std::string& tested = takes_[folds[f].test.front()].take->name;
+    const std::vector<std::string>& out = folds[f].database.exclude_takes;
+    for (int i = 0; i < static_cast<int>(takes_.size()); ++i) {
+      if (std::binary_search(out.begin(), out.end(), takes_[i].take->name)) continue;
+      inner_[f].push_back({i, Exclude(takes_, {i}, options_.unseen_class, folds[f].database)});
+    }
+    const size_t training = inner_[f].size();
+    if (training < 2) {
+      return absl::InvalidArgumentError(absl::StrCat("--select: the fold testing ", tested, " has ",
+                                                     training,
+                                                     " training takes; nested selection needs "
+                                                     "at least 2"));
+    }
+    for (const InnerFold& in : inner_[f]) {
+      if (in.request.exclude_takes.size() >= takes_.size()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "--select: the fold testing ", tested, " has ", training,
+            " training takes; its inner fold without ", takes_[in.take].take->name,
+            " would have an empty database (nested selection needs at least 3 takes)"));
+      }
+    }
+    total_ += static_cast<long>(training * grid_.size());
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<Method>> ProtocolRun::Select(size_t f, FoldResult* fr) {
+  const std::vector<InnerFold>& inner = inner_[f];
+  for (const InnerFold& in : inner) fr->inner_takes.push_back(takes_[in.take].take->name);
+  // Inner evaluations: (inner fold, grid point) pairs, each running every method.
+  std::vector<std::pair<int, int>> tasks;
+  std::vector<std::shared_ptr<const Database>> dbs(inner.size());
+  for (size_t k = 0; k < inner.size(); ++k) {
+    FS_ASSIGN_OR_RETURN(dbs[k], GetDatabase(inner[k].request));
+    int leaked = 0;
+    FS_RETURN_IF_ERROR(
+        CheckIsolation(*dbs[k], inner[k].request, *takes_[inner[k].take].take, &leaked));
+    for (int g = 0; g < static_cast<int>(grid_.size()); ++g)
+      tasks.push_back({static_cast<int>(k), g});
+  }
+  // sum[g][m]: Σ frames × angle error over the inner folds; frames[g][m]: Σ frames.
+  const size_t M = methods_.size();
+  std::vector<std::vector<double>> sum(grid_.size(), std::vector<double>(M, 0)), frames = sum;
+  std::mutex mu;
+  FS_RETURN_IF_ERROR(Parallel(tasks.size(), options_.jobs, [&](size_t i) -> absl::Status {
+    const auto [k, g] = tasks[i];
+    std::vector<Method> ms;
+    for (const Method& m : methods_) {
+      FS_ASSIGN_OR_RETURN(Method x, WithPoint(m, grid_[g]));
+      ms.push_back(std::move(x));
+    }
+    const Take& t = *takes_[inner[k].take].take;
+    FS_ASSIGN_OR_RETURN(TakeEvaluation ev, EvaluateTake(dbs[k], t, ms, options_.metrics));
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      for (size_t m = 0; m < ev.methods.size(); ++m) {
+        const MetricSummary& s = ev.methods[m].summary;
+        sum[g][m] += s.angle_error_deg * s.frames;
+        frames[g][m] += s.frames;
+      }
+    }
+    Tick(absl::StrCat(t.name, " (inner) ", GridLabel(grid_[g])));
+    return absl::OkStatus();
+  }));
+  std::vector<Method> chosen = methods_;
+  for (size_t m = 0; m < M; ++m) {
+    MethodSelection sel;
+    sel.method = methods_[m].name;
+    double best = std::numeric_limits<double>::infinity();
+    for (size_t g = 0; g < grid_.size(); ++g) {
+      const double score = frames[g][m] > 0 ? sum[g][m] / frames[g][m] : 0;
+      sel.labels.push_back(GridLabel(grid_[g]));
+      sel.inner_score.push_back(score);
+      if (score < best) {  // ties keep the earlier point
+        best = score;
+        sel.chosen = static_cast<int>(g);
+      }
+    }
+    sel.chosen_values = grid_[sel.chosen];
+    FS_ASSIGN_OR_RETURN(chosen[m], WithPoint(methods_[m], sel.chosen_values));
+    fr->selection.push_back(std::move(sel));
+  }
+  return chosen;
+}
+
+absl::Status ProtocolRun::EvaluateTests(const Fold& fold, const std::vector<Method>& methods,
+                                        FoldResult* fr) {
+  FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, GetDatabase(fold.database));
+  for (const DbTake& dt : db->contents().takes) fr->database_takes.push_back(dt.name);
+  for (const DbClass& dc : db->contents().classes) fr->database_classes.push_back(dc.name);
+  fr->database_build_id = db->contents().build_id;
+  for (int i : fold.test) {
+    const Take& t = *takes_[i].take;
+    int leaked = 0;
+    FS_RETURN_IF_ERROR(CheckIsolation(*db, fold.database, t, &leaked));
+    fr->leaked_frames += leaked;
+    FS_ASSIGN_OR_RETURN(TakeEvaluation ev, EvaluateTake(db, t, methods, options_.metrics));
+    fr->evaluations.push_back(std::move(ev));
+    Tick(t.name);
+  }
+  return absl::OkStatus();
+}
+
+// Keeps the cache bounded: a database no later fold (or its inner folds) asks for is dropped.
+void ProtocolRun::DropDatabasesUnusedAfter(const std::vector<Fold>& folds, size_t f) {
+  auto same = [](const DatabaseRequest& a, const DatabaseRequest& b) {
+    return !(a < b) && !(b < a);
+  };
+  for (auto it = cache_.begin(); it != cache_.end();) {
+    bool used = false;
+    for (size_t g = f + 1; g < folds.size() && !used; ++g) {
+      used = same(folds[g].database, it->first);
+      for (const InnerFold& in : inner_[g]) used = used || same(in.request, it->first);
+    }
+    it = used ? std::next(it) : cache_.erase(it);
+  }
+}
+
+absl::StatusOr<std::vector<FoldResult>> ProtocolRun::Run(const std::vector<Fold>& folds) {
+  if (static_cast<int>(grid_.size()) > options_.max_grid) {
+    return absl::InvalidArgumentError(absl::StrCat("--select: the grid has ", grid_.size(),
+                                                   " points, more than --max-grid ",
+                                                   options_.max_grid));
+  }
+  FS_RETURN_IF_ERROR(PlanInnerFolds(folds));
+  std::vector<FoldResult> results(folds.size());
+  for (size_t f = 0; f < folds.size(); ++f) {
+    results[f].fold = folds[f];
+    std::vector<Method> chosen = methods_;
+    if (!options_.select.empty()) {
+      FS_ASSIGN_OR_RETURN(chosen, Select(f, &results[f]));
+    }
+    FS_RETURN_IF_ERROR(EvaluateTests(folds[f], chosen, &results[f]));
+    DropDatabasesUnusedAfter(folds, f);
+  }
+  return results;
+}
+
+}  // namespace
+
 absl::StatusOr<std::vector<FoldResult>> RunProtocol(
     const std::vector<ProtocolTake>& takes, const std::vector<Fold>& folds,
     const std::vector<Method>& methods, const ProtocolOptions& options,
     const DatabaseBuilder& build,
     const std::function<void(long, long, const std::string&)>& progress) {
-  const std::vector<nlohmann::json> grid = Grid(options.select);
-  if (static_cast<int>(grid.size()) > options.max_grid) {
-    return absl::InvalidArgumentError(absl::StrCat("--select: the grid has ", grid.size(),
-                                                   " points, more than --max-grid ",
-                                                   options.max_grid));
-  }
-  const bool selecting = !options.select.empty();
-  // Every database first (cached by request), with the work they serve.
-  std::map<DatabaseRequest, std::shared_ptr<const Database>> cache;
-  auto database = [&](const DatabaseRequest& r) -> absl::StatusOr<std::shared_ptr<const Database>> {
-    auto it = cache.find(r);
-    if (it != cache.end()) return it->second;
-    FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, build(r));
-    cache.emplace(r, db);
-    return db;
-  };
-  // The inner folds of each outer fold: its training takes, each left out in turn.
-  struct Inner {
-    int take;
-    DatabaseRequest request;
-  };
-  std::vector<std::vector<Inner>> inner(folds.size());
-  std::vector<FoldResult> results(folds.size());
-  for (size_t f = 0; f < folds.size(); ++f) {
-    results[f].fold = folds[f];
-    if (!selecting) continue;
-    for (int i = 0; i < static_cast<int>(takes.size()); ++i) {
-      const std::vector<std::string>& out = folds[f].database.exclude_takes;
-      if (std::binary_search(out.begin(), out.end(), takes[i].take->name)) continue;
-      DatabaseRequest r = Exclude(takes, {i}, options.unseen_class, folds[f].database);
-      inner[f].push_back({i, std::move(r)});
-      results[f].inner_takes.push_back(takes[i].take->name);
-    }
-    const size_t training = inner[f].size();
-    for (const Inner& in : inner[f]) {
-      if (in.request.exclude_takes.size() >= takes.size()) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "--select: the fold testing ", takes[folds[f].test.front()].take->name, " has ",
-            training, " training takes; its inner fold without ", takes[in.take].take->name,
-            " would have an empty database (nested selection needs at least 3 takes)"));
-      }
-    }
-    if (training < 2) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("--select: the fold testing ", takes[folds[f].test.front()].take->name,
-                       " has ", training, " training takes; nested selection needs at least 2"));
-    }
-  }
-  long total = 0, done = 0;
-  for (size_t f = 0; f < folds.size(); ++f) {
-    total +=
-        static_cast<long>(inner[f].size() * grid.size()) + static_cast<long>(folds[f].test.size());
-  }
-  std::mutex progress_mu;
-  auto tick = [&](const std::string& what) {
-    std::lock_guard<std::mutex> lock(progress_mu);
-    ++done;
-    if (progress) progress(done, total, what);
-  };
-  auto with_point = [&](const Method& m, const nlohmann::json& point) -> absl::StatusOr<Method> {
-    Method out = m;
-    FS_RETURN_IF_ERROR(OptionsFromJson(point, &out.options));
-    return out;
-  };
-  for (size_t f = 0; f < folds.size(); ++f) {
-    FoldResult& fr = results[f];
-    std::vector<Method> chosen = methods;
-    if (selecting) {
-      // Inner evaluations: (inner fold, grid point) pairs, each running every method.
-      struct Task {
-        int inner;
-        int point;
-      };
-      std::vector<Task> tasks;
-      std::vector<std::shared_ptr<const Database>> inner_db(inner[f].size());
-      for (size_t k = 0; k < inner[f].size(); ++k) {
-        FS_ASSIGN_OR_RETURN(inner_db[k], database(inner[f][k].request));
-        int leaked = 0;
-        FS_RETURN_IF_ERROR(CheckIsolation(*inner_db[k], inner[f][k].request,
-                                          *takes[inner[f][k].take].take, &leaked));
-        for (int g = 0; g < static_cast<int>(grid.size()); ++g)
-          tasks.push_back({static_cast<int>(k), g});
-      }
-      // score[g][m]: Σ frames × angle error over the inner folds, and Σ frames.
-      std::vector<std::vector<double>> sum(grid.size(), std::vector<double>(methods.size(), 0));
-      std::vector<std::vector<double>> frames(grid.size(), std::vector<double>(methods.size(), 0));
-      std::mutex mu;
-      FS_RETURN_IF_ERROR(Parallel(tasks.size(), options.jobs, [&](size_t i) -> absl::Status {
-        const Task& task = tasks[i];
-        std::vector<Method> ms;
-        for (const Method& m : methods) {
-          FS_ASSIGN_OR_RETURN(Method x, with_point(m, grid[task.point]));
-          ms.push_back(std::move(x));
-        }
-        const Take& t = *takes[inner[f][task.inner].take].take;
-        FS_ASSIGN_OR_RETURN(TakeEvaluation ev,
-                            EvaluateTake(inner_db[task.inner], t, ms, options.metrics));
-        {
-          std::lock_guard<std::mutex> lock(mu);
-          for (size_t m = 0; m < ev.methods.size(); ++m) {
-            const MetricSummary& s = ev.methods[m].summary;
-            sum[task.point][m] += s.angle_error_deg * s.frames;
-            frames[task.point][m] += s.frames;
-          }
-        }
-        tick(absl::StrCat(t.name, " (inner) ", GridLabel(grid[task.point])));
-        return absl::OkStatus();
-      }));
-      for (size_t m = 0; m < methods.size(); ++m) {
-        MethodSelection sel;
-        sel.method = methods[m].name;
-        double best = std::numeric_limits<double>::infinity();
-        for (size_t g = 0; g < grid.size(); ++g) {
-          const double score = frames[g][m] > 0 ? sum[g][m] / frames[g][m] : 0;
-          sel.labels.push_back(GridLabel(grid[g]));
-          sel.inner_score.push_back(score);
-          if (score < best) {
-            best = score;
-            sel.chosen = static_cast<int>(g);
-          }
-        }
-        sel.chosen_values = grid[sel.chosen];
-        FS_ASSIGN_OR_RETURN(chosen[m], with_point(methods[m], sel.chosen_values));
-        fr.selection.push_back(std::move(sel));
-      }
-    }
-    // The fold's test takes with the chosen options.
-    FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, database(folds[f].database));
-    for (const DbTake& dt : db->contents().takes) fr.database_takes.push_back(dt.name);
-    for (const DbClass& dc : db->contents().classes) fr.database_classes.push_back(dc.name);
-    fr.database_build_id = db->contents().build_id;
-    for (int i : folds[f].test) {
-      const Take& t = *takes[i].take;
-      int leaked = 0;
-      FS_RETURN_IF_ERROR(CheckIsolation(*db, folds[f].database, t, &leaked));
-      fr.leaked_frames += leaked;
-      FS_ASSIGN_OR_RETURN(TakeEvaluation ev, EvaluateTake(db, t, chosen, options.metrics));
-      fr.evaluations.push_back(std::move(ev));
-      tick(t.name);
-    }
-    // Inner databases of this fold are not needed by later folds unless shared; keep the cache
-    // bounded by dropping the ones no later fold uses.
-    for (auto it = cache.begin(); it != cache.end();) {
-      bool used = false;
-      for (size_t g = f + 1; g < folds.size() && !used; ++g) {
-        used = !(folds[g].database < it->first) && !(it->first < folds[g].database);
-        for (const Inner& in : inner[g]) {
-          used = used || (!(in.request < it->first) && !(it->first < in.request));
-        }
-      }
-      it = used ? std::next(it) : cache.erase(it);
-    }
-  }
-  return results;
+  ProtocolRun run(takes, methods, options, build, progress);
+  return run.Run(folds);
 }
 
 nlohmann::json ProtocolJson(const std::vector<ProtocolTake>& takes,

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "absl/strings/str_join.h"
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "ingest/build.h"
@@ -129,6 +130,34 @@ std::string FramesCsv(const synth::TakeEvaluation& ev) {
     }
   }
   return csv;
+}
+
+// The folds' nested selections as a Markdown section ("" without selection).
+std::string SelectionMarkdown(const nlohmann::json& folds) {
+  std::string md;
+  for (const nlohmann::json& f : folds) {
+    if (!f.contains("selection")) continue;
+    if (md.empty()) {
+      md = "\n## Nested selection\n\nPer fold and method, the grid point with the lowest pooled "
+           "angle error on the inner leave-one-out of the fold's training takes (the test take "
+           "never seen).\n\n| fold (test) | method | chosen | inner angle error per point (°) "
+           "|\n|---|---|---|---|\n";
+    }
+    std::vector<std::string> tests = f["test_takes"].get<std::vector<std::string>>();
+    for (const nlohmann::json& sel : f["selection"]) {
+      std::string scores;
+      const auto& grid = sel["grid"];
+      const auto& inner = sel["inner_angle_error_deg"];
+      for (size_t g = 0; g < grid.size(); ++g) {
+        char b[64];
+        std::snprintf(b, sizeof b, "%.3f", inner[g].get<double>());
+        absl::StrAppend(&scores, g ? "; " : "", grid[g].get<std::string>(), ": ", b);
+      }
+      md += absl::StrCat("| ", absl::StrJoin(tests, ", "), " | ", sel["method"].get<std::string>(),
+                         " | ", sel["chosen"].dump(), " | ", scores, " |\n");
+    }
+  }
+  return md;
 }
 
 absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
@@ -276,6 +305,7 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
       md += b;
     }
   }
+  if (!protocol.is_null()) md += SelectionMarkdown(protocol);
   md +=
       "\nPlots: `plots/<take>.svg`; per-frame figures: `plots/<take>.frames.csv`; reports of the "
       "full method: `plots/<take>.report.json`.\n";
