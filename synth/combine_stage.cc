@@ -75,6 +75,30 @@ void BlendJoins(const HandContext& ctx, const CandidateLayers& layers, Track* tr
 
 }  // namespace
 
+void LeanTowardMean(const HandContext& ctx, double amount, Track* track) {
+  if (!(amount > 0)) return;
+  const int F = track->frames, J = track->joints;
+  const int half = static_cast<int>(std::lround(0.5 * ctx.options.lean_window_s / ctx.dt));
+  // Per joint: prefix sums of the rotations (hemisphere-aligned to the mean pose) for the windowed
+  // means m_t; then q_t ← slerp(m_t, mean, amount) · (m_t⁻¹ q_t).
+  std::vector<Eigen::Vector4d> prefix(F + 1);
+  std::vector<Quat> out(F);
+  for (int j = 0; j < J; ++j) {
+    const Quat& mean = ctx.mean_pose[j];
+    prefix[0].setZero();
+    for (int t = 0; t < F; ++t)
+      prefix[t + 1] = prefix[t] + SameHemisphere(track->Frame(t)[j], mean).coeffs();
+    for (int t = 0; t < F; ++t) {
+      const int a = std::max(0, t - half), b = std::min(F, t + half + 1);
+      Quat m;
+      m.coeffs() = (prefix[b] - prefix[a]).normalized();
+      const Quat q = SameHemisphere(track->Frame(t)[j], m);
+      out[t] = (m.slerp(amount, SameHemisphere(mean, m)) * (m.conjugate() * q)).normalized();
+    }
+    for (int t = 0; t < F; ++t) track->Frame(t)[j] = out[t];
+  }
+}
+
 CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& layers,
                                  const Path& path, Workspace* ws) {
   CombinedMotion out;
@@ -83,6 +107,7 @@ CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& 
     WarpLayer(ctx, layers.layers[l], path, static_cast<int>(l), ws, &out.track);
   }
   BlendJoins(ctx, layers, &out.track);
+  LeanTowardMean(ctx, ctx.options.lean_to_mean, &out.track);
   return out;
 }
 

@@ -12,6 +12,12 @@ namespace fingersynth::synth {
 
 CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& layers,
                                  const Path& path, Workspace* ws);
+// Leans a track toward the database's mean pose by `amount` ∈ [0, 1] while keeping its motion:
+// each frame's rotation q_t is split into its windowed mean m_t (lean_window_s, centred) and the
+// motion around it, m_t⁻¹ q_t; the mean part is slerped toward the mean pose and the motion put
+// back, q_t ← slerp(m_t, mean, amount) · m_t⁻¹ q_t. With a zero window the whole pose is slerped
+// (the motion shrinks with it). amount 0 leaves the track alone.
+void LeanTowardMean(const HandContext& ctx, double amount, Track* track);
 // The mean pose on every frame.
 CombinedMotion HoldMeanPose(const HandContext& ctx);
 

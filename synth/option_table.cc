@@ -71,6 +71,10 @@ const OptionSpec kOptions[] = {
             "Average the candidates with the cheapest paths through them (graph min-marginals)"),
   FS_OPTION("blend_s", blend_s, "s", 0, 10, false, false, "--blend-s", 1, 0.2,
             "Blend length at each join"),
+  FS_OPTION("lean_to_mean", lean_to_mean, "", 0, 1, false, false, "--lean-to-mean", 1, 0.3,
+            "Lean the combined motion toward the mean pose by this much (motion kept)"),
+  FS_OPTION("lean_window_s", lean_window_s, "s", 0, 10, false, false, "--lean-window-s", 1, 0.25,
+            "Window of the mean that --lean-to-mean moves (0: the whole pose)"),
   // The nearest_frame baseline (steps 3–6 frame by frame).
   FS_OPTION("nearest_frame_k", nearest_frame_k, "", 1, 4096, false, false, "--nearest-frame-k", 1, 8,
             "nearest_frame baseline: database frames averaged per input frame"),

@@ -52,6 +52,10 @@ struct SynthesisOptions {
   // leave-one-take-out it raises it from 13.48° to 13.57°, so it is off by default.
   bool average_by_path = false;
 
+  // Step 6 leans the combined motion toward the database's mean pose by this much, keeping the
+  // motion around a lean_window_s windowed mean (synth/combine_stage.h LeanTowardMean). In [0, 1].
+  double lean_to_mean = 0.0;
+  double lean_window_s = 0.5;  // in [0, 10]
   // The nearest_frame baseline (synth/frame_stage.h): database frames averaged per input frame, and
   // how far their average is slerped toward the database's mean pose (0: not at all, 1: the mean
   // pose). Other methods ignore both.

@@ -103,10 +103,11 @@ absl::Status Parallel(size_t n, int jobs, const std::function<absl::Status(size_
   return first;
 }
 
-// FailedPrecondition when the database holds most of the take's frames (a leak: a take held out
-// has none, up to a few poses that two takes can share exactly, e.g. a synthetic rest pose).
+// FailedPrecondition when the database holds the take by name or more than max_shared of its hand
+// frames (a leaked take has all of them; a held-out one none, or the poses takes can share
+// exactly: held and rest poses of synthetic capture, half of a demo gesture take's frames).
 absl::Status CheckIsolation(const Database& db, const DatabaseRequest& request, const Take& t,
-                            int* leaked) {
+                            double max_shared, int* leaked) {
   for (const DbTake& dt : db.contents().takes) {
     if (dt.name == t.name) {
       return absl::FailedPreconditionError(
@@ -115,7 +116,7 @@ absl::Status CheckIsolation(const Database& db, const DatabaseRequest& request, 
   }
   *leaked = LeakedFrames(db, t);
   const long frames = static_cast<long>(t.num_frames()) * t.hands.size();
-  if (2L * *leaked > frames) {
+  if (*leaked > max_shared * frames) {
     return absl::FailedPreconditionError(absl::StrCat("the database ", request.Label(), " holds ",
                                                       *leaked, " of the ", frames,
                                                       " hand frames of ", t.name));
@@ -329,8 +330,8 @@ absl::StatusOr<std::vector<Method>> ProtocolRun::Select(size_t f, FoldResult* fr
   for (size_t k = 0; k < inner.size(); ++k) {
     FS_ASSIGN_OR_RETURN(dbs[k], GetDatabase(inner[k].request));
     int leaked = 0;
-    FS_RETURN_IF_ERROR(
-        CheckIsolation(*dbs[k], inner[k].request, *takes_[inner[k].take].take, &leaked));
+    FS_RETURN_IF_ERROR(CheckIsolation(*dbs[k], inner[k].request, *takes_[inner[k].take].take,
+                                      options_.max_shared_frames, &leaked));
     for (int g = 0; g < static_cast<int>(grid_.size()); ++g)
       tasks.push_back({static_cast<int>(k), g});
   }
@@ -388,7 +389,7 @@ absl::Status ProtocolRun::EvaluateTests(const Fold& fold, const std::vector<Meth
   for (int i : fold.test) {
     const Take& t = *takes_[i].take;
     int leaked = 0;
-    FS_RETURN_IF_ERROR(CheckIsolation(*db, fold.database, t, &leaked));
+    FS_RETURN_IF_ERROR(CheckIsolation(*db, fold.database, t, options_.max_shared_frames, &leaked));
     fr->leaked_frames += leaked;
     FS_ASSIGN_OR_RETURN(TakeEvaluation ev, EvaluateTake(db, t, methods, options_.metrics));
     fr->evaluations.push_back(std::move(ev));

@@ -13,9 +13,10 @@
 //   synthesized with it: the figure reported never saw its own test set. Each method is selected
 //   on its own, so baselines are tuned as honestly as the full method.
 // - Isolation. Every database a fold evaluates against is checked: no take of that name, and not
-//   most of a test take's captured frames (their finger rotations, as stored) among the
-//   database's frames; the count found is reported (a held-out take has none, or the few poses two
-//   takes can share exactly).
+//   more than max_shared_frames of a test take's captured frames (their finger rotations, as
+//   stored) among the database's frames; the count found is reported (a leaked take has all of
+//   them, a held-out real take none; synthetic takes share held and rest poses exactly, up to half
+//   of a demo gesture take's frames).
 //
 // Databases come from a caller's builder (ingest, in the CLI) and are cached by what they exclude.
 #pragma once
@@ -44,6 +45,9 @@ struct ProtocolOptions {
   std::vector<SelectionParam> select;  // empty: no selection, the methods' options as given
   int max_grid = 64;                   // limit on the grid's size (product of the value counts)
   int jobs = 1;                        // inner evaluations run in parallel on this many threads
+  // A fold's database may hold at most this fraction of a test take's hand frames exactly (see
+  // Isolation above); in [0, 1).
+  double max_shared_frames = 0.9;
   MetricOptions metrics;
 };
 
@@ -98,8 +102,8 @@ struct FoldResult {
 
 // Runs every fold: the selection (if any), then the test takes with each method's chosen options.
 // `progress(done, total, what)` after each evaluation. FailedPrecondition when a database holds a
-// test take (by name, or most of its frames); InvalidArgument when the selection has too few takes
-// for its inner folds or the grid is larger than max_grid.
+// test take (by name, or more than max_shared_frames of its frames); InvalidArgument when the
+// selection has too few takes for its inner folds or the grid is larger than max_grid.
 absl::StatusOr<std::vector<FoldResult>> RunProtocol(
     const std::vector<ProtocolTake>& takes, const std::vector<Fold>& folds,
     const std::vector<Method>& methods, const ProtocolOptions& options,

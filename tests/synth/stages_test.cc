@@ -265,6 +265,52 @@ TEST_F(Stages, NearestFramesOfATakeInTheDatabaseAreItsOwnFramesAndBlendOneIsTheM
   }
 }
 
+// LeanTowardMean against hand-computed cases: a still pose with no window moves the given fraction
+// of its angle to the mean pose; with a window over the whole take its mean moves and the motion
+// around it (the rotation between consecutive frames) is kept exactly.
+TEST_F(Stages, LeaningTowardTheMeanMovesThePoseAndKeepsTheMotion) {
+  SynthesisOptions options;
+  options.lean_window_s = 0;
+  Start(options, {});
+  const int J = ctx_->num_joints, F = 200;
+  Track still{F, J, std::vector<Quat>(static_cast<size_t>(F) * J)};
+  const Quat offset(Eigen::AngleAxisd(0.8, Vec3(0.3, 1, 0.2).normalized()));
+  for (int t = 0; t < F; ++t) {
+    for (int j = 0; j < J; ++j) still.Frame(t)[j] = ctx_->mean_pose[j] * offset;
+  }
+  LeanTowardMean(*ctx_, 0.25, &still);
+  for (int t = 0; t < F; t += 37) {
+    for (int j = 0; j < J; ++j)
+      EXPECT_NEAR(GeodesicAngle(still.Frame(t)[j], ctx_->mean_pose[j]), 0.75 * 0.8, 1e-9);
+  }
+  options.lean_window_s = 10;  // longer than the track: the windowed mean is the whole track's
+  Start(options, {});
+  const int n = 2 * static_cast<int>(0.5 * options.lean_window_s / ctx_->dt) / 3;
+  ASSERT_GT(n, 20);
+  Track moving{n, J, std::vector<Quat>(static_cast<size_t>(n) * J)};
+  for (int t = 0; t < n; ++t) {
+    const Quat wobble(Eigen::AngleAxisd(0.3 * std::sin(0.5 * t), Vec3::UnitX()));
+    for (int j = 0; j < J; ++j) moving.Frame(t)[j] = ctx_->mean_pose[j] * offset * wobble;
+  }
+  const Track before = moving;
+  LeanTowardMean(*ctx_, 0.5, &moving);
+  double moved = 0;
+  for (int t = 0; t + 1 < n; ++t) {
+    for (int j = 0; j < J; ++j) {
+      const Quat step0 = before.Frame(t)[j].conjugate() * before.Frame(t + 1)[j];
+      const Quat step1 = moving.Frame(t)[j].conjugate() * moving.Frame(t + 1)[j];
+      EXPECT_NEAR(GeodesicAngle(step0, step1), 0, 1e-9) << t << " " << j;
+      moved += GeodesicAngle(before.Frame(t)[j], moving.Frame(t)[j]);
+    }
+  }
+  EXPECT_GT(moved / ((n - 1) * J), 0.3);  // the pose did move (half of its 0.8 rad offset)
+  Track untouched = before;
+  LeanTowardMean(*ctx_, 0, &untouched);
+  for (size_t k = 0; k < before.q.size(); ++k) {
+    ASSERT_EQ(untouched.q[k].coeffs(), before.q[k].coeffs()) << k;
+  }
+}
+
 TEST_F(Stages, CorrectionMeetsItsBoundMeasureOnlyMeasuresAndNoneLeavesTheMotion) {
   const SynthesisOptions options;
   Start(options, {});
