@@ -194,6 +194,16 @@ absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment, Wor
   ctx.times->search += Seconds(t0);
   t0 = Clock::now();
   layer->input = seg;
+  layer->partition = partition;
+  layer->nearest_sq_distance = ws->found.sq_dists.empty() ? 0 : ws->found.sq_dists[0];
+  layer->distance_quantile = 0;
+  if (ctx.self_nn != nullptr && partition < static_cast<int>(ctx.self_nn->size())) {
+    const std::vector<float>& dist = (*ctx.self_nn)[partition];
+    if (!dist.empty()) {
+      const auto above = std::upper_bound(dist.begin(), dist.end(), layer->nearest_sq_distance);
+      layer->distance_quantile = static_cast<double>(above - dist.begin()) / dist.size();
+    }
+  }
   const int cls = ClassIndex(ctx, seg, layer);
   const bool use_variants = ctx.stages.rotations == RotationChoice::kVariants;
   layer->variant_class = interaction_partition && use_variants && cls >= 0 ? cls : -1;

@@ -77,7 +77,38 @@ void BlendJoins(const HandContext& ctx, const CandidateLayers& layers, Track* tr
 
 void LeanTowardMean(const HandContext& ctx, double amount, Track* track) {
   if (!(amount > 0)) return;
+  LeanTowardMean(ctx, std::vector<double>(track->frames, amount), track);
+}
+
+std::vector<double> LeanAmounts(const HandContext& ctx, const CandidateLayers& layers, int frames) {
+  const SynthesisOptions& o = ctx.options;
+  std::vector<double> a(frames, o.lean_to_mean);
+  if (o.confidence_lean > 0) {
+    const double q0 = o.confidence_quantile;
+    for (const CandidateLayer& l : layers.layers) {
+      const double u = std::clamp((l.distance_quantile - q0) / (1 - q0), 0.0, 1.0);
+      for (int t = l.input.begin; t < l.input.end && t < frames; ++t) a[t] += o.confidence_lean * u;
+    }
+    // Ramp the steps between layers: a centred moving average over blend_s.
+    const int half = static_cast<int>(std::lround(0.5 * o.blend_s / ctx.dt));
+    if (half > 0) {
+      std::vector<double> prefix(frames + 1, 0);
+      for (int t = 0; t < frames; ++t) prefix[t + 1] = prefix[t] + a[t];
+      for (int t = 0; t < frames; ++t) {
+        const int lo = std::max(0, t - half), hi = std::min(frames, t + half + 1);
+        a[t] = (prefix[hi] - prefix[lo]) / (hi - lo);
+      }
+    }
+  }
+  for (double& x : a) x = std::clamp(x, 0.0, 1.0);
+  return a;
+}
+
+void LeanTowardMean(const HandContext& ctx, const std::vector<double>& amounts, Track* track) {
   const int F = track->frames, J = track->joints;
+  bool any = false;
+  for (double x : amounts) any = any || x > 0;
+  if (!any || static_cast<int>(amounts.size()) != F) return;
   const int half = static_cast<int>(std::lround(0.5 * ctx.options.lean_window_s / ctx.dt));
   // Per joint: prefix sums of the rotations (hemisphere-aligned to the mean pose) for the windowed
   // means m_t; then q_t ← slerp(m_t, mean, amount) · (m_t⁻¹ q_t).
@@ -93,7 +124,7 @@ void LeanTowardMean(const HandContext& ctx, double amount, Track* track) {
       Quat m;
       m.coeffs() = (prefix[b] - prefix[a]).normalized();
       const Quat q = SameHemisphere(track->Frame(t)[j], m);
-      out[t] = (m.slerp(amount, SameHemisphere(mean, m)) * (m.conjugate() * q)).normalized();
+      out[t] = (m.slerp(amounts[t], SameHemisphere(mean, m)) * (m.conjugate() * q)).normalized();
     }
     for (int t = 0; t < F; ++t) track->Frame(t)[j] = out[t];
   }
@@ -107,7 +138,7 @@ CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& 
     WarpLayer(ctx, layers.layers[l], path, static_cast<int>(l), ws, &out.track);
   }
   BlendJoins(ctx, layers, &out.track);
-  LeanTowardMean(ctx, ctx.options.lean_to_mean, &out.track);
+  LeanTowardMean(ctx, LeanAmounts(ctx, layers, out.track.frames), &out.track);
   return out;
 }
 

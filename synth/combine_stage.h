@@ -18,6 +18,12 @@ CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& 
 // back, q_t ← slerp(m_t, mean, amount) · m_t⁻¹ q_t. With a zero window the whole pose is slerped
 // (the motion shrinks with it). amount 0 leaves the track alone.
 void LeanTowardMean(const HandContext& ctx, double amount, Track* track);
+// The same with one amount per frame (amounts.size() == track->frames).
+void LeanTowardMean(const HandContext& ctx, const std::vector<double>& amounts, Track* track);
+// Per-frame lean amounts: lean_to_mean plus, with confidence_lean > 0, confidence_lean × how far
+// each layer's nearest distance lies above the confidence_quantile of the database's own
+// nearest-neighbour distances, (q − q0) / (1 − q0) clamped to [0, 1]; joins ramped over blend_s.
+std::vector<double> LeanAmounts(const HandContext& ctx, const CandidateLayers& layers, int frames);
 // The mean pose on every frame.
 CombinedMotion HoldMeanPose(const HandContext& ctx);
 

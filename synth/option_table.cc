@@ -75,6 +75,11 @@ const OptionSpec kOptions[] = {
             "Lean the combined motion toward the mean pose by this much (motion kept)"),
   FS_OPTION("lean_window_s", lean_window_s, "s", 0, 10, false, false, "--lean-window-s", 1, 0.25,
             "Window of the mean that --lean-to-mean moves (0: the whole pose)"),
+  FS_OPTION("confidence_lean", confidence_lean, "", 0, 1, false, false, "--confidence-lean", 1, 0.4,
+            "Extra lean toward the mean pose for segments far from the database (0 = off)"),
+  FS_OPTION("confidence_quantile", confidence_quantile, "", 0, 1, false, true,
+            "--confidence-quantile", 1, 0.7,
+            "… beyond this quantile of the database's own nearest-neighbour distances"),
   // The nearest_frame baseline (steps 3–6 frame by frame).
   FS_OPTION("nearest_frame_k", nearest_frame_k, "", 1, 4096, false, false, "--nearest-frame-k", 1, 8,
             "nearest_frame baseline: database frames averaged per input frame"),

@@ -56,6 +56,11 @@ struct SynthesisOptions {
   // motion around a lean_window_s windowed mean (synth/combine_stage.h LeanTowardMean). In [0, 1].
   double lean_to_mean = 0.0;
   double lean_window_s = 0.5;  // in [0, 10]
+  // Confidence: segments whose nearest database candidate is farther than this quantile of the
+  // database's own leave-one-take-out nearest-neighbour distances lean further toward the mean
+  // pose, by up to confidence_lean at the farthest (synth/combine_stage.h LeanAmounts). 0: off.
+  double confidence_lean = 0.0;      // in [0, 1]
+  double confidence_quantile = 0.5;  // in [0, 1)
   // The nearest_frame baseline (synth/frame_stage.h): database frames averaged per input frame, and
   // how far their average is slerped toward the database's mean pose (0: not at all, 1: the mean
   // pose). Other methods ignore both.

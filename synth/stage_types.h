@@ -64,6 +64,9 @@ struct HandContext {
   const RunControl& control;
   int num_hands;  // for progress fractions
   SynthesisTimes* times;
+  // Per kNN partition, the database's own leave-one-take-out nearest-neighbour squared feature
+  // distances, ascending (Synthesizer::self_nn).
+  const std::vector<std::vector<float>>* self_nn = nullptr;
 
   Side side() const { return input.hands[hand].side; }
   std::string Who() const;  // "take.json: left hand" for messages
@@ -94,6 +97,12 @@ struct CandidateLayer {
   int variant_class = -1;    // the variant the candidates' rotations come from (-1: captured)
   std::vector<int> ids;      // DatabaseContents::segments indices
   std::vector<double> cost;  // their segment costs (ascending)
+  // Confidence: the kNN partition searched and the nearest squared feature distance found, and its
+  // place in the partition's self_nn distribution (fraction of database segments whose own nearest
+  // neighbour is closer; 0 … 1, 0 when unknown).
+  int partition = -1;
+  double nearest_sq_distance = 0;
+  double distance_quantile = 0;
 };
 struct CandidateLayers {
   std::vector<CandidateLayer> layers;

@@ -89,6 +89,39 @@ absl::Status CheckTake(const Take& take) {
 
 }  // namespace
 
+namespace {
+
+// Per partition, every segment's squared distance to its nearest segment of another take, sorted
+// (searched among its kSelfK nearest; a segment with none of another take among them is skipped).
+absl::StatusOr<std::vector<std::vector<float>>> SelfNearestDistances(const Database& db) {
+  constexpr int kSelfK = 32;
+  const DatabaseContents& c = db.contents();
+  std::vector<std::vector<float>> out(c.partitions.size());
+  std::vector<int64_t> ids;
+  std::vector<float> d;
+  for (size_t p = 0; p < c.partitions.size(); ++p) {
+    const DbPartition& part = c.partitions[p];
+    const int n = static_cast<int>(part.segments.size());
+    if (n == 0 || part.index == nullptr) continue;
+    const int dim = part.index->dim();
+    const int k = std::min(kSelfK, n);
+    FS_RETURN_IF_ERROR(part.index->Search(part.features.data(), n, dim, k, &ids, &d));
+    for (int i = 0; i < n; ++i) {
+      const int take = c.segments[part.segments[i]].take;
+      for (int m = 0; m < k; ++m) {
+        const int64_t row = ids[static_cast<size_t>(i) * k + m];
+        if (row < 0 || c.segments[part.segments[row]].take == take) continue;
+        out[p].push_back(d[static_cast<size_t>(i) * k + m]);
+        break;
+      }
+    }
+    std::sort(out[p].begin(), out[p].end());
+  }
+  return out;
+}
+
+}  // namespace
+
 absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
     std::shared_ptr<const Database> db, const SynthesisOptions& options) {
   if (db == nullptr) return absl::InvalidArgumentError("Synthesizer: no database");
@@ -146,6 +179,10 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
       const Eigen::Vector4d v = sum[j].normalized();
       s->mean_pose_[side][j] = Quat(v[0], v[1], v[2], v[3]);
     }
+  }
+  // Only confidence reads them (a search per database segment: not paid by every request).
+  if (s->options_.confidence_lean > 0) {
+    FS_ASSIGN_OR_RETURN(s->self_nn_, SelfNearestDistances(*db));
   }
   return std::shared_ptr<const Synthesizer>(std::move(s));
 }
@@ -242,7 +279,8 @@ HandContext Synthesizer::Context(const PreparedInput& input, int h, const StageC
                      stages,
                      control,
                      static_cast<int>(input.take.hands.size()),
-                     times};
+                     times,
+                     &self_nn_};
 }
 
 namespace {

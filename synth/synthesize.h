@@ -109,6 +109,7 @@ class Synthesizer {
   const Database& database() const { return *db_; }
   // Mean local rotation per finger joint of a side (J quaternions), empty when absent.
   const std::vector<Quat>& mean_pose(Side side) const { return mean_pose_[static_cast<int>(side)]; }
+  const std::vector<float>& self_nn(int partition) const { return self_nn_[partition]; }
 
   // Checks that the take's hand rig matches the database's (see SynthesisOptions::rig_tolerance).
   absl::Status CheckRig(const Take& take, int hand) const;
@@ -127,6 +128,10 @@ class Synthesizer {
   SynthesisOptions options_;
   const MethodSpec* method_ = nullptr;
   std::array<std::vector<Quat>, 2> mean_pose_;
+  // Per kNN partition: each segment's squared feature distance to its nearest segment of another
+  // take (the database's own leave-one-take-out nearest-neighbour distances), ascending. Confidence
+  // places an input segment's nearest distance in this distribution.
+  std::vector<std::vector<float>> self_nn_;
 };
 
 // One-shot convenience: Create + Run.

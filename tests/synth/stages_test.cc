@@ -311,6 +311,57 @@ TEST_F(Stages, LeaningTowardTheMeanMovesThePoseAndKeepsTheMotion) {
   }
 }
 
+// Confidence: each layer's nearest distance is placed in the database's own nearest-neighbour
+// distances (recomputed here by brute force over the partition's features); the lean amounts are
+// confidence_lean × (q − q0) / (1 − q0) inside each layer, 0 below q0, and ramp between layers.
+TEST_F(Stages, ConfidenceLeansByTheQuantileOfTheNearestDistance) {
+  SynthesisOptions options;
+  options.confidence_lean = 0.6;
+  options.confidence_quantile = 0.5;
+  options.blend_s = 0;  // no ramps: the amounts are the layers' own
+  Start(options, {});
+  auto segments = SegmentInput(*ctx_);
+  ASSERT_TRUE(segments.ok());
+  auto layers = FindCandidates(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(layers.ok()) << layers.status();
+  const DatabaseContents& c = db_->contents();
+  for (const CandidateLayer& l : layers->layers) {
+    ASSERT_GE(l.partition, 0);
+    const DbPartition& p = c.partitions[l.partition];
+    const int n = static_cast<int>(p.segments.size()), dim = p.projection.dim;
+    // The database's own nearest other-take distance of each segment, brute force.
+    std::vector<float> self;
+    for (int i = 0; i < n; ++i) {
+      float best = std::numeric_limits<float>::infinity();
+      for (int k = 0; k < n; ++k) {
+        if (c.segments[p.segments[k]].take == c.segments[p.segments[i]].take) continue;
+        float d = 0;
+        for (int x = 0; x < dim; ++x) {
+          const float e = p.features[i * dim + x] - p.features[k * dim + x];
+          d += e * e;
+        }
+        best = std::min(best, d);
+      }
+      if (std::isfinite(best)) self.push_back(best);
+    }
+    ASSERT_FALSE(self.empty());
+    int below = 0;
+    for (float d : self) below += d <= l.nearest_sq_distance;
+    // The engine searches each segment's 32 nearest for another take (approximate kNN): allow a
+    // few segments' difference.
+    EXPECT_NEAR(l.distance_quantile, static_cast<double>(below) / self.size(), 0.05);
+  }
+  const std::vector<double> a = LeanAmounts(*ctx_, *layers, take_.num_frames());
+  ASSERT_EQ(static_cast<int>(a.size()), take_.num_frames());
+  for (const CandidateLayer& l : layers->layers) {
+    const double want = 0.6 * std::clamp((l.distance_quantile - 0.5) / 0.5, 0.0, 1.0);
+    for (int t = l.input.begin; t < l.input.end; ++t) ASSERT_NEAR(a[t], want, 1e-12) << t;
+  }
+  options.confidence_lean = 0;
+  Start(options, {});
+  for (double x : LeanAmounts(*ctx_, *layers, take_.num_frames())) ASSERT_EQ(x, 0.0);
+}
+
 TEST_F(Stages, CorrectionMeetsItsBoundMeasureOnlyMeasuresAndNoneLeavesTheMotion) {
   const SynthesisOptions options;
   Start(options, {});
