@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -532,11 +533,18 @@ TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
   // A health-checked channel sends nothing to a server that is not SERVING.
   EXPECT_FALSE(client::Client(server.address()).WaitUntilServing(0.5));
   // Release the loader with bytes that are not a database: the server exits 1 naming the file.
+  // The loader may close its end before the write lands (it reads a header and gives up): then the
+  // write fails with EPIPE, which must not kill the test (SIGPIPE ignored for this write).
   {
     const int fd = open(fifo.c_str(), O_WRONLY);
     ASSERT_GE(fd, 0);
     const std::string junk = "not an HDF5 file\n";
-    EXPECT_EQ(write(fd, junk.data(), junk.size()), static_cast<ssize_t>(junk.size()));
+    void (*previous)(int) = signal(SIGPIPE, SIG_IGN);
+    const ssize_t n = write(fd, junk.data(), junk.size());
+    const int err = errno;
+    signal(SIGPIPE, previous);
+    EXPECT_TRUE(n == static_cast<ssize_t>(junk.size()) || (n < 0 && err == EPIPE))
+        << n << " " << err;
     close(fd);
   }
   EXPECT_EQ(server.Wait(60), 1) << server.Log();
