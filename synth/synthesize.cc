@@ -285,14 +285,21 @@ HandContext Synthesizer::Context(const PreparedInput& input, int h, const StageC
 
 namespace {
 
+// Step 1, timed, with progress and cancellation.
+absl::StatusOr<InputSegments> TimedSegmentation(const HandContext& ctx) {
+  const Clock::time_point t0 = Clock::now();
+  ctx.Report("segment", 0.0);
+  FS_RETURN_IF_ERROR(ctx.Stop("segment"));
+  FS_ASSIGN_OR_RETURN(InputSegments segments, SegmentInput(ctx));
+  ctx.times->segment += Seconds(t0);
+  return segments;
+}
+
 // Steps 1 and 3–6 for one hand: the combined motion, and what was chosen into hs.
 absl::StatusOr<CombinedMotion> Retrieve(const HandContext& ctx, Workspace* ws, HandSynthesis* hs) {
   SynthesisTimes& times = *ctx.times;
-  Clock::time_point t0 = Clock::now();
-  ctx.Report("segment", 0.0);
-  FS_RETURN_IF_ERROR(ctx.Stop("segment"));
-  FS_ASSIGN_OR_RETURN(const InputSegments segments, SegmentInput(ctx));
-  times.segment += Seconds(t0);
+  FS_ASSIGN_OR_RETURN(const InputSegments segments, TimedSegmentation(ctx));
+  Clock::time_point t0;
   FS_ASSIGN_OR_RETURN(const CandidateLayers layers, FindCandidates(ctx, segments, ws));
   t0 = Clock::now();
   FS_ASSIGN_OR_RETURN(const Path path, ChoosePath(ctx, layers));
@@ -322,11 +329,8 @@ absl::StatusOr<CombinedMotion> Retrieve(const HandContext& ctx, Workspace* ws, H
 // Steps 1 and 3–6 of the nearest_frame baseline: segmentation, then retrieval frame by frame.
 absl::StatusOr<CombinedMotion> RetrieveFrames(const HandContext& ctx, Workspace* ws) {
   SynthesisTimes& times = *ctx.times;
-  Clock::time_point t0 = Clock::now();
-  ctx.Report("segment", 0.0);
-  FS_RETURN_IF_ERROR(ctx.Stop("segment"));
-  FS_ASSIGN_OR_RETURN(const InputSegments segments, SegmentInput(ctx));
-  times.segment += Seconds(t0);
+  FS_ASSIGN_OR_RETURN(const InputSegments segments, TimedSegmentation(ctx));
+  Clock::time_point t0;
   ctx.Report("search", 0.2);
   t0 = Clock::now();
   FS_ASSIGN_OR_RETURN(CombinedMotion combined, NearestFrames(ctx, segments, ws));
