@@ -105,6 +105,7 @@ CapsulePenetration ColliderGeometry::Capsule(const Vec3& a, const Vec3& b, doubl
       out.s = s;
       out.axis_point = a + s * axis;
       out.surface.signed_distance = box_distance;
+      out.culled = true;
       return out;
     }
   }

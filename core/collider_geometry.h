@@ -46,6 +46,9 @@ struct CapsulePenetration {
   double s = 0;                    // parameter in [0, 1] along a→b of the deepest axis point
   Vec3 axis_point = Vec3::Zero();  // that point
   SurfacePoint surface;            // the surface query there
+  // True when the bounds test skipped the shape (see Capsule()): clearance is then only a lower
+  // bound and surface.closest / normal are not computed.
+  bool culled = false;
 };
 
 struct CapsuleQueryOptions {

@@ -24,6 +24,7 @@ absl::Status CorrectionOptions::Validate() const {
     return absl::InvalidArgumentError("correction.palm_fraction_of_first_bone must be in [0, 1)");
   }
   FS_RETURN_IF_ERROR(ik.Validate());
+  FS_RETURN_IF_ERROR(least_change.Validate());
   return capsule.Validate();
 }
 
@@ -89,33 +90,13 @@ FingerDeepest FindDeepestAt(const HandModel& model, int finger, const Iso3& base
   return FindDeepest(model, finger, points, colliders, options, &capsules);
 }
 
-}  // namespace
-
-FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
-                               const std::vector<Quat>& rotations,
-                               std::span<const PlacedCollider> colliders,
-                               const CorrectionOptions& options) {
-  FingerCorrection out;
-  CorrectFinger(model, finger, base, rotations, colliders, options, &out);
-  return out;
-}
-
-void CorrectFinger(const HandModel& model, int finger, const Iso3& base,
-                   const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
-                   const CorrectionOptions& options, FingerCorrection* result) {
-  FS_DCHECK(&rotations != &result->rotations);
+// The greedy push-outs of CorrectFinger from out->rotations, whose deepest capsule is `deepest`;
+// leaves the least-penetrating pose seen in out->rotations and its depth in out->depth_after.
+void PushOut(const HandModel& model, int finger, const Iso3& base,
+             std::span<const PlacedCollider> colliders, const CorrectionOptions& options,
+             FingerDeepest deepest, FingerCorrection* result) {
   const FingerChainModel& chain = model.chain(finger);
   FingerCorrection& out = *result;
-  out.rotations.assign(rotations.begin(), rotations.end());
-  out.passes = 0;
-  out.ik_iterations = 0;
-  FingerDeepest deepest = FindDeepestAt(model, finger, base, out.rotations, colliders, options);
-  out.depth_before = deepest.pen.depth;
-  if (!(deepest.pen.depth > options.tolerance_m)) {  // nothing to do (the common case)
-    out.depth_after = deepest.pen.depth;
-    out.change.assign(rotations.size(), 0.0);
-    return;
-  }
   // Per-thread scratch: a penetrating finger is corrected on many frames of a call, and its
   // buffers keep their capacity from one finger to the next.
   struct Scratch {
@@ -194,13 +175,24 @@ void CorrectFinger(const HandModel& model, int finger, const Iso3& base,
   // Keep the least-penetrating pose seen (a late pass can overshoot into another collider).
   out.rotations = best_rotations;
   out.depth_after = best_depth;
-  if (best_depth > options.tolerance_m && options.opening_steps > 0) {
+}
+
+// The fallback of CorrectFinger when the solver left the finger deeper than the tolerance.
+void OpenFinger(const HandModel& model, int finger, const Iso3& base,
+                const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                const CorrectionOptions& options, FingerCorrection* result) {
+  const FingerChainModel& chain = model.chain(finger);
+  const int n = chain.size();
+  FingerCorrection& out = *result;
+  thread_local std::vector<Quat> opened_scratch;
+  const double best_depth = out.depth_after;
+  {
     // The greedy push-outs got stuck (typically a finger wrapped around an object against its
     // limits). Fall back to opening the finger: scale every joint's flexion toward zero (flat, or
     // flex_min when zero is outside the limit) by t ∈ [0, 1] from the original pose, and bisect for
     // the smallest t that clears the surface, so the finger ends touching it.
     auto opened = [&](double t) -> const std::vector<Quat>& {
-      std::vector<Quat>& q = scratch.opened;
+      std::vector<Quat>& q = opened_scratch;
       q = rotations;
       for (int j = 0; j < n; ++j) {
         const JointLimit& lim = chain.limits[j];
@@ -231,6 +223,47 @@ void CorrectFinger(const HandModel& model, int finger, const Iso3& base,
       out.depth_after = hi_depth;
     }
   }
+}
+
+}  // namespace
+
+FingerCorrection CorrectFinger(const HandModel& model, int finger, const Iso3& base,
+                               const std::vector<Quat>& rotations,
+                               std::span<const PlacedCollider> colliders,
+                               const CorrectionOptions& options) {
+  FingerCorrection out;
+  CorrectFinger(model, finger, base, rotations, colliders, options, &out);
+  return out;
+}
+
+void CorrectFinger(const HandModel& model, int finger, const Iso3& base,
+                   const std::vector<Quat>& rotations, std::span<const PlacedCollider> colliders,
+                   const CorrectionOptions& options, FingerCorrection* result) {
+  FS_DCHECK(&rotations != &result->rotations);
+  FingerCorrection& out = *result;
+  out.rotations.assign(rotations.begin(), rotations.end());
+  out.passes = 0;
+  out.ik_iterations = 0;
+  FingerDeepest deepest = FindDeepestAt(model, finger, base, out.rotations, colliders, options);
+  out.depth_before = deepest.pen.depth;
+  if (!(deepest.pen.depth > options.tolerance_m)) {  // nothing to do (the common case)
+    out.depth_after = deepest.pen.depth;
+    out.change.assign(rotations.size(), 0.0);
+    return;
+  }
+  if (options.solver == CorrectionSolver::kLeastChange) {
+    thread_local LeastChangeResult lc;
+    SolveLeastChange(model, finger, base, rotations, colliders, options.tolerance_m,
+                     options.contact_margin_m, options.palm_fraction_of_first_bone, options.capsule,
+                     options.least_change, &lc);
+    out.passes = std::max(1, lc.iterations);
+    out.rotations = lc.rotations;
+    out.depth_after = lc.depth;
+  } else {
+    PushOut(model, finger, base, colliders, options, deepest, &out);
+  }
+  if (out.depth_after > options.tolerance_m && options.opening_steps > 0)
+    OpenFinger(model, finger, base, rotations, colliders, options, &out);
   out.change.resize(rotations.size());
   for (size_t j = 0; j < rotations.size(); ++j)
     out.change[j] = RotationDifferenceNorm(rotations[j], out.rotations[j]);

@@ -25,12 +25,22 @@
 #include "core/collider_geometry.h"
 #include "core/hand_model.h"
 #include "core/ik.h"
+#include "core/least_change.h"
 #include "core/take.h"
 
 namespace fingersynth {
 
+// How a penetrating finger is moved out (both end at contact distance; see the file comment and
+// core/least_change.h).
+enum class CorrectionSolver {
+  kPushOut,      // greedy: the deepest capsule pushed out by FABRIK on the shortest sub-chain
+  kLeastChange,  // the pose nearest the original in the limited joint angles that clears
+};
+
 struct CorrectionOptions {
-  double tolerance_m = 0.0005;  // penetrations up to this depth are accepted (metres); ≥ 0
+  CorrectionSolver solver = CorrectionSolver::kPushOut;
+  LeastChangeOptions least_change;  // used by kLeastChange
+  double tolerance_m = 0.0005;      // penetrations up to this depth are accepted (metres); ≥ 0
   double contact_margin_m =
       0.0002;  // pushed-out capsules end this far outside the surface (metres); ≥ 0
   int max_passes_per_finger = 12;  // push-out steps per finger before giving up; ≥ 1

@@ -315,6 +315,8 @@ absl::StatusOr<CorrectedMotion> CorrectMotion(const HandContext& ctx, CombinedMo
   CorrectionOptions final_options = *o.correction;
   final_options.tolerance_m = o.final_tolerance_m;
   final_options.capsule.refine_steps = o.final_refine_steps;
+  final_options.solver = o.final_solver == "least_change" ? CorrectionSolver::kLeastChange
+                                                          : CorrectionSolver::kPushOut;
   // Fallbacks start a little inside the limit so that the loop's check has margin.
   const double accept = 0.5 * (o.final_tolerance_m + o.max_penetration_m);
   const int spread = static_cast<int>(std::lround(o.correction_spread_s / ctx.dt));

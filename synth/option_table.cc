@@ -32,6 +32,19 @@ constexpr OptionType TypeOf() {
         +[](SynthesisOptions& o) -> void* { return &o.member; }                                    \
   }
 
+const std::vector<const char*>& MethodChoices();
+const std::vector<const char*>& SolverChoices() {
+  static const std::vector<const char*> names = {"push_out", "least_change"};
+  return names;
+}
+
+// A string row whose values are `choices` (a function returning the list).
+#define FS_CHOICE_OPTION(name, member, choices, flag, test, help)           \
+  OptionSpec {                                                              \
+    name, OptionType::kString, "", 0, 0, false, false, flag, 1, help, test, \
+        +[](SynthesisOptions& o) -> void* { return &o.member; }, &choices   \
+  }
+
 // clang-format off
 const OptionSpec kOptions[] = {
   FS_OPTION("method", method, "", 0, 0, false, false, "--method", 1, 3,
@@ -101,6 +114,8 @@ const OptionSpec kOptions[] = {
             "Capsule-query refinement steps of the final correction"),
   FS_OPTION("shrink_steps", shrink_steps, "", 0, 64, false, false, "--shrink-steps", 1, 4,
             "Final correction: bisection steps toward the mean pose (0 = push-out only)"),
+  FS_CHOICE_OPTION("final_solver", final_solver, SolverChoices, "--final-solver", 1,
+            "Final correction: how a penetrating finger is moved out"),
   FS_OPTION("max_rounds", max_rounds, "", 0, 100, false, false, "--max-rounds", 1, 2,
             "Smoother + correction rounds after the first correction"),
   FS_OPTION("correction_spread_s", correction_spread_s, "s", 0, 10, false, false, "--correction-spread-s", 1, 0.04,
@@ -115,6 +130,7 @@ const OptionSpec kOptions[] = {
 };
 // clang-format on
 #undef FS_OPTION
+#undef FS_CHOICE_OPTION
 
 const std::vector<const char*>& MethodChoices() {
   static const std::vector<const char*> names = [] {
@@ -145,7 +161,7 @@ const OptionSpec* FindOption(const std::string& name) {
 
 std::span<const char* const> OptionSpec::choices() const {
   if (type != OptionType::kString) return {};
-  return MethodChoices();
+  return choice_list ? choice_list() : MethodChoices();
 }
 
 void OptionSpec::SetTestValue(SynthesisOptions* o) const {

@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "synth/options.h"
@@ -40,6 +41,8 @@ struct OptionSpec {
   const char* help;
   double test_value;  // a valid non-default value (parity tests); for kString an index into choices
   void* (*field)(SynthesisOptions&);
+  // kString: the allowed values (null: the method names).
+  const std::vector<const char*>& (*choice_list)() = nullptr;
 
   int* Int(SynthesisOptions& o) const { return static_cast<int*>(field(o)); }
   double* Double(SynthesisOptions& o) const { return static_cast<double*>(field(o)); }
@@ -53,7 +56,7 @@ struct OptionSpec {
   absl::Status SetJson(const nlohmann::json& value, SynthesisOptions* o) const;
   // The flag's help line: help, unit, range (the default is added by the CLI).
   std::string FlagHelp() const;
-  // kString: the allowed values (the method names).
+  // kString: the allowed values.
   std::span<const char* const> choices() const;
   // Sets the row to its test_value (for the parity and round-trip tests).
   void SetTestValue(SynthesisOptions* o) const;

@@ -85,6 +85,11 @@ struct SynthesisOptions {
   // the corrected finger ends at the surface, as close to the most typical pose as the contact
   // allows. Otherwise (or with 0) the push-out correction of core/correction.h. In [0, 64].
   int shrink_steps = 0;
+  // How step 7 moves a penetrating finger out (core/correction.h CorrectionSolver): "least_change"
+  // (the nearest pose in the limited joint angles that clears, core/least_change.h) or "push_out"
+  // (greedy FABRIK push-outs of the deepest capsule). The database's own variants keep the solver
+  // they were built with.
+  std::string final_solver = "push_out";
   int max_rounds = 4;  // smoother + correction rounds after the first correction; ≥ 0
   // After each round's correction, every corrected frame's change is ramped in and out over this
   // long on either side (raised cosine; a frame keeps at least its own correction), then the frames

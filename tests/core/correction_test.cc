@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "tests/core/test_skeletons.h"
+#include "tests/core/test_hand.h"
 
 namespace fingersynth {
 namespace {
@@ -10,14 +10,7 @@ namespace {
 class CorrectionTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    skeleton_ = testing::MakeHandsSkeleton("", false, false, /*left=*/true, /*right=*/false);
-    auto map = DetectHandMap(skeleton_, Side::kLeft);
-    ASSERT_TRUE(map.ok()) << map.status();
-    auto resolved = ResolveHandMap(*map, skeleton_);
-    ASSERT_TRUE(resolved.ok()) << resolved.status();
-    auto model = HandModel::Build(skeleton_, *resolved);
-    ASSERT_TRUE(model.ok()) << model.status();
-    model_ = std::make_unique<HandModel>(*std::move(model));
+    ASSERT_NO_FATAL_FAILURE(testing::BuildLeftTestHand(&skeleton_, &model_));
     motion_ = testing::MakeRestMotion(skeleton_);
     motion_.GlobalTransforms(0, &globals_);
   }

@@ -130,4 +130,30 @@ inline TriangleMesh MakeBoxMesh(const Vec3& lo, const Vec3& hi) {
   return m;
 }
 
+// A torus (closed, outward faces): the circle of radius R around `axis` through `c`, swept by a
+// tube of radius r; `rings` × `sides` quads.
+inline TriangleMesh MakeTorusMesh(double R, double r, const Vec3& c, const Vec3& axis,
+                                  int rings = 96, int sides = 32) {
+  TriangleMesh m;
+  m.source = "torus";
+  const Vec3 a = axis.normalized();
+  const Vec3 e1 = a.unitOrthogonal(), e2 = a.cross(e1);
+  for (int i = 0; i < rings; ++i) {
+    const double u = 2 * kPi * i / rings;
+    const Vec3 radial = std::cos(u) * e1 + std::sin(u) * e2;
+    for (int j = 0; j < sides; ++j) {
+      const double v = 2 * kPi * j / sides;
+      m.vertices.push_back(c + (R + r * std::cos(v)) * radial + r * std::sin(v) * a);
+    }
+  }
+  auto at = [&](int i, int j) { return (i % rings) * sides + (j % sides); };
+  for (int i = 0; i < rings; ++i) {
+    for (int j = 0; j < sides; ++j) {
+      m.faces.emplace_back(at(i, j), at(i + 1, j), at(i + 1, j + 1));
+      m.faces.emplace_back(at(i, j), at(i + 1, j + 1), at(i, j + 1));
+    }
+  }
+  return m;
+}
+
 }  // namespace fingersynth::testing
