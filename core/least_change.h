@@ -48,7 +48,7 @@ struct CapsuleQueryOptions;
 struct LeastChangeOptions {
   // Iterations (planes → QP → trial point); each costs one capsule query per bone and collider.
   // ≥ 1.
-  int max_iterations = 24;
+  int max_iterations = 16;
   // Contact planes per iteration at most (one per watched bone and nearby collider). ≥ 1.
   int max_planes = 16;
   // A watched bone is constrained against each collider its capsule is closer to than this
@@ -62,12 +62,12 @@ struct LeastChangeOptions {
   // A point that is not clear ends the solve after this many rejected trials in a row (the
   // penetration is one the joints cannot remove nearby, e.g. a finger in a handle's hole that is
   // narrower than the finger; the caller's fallbacks take over). ≥ 1.
-  int stall_iterations = 3;
+  int stall_iterations = 2;
   // Trust region: no unknown moves by more than this per iteration (radians). (0, π].
   double max_step_rad = 0.3;
   // Sweeps of the dual coordinate ascent per QP; it stops earlier once a sweep moves no unknown by
   // more than dual_tolerance. ≥ 1.
-  int dual_sweeps = 200;
+  int dual_sweeps = 50;
   double dual_tolerance = 1e-7;  // radians; > 0
   // Step of the finite differences of the forward kinematics (radians). > 0.
   double fd_step_rad = 1e-6;

@@ -255,7 +255,7 @@ void SmoothTrack(const HandContext& ctx, Workspace* ws, Track* track) {
 // max_penetration_m.
 bool CorrectionRound(const HandContext& ctx, const PassSettings& pass_settings, int spread,
                      double tolerance, Workspace* ws, CorrectedMotion* out,
-                     std::vector<bool>* touched) {
+                     std::vector<bool>* touched, std::vector<bool>* again) {
   Track& track = out->track;
   const int F = track.frames;
   SmoothTrack(ctx, ws, &track);
@@ -267,6 +267,7 @@ bool CorrectionRound(const HandContext& ctx, const PassSettings& pass_settings, 
   CorrectionPass pass = CorrectTrack(ctx, pass_settings, ws, &track, &before, &out->depth_after);
   out->fallbacks += pass.fallbacks;
   for (int t = 0; t < F; ++t) (*touched)[t] = (*touched)[t] || before[t] > tolerance;
+  for (int t : pass.changed_frames) (*again)[t] = true;
   if (pass.changed > 0 && spread > 0) {
     // Ramp the corrections in and out, then correct what the ramps left (rare). Only frames within
     // the ramps of a corrected frame changed, so only those are checked again.
@@ -337,14 +338,19 @@ absl::StatusOr<CorrectedMotion> CorrectMotion(const HandContext& ctx, CombinedMo
   for (int t = 0; t < F; ++t)
     touched[t] = touched[t] || out.depth_before[t] > final_options.tolerance_m;
   ctx.times->correct += Seconds(t0);
+  std::vector<bool> again(F, false);
+  bool over = pass.max_after > o.max_penetration_m;
   for (int r = 0; r < o.max_rounds && o.smooth; ++r) {
-    if (!CorrectionRound(ctx, settings, spread, final_options.tolerance_m, ws, &out, &touched))
-      break;
+    over = CorrectionRound(ctx, settings, spread, final_options.tolerance_m, ws, &out, &touched,
+                           &again);
+    if (!over) break;
     ctx.Report("correct", 0.6 + 0.4 * (r + 1) / (o.max_rounds + 1));
     FS_RETURN_IF_ERROR(ctx.Stop("correct"));
   }
   FS_RETURN_IF_ERROR(ctx.Stop("correct"));
   out.frames_corrected = static_cast<int>(std::count(touched.begin(), touched.end(), true));
+  out.frames_multi_round = static_cast<int>(std::count(again.begin(), again.end(), true));
+  out.max_rounds_reached = over && o.smooth && o.max_rounds > 0;
   return out;
 }
 

@@ -114,7 +114,7 @@ const OptionSpec kOptions[] = {
             "Capsule-query refinement steps of the final correction"),
   FS_OPTION("shrink_steps", shrink_steps, "", 0, 64, false, false, "--shrink-steps", 1, 4,
             "Final correction: bisection steps toward the mean pose (0 = push-out only)"),
-  FS_CHOICE_OPTION("final_solver", final_solver, SolverChoices, "--final-solver", 1,
+  FS_CHOICE_OPTION("final_solver", final_solver, SolverChoices, "--final-solver", 0,
             "Final correction: how a penetrating finger is moved out"),
   FS_OPTION("max_rounds", max_rounds, "", 0, 100, false, false, "--max-rounds", 1, 2,
             "Smoother + correction rounds after the first correction"),

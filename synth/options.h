@@ -89,7 +89,7 @@ struct SynthesisOptions {
   // (the nearest pose in the limited joint angles that clears, core/least_change.h) or "push_out"
   // (greedy FABRIK push-outs of the deepest capsule). The database's own variants keep the solver
   // they were built with.
-  std::string final_solver = "push_out";
+  std::string final_solver = "least_change";
   int max_rounds = 4;  // smoother + correction rounds after the first correction; ≥ 0
   // After each round's correction, every corrected frame's change is ramped in and out over this
   // long on either side (raised cosine; a frame keeps at least its own correction), then the frames

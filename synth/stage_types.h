@@ -134,6 +134,11 @@ struct CorrectedMotion {
   int frames_corrected = 0;
   int rounds = 0;
   int fallbacks = 0;
+  // Frames the correction changed again in a round after the first (the smoother or a ramp left
+  // them penetrating), and whether the rounds stopped at max_rounds with a frame still over
+  // max_penetration_m.
+  int frames_multi_round = 0;
+  bool max_rounds_reached = false;
 };
 
 }  // namespace fingersynth::synth

@@ -396,6 +396,8 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
     hs.frames_corrected = corrected.frames_corrected;
     hs.rounds = corrected.rounds;
     hs.fallbacks = corrected.fallbacks;
+    hs.frames_multi_round = corrected.frames_multi_round;
+    hs.max_rounds_reached = corrected.max_rounds_reached;
     const Clock::time_point t0 = Clock::now();
     if (corrected.held) {
       HoldPose(
@@ -441,6 +443,8 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
     hj["frames_corrected"] = h.frames_corrected;
     hj["rounds"] = h.rounds;
     hj["fallback_fingers"] = h.fallbacks;
+    hj["frames_multi_round"] = h.frames_multi_round;
+    hj["max_rounds_reached"] = h.max_rounds_reached;
     auto depth = [](const std::vector<double>& d) {
       nlohmann::json x;
       double mx = 0, sum = 0;

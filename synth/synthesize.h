@@ -55,9 +55,11 @@ struct HandSynthesis {
   // Deepest finger-capsule penetration per frame (metres) of the combined motion before step 7 and
   // of the output.
   std::vector<double> depth_before, depth_after;
-  int frames_corrected = 0;  // frames step 7 changed
-  int rounds = 0;            // smoother + correction rounds run
-  int fallbacks = 0;         // (frame, finger) corrections restarted from a fallback pose
+  int frames_corrected = 0;         // frames step 7 changed
+  int rounds = 0;                   // smoother + correction rounds run
+  int fallbacks = 0;                // (frame, finger) corrections restarted from a fallback pose
+  int frames_multi_round = 0;       // frames step 7 changed again after its first round
+  bool max_rounds_reached = false;  // step 7 stopped at max_rounds still over the limit
 };
 
 // The stage times as JSON ({"prepare": s, …, "total": s}), as report, eval and bench print them.

@@ -291,17 +291,35 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   md +=
       "\n## Per take (full method)\n\n| take | frames | angle error (°) | fingertip (mm) | max "
       "penetration (mm) | "
-      "capture max penetration (mm) | contact P / R | jerk ÷ capture | frames/s "
-      "|\n|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+      "capture max penetration (mm) | contact P / R | jerk ÷ capture | frames/s | step 7 rounds "
+      "(max) | frames corrected again | fallback fingers |\n"
+      "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const synth::TakeEvaluation& ev : takes) {
     for (const synth::MethodResult& m : ev.methods) {
       if (m.method != "full") continue;
       const synth::MetricSummary& s = m.summary;
+      // Step 7's work, from the synthesis report: rounds (the most of any hand, "*" when one
+      // stopped at max_rounds over the limit), frames changed again after the first pass and
+      // fingers restarted from a fallback pose (summed over the hands).
+      int rounds = 0, again = 0, fallbacks = 0;
+      bool capped = false;
+      const nlohmann::json report = nlohmann::json::parse(m.report_json, nullptr, false);
+      if (report.is_object() && report.contains("hands")) {
+        for (const nlohmann::json& h : report["hands"]) {
+          rounds = std::max(rounds, h.value("rounds", 0));
+          again += h.value("frames_multi_round", 0);
+          fallbacks += h.value("fallback_fingers", 0);
+          capped = capped || h.value("max_rounds_reached", false);
+        }
+      }
       std::snprintf(
-          b, sizeof b, "| %s | %d | %.2f | %.1f | %.2f | %.2f | %.2f / %.2f | %.2f | %.0f |\n",
+          b, sizeof b,
+          "| %s | %d | %.2f | %.1f | %.2f | %.2f | %.2f / %.2f | %.2f | %.0f | %d%s | %d | "
+          "%d |\n",
           ev.take.c_str(), ev.frames, s.angle_error_deg, s.fingertip_error_mm, s.penetration_max_mm,
           s.capture_penetration_max_mm, s.contact_precision, s.contact_recall, s.jerk_ratio,
-          m.times.total > 0 ? ev.frames / m.times.total : 0.0);
+          m.times.total > 0 ? ev.frames / m.times.total : 0.0, rounds, capped ? "*" : "", again,
+          fallbacks);
       md += b;
     }
   }
