@@ -100,7 +100,7 @@ void PushOut(const HandModel& model, int finger, const Iso3& base,
   // Per-thread scratch: a penetrating finger is corrected on many frames of a call, and its
   // buffers keep their capacity from one finger to the next.
   struct Scratch {
-    std::vector<Quat> best_rotations, sub_initial, best_pose, candidate, opened;
+    std::vector<Quat> best_rotations, sub_initial, best_pose, candidate;
     FingerChainModel sub;
     std::vector<Iso3> frames;
   };

@@ -147,9 +147,9 @@ struct Solver {
   const Iso3& base;
   const FingerChainModel& chain;
   int n;
-  std::vector<Variable> vars;
-  std::vector<LimitAngles> x0;
-  std::vector<Quat> q0;
+  std::vector<Variable>& vars;   // per-thread scratch, filled by SolveLeastChange
+  std::vector<LimitAngles>& x0;  // the same
+  const std::vector<Quat>& q0;
   double palm_fraction;
   CapsuleQueryOptions capsule_options;
 
@@ -274,10 +274,13 @@ void SolveLeastChange(const HandModel& model, int finger, const Iso3& base,
                       const CapsuleQueryOptions& capsule, const LeastChangeOptions& options,
                       LeastChangeResult* out) {
   const FingerChainModel& chain = model.chain(finger);
-  Solver sv{model, finger, base, chain, chain.size(), {}, {}, rotations, palm_fraction, capsule};
+  // Per-thread scratch: the solve runs for every penetrating finger of every frame of step 7.
+  thread_local std::vector<Variable> vars;
+  thread_local std::vector<LimitAngles> x0;
   thread_local std::vector<double> w, lo, hi;
-  w.clear(), lo.clear(), hi.clear();
-  sv.x0.resize(sv.n);
+  vars.clear(), w.clear(), lo.clear(), hi.clear();
+  x0.assign(chain.size(), LimitAngles{});
+  Solver sv{model, finger, base, chain, chain.size(), vars, x0, rotations, palm_fraction, capsule};
   for (int j = 0; j < sv.n; ++j) {
     const JointLimit& lim = chain.limits[j];
     if (lim.kind == JointLimit::Kind::kFree) continue;
