@@ -82,7 +82,8 @@ class HandModel {
   void FingerPoints(const std::vector<Iso3>& globals, int finger, std::vector<Vec3>* out) const;
   // All bone capsules (appended to out, which is cleared first).
   void Capsules(const std::vector<Iso3>& globals, std::vector<Capsule>* out) const;
-  // Capsules of one finger from its chain points (as returned by ChainPositions / FingerPoints).
+  // Capsules of one finger from its chain points (as returned by ChainPositions / FingerPoints),
+  // appended to out.
   void FingerCapsules(int finger, const std::vector<Vec3>& points, std::vector<Capsule>* out) const;
   // Fingertip positions (thumb … pinky).
   std::array<Vec3, kNumFingers> Fingertips(const std::vector<Iso3>& globals) const;

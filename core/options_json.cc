@@ -76,4 +76,18 @@ absl::Status HandModelOptionsFromJson(const nlohmann::json& j, const std::string
   return g.Finish();
 }
 
+nlohmann::json ContactSensorOptionsToJson(const ContactSensorOptions& o) {
+  return {{"curl_samples", o.curl_samples}, {"curl_max_rad", o.curl_max_rad}, {"cap_m", o.cap_m}};
+}
+
+absl::Status ContactSensorOptionsFromJson(const nlohmann::json& j, const std::string& context,
+                                          ContactSensorOptions* o) {
+  JsonFields g(j, context);
+  FS_RETURN_IF_ERROR(g.Integer("curl_samples", &o->curl_samples, 1, 32));
+  FS_RETURN_IF_ERROR(g.Number("curl_max_rad", &o->curl_max_rad, 0, kPi));
+  FS_RETURN_IF_ERROR(g.Number("cap_m", &o->cap_m, 1e-4, 0.999));
+  FS_RETURN_IF_ERROR(g.Finish());
+  return WithContext(o->Validate(), context);
+}
+
 }  // namespace fingersynth

@@ -10,6 +10,7 @@
 
 #include <string>
 
+#include "core/contact.h"
 #include "core/correction.h"
 #include "core/hand_model.h"
 #include "core/json_util.h"
@@ -31,5 +32,8 @@ absl::Status CorrectionOptionsFromJson(const nlohmann::json& j, const std::strin
 nlohmann::json HandModelOptionsToJson(const HandModelOptions& options);
 absl::Status HandModelOptionsFromJson(const nlohmann::json& j, const std::string& context,
                                       HandModelOptions* options);
+nlohmann::json ContactSensorOptionsToJson(const ContactSensorOptions& options);
+absl::Status ContactSensorOptionsFromJson(const nlohmann::json& j, const std::string& context,
+                                          ContactSensorOptions* options);
 
 }  // namespace fingersynth

@@ -157,6 +157,14 @@ absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
     FS_RETURN_IF_ERROR(w.WriteDataset(g + "/rotations", h.rotations, Dims({f, j, 4})));
     FS_RETURN_IF_ERROR(w.WriteDataset(g + "/wrist_position", h.wrist_position, Dims({f, 3})));
     FS_RETURN_IF_ERROR(w.WriteDataset(g + "/wrist_rotation", h.wrist_rotation, Dims({f, 4})));
+    if (!h.tip_clearance.empty()) {
+      FS_RETURN_IF_ERROR(
+          w.WriteDataset(g + "/tip_clearance", h.tip_clearance, Dims({f, kNumFingers})));
+    }
+    if (h.num_contact_sensors > 0) {
+      FS_RETURN_IF_ERROR(w.WriteDataset(g + "/contact_sensors", h.contact_sensors,
+                                        Dims({f, h.num_contact_sensors})));
+    }
     FS_RETURN_IF_ERROR(w.CreateGroup(g + "/variants"));
     for (size_t k = 0; k < c.classes.size(); ++k) {
       const DbVariant& var = h.variants[k];
@@ -324,6 +332,15 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
     FS_ASSIGN_OR_RETURN(h.rotations, Read<float>(r, g + "/rotations", {f, j, 4}));
     FS_ASSIGN_OR_RETURN(h.wrist_position, Read<float>(r, g + "/wrist_position", {f, 3}));
     FS_ASSIGN_OR_RETURN(h.wrist_rotation, Read<float>(r, g + "/wrist_rotation", {f, 4}));
+    // 1.1 added the tip clearances and contact sensors (optional: 1.0 files and hands written
+    // without them have none).
+    if (minor >= 1 && r.Exists(g + "/tip_clearance")) {
+      FS_ASSIGN_OR_RETURN(h.tip_clearance, Read<float>(r, g + "/tip_clearance", {f, kNumFingers}));
+    }
+    if (minor >= 1 && r.Exists(g + "/contact_sensors")) {
+      FS_ASSIGN_OR_RETURN(h.contact_sensors, Read<float>(r, g + "/contact_sensors", {f, kAnyDim}));
+      h.num_contact_sensors = f > 0 ? static_cast<int>(h.contact_sensors.size() / f) : 0;
+    }
     h.variants.resize(c.classes.size());
     for (size_t k = 0; k < c.classes.size(); ++k) {
       const std::string vg = g + "/variants/" + c.classes[k].name;
@@ -431,11 +448,22 @@ absl::Status DatabaseContents::Validate() const {
     if (h.frame_index.size() != f || h.frame_segment.size() != f ||
         h.rotations.size() != f * j * 4 || h.wrist_position.size() != f * 3 ||
         h.wrist_rotation.size() != f * 4 || h.rest_offsets.size() != j * 3 ||
+        (!h.tip_clearance.empty() && h.tip_clearance.size() != f * kNumFingers) ||
+        h.num_contact_sensors < 0 || h.num_contact_sensors > 1024 ||
+        h.contact_sensors.size() != f * h.num_contact_sensors ||
         h.variants.size() != classes.size()) {
       return absl::DataLossError(g + ": per-frame arrays disagree in length");
     }
     if (!AllFinite(h.rotations) || !AllFinite(h.wrist_position) || !AllFinite(h.wrist_rotation)) {
       return absl::DataLossError(g + ": non-finite rotations or wrist poses");
+    }
+    if (!AllFinite(h.contact_sensors)) {
+      return absl::DataLossError(g + "/contact_sensors: non-finite values");
+    }
+    for (float c : h.tip_clearance) {
+      if (!(std::abs(c) <= kTipClearanceCap)) {
+        return absl::DataLossError(g + "/tip_clearance: values outside ±1 m or not finite");
+      }
     }
     for (size_t i = 0; i < f; ++i) {
       if (h.frame_take[i] < 0 || h.frame_take[i] >= static_cast<int>(takes.size()) ||

@@ -40,7 +40,10 @@ namespace fingersynth {
 inline constexpr char kDatabaseFormat[] = "fingersynth-db";
 // Major: incompatible layout changes (readers reject a newer major). Minor: additions only.
 inline constexpr int kDatabaseVersionMajor = 1;
-inline constexpr int kDatabaseVersionMinor = 0;
+inline constexpr int kDatabaseVersionMinor = 1;  // 1.1: tip_clearance, contact_sensors
+
+// Tip clearances are stored clamped to ± this (metres): farther is "not near anything".
+inline constexpr float kTipClearanceCap = 1.0f;
 
 enum class SegmentKind : int32_t { kFree = 0, kInteraction = 1 };
 const char* SegmentKindName(SegmentKind k);  // "free" / "interaction"
@@ -84,8 +87,16 @@ struct DbHand {
   std::vector<float> rotations;        // F × J × 4, captured local finger rotations (w, x, y, z)
   std::vector<float> wrist_position;   // F × 3, wrist in its segment's reference frame (m)
   std::vector<float> wrist_rotation;   // F × 4, wrist rotation in that frame (w, x, y, z)
-  int num_variant_rows = 0;            // V
-  std::vector<DbVariant> variants;     // one per class (DatabaseContents::classes order)
+  // F × 5 (thumb … pinky), the captured fingertips' clearance to the take's own colliders
+  // (core/contact.h; metres, clamped to [−kTipClearanceCap, kTipClearanceCap]). Empty in files of
+  // format 1.0, which have none (contact transfer is then off).
+  std::vector<float> tip_clearance;
+  // F × S: the captured hand's contact sensors (core/contact.h; the build parameters'
+  // contact_sensors say which, S = their count), against the take's own colliders. Empty in 1.0.
+  std::vector<float> contact_sensors;
+  int num_contact_sensors = 0;      // S
+  int num_variant_rows = 0;         // V
+  std::vector<DbVariant> variants;  // one per class (DatabaseContents::classes order)
 
   int num_frames() const { return static_cast<int>(frame_take.size()); }
   int num_joints() const { return static_cast<int>(joints.size()); }

@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "absl/strings/str_format.h"
+#include "core/contact.h"
 #include "core/hash.h"
 #include "core/progress.h"
 
@@ -45,7 +46,10 @@ struct HandResult {
   std::vector<Segment> segments;
   std::vector<int> segment_class;  // catalog index per segment (-1 free)
   std::vector<float> rotations, wrist_position, wrist_rotation;  // per frame
-  std::vector<float> raw_features;                               // per segment
+  std::vector<float> tip_clearance;                              // per frame × 5
+  std::vector<float> contact_sensors;                            // per frame × sensors
+  int num_contact_sensors = 0;
+  std::vector<float> raw_features;  // per segment
   int variant_rows = 0;
   std::vector<DbVariant> variants;  // per class
 };
@@ -254,6 +258,30 @@ absl::StatusOr<TakeResult> ProcessTake(const Manifest& manifest, const ManifestT
         }
       }
     }
+    // The captured fingertips' clearance to the take's own colliders (contact transfer's truth).
+    // And its contact sensors (core/contact.h) against the same colliders.
+    hand.tip_clearance.resize(static_cast<size_t>(frames) * kNumFingers);
+    const std::vector<Vec3> sensor_points =
+        ContactSensorPoints(models[h], skel, params.contact_sensors);
+    hand.num_contact_sensors = static_cast<int>(sensor_points.size());
+    hand.contact_sensors.resize(static_cast<size_t>(frames) * sensor_points.size());
+    {
+      std::vector<Iso3> globals;
+      std::vector<PlacedCollider> placed;
+      for (int t = 0; t < frames; ++t) {
+        PlaceColliders(take, static_cast<int>(h), t, &placed);
+        motion.GlobalTransforms(t, &globals);
+        MeasureContactSensors(sensor_points, globals[th.resolved.wrist], placed,
+                              params.contact_sensors,
+                              &hand.contact_sensors[static_cast<size_t>(t) * sensor_points.size()]);
+        const std::array<double, kNumFingers> c =
+            TipClearances(models[h], globals, placed, kTipClearanceCap);
+        for (int f = 0; f < kNumFingers; ++f) {
+          hand.tip_clearance[static_cast<size_t>(t) * kNumFingers + f] = static_cast<float>(
+              std::clamp(c[f], -double{kTipClearanceCap}, double{kTipClearanceCap}));
+        }
+      }
+    }
     for (const Segment& s : hand.segments) {
       const WristTrajectory traj = SegmentWristTrajectory(take, static_cast<int>(h), s.collider,
                                                           s.begin, s.end, params.features.up_axis);
@@ -371,6 +399,13 @@ absl::Status Append(const TakeResult& r, int take_index, const std::string& take
                             hr.wrist_position.end());
     h.wrist_rotation.insert(h.wrist_rotation.end(), hr.wrist_rotation.begin(),
                             hr.wrist_rotation.end());
+    h.tip_clearance.insert(h.tip_clearance.end(), hr.tip_clearance.begin(), hr.tip_clearance.end());
+    if (row0 == 0) h.num_contact_sensors = hr.num_contact_sensors;
+    if (h.num_contact_sensors != hr.num_contact_sensors) {
+      return absl::InternalError(take_name + ": contact sensor count changed between takes");
+    }
+    h.contact_sensors.insert(h.contact_sensors.end(), hr.contact_sensors.begin(),
+                             hr.contact_sensors.end());
     for (size_t k = 0; k < c->classes.size(); ++k) {
       const DbVariant& from = hr.variants[k];
       DbVariant& to = h.variants[k];

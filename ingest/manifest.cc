@@ -41,6 +41,7 @@ absl::Status BuildParams::Validate() const {
   FS_RETURN_IF_ERROR(WithContext(features.Validate(), "build.features"));
   FS_RETURN_IF_ERROR(WithContext(knn.Validate(), "build.index"));
   FS_RETURN_IF_ERROR(WithContext(canonical_geometry.grid.Validate(), "build.distance_grid"));
+  FS_RETURN_IF_ERROR(WithContext(contact_sensors.Validate(), "build.contact_sensors"));
   if (variant_stride < 1 || variant_stride > 64) {
     return absl::InvalidArgumentError("build.variant_stride must be in [1, 64]");
   }
@@ -55,6 +56,7 @@ std::string BuildParams::ToJson() const {
                       {"features", FeatureJson(features)},
                       {"index", nlohmann::json::parse(KnnParamsToJson(knn))},
                       {"variant_stride", variant_stride},
+                      {"contact_sensors", ContactSensorOptionsToJson(contact_sensors)},
                       {"distance_grid",
                        {{"enabled", canonical_geometry.distance_grid},
                         {"cell_m", canonical_geometry.grid.cell_m},
@@ -112,6 +114,13 @@ absl::StatusOr<BuildParams> ParseBuildParams(const nlohmann::json& build,
     }
   }
   FS_RETURN_IF_ERROR(f.Integer("variant_stride", &p.variant_stride, 1, 64));
+  {
+    FS_ASSIGN_OR_RETURN(const nlohmann::json* o, f.Object("contact_sensors"));
+    if (o != nullptr) {
+      FS_RETURN_IF_ERROR(
+          ContactSensorOptionsFromJson(*o, f.Context("contact_sensors"), &p.contact_sensors));
+    }
+  }
   {
     FS_ASSIGN_OR_RETURN(const nlohmann::json* o, f.Object("distance_grid"));
     if (o != nullptr) {

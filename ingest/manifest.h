@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "core/contact.h"
 #include "core/correction.h"
 #include "core/geometry.h"
 #include "core/hand_model.h"
@@ -46,6 +47,8 @@ struct BuildParams {
   // The canonical meshes the variants are corrected against get a signed-distance grid (exact near
   // contact, see GeometryOptions); distance_grid = false corrects with the exact tree alone.
   GeometryOptions canonical_geometry = {true, {}};
+  // The contact sensors stored per frame (core/contact.h; /hands/<side>/contact_sensors).
+  ContactSensorOptions contact_sensors;
 
   absl::Status Validate() const;
   // Effective parameters (all defaults filled in) as JSON, as stored in the database.

@@ -16,16 +16,40 @@ void StartTrack(const HandContext& ctx, CombinedMotion* out) {
   out->track.q.resize(static_cast<size_t>(out->track.frames) * out->track.joints);
 }
 
-// The chosen candidate of layer l warped onto its segment, averaged with the layer's next best.
+// Adds `weight` to the contact votes of frames [begin, begin + n) for each fingertip of database
+// segment `seg` (time-warped like its rotations: nearest source frame) that touched its object.
+void AddVotes(const HandContext& ctx, const DbSegment& seg, int begin, int n, float weight,
+              std::vector<float>* votes) {
+  const std::vector<float>& c = ctx.db_hand.tip_clearance;
+  const int m = seg.length();
+  const double d = ctx.options.contact_distance_m;
+  for (int i = 0; i < n; ++i) {
+    const int k =
+        n > 1 ? static_cast<int>(std::lround(static_cast<double>(i) * (m - 1) / (n - 1))) : 0;
+    const float* row = &c[static_cast<size_t>(seg.row_begin + k) * kNumFingers];
+    float* v = &(*votes)[static_cast<size_t>(begin + i) * kNumFingers];
+    for (int f = 0; f < kNumFingers; ++f) {
+      if (row[f] <= d) v[f] += weight;
+    }
+  }
+}
+
+// The chosen candidate of layer l warped onto its segment, averaged with the layer's next best;
+// their contact votes into out->contact_votes when it is sized.
 void WarpLayer(const HandContext& ctx, const CandidateLayer& layer, const Path& path, int l,
-               Workspace* ws, Track* track) {
+               Workspace* ws, CombinedMotion* combined) {
+  Track* track = &combined->track;
+  std::vector<float>* votes = combined->contact_votes.empty() ? nullptr : &combined->contact_votes;
   const std::vector<DbSegment>& segments = ctx.database.contents().segments;
   const int J = ctx.num_joints;
   const int n = layer.input.length();
   const int chosen = path.choice[l];
   Quat* out = track->Frame(layer.input.begin);
   WarpInto(Source{&ctx.db_hand, &segments[layer.ids[chosen]], layer.variant_class}, n, J, out);
-  if (ctx.stages.combination != CombinationChoice::kAverage) return;
+  if (ctx.stages.combination != CombinationChoice::kAverage) {
+    if (votes) AddVotes(ctx, segments[layer.ids[chosen]], layer.input.begin, n, 1.0f, votes);
+    return;
+  }
   const std::vector<double>& rank = path.rank[l];
   std::vector<int>& others = ws->others;
   others.clear();
@@ -34,6 +58,11 @@ void WarpLayer(const HandContext& ctx, const CandidateLayer& layer, const Path& 
   }
   std::stable_sort(others.begin(), others.end(), [&](int x, int y) { return rank[x] < rank[y]; });
   others.resize(std::min<size_t>(others.size(), std::max(0, ctx.options.average_candidates - 1)));
+  if (votes) {
+    const float w = 1.0f / static_cast<float>(others.size() + 1);
+    AddVotes(ctx, segments[layer.ids[chosen]], layer.input.begin, n, w, votes);
+    for (int i : others) AddVotes(ctx, segments[layer.ids[i]], layer.input.begin, n, w, votes);
+  }
   if (others.empty()) return;
   std::vector<Eigen::Vector4d>& sum = ws->quat_sum;
   sum.resize(static_cast<size_t>(n) * J);
@@ -134,8 +163,11 @@ CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& 
                                  const Path& path, Workspace* ws) {
   CombinedMotion out;
   StartTrack(ctx, &out);
+  if (ctx.stages.contact == ContactChoice::kTransfer && !ctx.db_hand.tip_clearance.empty()) {
+    out.contact_votes.assign(static_cast<size_t>(out.track.frames) * kNumFingers, 0.0f);
+  }
   for (size_t l = 0; l < layers.layers.size(); ++l) {
-    WarpLayer(ctx, layers.layers[l], path, static_cast<int>(l), ws, &out.track);
+    WarpLayer(ctx, layers.layers[l], path, static_cast<int>(l), ws, &out);
   }
   BlendJoins(ctx, layers, &out.track);
   LeanTowardMean(ctx, LeanAmounts(ctx, layers, out.track.frames), &out.track);

@@ -17,47 +17,6 @@ double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
-// Fills ws->frames: per frame, can any finger reach a collider at all? A finger's capsules lie
-// within its reach sphere (centred on its first joint, which the finger's own rotations do not
-// move; radius the chain's bone lengths plus the fingertip plus its thickest capsule). For
-// reachable frames: the placed colliders and each finger's chain base.
-void ComputeFrameGeometry(const HandContext& ctx, Workspace* ws) {
-  FrameGeometry* g = &ws->frames;
-  std::vector<Iso3>* globals = &ws->globals;
-  const HandModel& model = ctx.model;
-  std::array<double, kNumFingers> reach{};
-  for (int f = 0; f < kNumFingers; ++f) {
-    const FingerChainModel& c = model.chain(f);
-    double r = c.tip_offset.norm();
-    for (int i = 1; i < c.size(); ++i) r += c.offsets[i].norm();
-    double thick = 0;
-    for (int b = 0; b < model.num_bones(f); ++b) thick = std::max(thick, model.radius(f, b));
-    reach[f] = r + thick + 1e-3;
-  }
-  const int F = ctx.motion.num_frames();
-  g->reachable.assign(F, 0);
-  g->colliders.resize(F);
-  for (auto& c : g->colliders) c.clear();
-  g->bases.resize(F);
-  std::vector<PlacedCollider>& colliders = ws->placed;
-  for (int t = 0; t < F; ++t) {
-    PlaceColliders(ctx.input, ctx.hand, t, &colliders);
-    if (colliders.empty()) continue;
-    ctx.motion.GlobalTransforms(t, globals);
-    for (int f = 0; f < kNumFingers; ++f) g->bases[t][f] = model.ChainBase(*globals, f);
-    for (int f = 0; f < kNumFingers && !g->reachable[t]; ++f) {
-      const Vec3 first = g->bases[t][f] * model.chain(f).offsets[0];
-      for (const PlacedCollider& c : colliders) {
-        if (c.geometry->bounds().exteriorDistance(c.inverse * first) <= reach[f]) {
-          g->reachable[t] = 1;
-          break;
-        }
-      }
-    }
-    if (g->reachable[t]) g->colliders[t].assign(colliders.begin(), colliders.end());
-  }
-}
-
 struct CorrectionPass {
   int changed = 0;
   std::vector<int> changed_frames;
@@ -296,6 +255,47 @@ bool CorrectionRound(const HandContext& ctx, const PassSettings& pass_settings, 
 }
 
 }  // namespace
+
+// Fills ws->frames: per frame, can any finger reach a collider at all? A finger's capsules lie
+// within its reach sphere (centred on its first joint, which the finger's own rotations do not
+// move; radius the chain's bone lengths plus the fingertip plus its thickest capsule). For
+// reachable frames: the placed colliders and each finger's chain base.
+void ComputeFrameGeometry(const HandContext& ctx, Workspace* ws) {
+  FrameGeometry* g = &ws->frames;
+  std::vector<Iso3>* globals = &ws->globals;
+  const HandModel& model = ctx.model;
+  std::array<double, kNumFingers> reach{};
+  for (int f = 0; f < kNumFingers; ++f) {
+    const FingerChainModel& c = model.chain(f);
+    double r = c.tip_offset.norm();
+    for (int i = 1; i < c.size(); ++i) r += c.offsets[i].norm();
+    double thick = 0;
+    for (int b = 0; b < model.num_bones(f); ++b) thick = std::max(thick, model.radius(f, b));
+    reach[f] = r + thick + 1e-3;
+  }
+  const int F = ctx.motion.num_frames();
+  g->reachable.assign(F, 0);
+  g->colliders.resize(F);
+  for (auto& c : g->colliders) c.clear();
+  g->bases.resize(F);
+  std::vector<PlacedCollider>& colliders = ws->placed;
+  for (int t = 0; t < F; ++t) {
+    PlaceColliders(ctx.input, ctx.hand, t, &colliders);
+    if (colliders.empty()) continue;
+    ctx.motion.GlobalTransforms(t, globals);
+    for (int f = 0; f < kNumFingers; ++f) g->bases[t][f] = model.ChainBase(*globals, f);
+    for (int f = 0; f < kNumFingers && !g->reachable[t]; ++f) {
+      const Vec3 first = g->bases[t][f] * model.chain(f).offsets[0];
+      for (const PlacedCollider& c : colliders) {
+        if (c.geometry->bounds().exteriorDistance(c.inverse * first) <= reach[f]) {
+          g->reachable[t] = 1;
+          break;
+        }
+      }
+    }
+    if (g->reachable[t]) g->colliders[t].assign(colliders.begin(), colliders.end());
+  }
+}
 
 absl::StatusOr<CorrectedMotion> CorrectMotion(const HandContext& ctx, CombinedMotion combined,
                                               Workspace* ws) {

@@ -17,6 +17,11 @@
 
 namespace fingersynth::synth {
 
+// Fills ws->frames (FrameGeometry) for the hand: which frames a finger can reach a collider on,
+// and there the placed colliders and each finger's chain base. CorrectMotion calls it; contact
+// transfer, which runs after it on the same workspace, reuses the result.
+void ComputeFrameGeometry(const HandContext& ctx, Workspace* ws);
+
 absl::StatusOr<CorrectedMotion> CorrectMotion(const HandContext& ctx, CombinedMotion combined,
                                               Workspace* ws);
 

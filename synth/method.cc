@@ -11,48 +11,57 @@ using Rot = RotationChoice;
 using Pth = PathChoice;
 using Cmb = CombinationChoice;
 using Cor = CorrectionChoice;
+using Con = ContactChoice;
 
-// name, description, {segmentation, retrieval, rotations, path, combination, correction}, in eval
+// name, description, {segmentation, retrieval, rotations, path, combination, correction,
+// contact}, in eval
 constexpr MethodSpec kMethods[] = {
     {"full",
      "the whole pipeline",
      {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kMotionGraph, Cmb::kAverage,
-      Cor::kCorrect},
+      Cor::kCorrect, Con::kTransfer},
+     true},
+    {"no_contact",
+     "ablation: the full method without contact transfer (synth/contact_stage.h)",
+     {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kMotionGraph, Cmb::kAverage,
+      Cor::kCorrect, Con::kNone},
      true},
     {"no_correction",
      "the full method without step 7's collision correction (smoother kept)",
      {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kMotionGraph, Cmb::kAverage,
-      Cor::kMeasureOnly},
+      Cor::kMeasureOnly, Con::kTransfer},
      true},
     {"no_graph",
      "ablation: each segment averages its cheapest candidates by segment cost (no graph)",
-     {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kCheapest, Cmb::kAverage, Cor::kCorrect},
+     {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kCheapest, Cmb::kAverage, Cor::kCorrect,
+      Con::kTransfer},
      true},
     {"nearest",
      "nearest single segment: each segment's cheapest candidate alone, no graph, no averaging",
      {Seg::kContact, Ret::kDatabase, Rot::kVariants, Pth::kCheapest, Cmb::kChosenOnly,
-      Cor::kCorrect},
+      Cor::kCorrect, Con::kTransfer},
      true},
     {"jhs12",
      "Jörg, Hodgins & Safonova 2012: wrist-speed segments, captured rotations, no correction",
      {Seg::kWristSpeed, Ret::kDatabase, Rot::kCaptured, Pth::kMotionGraph, Cmb::kAverage,
-      Cor::kMeasureOnly},
+      Cor::kMeasureOnly, Con::kNone},
      true},
     {"mean_pose",
      "the database's mean hand pose held still",
-     {Seg::kContact, Ret::kMeanPose, Rot::kVariants, Pth::kCheapest, Cmb::kChosenOnly, Cor::kNone},
+     {Seg::kContact, Ret::kMeanPose, Rot::kVariants, Pth::kCheapest, Cmb::kChosenOnly, Cor::kNone,
+      Con::kNone},
      true},
     {"mean_pose_corrected",
      "the mean hand pose after the same final correction as the full method",
      {Seg::kContact, Ret::kMeanPose, Rot::kVariants, Pth::kCheapest, Cmb::kChosenOnly,
-      Cor::kCorrect},
+      Cor::kCorrect, Con::kNone},
      true},
     {"nearest_frame",
      "per frame, the nearest database frames in the collider's pose relative to the wrist, "
      "averaged "
      "and blended toward the mean pose, then the same final correction",
      {Seg::kContact, Ret::kNearestFrames, Rot::kCaptured, Pth::kCheapest, Cmb::kAverage,
-      Cor::kCorrect},
+      Cor::kCorrect, Con::kNone},
      true},
 };
 

@@ -4,28 +4,22 @@
 #include <cmath>
 #include <limits>
 
+#include "core/contact.h"
 #include "core/stats.h"
 
 namespace fingersynth::synth {
 
 namespace {
 
-// Fingertips in contact (bit f) at a frame.
+// Fingertips in contact (bit f) at a frame: clearance (core/contact.h) within `distance`.
 unsigned Contacts(const HandModel& model, const std::vector<Iso3>& globals,
                   const std::vector<PlacedCollider>& colliders, double distance) {
   unsigned bits = 0;
-  const std::array<Vec3, kNumFingers> tips = model.Fingertips(globals);
+  // Capped just above the threshold: farther colliders are not queried.
+  const std::array<double, kNumFingers> c =
+      TipClearances(model, globals, colliders, distance + 1e-6);
   for (int f = 0; f < kNumFingers; ++f) {
-    const double r = model.radius(f, model.num_bones(f) - 1);
-    for (const PlacedCollider& c : colliders) {
-      const Vec3 p = c.inverse * tips[f];
-      // Cheap reject: farther from the box than the threshold.
-      if (c.geometry->bounds().exteriorDistance(p) > r + distance) continue;
-      if (c.geometry->SignedDistance(p) - r <= distance) {
-        bits |= 1u << f;
-        break;
-      }
-    }
+    if (c[f] <= distance) bits |= 1u << f;
   }
   return bits;
 }

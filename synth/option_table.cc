@@ -33,6 +33,11 @@ constexpr OptionType TypeOf() {
   }
 
 const std::vector<const char*>& MethodChoices();
+const std::vector<const char*>& EvidenceChoices() {
+  static const std::vector<const char*> names = {"votes", "sensors", "proximity",
+                                                 "sensors+proximity", "votes+proximity"};
+  return names;
+}
 const std::vector<const char*>& SolverChoices() {
   static const std::vector<const char*> names = {"push_out", "least_change"};
   return names;
@@ -99,6 +104,27 @@ const OptionSpec kOptions[] = {
   FS_OPTION("nearest_frame_blend", nearest_frame_blend, "", 0, 1, false, false,
             "--nearest-frame-blend", 1, 0.25,
             "nearest_frame baseline: slerp of their average toward the mean pose (0 … 1)"),
+  // Contact transfer (between steps 6 and 7).
+  FS_CHOICE_OPTION("contact_evidence", contact_evidence, EvidenceChoices, "--contact-evidence", 0,
+            "Contact transfer: what puts a finger in contact"),
+  FS_OPTION("contact_sensor_k", contact_sensor_k, "", 1, 4096, false, false, "--contact-sensor-k", 1, 8,
+            "Contact transfer (sensors): database frames nearest in contact sensors that vote"),
+  FS_OPTION("contact_proximity_m", contact_proximity_m, "m", 0, 0.5, false, false, "--contact-proximity-mm", 1e-3, 0.015,
+            "Contact transfer (proximity): combined fingertips this near the surface close"),
+  FS_OPTION("contact_distance_m", contact_distance_m, "m", 0, 0.1, false, false, "--contact-distance-mm", 1e-3, 0.004,
+            "Contact transfer: a database fingertip touched when its clearance was within this"),
+  FS_OPTION("contact_vote", contact_vote, "", 0, 1, true, false, "--contact-vote", 1, 0.6,
+            "Contact transfer: fraction of the combined candidates that must have touched"),
+  FS_OPTION("contact_ramp_s", contact_ramp_s, "s", 0, 10, false, false, "--contact-ramp-s", 1, 0.2,
+            "Contact transfer: ramp in and out of each contact phase"),
+  FS_OPTION("contact_smoothing_s", contact_smoothing_s, "s", 0, 10, false, false, "--contact-smoothing-s", 1, 0.2,
+            "Contact transfer: the closings are smoothed over this long (never deeper)"),
+  FS_OPTION("contact_reach_m", contact_reach_m, "m", 0, 0.5, true, false, "--contact-reach-mm", 1e-3, 0.03,
+            "Contact transfer: fingertips farther than this from the surface are left alone"),
+  FS_OPTION("contact_target_m", contact_target_m, "m", 0, 0.5, false, true, "--contact-target-mm", 1e-3, 0.002,
+            "Contact transfer: clearance the closed fingertip ends at (< contact reach)"),
+  FS_OPTION("contact_max_curl_rad", contact_max_curl_rad, "rad", 0, kPi, true, false, "--contact-max-curl-deg",
+            kDegToRad, 0.5, "Contact transfer: largest flexion change per joint"),
   // Step 7: final correction and smoother.
   FS_OPTION("smooth", smooth, "", 0, 1, false, false, "--no-smooth", 1, 0,
             "Skip the RTS smoother"),

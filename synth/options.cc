@@ -24,6 +24,9 @@ absl::Status SynthesisOptions::Validate() const {
   if (final_tolerance_m >= max_penetration_m) {
     return absl::InvalidArgumentError("final_tolerance_m must be in [0, max_penetration_m)");
   }
+  if (contact_target_m >= contact_reach_m) {
+    return absl::InvalidArgumentError("contact_target_m must be in [0, contact_reach_m)");
+  }
   return absl::OkStatus();
 }
 

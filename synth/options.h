@@ -67,6 +67,30 @@ struct SynthesisOptions {
   int nearest_frame_k = 32;          // in [1, 4096]
   double nearest_frame_blend = 0.5;  // in [0, 1]
 
+  // Contact transfer (synth/contact_stage.h; methods with ContactChoice::kTransfer). A database
+  // fingertip touched its object when its clearance was within contact_distance_m (the evaluation's
+  // contact threshold, synth/metrics.h); an output finger is in contact where at least contact_vote
+  // of the combined candidates touched, ramped over contact_ramp_s on either side; it is closed or
+  // opened along its curl path (at most contact_max_curl_rad per joint) until its tip is within
+  // contact_target_m of the input's surface, when that surface is within contact_reach_m.
+  // Which evidence puts a finger in contact ("a+b": either): "votes" (at least contact_vote of the
+  // combined candidates touched their own object), "sensors" (at least contact_vote of the
+  // contact_sensor_k database frames nearest in contact sensors — the input's surface around the
+  // hand, core/contact.h — touched theirs), "proximity" (the output fingertip within
+  // contact_proximity_m of the input's surface).
+  std::string contact_evidence = "proximity";
+  int contact_sensor_k = 16;          // in [1, 4096]
+  double contact_proximity_m = 0.01;  // in [0, 0.5]
+  double contact_distance_m = 0.005;  // in [0, 0.1]
+  double contact_vote = 0.5;          // in (0, 1]
+  double contact_ramp_s = 0.1;        // in [0, 10]
+  // The closings are smoothed over this long (seconds; in [0, 10]) without letting any frame
+  // close further than its own first touch (synth/contact_stage.h).
+  double contact_smoothing_s = 0.1;
+  double contact_reach_m = 0.02;                 // in (0, 0.5]
+  double contact_target_m = 0.001;               // in [0, contact_reach_m)
+  double contact_max_curl_rad = 45 * kDegToRad;  // in (0, π]
+
   bool smooth = true;  // step 7's RTS smoother
   RtsOptions smoother;
   // Step 7 ends when no frame's deepest finger-capsule penetration exceeds this (metres); > 0. The

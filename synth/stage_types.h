@@ -13,10 +13,12 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "absl/status/status.h"
+#include "core/contact.h"
 #include "core/hand_model.h"
 #include "core/segmentation.h"
 #include "core/take.h"
@@ -35,6 +37,7 @@ struct SynthesisTimes {  // seconds
   double cost = 0;    // exact re-ranking (and query-time correction)
   double graph = 0;   // transition costs + shortest path
   double combine = 0;
+  double contact = 0;  // contact transfer
   double correct = 0;
   double smooth = 0;
   double write = 0;  // rotations into the output motions' channels
@@ -46,6 +49,14 @@ struct SynthesisTimes {  // seconds
 struct RunControl {
   std::function<void(const char*, double)> progress;
   std::function<bool()> cancelled;
+};
+
+// The database frames of one hand that contact transfer's sensor evidence searches
+// (synth/contact_stage.h): those whose contact sensors saw a surface, indexed by their sensors.
+struct ContactFrames {
+  ContactSensorOptions sensors;           // the database's (its build parameters)
+  std::vector<int> frames;                // index row → the hand's database frame
+  std::shared_ptr<const KnnIndex> index;  // over their sensors; null when there are none
 };
 
 // Everything a stage reads about one hand of the input; immutable during the run.
@@ -67,6 +78,8 @@ struct HandContext {
   // Per kNN partition, the database's own leave-one-take-out nearest-neighbour squared feature
   // distances, ascending (Synthesizer::self_nn).
   const std::vector<std::vector<float>>* self_nn = nullptr;
+  // The hand's side's contact frames (null: the database has no contact sensors).
+  const ContactFrames* contact_frames = nullptr;
 
   Side side() const { return input.hands[hand].side; }
   std::string Who() const;  // "take.json: left hand" for messages
@@ -122,6 +135,10 @@ struct Path {
 struct CombinedMotion {
   Track track;
   bool held = false;
+  // F × 5 (thumb … pinky): the fraction of the combined candidates whose captured fingertip
+  // touched their own object there (synth/contact_stage.h); empty when there are no candidates
+  // or the database has no tip clearances.
+  std::vector<float> contact_votes;
 };
 
 // Step 7's output.

@@ -10,6 +10,7 @@
 #include "synth/candidate_source.h"
 #include "synth/candidate_stage.h"
 #include "synth/combine_stage.h"
+#include "synth/contact_stage.h"
 #include "synth/correct_stage.h"
 #include "synth/frame_stage.h"
 #include "synth/option_table.h"
@@ -184,6 +185,15 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
   if (s->options_.confidence_lean > 0) {
     FS_ASSIGN_OR_RETURN(s->self_nn_, SelfNearestDistances(*db));
   }
+  // Contact transfer's sensor evidence: the frames that saw a surface, indexed by their sensors.
+  ContactSensorOptions sensors;
+  if (params.contains("contact_sensors")) {
+    FS_RETURN_IF_ERROR(ContactSensorOptionsFromJson(params["contact_sensors"],
+                                                    ctx + ".contact_sensors", &sensors));
+  }
+  for (int side = 0; side < 2; ++side) {
+    FS_ASSIGN_OR_RETURN(s->contact_frames_[side], BuildContactFrames(c.hands[side], sensors));
+  }
   return std::shared_ptr<const Synthesizer>(std::move(s));
 }
 
@@ -280,7 +290,10 @@ HandContext Synthesizer::Context(const PreparedInput& input, int h, const StageC
                      control,
                      static_cast<int>(input.take.hands.size()),
                      times,
-                     &self_nn_};
+                     &self_nn_,
+                     contact_frames_[SideIndex(th.side)].sensors.count() == dh.num_contact_sensors
+                         ? &contact_frames_[SideIndex(th.side)]
+                         : nullptr};
 }
 
 namespace {
@@ -390,7 +403,19 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
     hs.num_joints = dh.num_joints();
     hs.joints = input.joints[h];
     FS_ASSIGN_OR_RETURN(CombinedMotion combined, RetrieveAndCombine(ctx, ws, &hs));
+    const std::vector<float> votes = std::move(combined.contact_votes);
     FS_ASSIGN_OR_RETURN(CorrectedMotion corrected, CorrectMotion(ctx, std::move(combined), ws));
+    if (stages.contact == ContactChoice::kTransfer) {
+      FS_RETURN_IF_ERROR(ctx.Stop("contact"));
+      const Clock::time_point tc = Clock::now();
+      FS_ASSIGN_OR_RETURN(const ContactTransferStats cs,
+                          TransferContact(ctx, votes, &corrected, ws));
+      hs.contact_transfer = true;
+      hs.contact_finger_frames = cs.finger_frames;
+      hs.contact_moved = cs.moved;
+      hs.contact_touching = cs.touching;
+      times.contact += Seconds(tc);
+    }
     hs.depth_before = std::move(corrected.depth_before);
     hs.depth_after = std::move(corrected.depth_after);
     hs.frames_corrected = corrected.frames_corrected;
@@ -419,8 +444,8 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
 nlohmann::json SynthesisTimesJson(const SynthesisTimes& t) {
   return {{"prepare", t.prepare}, {"segment", t.segment}, {"search", t.search},
           {"cost", t.cost},       {"graph", t.graph},     {"combine", t.combine},
-          {"correct", t.correct}, {"smooth", t.smooth},   {"write", t.write},
-          {"total", t.total}};
+          {"contact", t.contact}, {"correct", t.correct}, {"smooth", t.smooth},
+          {"write", t.write},     {"total", t.total}};
 }
 
 std::string SynthesisResult::ReportJson(const Take& take, const Database& database) const {
@@ -444,6 +469,11 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
     hj["rounds"] = h.rounds;
     hj["fallback_fingers"] = h.fallbacks;
     hj["frames_multi_round"] = h.frames_multi_round;
+    if (h.contact_transfer) {
+      hj["contact"] = {{"finger_frames", h.contact_finger_frames},
+                       {"moved", h.contact_moved},
+                       {"touching", h.contact_touching}};
+    }
     hj["max_rounds_reached"] = h.max_rounds_reached;
     auto depth = [](const std::vector<double>& d) {
       nlohmann::json x;

@@ -60,6 +60,10 @@ struct HandSynthesis {
   int fallbacks = 0;                // (frame, finger) corrections restarted from a fallback pose
   int frames_multi_round = 0;       // frames step 7 changed again after its first round
   bool max_rounds_reached = false;  // step 7 stopped at max_rounds still over the limit
+  // Contact transfer (synth/contact_stage.h): (frame, finger) pairs it worked on, moved, and that
+  // touched the input's surface afterwards.
+  bool contact_transfer = false;  // the method ran it (the report then says what it did)
+  long contact_finger_frames = 0, contact_moved = 0, contact_touching = 0;
 };
 
 // The stage times as JSON ({"prepare": s, …, "total": s}), as report, eval and bench print them.
@@ -134,6 +138,7 @@ class Synthesizer {
   // take (the database's own leave-one-take-out nearest-neighbour distances), ascending. Confidence
   // places an input segment's nearest distance in this distribution.
   std::vector<std::vector<float>> self_nn_;
+  std::array<ContactFrames, 2> contact_frames_;  // per side (synth/contact_stage.h)
 };
 
 // One-shot convenience: Create + Run.

@@ -122,22 +122,8 @@ TEST(SolveDiagonalQpTest, SoftRowsTradeViolationForChange) {
 // ---------------------------------------------------------------------------------------------
 // The finger solve.
 
-class LeastChangeTest : public ::testing::Test {
+class LeastChangeTest : public testing::LeftTestHandTest {
  protected:
-  void SetUp() override {
-    ASSERT_NO_FATAL_FAILURE(testing::BuildLeftTestHand(&skeleton_, &model_));
-    Motion motion = testing::MakeRestMotion(skeleton_);
-    motion.GlobalTransforms(0, &globals_);
-    base_ = model_->ChainBase(globals_, 1);
-  }
-
-  std::vector<Quat> IndexPose(double mcp, double pip, double dip, double abd = 0) const {
-    const FingerChainModel& c = model_->chain(1);
-    return {ComposeFromLimit(c.limits[0], {mcp * kDegToRad, abd * kDegToRad, 0}),
-            ComposeFromLimit(c.limits[1], {pip * kDegToRad, 0, 0}),
-            ComposeFromLimit(c.limits[2], {dip * kDegToRad, 0, 0})};
-  }
-
   // The finger's deepest penetration in a pose (the same capsules and palm fraction as the solver).
   double Depth(const std::vector<Quat>& q, std::span<const PlacedCollider> colliders,
                const CorrectionOptions& o) const {
@@ -151,11 +137,6 @@ class LeastChangeTest : public ::testing::Test {
     }
     return d;
   }
-
-  Skeleton skeleton_;
-  std::unique_ptr<HandModel> model_;
-  std::vector<Iso3> globals_;
-  Iso3 base_ = Iso3::Identity();
 };
 
 // The index finger curled onto an analytic ball below the palm, sunk `depth` deep (the ball's

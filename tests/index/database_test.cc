@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <random>
 #include <regex>
@@ -92,6 +93,9 @@ DatabaseContents MakeContents(uint32_t seed = 7) {
     hand.rotations = Random(rng, static_cast<size_t>(f) * j * 4);
     hand.wrist_position = Random(rng, f * 3, -0.3f, 0.3f);
     hand.wrist_rotation = Random(rng, f * 4);
+    hand.tip_clearance = Random(rng, f * kNumFingers, -0.01f, 0.9f);
+    hand.num_contact_sensors = 25;
+    hand.contact_sensors = Random(rng, static_cast<size_t>(f) * 25, -0.03f, 0.03f);
     hand.num_variant_rows = vrow;
     hand.variants.resize(2);
     for (DbVariant& v : hand.variants) {
@@ -149,6 +153,9 @@ TEST(Database, RoundTripsEveryDataset) {
     EXPECT_EQ(b.rotations, a.rotations);
     EXPECT_EQ(b.wrist_position, a.wrist_position);
     EXPECT_EQ(b.wrist_rotation, a.wrist_rotation);
+    EXPECT_EQ(b.tip_clearance, a.tip_clearance);
+    EXPECT_EQ(b.num_contact_sensors, a.num_contact_sensors);
+    EXPECT_EQ(b.contact_sensors, a.contact_sensors);
     EXPECT_EQ(b.num_variant_rows, a.num_variant_rows);
     ASSERT_EQ(b.variants.size(), a.variants.size());
     for (size_t k = 0; k < a.variants.size(); ++k) {
@@ -326,6 +333,21 @@ TEST(Database, RejectsInconsistentContentsBeforeWriting) {
   EXPECT_FALSE(fs::exists(path));
 }
 
+TEST(Database, RejectsBadTipClearancesBeforeWriting) {
+  for (const float bad : {2.0f, std::numeric_limits<float>::quiet_NaN()}) {
+    DatabaseContents c = MakeContents();
+    c.hands[0].tip_clearance[7] = bad;
+    const std::string path = TempDir() + "/db.h5";
+    const absl::Status s = WriteDatabase(c, path);
+    EXPECT_EQ(s.code(), absl::StatusCode::kDataLoss) << s;
+    EXPECT_NE(s.message().find("tip_clearance"), std::string::npos) << s;
+    EXPECT_FALSE(fs::exists(path));
+  }
+  DatabaseContents c = MakeContents();
+  c.hands[1].tip_clearance.pop_back();  // not F × 5
+  EXPECT_FALSE(WriteDatabase(c, TempDir() + "/db.h5").ok());
+}
+
 // ------------------------------------------------------------------------------------------------
 // Damage.
 
@@ -440,7 +462,9 @@ TEST_F(DamagedDatabase, UnknownMajorVersionIsRejectedAsSuch) {
   H5Fclose(file);
   const absl::Status s = Database::Open(good_).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kUnimplemented) << s;
-  EXPECT_NE(s.message().find("version 2.0"), std::string::npos) << s;
+  EXPECT_NE(s.message().find("version 2." + std::to_string(kDatabaseVersionMinor)),
+            std::string::npos)
+      << s;
 }
 
 TEST_F(DamagedDatabase, NotADatabaseAndMissingFile) {

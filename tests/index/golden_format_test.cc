@@ -373,6 +373,7 @@ TEST(GoldenDatabaseV1, OpensToTheRecordedContents) {
     EXPECT_EQ(Hash(d.rotations), g.rotations);
     EXPECT_EQ(Hash(d.wrist_position), g.wrist_position);
     EXPECT_EQ(Hash(d.wrist_rotation), g.wrist_rotation);
+    EXPECT_TRUE(d.tip_clearance.empty()) << "format 1.0 has no tip clearances";
     EXPECT_EQ(Hash(d.frame_take), g.frame_take);
     EXPECT_EQ(Hash(d.frame_index), g.frame_index);
     EXPECT_EQ(Hash(d.frame_segment), g.frame_segment);

@@ -100,6 +100,48 @@ TEST_F(DemoSynthesis, ATakeInTheDatabaseGetsNearlyItsOwnFingers) {
   EXPECT_GT(own, 0.8 * total) << own << " of " << total;
 }
 
+TEST_F(DemoSynthesis, ContactTransferTouchesWithoutPenetrating) {
+  // The full method (contact transfer after step 7) against its no_contact ablation on eval-split
+  // takes with contact: more of the
+  // capture's fingertip contacts made, none of its closings deeper than step 7 allows (the
+  // metric's independent capsule queries), and the report says what it did.
+  long moved = 0;
+  double recall_full = 0, recall_contact = 0;
+  for (const char* name : {"019_tap_table", "029_grasp_ball"}) {
+    SCOPED_TRACE(name);
+    TakeLoadOptions load;
+    load.geometry.distance_grid = true;
+    const Take take = LoadDemoTake(name, load);
+    SynthesisOptions options;
+    options.method = "no_contact";
+    auto full = Synthesizer::Create(db_, options);
+    ASSERT_TRUE(full.ok());
+    options.method = "full";
+    auto contact = Synthesizer::Create(db_, options);
+    ASSERT_TRUE(contact.ok());
+    auto a = (*full)->Run(take);
+    auto b = (*contact)->Run(take);
+    ASSERT_TRUE(a.ok() && b.ok());
+    const MetricSummary sa = Score(LoadDemoTake(name), *a, **full);
+    const MetricSummary sb = Score(LoadDemoTake(name), *b, **contact);
+    recall_full += sa.contact_recall;
+    recall_contact += sb.contact_recall;
+    EXPECT_LE(sb.penetration_max_mm, 1.0);
+    for (const HandSynthesis& h : b->hands) {
+      EXPECT_TRUE(h.contact_transfer);
+      EXPECT_LE(h.contact_touching, h.contact_finger_frames);
+      moved += h.contact_moved;
+      for (double d : h.depth_after) EXPECT_LE(d, (*contact)->options().max_penetration_m);
+    }
+    for (const HandSynthesis& h : a->hands) EXPECT_FALSE(h.contact_transfer);
+    // Contact does not cost the hand its motion.
+    EXPECT_LT(sb.jerk_ratio, 1.5);
+    EXPECT_GT(sb.speed_ratio, 0.5 * sa.speed_ratio);
+  }
+  EXPECT_GT(moved, 0) << "nothing was closed: the test proves nothing";
+  EXPECT_GE(recall_contact, recall_full);
+}
+
 TEST_F(DemoSynthesis, CorrectionLoopEndsWithinTheToleranceOnEveryFrame) {
   // Eval-split takes with contact, checked with an independent count (PosePenetration of the
   // written output motion, the metric's exact capsule queries).
@@ -312,21 +354,21 @@ TEST_F(DemoSynthesis, EvaluationRunsEveryMethodOnTheSameTake) {
   const Take take = LoadDemoTake("029_grasp_ball");
   auto ev = EvaluateTake(db_, take, StandardMethods({}));
   ASSERT_TRUE(ev.ok()) << ev.status();
-  ASSERT_EQ(ev->methods.size(), 8u);
+  ASSERT_EQ(ev->methods.size(), 9u);
   std::vector<std::string> names;
   for (const MethodResult& m : ev->methods) names.push_back(m.method);
-  EXPECT_EQ(names,
-            (std::vector<std::string>{"full", "no_correction", "no_graph", "nearest", "jhs12",
-                                      "mean_pose", "mean_pose_corrected", "nearest_frame"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"full", "no_contact", "no_correction", "no_graph",
+                                             "nearest", "jhs12", "mean_pose", "mean_pose_corrected",
+                                             "nearest_frame"}));
   for (const MethodResult& m : ev->methods) {
     SCOPED_TRACE(m.method);
     EXPECT_EQ(m.summary.frames, take.num_frames() * static_cast<int>(take.hands.size()));
     EXPECT_TRUE(std::isfinite(m.summary.angle_error_deg));
   }
   // The take is in the database: the full method must be far better than holding the mean pose.
-  EXPECT_LT(ev->methods[0].summary.angle_error_deg, ev->methods[5].summary.angle_error_deg);
+  EXPECT_LT(ev->methods[0].summary.angle_error_deg, ev->methods[6].summary.angle_error_deg);
   EXPECT_LE(ev->methods[0].summary.penetration_max_mm, 1.0);
-  EXPECT_GT(ev->methods[1].summary.penetration_max_mm, ev->methods[0].summary.penetration_max_mm);
+  EXPECT_GT(ev->methods[2].summary.penetration_max_mm, ev->methods[0].summary.penetration_max_mm);
 }
 
 }  // namespace

@@ -71,6 +71,7 @@ nlohmann::json SummaryJson(const synth::MetricSummary& s) {
 const char* Colour(const std::string& method) {
   if (method == "full") return "#1f77b4";
   if (method == "no_correction") return "#17becf";
+  if (method == "no_contact") return "#e377c2";
   if (method == "nearest") return "#ff7f0e";
   if (method == "no_graph") return "#bcbd22";
   if (method == "jhs12") return "#2ca02c";
@@ -262,11 +263,17 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
     };
     for (const auto& [method, s] : overall) {
       // The ablations are reported below, not checked: they are parts of the method, not baselines.
-      if (method == "full" || method == "no_correction" || method == "no_graph") continue;
+      if (method == "full" || method == "no_contact" || method == "no_correction" ||
+          method == "no_graph")
+        continue;
       std::snprintf(b, sizeof b, "%.3f° vs %.3f°", full->angle_error_deg, s.angle_error_deg);
       check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg,
             b);
     }
+    std::snprintf(b, sizeof b, "precision %.2f, recall %.2f", full->contact_precision,
+                  full->contact_recall);
+    check("contact precision and recall ≥ 0.5",
+          full->contact_precision >= 0.5 && full->contact_recall >= 0.5, b);
     if (no_corr != nullptr) {
       const double cost = full->angle_error_deg - no_corr->angle_error_deg;
       std::snprintf(b, sizeof b, "%+.2f° (%.2f° → %.2f°)", cost, no_corr->angle_error_deg,
