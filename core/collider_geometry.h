@@ -64,8 +64,10 @@ struct CapsuleQueryOptions {
   bool cull_with_bounds = true;
   // Meshes with a distance grid: answer every sample the grid covers from the grid (no exact query
   // near the surface, no exact re-query of penetrations); depth and clearance are then within the
-  // grid's error bound and surface.face is -1. For cheap screening (synthesis' candidate geometry
-  // check), never for correction. Analytic shapes are always exact.
+  // grid's error bound, surface.face is -1 and the normal is the grid's gradient direction. For
+  // cheap screening and estimates (synthesis' candidate geometry check, the query-time correction
+  // cost of classes without variants), never for the output's correction. Analytic shapes are
+  // always exact.
   bool approximate = false;
   absl::Status Validate() const;
 };

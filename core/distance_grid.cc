@@ -84,7 +84,9 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
   return g;
 }
 
-bool DistanceGrid::Lookup(const Vec3& p, double* value) const {
+bool DistanceGrid::Lookup(const Vec3& p, double* value) const { return Lookup(p, value, nullptr); }
+
+bool DistanceGrid::Lookup(const Vec3& p, double* value, Vec3* gradient) const {
   const Vec3 u = (p - box_.min()) * inv_cell_;
   const int nx = n_.x(), ny = n_.y();
   int i[3];
@@ -98,14 +100,26 @@ bool DistanceGrid::Lookup(const Vec3& p, double* value) const {
   if (!reliable_[(static_cast<size_t>(i[2]) * cy + i[1]) * cx + i[0]]) return false;
   const size_t base = (static_cast<size_t>(i[2]) * ny + i[1]) * nx + i[0];
   const size_t sy = nx, sz = static_cast<size_t>(nx) * ny;
-  const double c00 = values_[base] + f[0] * (values_[base + 1] - values_[base]);
-  const double c10 = values_[base + sy] + f[0] * (values_[base + sy + 1] - values_[base + sy]);
-  const double c01 = values_[base + sz] + f[0] * (values_[base + sz + 1] - values_[base + sz]);
-  const double c11 =
-      values_[base + sy + sz] + f[0] * (values_[base + sy + sz + 1] - values_[base + sy + sz]);
+  const double v000 = values_[base], v100 = values_[base + 1];
+  const double v010 = values_[base + sy], v110 = values_[base + sy + 1];
+  const double v001 = values_[base + sz], v101 = values_[base + sz + 1];
+  const double v011 = values_[base + sy + sz], v111 = values_[base + sy + sz + 1];
+  const double c00 = v000 + f[0] * (v100 - v000);
+  const double c10 = v010 + f[0] * (v110 - v010);
+  const double c01 = v001 + f[0] * (v101 - v001);
+  const double c11 = v011 + f[0] * (v111 - v011);
   const double c0 = c00 + f[1] * (c10 - c00);
   const double c1 = c01 + f[1] * (c11 - c01);
   *value = c0 + f[2] * (c1 - c0);
+  if (gradient != nullptr) {
+    // d/df0 of the bilinear blends, then the same y/z blends; d/df1 and d/df2 likewise.
+    const double d00 = v100 - v000, d10 = v110 - v010, d01 = v101 - v001, d11 = v111 - v011;
+    const double d0 = d00 + f[1] * (d10 - d00), d1 = d01 + f[1] * (d11 - d01);
+    const double gx = d0 + f[2] * (d1 - d0);
+    const double gy = (c10 - c00) + f[2] * ((c11 - c01) - (c10 - c00));
+    const double gz = c1 - c0;
+    *gradient = Vec3(gx, gy, gz) * inv_cell_;
+  }
   return true;
 }
 

@@ -41,6 +41,10 @@ class DistanceGrid {
 
   // Trilinear signed distance at p; false outside the grid or in an unreliable cell.
   bool Lookup(const Vec3& p, double* value) const;
+  // The same value and the interpolant's gradient there (per-cell derivative of the trilinear
+  // form; on a cell face, the cell Lookup picks). Near a surface the normalized gradient
+  // approximates its outward normal (within the grid's error over a cell).
+  bool Lookup(const Vec3& p, double* value, Vec3* gradient) const;
   double cell() const { return cell_; }
   double error_bound() const { return error_bound_; }
   const Eigen::AlignedBox3d& box() const { return box_; }

@@ -558,8 +558,18 @@ CapsulePenetration MeshGeometry::CapsuleNear(const Vec3& a, const Vec3& b, doubl
     best = impl_->Query(a + mid * axis, mesh_, hint, known(looked_up, v));
     best_sd = best.signed_distance;
   } else if (best.face < 0) {
-    best.closest = a + mid * axis;
-    best.normal = Vec3::UnitZ();
+    // Answered from the grid: the normal is the interpolant's normalized gradient and the closest
+    // point lies that far back along it (both within the grid's error; UnitZ where it is flat).
+    const Vec3 at = a + mid * axis;
+    double v = 0;
+    Vec3 g = Vec3::Zero();
+    if (grid != nullptr && grid->Lookup(at, &v, &g) && g.squaredNorm() > 0) {
+      best.normal = g.normalized();
+      best.closest = at - best.signed_distance * best.normal;
+    } else {
+      best.closest = at;
+      best.normal = Vec3::UnitZ();
+    }
   }
   out.s = mid;
   out.axis_point = a + mid * axis;

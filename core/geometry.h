@@ -71,8 +71,9 @@ class MeshGeometry final : public ColliderGeometry {
   // deepest sample by golden-section search (options.refine_steps); options out of range are
   // clamped (samples to [2, 1000], refine_steps to [0, 200]). With a distance grid, axis samples
   // far from contact are answered by the grid (see GeometryOptions); when the deepest sample came
-  // from the grid and the capsule does not penetrate, surface.face is -1 and surface.closest /
-  // normal are not computed; a penetrating result is always re-queried exactly.
+  // from the grid and the capsule does not penetrate (or options.approximate), surface.face is -1
+  // and surface.normal / closest come from the grid's gradient (DistanceGrid::Lookup); without
+  // approximate, a penetrating result is always re-queried exactly.
   CapsulePenetration CapsuleNear(const Vec3& a, const Vec3& b, double radius,
                                  const CapsuleQueryOptions& options) const override;
 

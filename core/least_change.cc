@@ -228,6 +228,14 @@ struct Solver {
         r = h.collider->geometry->Capsule(h.collider->inverse * c.a, h.collider->inverse * c.b,
                                           c.radius, exact);
       }
+      // Answered by a distance grid (clear by more than its error, yet within the band): the
+      // plane's point and normal from one exact query at the deepest axis point, unless the
+      // caller asked for grid answers throughout.
+      if (!capsule_options.approximate && r.surface.face < 0 &&
+          h.collider->geometry->grid() != nullptr && r.clearance < options.active_band_m) {
+        r.surface = h.collider->geometry->Query(r.axis_point);
+        r.clearance = r.surface.signed_distance - c.radius;
+      }
       if (!(r.clearance < options.active_band_m)) continue;
       if (ws->planes.size() >= static_cast<size_t>(options.max_planes)) break;
       const double s = c.bone == 0 ? palm_fraction + r.s * (1 - palm_fraction) : r.s;

@@ -96,79 +96,153 @@ void RankBySegmentCost(const HandContext& ctx, const WristTrajectory& traj, int 
   std::sort(ranked->begin(), ranked->end());
 }
 
-// A class without variants: w_c × the correction the warped candidate needs against the actual
-// collider, measured every query_correction_stride frames; re-sorted.
-void AddQueryTimeCorrection(const HandContext& ctx, const Segment& seg, Workspace* ws,
-                            Ranked* ranked) {
-  const SynthesisOptions& o = ctx.options;
-  const int J = ctx.num_joints;
-  const int n = seg.length();
-  std::vector<Quat>& warped = ws->warped;
-  warped.resize(static_cast<size_t>(n) * J);
-  for (auto& [cost, id] : *ranked) {
-    const Source src{&ctx.db_hand, &ctx.database.contents().segments[id], -1};
+// The input's side of a set of a segment's frames (hand transforms, placed colliders): the same
+// for every candidate. Returns whether any frame has a collider.
+bool PlaceFrames(const HandContext& ctx, const Segment& seg, const std::vector<int>& at,
+                 std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>>* frames) {
+  frames->resize(at.size());
+  bool any = false;
+  for (size_t p = 0; p < at.size(); ++p) {
+    ctx.motion.GlobalTransforms(seg.begin + at[p], &(*frames)[p].second);
+    PlaceColliders(ctx.input, ctx.hand, seg.begin + at[p], &(*frames)[p].first);
+    any = any || !(*frames)[p].first.empty();
+  }
+  return any;
+}
+
+// The extra costs of step 3's re-ranking, each ≥ 0 and added to the segment cost:
+// - a class without variants: w_c × the correction the warped candidate needs against the actual
+//   collider, measured every query_correction_stride frames (from the distance grids unless
+//   query_correction_exact);
+// - penetration_weight × the mean over penetration_probes evenly spaced frames of the candidate's
+//   deepest finger-capsule penetration into the input's colliders (grid-screened).
+class ExtraCosts {
+ public:
+  ExtraCosts(const HandContext& ctx, const Segment& seg, bool query_correction, int variant_class,
+             Workspace* ws)
+      : ctx_(ctx), seg_(seg), variant_class_(variant_class), ws_(ws) {
+    const SynthesisOptions& o = ctx.options;
+    const int n = seg.length();
+    ws->warped.resize(static_cast<size_t>(n) * ctx.num_joints);
+    if (query_correction) {
+      estimate_ = *o.correction;
+      estimate_.capsule.approximate = !o.query_correction_exact;
+      ws->correction_at.clear();
+      for (int i = 0; i < n; i += o.query_correction_stride) ws->correction_at.push_back(i);
+      correct_ = PlaceFrames(ctx, seg, ws->correction_at, &ws->correction_frames);
+    }
+    if (o.penetration_weight > 0) {
+      measure_ = *o.correction;
+      measure_.tolerance_m = std::numeric_limits<double>::infinity();
+      measure_.capsule.approximate = true;  // screening: grid values suffice
+      measure_.capsule.refine_steps = 0;
+      measure_.capsule.samples = std::min(measure_.capsule.samples, 3);
+      const int probes = std::min(o.penetration_probes, n);
+      std::vector<int>& at = ws->probe_at;
+      at.resize(probes);
+      for (int p = 0; p < probes; ++p)
+        at[p] = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
+      probe_ = PlaceFrames(ctx, seg, at, &ws->probe_frames);
+    }
+  }
+  bool any() const { return correct_ || probe_; }
+
+  // base + the query-time correction term of database segment `id` + penetration, summed in that
+  // order. The frames' terms are ≥ 0, so the partial total only grows: once it exceeds `limit`
+  // the measurement stops and returns that partial total (> limit).
+  double Total(double base, int id, double penetration, double limit) {
+    if (!correct_) return base + penetration;
+    const int J = ctx_.num_joints;
+    const int n = seg_.length();
+    const Source src{&ctx_.db_hand, &ctx_.database.contents().segments[id], -1};
+    const std::vector<int>& at = ws_->correction_at;
+    const double w = ctx_.options.cost.correction;
+    const double count = static_cast<double>(at.size());
     double sum = 0;
-    int count = 0;
-    for (int i = 0; i < n; i += o.query_correction_stride, ++count) {
-      Quat* q = warped.data() + static_cast<size_t>(i) * J;
-      WarpFrame(src, n, i, J, q);
-      const int t = seg.begin + i;
-      ctx.motion.GlobalTransforms(t, &ws->globals);
-      PlaceColliders(ctx.input, ctx.hand, t, &ws->placed);
-      ForEachFingerCorrection(ctx.model, ws->globals, q, ws->placed, *o.correction, ws,
+    for (size_t p = 0; p < at.size(); ++p) {
+      const auto& [placed, globals] = ws_->correction_frames[p];
+      if (placed.empty()) continue;
+      Quat* q = ws_->warped.data() + static_cast<size_t>(at[p]) * J;
+      WarpFrame(src, n, at[p], J, q);
+      ForEachFingerCorrection(ctx_.model, globals, q, placed, estimate_, ws_,
                               [&](const FingerCorrection& fc) {
                                 for (double c : fc.change) sum += c;
                               });
+      const double partial = base + w * sum / count + penetration;
+      if (partial > limit) return partial;
     }
-    cost += o.cost.correction * sum / std::max(count, 1);
+    return base + w * sum / count + penetration;
   }
-  std::sort(ranked->begin(), ranked->end());
-}
 
-// penetration_weight × the mean over penetration_probes evenly spaced frames of the candidate's
-// deepest finger-capsule penetration into the input's colliders (grid-screened); re-sorted.
-void AddPenetrationProbes(const HandContext& ctx, const Segment& seg, int variant_class,
-                          Workspace* ws, Ranked* ranked) {
-  const SynthesisOptions& o = ctx.options;
-  const int J = ctx.num_joints;
-  const int n = seg.length();
-  const int probes = std::min(o.penetration_probes, n);
-  std::vector<Quat>& warped = ws->warped;
-  warped.resize(static_cast<size_t>(n) * J);
-  CorrectionOptions measure = *o.correction;
-  measure.tolerance_m = std::numeric_limits<double>::infinity();
-  measure.capsule.approximate = true;  // screening: grid values suffice
-  measure.capsule.refine_steps = 0;
-  measure.capsule.samples = std::min(measure.capsule.samples, 3);
-  auto& frames = ws->probe_frames;
-  frames.resize(probes);
-  std::vector<int>& at = ws->probe_at;  // probed frames of the segment, evenly spaced
-  at.resize(probes);
-  bool any = false;
-  for (int p = 0; p < probes; ++p) {
-    at[p] = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
-    ctx.motion.GlobalTransforms(seg.begin + at[p], &frames[p].second);
-    PlaceColliders(ctx.input, ctx.hand, seg.begin + at[p], &frames[p].first);
-    any = any || !frames[p].first.empty();
-  }
-  if (!any) return;
-  for (auto& [cost, id] : *ranked) {
-    const Source src{&ctx.db_hand, &ctx.database.contents().segments[id], variant_class};
+  // The penetration term of database segment `id` (0 without it).
+  double Penetration(int id) {
+    if (!probe_) return 0;
+    const int J = ctx_.num_joints;
+    const int n = seg_.length();
+    const Source src{&ctx_.db_hand, &ctx_.database.contents().segments[id], variant_class_};
+    const std::vector<int>& at = ws_->probe_at;
     double depth = 0;
-    for (int p = 0; p < probes; ++p) {
-      const int i = at[p];
-      if (frames[p].first.empty()) continue;
-      Quat* q = warped.data() + static_cast<size_t>(i) * J;
-      WarpFrame(src, n, i, J, q);
+    for (size_t p = 0; p < at.size(); ++p) {
+      const auto& [placed, globals] = ws_->probe_frames[p];
+      if (placed.empty()) continue;
+      Quat* q = ws_->warped.data() + static_cast<size_t>(at[p]) * J;
+      WarpFrame(src, n, at[p], J, q);
       double d = 0;
       ForEachFingerCorrection(
-          ctx.model, frames[p].second, q, frames[p].first, measure, ws,
+          ctx_.model, globals, q, placed, measure_, ws_,
           [&](const FingerCorrection& fc) { d = std::max(d, fc.depth_before); });
       depth += d;
     }
-    cost += o.penetration_weight * depth / probes;
+    return ctx_.options.penetration_weight * depth / static_cast<double>(at.size());
   }
-  std::sort(ranked->begin(), ranked->end());
+
+ private:
+  const HandContext& ctx_;
+  const Segment& seg_;
+  const int variant_class_;
+  Workspace* ws_;
+  CorrectionOptions estimate_, measure_;
+  bool correct_ = false, probe_ = false;
+};
+
+// Adds the extra costs to the candidates (sorted by segment cost) and keeps the keep_k cheapest,
+// sorted. Every candidate gets its penetration term first (cheap: a few grid-screened frames); the
+// costly correction term is then measured in the order of segment cost + penetration, a lower bound
+// of the total since the term is ≥ 0 (and rounding is monotonic): once a candidate's bound exceeds
+// the keep_k-th cheapest total found so far, neither it nor any later one can be kept, and the loop
+// stops; a candidate whose partial total passes it stops being measured (ExtraCosts::Total). The
+// result is the one of measuring every candidate, ties included.
+void AddExtraCostsAndKeep(ExtraCosts& extra, int keep_k, Ranked* ranked) {
+  struct Candidate {
+    double bound, base, penetration;
+    int id;
+  };
+  std::vector<Candidate> order;
+  order.reserve(ranked->size());
+  for (const auto& [base, id] : *ranked) {
+    const double pen = extra.Penetration(id);
+    order.push_back({base + pen, base, pen, id});
+  }
+  std::sort(order.begin(), order.end(), [](const Candidate& a, const Candidate& b) {
+    return a.bound < b.bound || (a.bound == b.bound && a.id < b.id);
+  });
+  Ranked kept;  // a max-heap by (cost, id) of at most keep_k
+  for (const Candidate& c : order) {
+    if (static_cast<int>(kept.size()) == keep_k && c.bound > kept.front().first) break;
+    const bool full = static_cast<int>(kept.size()) == keep_k;
+    const double limit = full ? kept.front().first : std::numeric_limits<double>::infinity();
+    const std::pair<double, int> t(extra.Total(c.base, c.id, c.penetration, limit), c.id);
+    if (static_cast<int>(kept.size()) < keep_k) {
+      kept.push_back(t);
+      std::push_heap(kept.begin(), kept.end());
+    } else if (t < kept.front()) {
+      std::pop_heap(kept.begin(), kept.end());
+      kept.back() = t;
+      std::push_heap(kept.begin(), kept.end());
+    }
+  }
+  std::sort(kept.begin(), kept.end());
+  *ranked = std::move(kept);
 }
 
 // One input segment's layer.
@@ -214,11 +288,14 @@ absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment, Wor
   // The geometry check below looks at the probe_k cheapest; the layer keeps keep_k of them.
   const int probe_k = o.penetration_weight > 0 ? std::max(o.keep_k, o.probe_k) : o.keep_k;
   if (static_cast<int>(ranked.size()) > probe_k) ranked.resize(probe_k);
-  if (interaction_partition && use_variants && cls < 0 && o.cost.correction > 0) {
-    AddQueryTimeCorrection(ctx, seg, ws, &ranked);
+  const bool query_correction =
+      interaction_partition && use_variants && cls < 0 && o.cost.correction > 0;
+  ExtraCosts extra(ctx, seg, query_correction, layer->variant_class, ws);
+  if (extra.any()) {
+    AddExtraCostsAndKeep(extra, o.keep_k, &ranked);
+  } else if (static_cast<int>(ranked.size()) > o.keep_k) {
+    ranked.resize(o.keep_k);
   }
-  if (o.penetration_weight > 0) AddPenetrationProbes(ctx, seg, layer->variant_class, ws, &ranked);
-  if (static_cast<int>(ranked.size()) > o.keep_k) ranked.resize(o.keep_k);
   layer->ids.clear();
   layer->cost.clear();
   for (const auto& [cost, id] : ranked) {

@@ -74,6 +74,9 @@ const OptionSpec kOptions[] = {
   FS_OPTION("query_correction_stride", query_correction_stride, "", 1, 1000, false, false,
             "--query-correction-stride", 1, 2,
             "A class without variants: its correction term measured every this many frames"),
+  FS_OPTION("query_correction_exact", query_correction_exact, "", 0, 1, false, false,
+            "--query-correction-exact", 1, 1,
+            "A class without variants: its correction term from exact queries, not the distance grids"),
   // Steps 4–5: transitions and the motion graph.
   FS_OPTION("w_transition_pose", transition.pose, "", 0, kInf, false, false, "--w-transition-pose", 1, 0.2,
             "Transition cost: finger pose weight (per unit mean Frobenius norm)"),

@@ -39,7 +39,12 @@ struct SynthesisOptions {
   TransitionWeights transition;
   // Query-time correction of candidates for classes without variants: every this many frames.
   int query_correction_stride = 4;  // ≥ 1
-  double blend_s = 0.1;             // length of the blend at each join (seconds); ≥ 0
+  // The query-time correction cost answers capsule queries from the colliders' distance grids
+  // (CapsuleQueryOptions::approximate, normals from the grid's gradient) where they have one: an
+  // estimate for ranking, several times faster than the exact tree. true: exact queries, as the
+  // output's own correction (step 7) always uses.
+  bool query_correction_exact = false;
+  double blend_s = 0.1;  // length of the blend at each join (seconds); ≥ 0
   // Step 6 averages the finger motion of this many candidates per segment: the chosen one and the
   // layer's next cheapest (time-warped, equal weights, per-joint quaternion mean). 1 = the chosen
   // candidate alone (Bitan et al.); larger trades detail for robustness when the database holds

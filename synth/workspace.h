@@ -35,6 +35,8 @@ struct Workspace {
   std::vector<PlacedCollider> placed;
   std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>> probe_frames;
   std::vector<int> probe_at;
+  std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>> correction_frames;
+  std::vector<int> correction_at;
   // Steps 3 and 6: warped candidate rotations, their quaternion sums, the averaged candidates.
   std::vector<Quat> warped;
   std::vector<Eigen::Vector4d> quat_sum;

@@ -105,5 +105,76 @@ TEST(DistanceGrid, CapsuleQueriesAgreeWithTheExactTree) {
   EXPECT_LT(worst_depth, 5e-4);
 }
 
+TEST(DistanceGrid, TheGradientIsExactForALinearFieldAndMatchesFiniteDifferences) {
+  DistanceGridOptions o;
+  o.cell_m = 0.004;
+  o.margin_m = 0.01;
+  const Vec3 n = Vec3(0.3, -0.5, 0.8).normalized();
+  const Eigen::AlignedBox3d box(Vec3::Constant(-0.03), Vec3::Constant(0.03));
+  auto plane = DistanceGrid::Build([&](const Vec3& p) { return n.dot(p) - 0.002; }, box, o);
+  const double r = 0.02;
+  auto sphere = DistanceGrid::Build([r](const Vec3& p) { return p.norm() - r; }, box, o);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-0.035, 0.035);
+  int checked = 0;
+  for (int i = 0; i < 2000; ++i) {
+    const Vec3 p(u(rng), u(rng), u(rng));
+    double v = 0, v1 = 0;
+    Vec3 g, g1;
+    if (!plane->Lookup(p, &v, &g)) continue;
+    ASSERT_TRUE(plane->Lookup(p, &v1));
+    EXPECT_EQ(v, v1);                 // the same value with or without the gradient
+    EXPECT_LT((g - n).norm(), 1e-4);  // trilinear reproduces a linear field and its gradient
+    // Finite differences inside one cell of the sphere's field (a step far smaller than a cell,
+    // central, skipping points whose step crosses a cell face).
+    if (!sphere->Lookup(p, &v, &g)) continue;
+    const Vec3 cellpos = (p - sphere->box().min()) / sphere->cell();
+    const Vec3 frac = cellpos - cellpos.array().floor().matrix();
+    if ((frac.array() < 0.01).any() || (frac.array() > 0.99).any()) continue;
+    const double h = 1e-6;
+    for (int d = 0; d < 3; ++d) {
+      double vp = 0, vm = 0;
+      ASSERT_TRUE(sphere->Lookup(p + h * Vec3::Unit(d), &vp));
+      ASSERT_TRUE(sphere->Lookup(p - h * Vec3::Unit(d), &vm));
+      EXPECT_NEAR(g[d], (vp - vm) / (2 * h), 1e-3);
+    }
+    ++checked;
+    // Away from the centre's kink, the gradient points along the sphere's outward normal.
+    if (p.norm() > 0.01) {
+      ASSERT_TRUE(sphere->Lookup(p, &v1, &g1));
+      EXPECT_GT(g1.normalized().dot(p.normalized()), 0.98);
+    }
+  }
+  EXPECT_GT(checked, 1000);
+}
+
+TEST(DistanceGrid, ApproximateCapsuleQueriesCarryTheGridNormalAndClosestPoint) {
+  const double r = 0.04;
+  GeometryOptions go;
+  go.distance_grid = true;
+  auto fast = MeshGeometry::Build(testing::MakeSphereMesh(r), go);
+  ASSERT_TRUE(fast.ok());
+  CapsuleQueryOptions approx;
+  approx.approximate = true;
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-1, 1);
+  int penetrating = 0;
+  for (int i = 0; i < 2000; ++i) {
+    // Short capsules near the surface, inside and out.
+    const Vec3 dir = Vec3(u(rng), u(rng), u(rng)).normalized();
+    const Vec3 a = dir * (r + 0.01 * u(rng));
+    const Vec3 b = a + 0.01 * Vec3(u(rng), u(rng), u(rng));
+    const CapsulePenetration f = (*fast)->Capsule(a, b, 0.008, approx);
+    if (f.culled) continue;
+    EXPECT_EQ(f.surface.face, -1);  // answered from the grid
+    const Vec3 radial = f.axis_point.normalized();
+    EXPECT_GT(f.surface.normal.dot(radial), 0.97) << f.axis_point.transpose();
+    // The closest point lies on the (tessellated) sphere within the grid's error.
+    EXPECT_NEAR(f.surface.closest.norm(), r, (*fast)->grid()->error_bound() + 1e-3);
+    if (f.depth > 0) ++penetrating;
+  }
+  EXPECT_GT(penetrating, 500);
+}
+
 }  // namespace
 }  // namespace fingersynth
