@@ -134,6 +134,25 @@ absl::Status ContactCloseOptions::Validate() const {
 
 namespace {
 
+// A limited joint's rotation with its flexion moved by u, clamped into the limits widened to
+// include the original (a captured pose may lie outside them).
+Quat CurlJoint(const JointLimit& lim, LimitAngles a, double u) {
+  const double lo = std::min(lim.flex_min, a.flex), hi = std::max(lim.flex_max, a.flex);
+  a.flex = std::clamp(a.flex + u, lo, hi);
+  return ComposeFromLimit(lim, a);
+}
+
+// The deepest penetration of a finger's capsules, the palm part of the first bone left out.
+double CapsulesDepth(std::span<const Capsule> capsules, std::span<const PlacedCollider> colliders,
+                     const ContactCloseOptions& options) {
+  double depth = 0;
+  for (Capsule c : capsules) {
+    if (c.bone == 0) c.a += options.palm_fraction * (c.b - c.a);
+    depth = std::max(depth, DeepestPenetration(c, colliders, options.capsule).depth);
+  }
+  return depth;
+}
+
 // The finger's pose at curl u, its tip clearance and its deepest capsule penetration.
 struct CurlPath {
   const HandModel& model;
@@ -154,12 +173,7 @@ struct CurlPath {
     const FingerChainModel& c = chain();
     for (int j = 0; j < c.size(); ++j) {
       const JointLimit& lim = c.limits[j];
-      if (lim.kind == JointLimit::Kind::kFree) continue;
-      LimitAngles a = angles[j];
-      // Clamp into the limits, widened to include the original (a captured pose may lie outside).
-      const double lo = std::min(lim.flex_min, a.flex), hi = std::max(lim.flex_max, a.flex);
-      a.flex = std::clamp(a.flex + u, lo, hi);
-      pose[j] = ComposeFromLimit(lim, a);
+      if (lim.kind != JointLimit::Kind::kFree) pose[j] = CurlJoint(lim, angles[j], u);
     }
   }
   // Poses the finger at u (u = 0: the original rotations) and measures it.
@@ -180,10 +194,7 @@ struct CurlPath {
     if (u == 0 && !(m.clearance < options.reach_m && m.clearance > options.target_m)) return m;
     capsules.clear();  // FingerCapsules appends
     model.FingerCapsules(finger, points, &capsules);
-    for (Capsule c : capsules) {
-      if (c.bone == 0) c.a += options.palm_fraction * (c.b - c.a);
-      m.depth = std::max(m.depth, DeepestPenetration(c, colliders, options.capsule).depth);
-    }
+    m.depth = CapsulesDepth(capsules, colliders, options);
     return m;
   }
   bool Touches(const Measure& m) const {
@@ -200,11 +211,8 @@ void CurlFinger(const HandModel& model, int finger, const std::vector<Quat>& rot
   if (static_cast<int>(rotations.size()) != c.size()) return;
   for (int j = 0; j < c.size(); ++j) {
     const JointLimit& lim = c.limits[j];
-    if (lim.kind == JointLimit::Kind::kFree) continue;
-    LimitAngles a = DecomposeForLimit(lim, rotations[j]);
-    const double lo = std::min(lim.flex_min, a.flex), hi = std::max(lim.flex_max, a.flex);
-    a.flex = std::clamp(a.flex + u, lo, hi);
-    (*out)[j] = ComposeFromLimit(lim, a);
+    if (lim.kind != JointLimit::Kind::kFree)
+      (*out)[j] = CurlJoint(lim, DecomposeForLimit(lim, rotations[j]), u);
   }
 }
 
@@ -215,12 +223,7 @@ double FingerPenetration(const HandModel& model, int finger, const Iso3& base,
   const std::vector<Vec3> points = ChainPositions(model.chain(finger), base, rotations);
   std::vector<Capsule> capsules;
   model.FingerCapsules(finger, points, &capsules);
-  double depth = 0;
-  for (Capsule c : capsules) {
-    if (c.bone == 0) c.a += options.palm_fraction * (c.b - c.a);
-    depth = std::max(depth, DeepestPenetration(c, colliders, options.capsule).depth);
-  }
-  return depth;
+  return CapsulesDepth(capsules, colliders, options);
 }
 
 ContactCloseResult CloseToContact(const HandModel& model, int finger, const Iso3& base,

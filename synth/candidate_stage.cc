@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 
+#include "core/contact.h"
 #include "core/correction.h"
 #include "index/features.h"
 #include "synth/candidate_source.h"
@@ -65,11 +66,41 @@ int ClassIndex(const HandContext& ctx, const Segment& seg, CandidateLayer* layer
   return cls;
 }
 
-// The exact segment cost of every kNN result against the input trajectory.
+// The input's contact sensors at geometry_samples evenly spaced frames of the segment into
+// ws->sensor_at / ws->input_sensors (for the geometry term). False when the term is off or the
+// database has no sensors like these.
+bool MeasureInputSensors(const HandContext& ctx, const Segment& seg,
+                         std::span<const Vec3> sensor_points, Workspace* ws) {
+  const SynthesisOptions& o = ctx.options;
+  const int q = static_cast<int>(sensor_points.size());
+  if (o.cost.geometry <= 0 || q == 0 || ctx.contact_frames == nullptr ||
+      ctx.db_hand.num_contact_sensors != q || ctx.db_hand.contact_sensors.empty()) {
+    return false;
+  }
+  const int n = seg.length();
+  const int samples = std::min(o.geometry_samples, n);
+  ws->sensor_at.resize(samples);
+  ws->input_sensors.resize(static_cast<size_t>(samples) * q);
+  for (int p = 0; p < samples; ++p) {
+    const int i =
+        samples == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (samples - 1)));
+    ws->sensor_at[p] = i;
+    ctx.motion.GlobalTransforms(seg.begin + i, &ws->globals);
+    PlaceColliders(ctx.input, ctx.hand, seg.begin + i, &ws->placed);
+    MeasureContactSensors(sensor_points, ws->globals[ctx.model.hand().wrist], ws->placed,
+                          ctx.contact_frames->sensors,
+                          &ws->input_sensors[static_cast<size_t>(p) * q]);
+  }
+  return true;
+}
+
+// The exact segment cost of every kNN result against the input trajectory (with `geometry`, plus
+// w_g × the sensor difference against ws->input_sensors).
 void RankBySegmentCost(const HandContext& ctx, const WristTrajectory& traj, int variant_class,
-                       Workspace* ws, Ranked* ranked) {
+                       bool geometry, Workspace* ws, Ranked* ranked) {
   const DatabaseContents& db = ctx.database.contents();
   const DbHand& dh = ctx.db_hand;
+  const int q = dh.num_contact_sensors;
   WristTrajectory& cand = ws->candidate_trajectory;
   ranked->clear();
   for (int64_t id : ws->found.segments) {
@@ -91,7 +122,15 @@ void RankBySegmentCost(const HandContext& ctx, const WristTrajectory& traj, int 
                 static_cast<int64_t>(dh.variants[variant_class].change.size()));
       change = std::span<const float>(&dh.variants[variant_class].change[s.variant_row], m);
     }
-    ranked->emplace_back(SegmentCost(traj, cand, change, ctx.options.cost), static_cast<int>(id));
+    double cost = SegmentCost(traj, cand, change, ctx.options.cost);
+    if (geometry) {
+      const size_t row = static_cast<size_t>(s.row_begin) * q;
+      FS_DCHECK(row + static_cast<size_t>(m) * q <= dh.contact_sensors.size());
+      cost += ctx.options.cost.geometry *
+              SensorDifference(ws->input_sensors, ws->sensor_at, traj.size(),
+                               std::span<const float>(&dh.contact_sensors[row], m * q), m, q);
+    }
+    ranked->emplace_back(cost, static_cast<int>(id));
   }
   std::sort(ranked->begin(), ranked->end());
 }
@@ -246,8 +285,8 @@ void AddExtraCostsAndKeep(ExtraCosts& extra, int keep_k, Ranked* ranked) {
 }
 
 // One input segment's layer.
-absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment, Workspace* ws,
-                       CandidateLayer* layer) {
+absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment,
+                       std::span<const Vec3> sensor_points, Workspace* ws, CandidateLayer* layer) {
   const SynthesisOptions& o = ctx.options;
   const Database& database = ctx.database;
   const DatabaseContents& db = database.contents();
@@ -282,7 +321,8 @@ absl::Status FindLayer(const HandContext& ctx, const Segment& input_segment, Wor
   const bool use_variants = ctx.stages.rotations == RotationChoice::kVariants;
   layer->variant_class = interaction_partition && use_variants && cls >= 0 ? cls : -1;
   Ranked& ranked = ws->ranked;
-  RankBySegmentCost(ctx, traj, layer->variant_class, ws, &ranked);
+  const bool geometry = interaction_partition && MeasureInputSensors(ctx, seg, sensor_points, ws);
+  RankBySegmentCost(ctx, traj, layer->variant_class, geometry, ws, &ranked);
   if (ranked.empty())
     return absl::InternalError(absl::StrCat(database.path(), ": kNN returned no candidates"));
   // The geometry check below looks at the probe_k cheapest; the layer keeps keep_k of them.
@@ -313,8 +353,13 @@ absl::StatusOr<CandidateLayers> FindCandidates(const HandContext& ctx, const Inp
   const int L = static_cast<int>(input.segments.size());
   CandidateLayers out;
   out.layers.resize(L);
+  std::vector<Vec3> sensor_points;  // the geometry term's, in the wrist frame
+  if (ctx.options.cost.geometry > 0 && ctx.contact_frames != nullptr) {
+    sensor_points =
+        ContactSensorPoints(ctx.model, ctx.motion.skeleton(), ctx.contact_frames->sensors);
+  }
   for (int l = 0; l < L; ++l) {
-    FS_RETURN_IF_ERROR(FindLayer(ctx, input.segments[l], ws, &out.layers[l]));
+    FS_RETURN_IF_ERROR(FindLayer(ctx, input.segments[l], sensor_points, ws, &out.layers[l]));
     if (l % 16 == 0) {
       ctx.Report("search", 0.4 * l / std::max(L, 1));
       FS_RETURN_IF_ERROR(ctx.Stop("search"));

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "core/check.h"
+
 namespace fingersynth::synth {
 
 double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidate,
@@ -27,6 +29,30 @@ double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidat
     total += term;
   }
   return total / n;
+}
+
+double SensorDifference(std::span<const float> input, std::span<const int> at, int n,
+                        std::span<const float> candidate, int m, int q) {
+  if (at.empty() || q <= 0 || m <= 0) return 0;
+  FS_DCHECK(input.size() == at.size() * static_cast<size_t>(q) &&
+            candidate.size() == static_cast<size_t>(m) * q);
+  double total = 0;
+  for (size_t p = 0; p < at.size(); ++p) {
+    const double u = n <= 1 ? 0.0 : static_cast<double>(at[p]) * (m - 1) / (n - 1);
+    const int i0 = std::clamp(static_cast<int>(std::floor(u)), 0, m - 1);
+    const int i1 = std::min(i0 + 1, m - 1);
+    const double a = u - i0;
+    const float* x = &input[p * q];
+    const float* c0 = &candidate[static_cast<size_t>(i0) * q];
+    const float* c1 = &candidate[static_cast<size_t>(i1) * q];
+    double sq = 0;
+    for (int k = 0; k < q; ++k) {
+      const double d = x[k] - ((1 - a) * c0[k] + a * c1[k]);
+      sq += d * d;
+    }
+    total += std::sqrt(sq / q);
+  }
+  return total / static_cast<double>(at.size());
 }
 
 double TransitionCost(const JoinState& a, const JoinState& b, bool consecutive,

@@ -27,6 +27,16 @@ namespace fingersynth::synth {
 double SegmentCost(const WristTrajectory& input, const WristTrajectory& candidate,
                    std::span<const float> change, const CostWeights& weights);
 
+// The geometry term of the segment cost (goes past Bitan et al.): the surface around the hand as
+// the contact sensors see it (core/contact.h; fixed in the wrist frame), the input's against the
+// candidate's captured ones. `input` holds the input's sensors at the frames `at` of its n-frame
+// segment (q values each, in that order); `candidate` the candidate's m frames of q values. Each
+// sampled frame is time-normalised as above (sensor values interpolated) and the term is the mean
+// over the samples of the root-mean-square sensor difference (metres); the segment cost adds it
+// times w_g. 0 without samples.
+double SensorDifference(std::span<const float> input, std::span<const int> at, int n,
+                        std::span<const float> candidate, int m, int q);
+
 // Transition cost between consecutive candidates (step 4): the finger pose and angular velocity of
 // the first candidate at its last frame against the second's at its first frame, both after time
 // warping to their input segments:

@@ -39,6 +39,9 @@ struct SynthesisOptions {
   TransitionWeights transition;
   // Query-time correction of candidates for classes without variants: every this many frames.
   int query_correction_stride = 4;  // ≥ 1
+  // The geometry term of the segment cost (CostWeights::geometry > 0): the input's contact
+  // sensors at this many evenly spaced frames of each interaction segment. ≥ 1.
+  int geometry_samples = 5;
   // The query-time correction cost answers capsule queries from the colliders' distance grids
   // (CapsuleQueryOptions::approximate, normals from the grid's gradient) where they have one: an
   // estimate for ranking, several times faster than the exact tree. true: exact queries, as the

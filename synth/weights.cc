@@ -5,7 +5,7 @@
 namespace fingersynth::synth {
 
 absl::Status CostWeights::Validate() const {
-  for (double w : {position, rotation, correction}) {
+  for (double w : {position, rotation, correction, geometry}) {
     if (!(w >= 0) || !std::isfinite(w)) {
       return absl::InvalidArgumentError("cost weights must be finite and ≥ 0");
     }

@@ -37,6 +37,8 @@ struct Workspace {
   std::vector<int> probe_at;
   std::vector<std::pair<std::vector<PlacedCollider>, std::vector<Iso3>>> correction_frames;
   std::vector<int> correction_at;
+  std::vector<int> sensor_at;        // the geometry term's sampled frames of the segment
+  std::vector<float> input_sensors;  // … and the input's contact sensors there
   // Steps 3 and 6: warped candidate rotations, their quaternion sums, the averaged candidates.
   std::vector<Quat> warped;
   std::vector<Eigen::Vector4d> quat_sum;

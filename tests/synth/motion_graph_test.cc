@@ -44,6 +44,33 @@ TEST(SegmentCost, HandComputedCases) {
   EXPECT_NEAR(SegmentCost(a, c, change, w), 0.1 * 9.0, 1e-6);
 }
 
+TEST(SensorDifference, HandComputedCases) {
+  // q = 2 sensors; the candidate's m = 3 frames hold (0, 0), (0.01, 0.03), (0.02, 0.06).
+  const std::vector<float> cand = {0, 0, 0.01f, 0.03f, 0.02f, 0.06f};
+  // Input of n = 5 frames sampled at 0, 2 and 4 ↔ candidate frames 0, 1, 2: identical values
+  // cost nothing.
+  const std::vector<int> at = {0, 2, 4};
+  EXPECT_NEAR(SensorDifference(cand, at, 5, cand, 3, 2), 0.0, 1e-9);
+  // A constant offset (0.003, −0.004) is an RMS of √((9 + 16) / 2) mm at every sample.
+  std::vector<float> off = cand;
+  for (size_t k = 0; k < off.size(); k += 2) {
+    off[k] += 0.003f;
+    off[k + 1] -= 0.004f;
+  }
+  EXPECT_NEAR(SensorDifference(off, at, 5, cand, 3, 2), 1e-3 * std::sqrt(12.5), 1e-7);
+  // Time normalisation: input frame 1 of 5 ↔ candidate position 0.5, halfway between its first
+  // two frames, (0.005, 0.015); against (0, 0) that is √((25 + 225) / 2) mm.
+  const std::vector<float> one = {0, 0};
+  const std::vector<int> at1 = {1};
+  EXPECT_NEAR(SensorDifference(one, at1, 5, cand, 3, 2), 1e-3 * std::sqrt(125.0), 1e-7);
+  // The mean over samples: one exact sample and one 5 mm off in both sensors.
+  const std::vector<float> two = {0, 0, 0.025f, 0.065f};
+  const std::vector<int> at2 = {0, 4};
+  EXPECT_NEAR(SensorDifference(two, at2, 5, cand, 3, 2), 0.5 * 0.005, 1e-7);
+  // No samples: no term.
+  EXPECT_EQ(SensorDifference({}, {}, 5, cand, 3, 2), 0.0);
+}
+
 TEST(ShortestPath, MatchesBruteForceEnumeration) {
   std::mt19937 rng(4);
   std::uniform_real_distribution<double> u(0, 1);

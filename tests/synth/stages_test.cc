@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdlib>
 
+#include "core/contact.h"
 #include "index/features.h"
 #include "synth/candidate_source.h"
 #include "synth/candidate_stage.h"
@@ -105,7 +106,13 @@ TEST_F(Stages, SegmentsTileTheTakeAndWristSpeedSegmentsAreFree) {
 TEST_F(Stages, LayersHoldTheExactSegmentCostsInOrder) {
   SynthesisOptions options;
   options.penetration_weight = 0;  // the layer's cost is then the segment cost alone
+  options.cost.geometry = 150;     // … with the contact sensors' term, recomputed below
   Start(options, {});
+  ASSERT_NE(ctx_->contact_frames, nullptr);  // the demo database has contact sensors
+  const std::vector<Vec3> points =
+      ContactSensorPoints(ctx_->model, ctx_->motion.skeleton(), ctx_->contact_frames->sensors);
+  const int q = static_cast<int>(points.size());
+  int with_geometry = 0;
   auto segments = SegmentInput(*ctx_);
   ASSERT_TRUE(segments.ok());
   auto layers = FindCandidates(*ctx_, *segments, &ws_);
@@ -135,8 +142,32 @@ TEST_F(Stages, LayersHoldTheExactSegmentCostsInOrder) {
     if (layer.variant_class >= 0)
       change = {&dh.variants[layer.variant_class].change[s.variant_row],
                 static_cast<size_t>(s.length())};
-    EXPECT_DOUBLE_EQ(layer.cost[0], SegmentCost(in, cand, change, options.cost));
+    double expected = SegmentCost(in, cand, change, options.cost);
+    if (interaction) {
+      // The input's sensors at geometry_samples evenly spaced frames, against the candidate's.
+      const int n = layer.input.length();
+      const int samples = std::min(options.geometry_samples, n);
+      std::vector<int> at;
+      std::vector<float> sensors(static_cast<size_t>(samples) * q);
+      for (int p = 0; p < samples; ++p) {
+        at.push_back(samples == 1 ? n / 2
+                                  : static_cast<int>(std::lround(p * (n - 1.0) / (samples - 1))));
+        std::vector<Iso3> globals;
+        ctx_->motion.GlobalTransforms(layer.input.begin + at.back(), &globals);
+        const std::vector<PlacedCollider> placed =
+            PlaceColliders(input_->take, hand_, layer.input.begin + at.back());
+        MeasureContactSensors(points, globals[ctx_->model.hand().wrist], placed,
+                              ctx_->contact_frames->sensors, &sensors[static_cast<size_t>(p) * q]);
+      }
+      const std::span<const float> stored(&dh.contact_sensors[static_cast<size_t>(s.row_begin) * q],
+                                          static_cast<size_t>(s.length()) * q);
+      const double term = SensorDifference(sensors, at, n, stored, s.length(), q);
+      expected += options.cost.geometry * term;
+      if (term > 0) ++with_geometry;
+    }
+    EXPECT_DOUBLE_EQ(layer.cost[0], expected);
   }
+  EXPECT_GT(with_geometry, 0);  // the term took part
   // Captured rotations: no variant anywhere.
   StageChoices captured;
   captured.rotations = RotationChoice::kCaptured;
