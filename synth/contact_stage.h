@@ -29,14 +29,7 @@
 
 namespace fingersynth::synth {
 
-struct ContactTransferStats {
-  long finger_frames = 0;  // (frame, finger) pairs with amount a > 0
-  long moved = 0;          // … the curl path moved
-  long touching = 0;       // … whose tip touches the surface afterwards (already, or by the move)
-  long resting = 0;        // … stopped where another phalanx met the surface first
-  long out_of_reach = 0;   // … whose tip was farther than the reach from every surface
-  long backed_off = 0;     // … whose closing the exact check refused (the grid misjudged it)
-};
+// ContactTransferStats: synth/stage_types.h.
 
 // Applies contact transfer to step 7's output in place: `votes` are step 6's
 // (CombinedMotion::contact_votes; empty: none); motion->depth_after is raised where a closed

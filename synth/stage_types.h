@@ -158,4 +158,14 @@ struct CorrectedMotion {
   bool max_rounds_reached = false;
 };
 
+// What contact transfer (synth/contact_stage.h) did, per hand.
+struct ContactTransferStats {
+  long finger_frames = 0;  // (frame, finger) pairs with amount a > 0
+  long moved = 0;          // … the curl path moved
+  long touching = 0;       // … whose tip touches the surface afterwards (already, or by the move)
+  long resting = 0;        // … stopped where another phalanx met the surface first
+  long out_of_reach = 0;   // … whose tip was farther than the reach from every surface
+  long backed_off = 0;     // … whose closing the exact check refused (the grid misjudged it)
+};
+
 }  // namespace fingersynth::synth

@@ -411,9 +411,7 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
       FS_ASSIGN_OR_RETURN(const ContactTransferStats cs,
                           TransferContact(ctx, votes, &corrected, ws));
       hs.contact_transfer = true;
-      hs.contact_finger_frames = cs.finger_frames;
-      hs.contact_moved = cs.moved;
-      hs.contact_touching = cs.touching;
+      hs.contact = cs;
       times.contact += Seconds(tc);
     }
     hs.depth_before = std::move(corrected.depth_before);
@@ -470,9 +468,10 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
     hj["fallback_fingers"] = h.fallbacks;
     hj["frames_multi_round"] = h.frames_multi_round;
     if (h.contact_transfer) {
-      hj["contact"] = {{"finger_frames", h.contact_finger_frames},
-                       {"moved", h.contact_moved},
-                       {"touching", h.contact_touching}};
+      hj["contact"] = {
+          {"finger_frames", h.contact.finger_frames}, {"moved", h.contact.moved},
+          {"touching", h.contact.touching},           {"resting", h.contact.resting},
+          {"out_of_reach", h.contact.out_of_reach},   {"backed_off", h.contact.backed_off}};
     }
     hj["max_rounds_reached"] = h.max_rounds_reached;
     auto depth = [](const std::vector<double>& d) {

@@ -60,10 +60,9 @@ struct HandSynthesis {
   int fallbacks = 0;                // (frame, finger) corrections restarted from a fallback pose
   int frames_multi_round = 0;       // frames step 7 changed again after its first round
   bool max_rounds_reached = false;  // step 7 stopped at max_rounds still over the limit
-  // Contact transfer (synth/contact_stage.h): (frame, finger) pairs it worked on, moved, and that
-  // touched the input's surface afterwards.
+  // Contact transfer (synth/contact_stage.h): what it did with the (frame, finger) pairs.
   bool contact_transfer = false;  // the method ran it (the report then says what it did)
-  long contact_finger_frames = 0, contact_moved = 0, contact_touching = 0;
+  ContactTransferStats contact;
 };
 
 // The stage times as JSON ({"prepare": s, …, "total": s}), as report, eval and bench print them.

@@ -129,8 +129,9 @@ TEST_F(DemoSynthesis, ContactTransferTouchesWithoutPenetrating) {
     EXPECT_LE(sb.penetration_max_mm, 1.0);
     for (const HandSynthesis& h : b->hands) {
       EXPECT_TRUE(h.contact_transfer);
-      EXPECT_LE(h.contact_touching, h.contact_finger_frames);
-      moved += h.contact_moved;
+      EXPECT_LE(h.contact.touching, h.contact.finger_frames);
+      EXPECT_LE(h.contact.moved + h.contact.out_of_reach, h.contact.finger_frames);
+      moved += h.contact.moved;
       for (double d : h.depth_after) EXPECT_LE(d, (*contact)->options().max_penetration_m);
     }
     for (const HandSynthesis& h : a->hands) EXPECT_FALSE(h.contact_transfer);
