@@ -66,6 +66,13 @@ int ClassIndex(const HandContext& ctx, const Segment& seg, CandidateLayer* layer
   return cls;
 }
 
+// `count` evenly spaced frames of an n-frame segment (both ends included; the middle for one).
+void EvenlySpaced(int n, int count, std::vector<int>* at) {
+  at->resize(count);
+  for (int p = 0; p < count; ++p)
+    (*at)[p] = count == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (count - 1)));
+}
+
 // The input's contact sensors at geometry_samples evenly spaced frames of the segment into
 // ws->sensor_at / ws->input_sensors (for the geometry term). False when the term is off or the
 // database has no sensors like these.
@@ -79,12 +86,10 @@ bool MeasureInputSensors(const HandContext& ctx, const Segment& seg,
   }
   const int n = seg.length();
   const int samples = std::min(o.geometry_samples, n);
-  ws->sensor_at.resize(samples);
+  EvenlySpaced(n, samples, &ws->sensor_at);
   ws->input_sensors.resize(static_cast<size_t>(samples) * q);
   for (int p = 0; p < samples; ++p) {
-    const int i =
-        samples == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (samples - 1)));
-    ws->sensor_at[p] = i;
+    const int i = ws->sensor_at[p];
     ctx.motion.GlobalTransforms(seg.begin + i, &ws->globals);
     PlaceColliders(ctx.input, ctx.hand, seg.begin + i, &ws->placed);
     MeasureContactSensors(sensor_points, ws->globals[ctx.model.hand().wrist], ws->placed,
@@ -176,12 +181,8 @@ class ExtraCosts {
       measure_.capsule.approximate = true;  // screening: grid values suffice
       measure_.capsule.refine_steps = 0;
       measure_.capsule.samples = std::min(measure_.capsule.samples, 3);
-      const int probes = std::min(o.penetration_probes, n);
-      std::vector<int>& at = ws->probe_at;
-      at.resize(probes);
-      for (int p = 0; p < probes; ++p)
-        at[p] = probes == 1 ? n / 2 : static_cast<int>(std::lround(p * (n - 1.0) / (probes - 1)));
-      probe_ = PlaceFrames(ctx, seg, at, &ws->probe_frames);
+      EvenlySpaced(n, std::min(o.penetration_probes, n), &ws->probe_at);
+      probe_ = PlaceFrames(ctx, seg, ws->probe_at, &ws->probe_frames);
     }
   }
   bool any() const { return correct_ || probe_; }
