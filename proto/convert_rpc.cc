@@ -95,6 +95,7 @@ void DatabaseInfoToProto(const ServerInfo& info, pb::DatabaseInfo* out) {
   out->set_max_receive_bytes(info.max_receive_bytes);
   out->set_server_version(info.server_version);
   out->set_server_instance(info.server_instance);
+  out->set_synthesis_in_flight(info.synthesis_in_flight);
 }
 
 absl::StatusOr<ServerInfo> DatabaseInfoFromProto(const pb::DatabaseInfo& m) {
@@ -196,6 +197,10 @@ absl::StatusOr<ServerInfo> DatabaseInfoFromProto(const pb::DatabaseInfo& m) {
   info.max_receive_bytes = m.max_receive_bytes();
   info.server_version = m.server_version();
   info.server_instance = m.server_instance();
+  if (m.synthesis_in_flight() < 0)
+    return Invalid("synthesis_in_flight",
+                   absl::StrCat(m.synthesis_in_flight(), ": a count is ≥ 0"));
+  info.synthesis_in_flight = m.synthesis_in_flight();
   return info;
 }
 

@@ -67,6 +67,7 @@ struct ServerInfo {
   int64_t max_receive_bytes = 0;
   std::string server_version;
   std::string server_instance;
+  int synthesis_in_flight = 0;  // a snapshot
 };
 
 // The database's part of ServerInfo: name (the manifest's "name", else `path`), path, build id,

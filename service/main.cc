@@ -6,7 +6,8 @@
 // and verifies the database, then reports SERVING. It prints "listening on HOST:PORT" on stdout
 // when the port is bound (with port 0 the kernel picks one: tests read it from there or from
 // --port-file). SIGTERM / SIGINT: health NOT_SERVING, new calls UNAVAILABLE, in-flight calls drain
-// for up to --grace-s seconds, exit 0.
+// for up to --grace-s seconds (then --drain-linger-s for their answers to reach the clients), exit
+// 0.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -30,6 +31,7 @@ int main(int argc, char** argv) {
   std::string db_path, listen = "127.0.0.1:50051", port_file;
   int threads = 0;
   double grace_s = 10.0;
+  double linger_s = 2.0;
   fs::service::ServiceOptions o;
   app.add_option("--db", db_path, "Database file (fingersynth-ingest build)")->required();
   app.add_option("--listen", listen, "Address to listen on (port 0: any free port)")
@@ -56,7 +58,13 @@ int main(int argc, char** argv) {
       "--catalog-root", o.catalog_root,
       "Folder the database's class meshes are named relative to (enables catalog_class)");
   app.add_option("--grace-s", grace_s, "Drain time for in-flight calls on SIGTERM")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--drain-linger-s", linger_s,
+                 "On SIGTERM, time between the last synthesis call's end and closing the "
+                 "connections (within --grace-s), for clients to read the rest of its answer")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   fs::service::AllocatorOptions memory;
   app.add_option("--malloc-arenas", memory.arenas,
                  "malloc arenas for all threads (0 = glibc default)")
@@ -129,8 +137,24 @@ int main(int argc, char** argv) {
     stop.store(true);
     health->SetServingStatus(false);
     service.StartDraining();
+    // The synthesis calls finish before gRPC's shutdown starts: it closes a connection as soon as
+    // its last stream's final bytes are handed to the kernel, and a socket closed with unread input
+    // (the client's flow-control updates) is reset, which discards the part of a large answer the
+    // client has not read yet. So: wait for the handlers, linger, then shut down.
+    using Clock = fs::service::FingerSynthesisService::Clock;
+    const auto ms = [](double s) {
+      return std::chrono::milliseconds(static_cast<int64_t>(s * 1e3));
+    };
+    const Clock::time_point end = Clock::now() + ms(grace_s);
+    while (service.synthesis_in_flight() > 0 && Clock::now() < end) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    const Clock::time_point linger_until =
+        std::min(end, service.last_synthesis_end() + ms(linger_s));
+    if (Clock::now() < linger_until) std::this_thread::sleep_until(linger_until);
+    // What is left of the grace period for the other calls (cancelled after it).
     server->Shutdown(std::chrono::system_clock::now() +
-                     std::chrono::milliseconds(static_cast<int64_t>(grace_s * 1000)));
+                     std::max(Clock::duration::zero(), end - Clock::now()));
   });
 
   const auto t0 = std::chrono::steady_clock::now();

@@ -15,17 +15,23 @@ namespace fingersynth::service {
 namespace pb = ::fingersynth::v1;
 namespace {
 
-// Counts a call against the in-flight limit for its lifetime.
+// Counts a call against the in-flight limit for its lifetime, and stamps its end.
 class InFlight {
  public:
-  InFlight(std::atomic<int>* counter, int limit) : counter_(counter) {
+  using Clock = std::chrono::steady_clock;
+  InFlight(std::atomic<int>* counter, int limit, std::atomic<Clock::rep>* last_end)
+      : counter_(counter), last_end_(last_end) {
     admitted_ = counter_->fetch_add(1) < limit;
   }
-  ~InFlight() { counter_->fetch_sub(1); }
+  ~InFlight() {
+    last_end_->store(Clock::now().time_since_epoch().count());
+    counter_->fetch_sub(1);
+  }
   bool admitted() const { return admitted_; }
 
  private:
   std::atomic<int>* counter_;
+  std::atomic<Clock::rep>* last_end_;
   bool admitted_;
 };
 
@@ -159,6 +165,7 @@ grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
   info.max_receive_bytes = options_.ReceiveLimitBytes();
   info.server_version = "fingersynth-server 0.1";
   info.server_instance = instance;
+  info.synthesis_in_flight = in_flight_.load();
   proto::DatabaseInfoToProto(info, out);
   return grpc::Status::OK;
 }
@@ -202,12 +209,11 @@ grpc::Status FingerSynthesisService::Query(const pb::QueryNearestSegmentsRequest
 }
 
 grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
-                                         const pb::SynthesizeRequest& req,
+                                         const pb::SynthesizeRequest& req, bool admitted,
                                          const std::function<void(const char*, double)>& progress,
                                          pb::SynthesizeResponse* out, CallStats* stats) {
   if (grpc::Status s = Available(); !s.ok()) return s;
-  InFlight slot(&in_flight_, options_.max_in_flight);
-  if (!slot.admitted()) {
+  if (!admitted) {
     return grpc::Status(
         grpc::StatusCode::RESOURCE_EXHAUSTED,
         absl::StrCat("more than ", options_.max_in_flight, " synthesis calls in flight"));
@@ -313,7 +319,11 @@ grpc::Status FingerSynthesisService::Synthesize(grpc::ServerContext* context,
                                                 pb::SynthesizeResponse* out) {
   const Clock::time_point t0 = Clock::now();
   CallStats stats;
-  grpc::Status s = Run(context, *req, {}, out, &stats);
+  grpc::Status s;
+  {
+    InFlight slot(&in_flight_, options_.max_in_flight, &last_end_);
+    s = Run(context, *req, slot.admitted(), {}, out, &stats);
+  }
   Log("Synthesize", stats, s, t0);
   return s;
 }
@@ -323,13 +333,18 @@ grpc::Status FingerSynthesisService::SynthesizeStream(
     grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer) {
   const Clock::time_point t0 = Clock::now();
   CallStats stats;
-  grpc::Status s = Stream(context, *req, writer, &stats);
+  grpc::Status s;
+  {
+    // The slot covers the result chunks' writes too.
+    InFlight slot(&in_flight_, options_.max_in_flight, &last_end_);
+    s = Stream(context, *req, slot.admitted(), writer, &stats);
+  }
   Log("SynthesizeStream", stats, s, t0);
   return s;
 }
 
 grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context,
-                                            const pb::SynthesizeRequest& request,
+                                            const pb::SynthesizeRequest& request, bool admitted,
                                             grpc::ServerWriter<pb::SynthesizeStreamMessage>* writer,
                                             CallStats* stats) {
   const pb::SynthesizeRequest* req = &request;
@@ -343,7 +358,7 @@ grpc::Status FingerSynthesisService::Stream(grpc::ServerContext* context,
     proto::ProgressToProto(stage, fraction, &msg);
     writer->Write(msg);
   };
-  grpc::Status s = Run(context, *req, progress, &response, stats);
+  grpc::Status s = Run(context, *req, admitted, progress, &response, stats);
   if (!s.ok()) return s;
   const std::string data = response.SerializeAsString();
   const int count = proto::ResultChunkCount(data.size(), options_.stream_chunk_bytes);

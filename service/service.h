@@ -68,6 +68,7 @@ class MeshContentCache {
 
 class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::Service {
  public:
+  using Clock = std::chrono::steady_clock;
   explicit FingerSynthesisService(ServiceOptions options);
 
   // Loads and verifies the database and creates the engine; until then every call is UNAVAILABLE.
@@ -75,6 +76,12 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   bool ready() const { return ready_.load(); }
   // While draining, new calls are UNAVAILABLE (in-flight ones finish).
   void StartDraining() { draining_.store(true); }
+  // Synthesis calls inside their handler now, and when the last one left it (steady clock; the
+  // clock's epoch before any).
+  int synthesis_in_flight() const { return in_flight_.load(); }
+  Clock::time_point last_synthesis_end() const {
+    return Clock::time_point(Clock::duration(last_end_.load()));
+  }
   std::string instance;  // reported in DatabaseInfo.server_instance (host:port, pid)
 
   grpc::Status GetDatabaseInfo(grpc::ServerContext* context,
@@ -89,7 +96,6 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
                                 grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer) override;
 
  private:
-  using Clock = std::chrono::steady_clock;
   // What the log line of a synthesis call reports besides method, status and total time.
   struct CallStats {
     int frames = 0;
@@ -100,14 +106,16 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   grpc::Status Query(const v1::QueryNearestSegmentsRequest& request,
                      v1::QueryNearestSegmentsResponse* out) const;
   grpc::Status Stream(grpc::ServerContext* context, const v1::SynthesizeRequest& request,
-                      grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer, CallStats* stats);
+                      bool admitted, grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer,
+                      CallStats* stats);
   // One line per request on stderr: method, frames, status, milliseconds.
   void Log(const char* method, const CallStats& stats, const grpc::Status& s,
            Clock::time_point t0) const;
   mutable std::mutex log_mu_;
-  // Validation, conversion and the run itself, shared by both synthesis calls.
+  // Validation, conversion and the run itself, shared by both synthesis calls; `admitted`: within
+  // the in-flight limit (the caller holds the call's slot).
   grpc::Status Run(grpc::ServerContext* context, const v1::SynthesizeRequest& request,
-                   const std::function<void(const char*, double)>& progress,
+                   bool admitted, const std::function<void(const char*, double)>& progress,
                    v1::SynthesizeResponse* response, CallStats* stats);
 
   ServiceOptions options_;
@@ -115,6 +123,7 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   std::atomic<bool> ready_{false};
   std::atomic<bool> draining_{false};
   std::atomic<int> in_flight_{0};
+  std::atomic<Clock::rep> last_end_{0};  // last_synthesis_end()
   std::shared_ptr<const Database> db_;
   std::shared_ptr<const synth::Synthesizer> engine_;
   std::unique_ptr<MeshContentCache> meshes_;

@@ -108,6 +108,7 @@ ServerInfo OddServerInfo() {
   info.max_receive_bytes = int64_t{3} << 31;
   info.server_version = "fingersynth-server 0.1";
   info.server_instance = "host:50051 pid 7";
+  info.synthesis_in_flight = 3;
   return info;
 }
 
@@ -145,6 +146,7 @@ TEST(DatabaseInfoConvert, RoundTripsBitForBit) {
   EXPECT_EQ(back->max_receive_bytes, info.max_receive_bytes);
   EXPECT_EQ(back->server_version, info.server_version);
   EXPECT_EQ(back->server_instance, info.server_instance);
+  EXPECT_EQ(back->synthesis_in_flight, info.synthesis_in_flight);
 }
 
 TEST(DatabaseInfoConvert, MalformedMessagesNameTheField) {
@@ -206,6 +208,9 @@ TEST(DatabaseInfoConvert, MalformedMessagesNameTheField) {
     m.GetReflection()->ClearField(&m, m.GetDescriptor()->FindFieldByName(limit));
     expect(m, std::string(limit) + ": 0 (missing?)");
   }
+  m = good;
+  m.set_synthesis_in_flight(-1);
+  expect(m, "synthesis_in_flight: -1");
 }
 
 }  // namespace

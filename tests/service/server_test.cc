@@ -623,13 +623,21 @@ TEST(Server, SigtermDuringACallDrainsItAndExitsZero) {
     pb::SynthesizeResponse r;
     s = c.Synthesize(RequestFor(*take), &r);
   });
-  // Wait until the server has the call (its log shows no line yet; the take takes ~1 s).
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // Wait until the server has the call (DatabaseInfo counts it; bounded).
+  int in_flight = 0;
+  for (int i = 0; i < 6000 && in_flight == 0; ++i) {
+    pb::DatabaseInfo info;
+    ASSERT_TRUE(c.Info(&info).ok());
+    in_flight = info.synthesis_in_flight();
+    if (in_flight == 0) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(in_flight, 1) << server.Log();
   // The server exits once the call is done: allow for the call itself (tens of seconds under
   // ThreadSanitizer on a loaded machine), still within the grace period.
   EXPECT_EQ(server.Terminate(/*timeout_s=*/240), 0) << server.Log();
   call.join();
-  EXPECT_TRUE(s.ok()) << "the in-flight call should drain: " << s.error_message();
+  EXPECT_TRUE(s.ok()) << "the in-flight call should drain: " << s.error_message() << "\n"
+                      << server.Log();
   EXPECT_NE(server.Log().find("draining"), std::string::npos);
 }
 
