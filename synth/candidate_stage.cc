@@ -157,7 +157,8 @@ bool PlaceFrames(const HandContext& ctx, const Segment& seg, const std::vector<i
 // The extra costs of step 3's re-ranking, each ≥ 0 and added to the segment cost:
 // - a class without variants: w_c × the correction the warped candidate needs against the actual
 //   collider, measured every query_correction_stride frames (from the distance grids unless
-//   query_correction_exact);
+//   query_correction_exact; at most query_correction_passes push-outs per finger, screening
+//   capsule queries);
 // - penetration_weight × the mean over penetration_probes evenly spaced frames of the candidate's
 //   deepest finger-capsule penetration into the input's colliders (grid-screened).
 class ExtraCosts {
@@ -171,6 +172,10 @@ class ExtraCosts {
     if (query_correction) {
       estimate_ = *o.correction;
       estimate_.capsule.approximate = !o.query_correction_exact;
+      estimate_.capsule.samples = o.screening_capsule_samples;
+      estimate_.capsule.refine_steps = o.screening_refine_steps;
+      estimate_.max_passes_per_finger = o.query_correction_passes;
+      if (!o.query_correction_opening) estimate_.opening_steps = 0;
       ws->correction_at.clear();
       for (int i = 0; i < n; i += o.query_correction_stride) ws->correction_at.push_back(i);
       correct_ = PlaceFrames(ctx, seg, ws->correction_at, &ws->correction_frames);
@@ -179,8 +184,8 @@ class ExtraCosts {
       measure_ = *o.correction;
       measure_.tolerance_m = std::numeric_limits<double>::infinity();
       measure_.capsule.approximate = true;  // screening: grid values suffice
-      measure_.capsule.refine_steps = 0;
-      measure_.capsule.samples = std::min(measure_.capsule.samples, 3);
+      measure_.capsule.samples = o.screening_capsule_samples;
+      measure_.capsule.refine_steps = o.screening_refine_steps;
       EvenlySpaced(n, std::min(o.penetration_probes, n), &ws->probe_at);
       probe_ = PlaceFrames(ctx, seg, ws->probe_at, &ws->probe_frames);
     }

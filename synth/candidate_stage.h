@@ -6,7 +6,8 @@
 // corrected variant of the input collider's class). A class the database has no variants for takes
 // its correction term at query time, by correcting the warped candidates against the actual mesh
 // every query_correction_stride frames (capsule queries from the distance grids unless
-// query_correction_exact). The probe_k cheapest are placed on the input's wrist at
+// query_correction_exact; at most query_correction_passes push-outs per finger, screening capsule
+// queries). The probe_k cheapest are placed on the input's wrist at
 // penetration_probes frames and their penetration into the input's real colliders is added to the
 // cost (penetration_weight); the keep_k cheapest form the segment's layer. Both terms are ≥ 0, so
 // the costly correction term is measured in the order of segment cost + penetration and stops as

@@ -47,7 +47,17 @@ struct SynthesisOptions {
   // estimate for ranking, several times faster than the exact tree. true: exact queries, as the
   // output's own correction (step 7) always uses.
   bool query_correction_exact = false;
-  double blend_s = 0.1;  // length of the blend at each join (seconds); ≥ 0
+  // The estimate runs the variants' push-out correction (CorrectionOptions) with at most
+  // query_correction_passes push-outs per finger and, unless query_correction_opening, without its
+  // opening fallback: a ranking estimate, ~3× cheaper than the whole correction at the same pooled
+  // angle error on the unseen-class leave-one-out (docs/performance.md). In [1, 100].
+  int query_correction_passes = 2;
+  bool query_correction_opening = false;
+  // Screening capsule queries (the penetration probes and the estimate above): axis samples and
+  // golden-section refinement steps per capsule (CapsuleQueryOptions::samples, refine_steps).
+  int screening_capsule_samples = 3;  // in [2, 1000]
+  int screening_refine_steps = 0;     // in [0, 200]
+  double blend_s = 0.1;               // length of the blend at each join (seconds); ≥ 0
   // Step 6 averages the finger motion of this many candidates per segment: the chosen one and the
   // layer's next cheapest (time-warped, equal weights, per-joint quaternion mean). 1 = the chosen
   // candidate alone (Bitan et al.); larger trades detail for robustness when the database holds
