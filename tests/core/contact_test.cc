@@ -8,8 +8,11 @@
 
 #include "core/analytic_geometry.h"
 #include "core/correction.h"
+#include "core/distance_grid.h"
+#include "core/geometry.h"
 #include "core/ik.h"
 #include "tests/core/test_hand.h"
+#include "tests/core/test_skeletons.h"
 
 namespace fingersynth {
 namespace {
@@ -157,6 +160,59 @@ TEST_F(CloseToContactTest, LeavesFingersOutOfReachOrOffThePathAlone) {
   r = CloseToContact(*model_, 1, base_, pose, touching, o, &out);
   EXPECT_TRUE(r.touching);
   EXPECT_EQ(r.curl_rad, 0);
+}
+
+// A plate thinner than the distance grid's cell has no lattice point inside it, so the grid sees
+// it only as a thin ridge of small positive values. Closing screened by the grid
+// (capsule.approximate: the tip clearances and depths from the grid) must still stop at the plate,
+// not curl through it: its result, measured exactly, is within the grid's error bound of the target
+// and of max_depth_m, like the exact closing's.
+TEST_F(CloseToContactTest, GridScreenedClosingStopsAtAPlateThinnerThanACell) {
+  const std::vector<Quat> pose = IndexPose(10, 10, 5);
+  const Vec3 tip = Tip(pose);
+  const double top = tip.y() - TipRadius() - 0.012;  // the plate's top 12 mm below the tip
+  const double thickness = 0.0006;
+  GeometryOptions go;
+  go.distance_grid = true;
+  go.grid.cell_m = 0.002;
+  go.grid.threads = 1;
+  auto plate = MeshGeometry::Build(
+      testing::MakeBoxMesh(Vec3(tip.x() - 0.06, top - thickness, tip.z() - 0.04),
+                           Vec3(tip.x() + 0.04, top, tip.z() + 0.04)),
+      go);
+  ASSERT_TRUE(plate.ok()) << plate.status();
+  const DistanceGrid* grid = (*plate)->grid();
+  ASSERT_NE(grid, nullptr);
+  ASSERT_GT(grid->cell(), 3 * thickness);
+  const double slack = grid->error_bound();
+  // The premise: inside the plate (exactly −thickness/2 at its mid-plane) the grid reads far
+  // shallower, so its screening alone cannot see a capsule pass through.
+  double v = 0;
+  const Vec3 inside(tip.x(), top - 0.5 * thickness, tip.z());
+  ASSERT_TRUE(grid->Lookup(inside, &v));
+  EXPECT_NEAR((*plate)->SignedDistance(inside), -0.5 * thickness, 1e-9);
+  EXPECT_GT(v, -0.25 * thickness);
+  const std::vector<PlacedCollider> colliders = {
+      PlacedCollider::At(plate->get(), Iso3::Identity())};
+  ASSERT_NEAR(Clearance(pose, colliders), 0.012, 1e-9);
+  ContactCloseOptions exact;
+  ContactCloseOptions screened = exact;
+  screened.capsule.approximate = true;
+  for (const ContactCloseOptions* o : {&exact, &screened}) {
+    SCOPED_TRACE(o->capsule.approximate ? "grid-screened" : "exact");
+    std::vector<Quat> out;
+    const ContactCloseResult r = CloseToContact(*model_, 1, base_, pose, colliders, *o, &out);
+    EXPECT_TRUE(r.in_reach);
+    EXPECT_GT(r.curl_rad, 0);
+    // Measured exactly: at the plate's top, not through it (the tip below the plate's bottom
+    // would be ≥ thickness + radius inside).
+    const double clearance = Clearance(out, colliders);
+    EXPECT_LE(clearance, o->target_m + (o->capsule.approximate ? slack : 1e-9));
+    EXPECT_GT(clearance, -(o->capsule.approximate ? slack : o->max_depth_m) - 1e-9);
+    EXPECT_GT(Tip(out).y(), top - thickness);
+    EXPECT_LE(FingerPenetration(*model_, 1, base_, out, colliders, exact),
+              o->max_depth_m + (o->capsule.approximate ? slack : 1e-9));
+  }
 }
 
 TEST_F(CloseToContactTest, SensorPointsFollowEachFingersCurlAndMeasureSignedDistances) {
