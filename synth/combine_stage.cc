@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/check.h"
 #include "synth/candidate_source.h"
 #include "synth/workspace.h"
 
@@ -109,28 +110,79 @@ void LeanTowardMean(const HandContext& ctx, double amount, Track* track) {
   LeanTowardMean(ctx, std::vector<double>(track->frames, amount), track);
 }
 
+namespace {
+
+// The moving average over blend_s (centred), in place.
+void RampJoins(const HandContext& ctx, std::vector<double>* values) {
+  std::vector<double>& u = *values;
+  const int frames = static_cast<int>(u.size());
+  const int half = static_cast<int>(std::lround(0.5 * ctx.options.blend_s / ctx.dt));
+  if (half <= 0 || frames == 0) return;
+  std::vector<double> prefix(frames + 1, 0);
+  for (int t = 0; t < frames; ++t) prefix[t + 1] = prefix[t] + u[t];
+  for (int t = 0; t < frames; ++t) {
+    const int lo = std::max(0, t - half), hi = std::min(frames, t + half + 1);
+    u[t] = (prefix[hi] - prefix[lo]) / (hi - lo);
+  }
+}
+
+// Per layer: its confidence value (q − q0) / (1 − q0) clamped to [0, 1].
+double LayerConfidence(const SynthesisOptions& o, const CandidateLayer& l) {
+  const double q0 = o.confidence_quantile;
+  return std::clamp((l.distance_quantile - q0) / (1 - q0), 0.0, 1.0);
+}
+
+}  // namespace
+
+std::vector<double> ConfidenceRamp(const HandContext& ctx, const CandidateLayers& layers,
+                                   int frames) {
+  std::vector<double> u(frames, 0.0);
+  for (const CandidateLayer& l : layers.layers) {
+    const double v = LayerConfidence(ctx.options, l);
+    for (int t = std::max(0, l.input.begin); t < l.input.end && t < frames; ++t) u[t] = v;
+  }
+  RampJoins(ctx, &u);
+  return u;
+}
+
 std::vector<double> LeanAmounts(const HandContext& ctx, const CandidateLayers& layers, int frames) {
   const SynthesisOptions& o = ctx.options;
   std::vector<double> a(frames, o.lean_to_mean);
   if (o.confidence_lean > 0) {
-    const double q0 = o.confidence_quantile;
-    for (const CandidateLayer& l : layers.layers) {
-      const double u = std::clamp((l.distance_quantile - q0) / (1 - q0), 0.0, 1.0);
-      for (int t = l.input.begin; t < l.input.end && t < frames; ++t) a[t] += o.confidence_lean * u;
-    }
-    // Ramp the steps between layers: a centred moving average over blend_s.
-    const int half = static_cast<int>(std::lround(0.5 * o.blend_s / ctx.dt));
-    if (half > 0) {
-      std::vector<double> prefix(frames + 1, 0);
-      for (int t = 0; t < frames; ++t) prefix[t + 1] = prefix[t] + a[t];
-      for (int t = 0; t < frames; ++t) {
-        const int lo = std::max(0, t - half), hi = std::min(frames, t + half + 1);
-        a[t] = (prefix[hi] - prefix[lo]) / (hi - lo);
-      }
-    }
+    const std::vector<double> u = ConfidenceRamp(ctx, layers, frames);
+    for (int t = 0; t < frames; ++t) a[t] += o.confidence_lean * u[t];
   }
   for (double& x : a) x = std::clamp(x, 0.0, 1.0);
   return a;
+}
+
+std::vector<double> EnsembleAmounts(const HandContext& ctx, const CandidateLayers& layers,
+                                    int frames) {
+  const SynthesisOptions& o = ctx.options;
+  std::vector<double> a(frames, 0.0);
+  if (!(o.frame_ensemble > 0 || o.confidence_frames > 0)) return a;
+  for (const CandidateLayer& l : layers.layers) {
+    if (!l.input.interaction() && !o.frame_ensemble_free) continue;
+    const double v = o.frame_ensemble + o.confidence_frames * LayerConfidence(o, l);
+    for (int t = std::max(0, l.input.begin); t < l.input.end && t < frames; ++t) a[t] = v;
+  }
+  RampJoins(ctx, &a);
+  for (double& x : a) x = std::clamp(x, 0.0, 1.0);
+  return a;
+}
+
+void BlendTowardFrames(const std::vector<double>& amounts, const Track& frames, Track* track) {
+  const bool same =
+      frames.q.size() == track->q.size() && amounts.size() == static_cast<size_t>(track->frames);
+  FS_DCHECK(same);
+  if (!same) return;
+  for (int t = 0; t < track->frames; ++t) {
+    const double b = amounts[t];
+    if (!(b > 0)) continue;
+    Quat* q = track->Frame(t);
+    const Quat* f = frames.Frame(t);
+    for (int j = 0; j < track->joints; ++j) q[j] = q[j].slerp(b, SameHemisphere(f[j], q[j]));
+  }
 }
 
 void LeanTowardMean(const HandContext& ctx, const std::vector<double>& amounts, Track* track) {

@@ -20,10 +20,22 @@ CombinedMotion CombineCandidates(const HandContext& ctx, const CandidateLayers& 
 void LeanTowardMean(const HandContext& ctx, double amount, Track* track);
 // The same with one amount per frame (amounts.size() == track->frames).
 void LeanTowardMean(const HandContext& ctx, const std::vector<double>& amounts, Track* track);
-// Per-frame lean amounts: lean_to_mean plus, with confidence_lean > 0, confidence_lean × how far
-// each layer's nearest distance lies above the confidence_quantile of the database's own
-// nearest-neighbour distances, (q − q0) / (1 − q0) clamped to [0, 1]; joins ramped over blend_s.
+// Confidence, per frame: how far each layer's nearest kNN distance lies above the
+// confidence_quantile q0 of the database's own leave-one-take-out nearest-neighbour distances,
+// (q − q0) / (1 − q0) clamped to [0, 1] (0 where the layers carry no quantile: confidence off),
+// the steps between layers ramped by a centred moving average over blend_s.
+std::vector<double> ConfidenceRamp(const HandContext& ctx, const CandidateLayers& layers,
+                                   int frames);
+// Per-frame lean amounts: lean_to_mean + confidence_lean × the confidence ramp, in [0, 1].
 std::vector<double> LeanAmounts(const HandContext& ctx, const CandidateLayers& layers, int frames);
+// Per-frame weights of the ensemble with frame retrieval: per interaction layer (and free layer
+// with frame_ensemble_free) frame_ensemble + confidence_frames × its confidence value, 0 on the
+// others, the steps between layers ramped over blend_s; in [0, 1].
+std::vector<double> EnsembleAmounts(const HandContext& ctx, const CandidateLayers& layers,
+                                    int frames);
+// The ensemble: each frame's rotations slerped toward `frames`' (the nearest_frame retrieval of
+// the same input, synth/frame_stage.h) by that frame's amount, per joint.
+void BlendTowardFrames(const std::vector<double>& amounts, const Track& frames, Track* track);
 // The mean pose on every frame.
 CombinedMotion HoldMeanPose(const HandContext& ctx);
 

@@ -78,6 +78,9 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
   std::vector<int64_t>& ids = ws->frame_ids;
   std::vector<float>& dists = ws->frame_dists;
   std::vector<Eigen::Vector4d>& sum = ws->quat_sum;
+  std::vector<int> searched;
+  const int step =
+      std::max(1, static_cast<int>(std::lround(ctx.options.nearest_frame_step_s / ctx.dt)));
   for (const Segment& seg : segments.segments) {
     FS_RETURN_IF_ERROR(ctx.Stop("nearest frames"));
     // The segment's kind, else the other one when the database has no frames of it.
@@ -92,25 +95,32 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
     }
     const WristTrajectory traj = SegmentWristTrajectory(ctx.input, ctx.hand, collider, seg.begin,
                                                         seg.end, db.features.up_axis);
-    queries.resize(static_cast<size_t>(n) * kDim);
-    for (int i = 0; i < n; ++i) {
-      FramePoseFeature(traj.positions[i], traj.rotations[i], w_p, w_r, &queries[i * kDim]);
+    // The frames searched: every `step`-th of the segment and its last; the others slerp between
+    // their searched neighbours.
+    searched.clear();
+    for (int i = 0; i < n; i += step) searched.push_back(i);
+    if (searched.back() != n - 1) searched.push_back(n - 1);
+    const int m = static_cast<int>(searched.size());
+    queries.resize(static_cast<size_t>(m) * kDim);
+    for (int s = 0; s < m; ++s) {
+      const int i = searched[s];
+      FramePoseFeature(traj.positions[i], traj.rotations[i], w_p, w_r, &queries[s * kDim]);
     }
     const FrameIndex& fi = indexes[kind];
     const int k = std::min<int>(ctx.options.nearest_frame_k, static_cast<int>(fi.frames.size()));
-    FS_RETURN_IF_ERROR(fi.index->Search(queries.data(), n, kDim, k, &ids, &dists));
+    FS_RETURN_IF_ERROR(fi.index->Search(queries.data(), m, kDim, k, &ids, &dists));
     sum.resize(J);
-    for (int i = 0; i < n; ++i) {
-      Quat* q = out.track.Frame(seg.begin + i);
+    for (int s = 0; s < m; ++s) {
+      Quat* q = out.track.Frame(seg.begin + searched[s]);
       for (int j = 0; j < J; ++j) sum[j].setZero();
-      for (int m = 0; m < k; ++m) {
-        const int64_t row = ids[static_cast<size_t>(i) * k + m];
+      for (int r = 0; r < k; ++r) {
+        const int64_t row = ids[static_cast<size_t>(s) * k + r];
         FS_DCHECK(row >= 0 && row < static_cast<int64_t>(fi.frames.size()));
         const int frame = fi.frames[row];
-        const float* r = &dh.rotations[static_cast<size_t>(frame) * J * 4];
+        const float* rot = &dh.rotations[static_cast<size_t>(frame) * J * 4];
         for (int j = 0; j < J; ++j) {
-          Eigen::Vector4d v(r[4 * j + 1], r[4 * j + 2], r[4 * j + 3], r[4 * j]);  // x y z w
-          if (m > 0 && v.dot(sum[j]) < 0) v = -v;  // one hemisphere (the first neighbour's)
+          Eigen::Vector4d v(rot[4 * j + 1], rot[4 * j + 2], rot[4 * j + 3], rot[4 * j]);  // x y z w
+          if (r > 0 && v.dot(sum[j]) < 0) v = -v;  // one hemisphere (the first neighbour's)
           sum[j] += v;
         }
       }
@@ -118,6 +128,16 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
         Quat avg;
         avg.coeffs() = sum[j].normalized();
         q[j] = avg.slerp(blend, SameHemisphere(ctx.mean_pose[j], avg));
+      }
+    }
+    for (int s = 0; s + 1 < m; ++s) {
+      const int a = searched[s], b = searched[s + 1];
+      const Quat* qa = out.track.Frame(seg.begin + a);
+      const Quat* qb = out.track.Frame(seg.begin + b);
+      for (int i = a + 1; i < b; ++i) {
+        Quat* q = out.track.Frame(seg.begin + i);
+        const double u = static_cast<double>(i - a) / (b - a);
+        for (int j = 0; j < J; ++j) q[j] = qa[j].slerp(u, SameHemisphere(qb[j], qa[j]));
       }
     }
   }

@@ -1,6 +1,6 @@
 // Synthesis methods as choices per stage (the full method, its ablations and the baselines of the
 // evaluation protocol, ../shared/DESIGN.md). A method is a row of the table in method.cc: a name, a
-// sentence, and one choice for each of the six stages of synth/pipeline.md's composition:
+// sentence, and one choice for each of the stages of synth/pipeline.md's composition:
 //
 //   step 1   segmentation   contact + wrist speed (the poster)  |  wrist speed only (JHS12)
 //   step 3   retrieval      database segments  |  none: the database's mean pose held still  |
@@ -8,6 +8,7 @@
 //            rotations      corrected variant R* of the input's class  |  captured R (JHS12)
 //   4–5      path           motion graph  |  cheapest candidate per segment
 //   6        combination    average of the layer's best  |  the chosen candidate alone
+//   6        ensemble       blend toward the frame retrieval (frame_ensemble)  |  none
 //   6–7      contact        transfer the candidates' fingertip contacts  |  none
 //   7        correction     correct + smooth loop  |  smooth, measure only  |  nothing
 //
@@ -30,6 +31,7 @@ enum class PathChoice { kMotionGraph, kCheapest };
 enum class CombinationChoice { kAverage, kChosenOnly };
 enum class CorrectionChoice { kCorrect, kMeasureOnly, kNone };
 enum class ContactChoice { kTransfer, kNone };  // synth/contact_stage.h
+enum class EnsembleChoice { kFrames, kNone };   // synth/combine_stage.h EnsembleAmounts
 
 struct StageChoices {
   SegmentationChoice segmentation = SegmentationChoice::kContact;
@@ -39,6 +41,7 @@ struct StageChoices {
   CombinationChoice combination = CombinationChoice::kAverage;
   CorrectionChoice correction = CorrectionChoice::kCorrect;
   ContactChoice contact = ContactChoice::kNone;
+  EnsembleChoice ensemble = EnsembleChoice::kNone;
 };
 
 struct MethodSpec {

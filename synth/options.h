@@ -84,6 +84,21 @@ struct SynthesisOptions {
   // pose). Other methods ignore both.
   int nearest_frame_k = 32;          // in [1, 4096]
   double nearest_frame_blend = 0.5;  // in [0, 1]
+  // The frames are searched this far apart (seconds; rounded to whole frames, at least every
+  // frame) and each segment's last; the frames between slerp between them. In [0, 1].
+  double nearest_frame_step_s = 1.0 / 30;
+  // Methods with EnsembleChoice::kFrames (full and its ablations) slerp their combined motion, per
+  // frame and joint, this far toward the nearest_frame baseline's frames (the two retrievals'
+  // errors are partly independent, so their blend is nearer the capture than either; 0: off, the
+  // frame retrieval is then not run). In [0, 1]. confidence_frames adds up to that much more where
+  // the segment candidates are far from the input (the confidence ramp of confidence_lean; 0: off).
+  // Only interaction segments are blended unless frame_ensemble_free: there the frame retrieval
+  // matches the collider's pose relative to the wrist, which says much about a grasp; in free
+  // segments it matches the wrist's pose in the body's heading frame, which says little about a
+  // gesture. 0.5: what 7 of the 8 folds of the nested selections chose (docs/quality.md).
+  double frame_ensemble = 0.5;     // in [0, 1]
+  double confidence_frames = 0.0;  // in [0, 1]
+  bool frame_ensemble_free = false;
 
   // Contact transfer (synth/contact_stage.h; methods with ContactChoice::kTransfer). A database
   // fingertip touched its object when its clearance was within contact_distance_m (the evaluation's

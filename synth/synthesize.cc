@@ -182,7 +182,7 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
     }
   }
   // Only confidence reads them (a search per database segment: not paid by every request).
-  if (s->options_.confidence_lean > 0) {
+  if (s->options_.confidence_lean > 0 || s->options_.confidence_frames > 0) {
     FS_ASSIGN_OR_RETURN(s->self_nn_, SelfNearestDistances(*db));
   }
   // Contact transfer's sensor evidence: the frames that saw a surface, indexed by their sensors.
@@ -336,6 +336,16 @@ absl::StatusOr<CombinedMotion> Retrieve(const HandContext& ctx, Workspace* ws, H
   t0 = Clock::now();
   CombinedMotion combined = CombineCandidates(ctx, layers, path, ws);
   times.combine += Seconds(t0);
+  // The ensemble with frame retrieval (off unless frame_ensemble or confidence_frames).
+  const std::vector<double> beta = ctx.stages.ensemble == EnsembleChoice::kFrames
+                                       ? EnsembleAmounts(ctx, layers, combined.track.frames)
+                                       : std::vector<double>();
+  if (std::any_of(beta.begin(), beta.end(), [](double b) { return b > 0; })) {
+    t0 = Clock::now();
+    FS_ASSIGN_OR_RETURN(const CombinedMotion frames, NearestFrames(ctx, segments, ws));
+    BlendTowardFrames(beta, frames.track, &combined.track);
+    times.combine += Seconds(t0);
+  }
   return combined;
 }
 

@@ -264,6 +264,7 @@ TEST_F(Stages, NearestFramesOfATakeInTheDatabaseAreItsOwnFramesAndBlendOneIsTheM
   SynthesisOptions options;
   options.nearest_frame_k = 1;
   options.nearest_frame_blend = 0;
+  options.nearest_frame_step_s = 0;  // every frame searched
   StageChoices stages;
   stages.retrieval = RetrievalChoice::kNearestFrames;
   Start(options, stages);
@@ -294,6 +295,51 @@ TEST_F(Stages, NearestFramesOfATakeInTheDatabaseAreItsOwnFramesAndBlendOneIsTheM
       EXPECT_LT(GeodesicAngle(mean->track.Frame(t)[j], ctx_->mean_pose[j]), 1e-9) << t << " " << j;
     }
   }
+}
+
+// Searching every few frames: the searched frames (every step-th of each segment and its last) are
+// what searching every frame gives there, and the frames between lie on the slerp between them.
+TEST_F(Stages, NearestFramesSearchedEveryFewFramesSlerpBetween) {
+  SynthesisOptions options;
+  options.nearest_frame_step_s = 0;
+  StageChoices stages;
+  stages.retrieval = RetrievalChoice::kNearestFrames;
+  Start(options, stages);
+  auto segments = SegmentInput(*ctx_);
+  ASSERT_TRUE(segments.ok());
+  auto every = NearestFrames(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(every.ok()) << every.status();
+  const int step = 4;
+  options.nearest_frame_step_s = step * ctx_->dt;
+  Start(options, stages);
+  auto sparse = NearestFrames(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(sparse.ok()) << sparse.status();
+  const int J = every->track.joints;
+  int checked = 0;
+  for (const Segment& seg : segments->segments) {
+    std::vector<int> at;
+    for (int i = 0; i < seg.length(); i += step) at.push_back(i);
+    if (at.back() != seg.length() - 1) at.push_back(seg.length() - 1);
+    for (size_t s = 0; s < at.size(); ++s) {
+      const int t = seg.begin + at[s];
+      for (int j = 0; j < J; ++j) {
+        ASSERT_LT(GeodesicAngle(sparse->track.Frame(t)[j], every->track.Frame(t)[j]), 1e-9) << t;
+      }
+      if (s + 1 == at.size()) continue;
+      const int a = seg.begin + at[s], b = seg.begin + at[s + 1];
+      for (int i = a + 1; i < b; ++i, ++checked) {
+        const double u = static_cast<double>(i - a) / (b - a);
+        for (int j = 0; j < J; ++j) {
+          const Quat& qa = every->track.Frame(a)[j];
+          const Quat& qb = every->track.Frame(b)[j];
+          const double whole = GeodesicAngle(qa, qb);
+          EXPECT_NEAR(GeodesicAngle(qa, sparse->track.Frame(i)[j]), u * whole, 1e-6) << i;
+          EXPECT_NEAR(GeodesicAngle(qb, sparse->track.Frame(i)[j]), (1 - u) * whole, 1e-6) << i;
+        }
+      }
+    }
+  }
+  EXPECT_GT(checked, take_.num_frames() / 2);
 }
 
 // LeanTowardMean against hand-computed cases: a still pose with no window moves the given fraction
@@ -391,6 +437,111 @@ TEST_F(Stages, ConfidenceLeansByTheQuantileOfTheNearestDistance) {
   options.confidence_lean = 0;
   Start(options, {});
   for (double x : LeanAmounts(*ctx_, *layers, take_.num_frames())) ASSERT_EQ(x, 0.0);
+}
+
+// The ensemble's weights against hand-made layers: frame_ensemble + confidence_frames × the
+// layer's confidence on interaction layers, 0 on free ones unless frame_ensemble_free, clamped to
+// 1; with blend_s the step at a join is the centred moving average of the two values.
+TEST_F(Stages, EnsembleWeightsFollowTheLayersKindAndConfidence) {
+  SynthesisOptions options;
+  options.blend_s = 0;
+  options.frame_ensemble = 0.25;
+  options.confidence_frames = 0.5;
+  options.confidence_quantile = 0.5;
+  Start(options, {});
+  CandidateLayers layers;
+  layers.layers.resize(3);
+  layers.layers[0].input = {0, 40, 0};  // interaction, quantile 0.9 → 0.25 + 0.5 × 0.8
+  layers.layers[0].distance_quantile = 0.9;
+  layers.layers[1].input = {40, 80, -1};  // free
+  layers.layers[1].distance_quantile = 1.0;
+  layers.layers[2].input = {80, 120, 1};  // interaction, quantile below q0 → 0.25
+  layers.layers[2].distance_quantile = 0.2;
+  std::vector<double> a = EnsembleAmounts(*ctx_, layers, 120);
+  ASSERT_EQ(a.size(), 120u);
+  for (int t = 0; t < 40; ++t) ASSERT_NEAR(a[t], 0.65, 1e-12) << t;
+  for (int t = 40; t < 80; ++t) ASSERT_EQ(a[t], 0.0) << t;
+  for (int t = 80; t < 120; ++t) ASSERT_NEAR(a[t], 0.25, 1e-12) << t;
+  options.frame_ensemble_free = true;
+  options.frame_ensemble = 0.75;  // 0.75 + 0.5 × 1 on the free layer: clamped to 1
+  Start(options, {});
+  a = EnsembleAmounts(*ctx_, layers, 120);
+  for (int t = 40; t < 80; ++t) ASSERT_EQ(a[t], 1.0) << t;
+  // Ramps: blend_s covering 2·h + 1 frames; the frame after a join averages h + 1 values of the
+  // new layer and h of the old one.
+  options.frame_ensemble_free = false;
+  options.frame_ensemble = 0.25;
+  options.blend_s = 10 * ctx_->dt;
+  Start(options, {});
+  a = EnsembleAmounts(*ctx_, layers, 120);
+  const int h = static_cast<int>(std::lround(0.5 * options.blend_s / ctx_->dt));
+  ASSERT_GT(h, 0);
+  EXPECT_NEAR(a[40], 0.65 * h / (2 * h + 1), 1e-12);
+  EXPECT_NEAR(a[20], 0.65, 1e-12);
+  EXPECT_NEAR(a[60], 0.0, 1e-12);
+  // Off: no weight anywhere.
+  options.frame_ensemble = 0;
+  options.confidence_frames = 0;
+  Start(options, {});
+  for (double x : EnsembleAmounts(*ctx_, layers, 120)) ASSERT_EQ(x, 0.0);
+}
+
+// The blend itself: weight 0 keeps a frame, 1 gives the frame retrieval's rotations, 0.5 the
+// geodesic midpoint (equal angles to both), whatever the quaternions' signs.
+TEST_F(Stages, EnsembleBlendSlerpsEachFrameTowardTheFrameRetrieval) {
+  const int F = 3, J = 4;
+  Track track{F, J, std::vector<Quat>(F * J)}, frames = track;
+  for (int t = 0; t < F; ++t) {
+    for (int j = 0; j < J; ++j) {
+      track.Frame(t)[j] = Quat(Eigen::AngleAxisd(0.1 * (j + 1), Vec3::UnitX()));
+      const Quat f(Eigen::AngleAxisd(0.7, Vec3(0.2, 1, 0.1 * j).normalized()));
+      frames.Frame(t)[j] = j % 2 ? Quat(-f.w(), -f.x(), -f.y(), -f.z()) : f;  // either sign
+    }
+  }
+  const Track before = track;
+  BlendTowardFrames({0.0, 1.0, 0.5}, frames, &track);
+  for (int j = 0; j < J; ++j) {
+    EXPECT_EQ(track.Frame(0)[j].coeffs(), before.Frame(0)[j].coeffs());
+    EXPECT_NEAR(GeodesicAngle(track.Frame(1)[j], frames.Frame(1)[j]), 0, 1e-9);
+    const double whole = GeodesicAngle(before.Frame(2)[j], frames.Frame(2)[j]);
+    EXPECT_NEAR(GeodesicAngle(track.Frame(2)[j], before.Frame(2)[j]), whole / 2, 1e-9);
+    EXPECT_NEAR(GeodesicAngle(track.Frame(2)[j], frames.Frame(2)[j]), whole / 2, 1e-9);
+  }
+}
+
+// End to end: with weight 1 on every segment, segment retrieval followed by step 7 (no_contact)
+// gives what the nearest_frame baseline gives (the same frames, the same step 7); with weight 0
+// the output is no_contact's own.
+TEST_F(Stages, FullEnsembleOfWeightOneIsTheFrameRetrieval) {
+  auto run = [&](const std::string& method, double weight) {
+    SynthesisOptions options;
+    options.method = method;
+    options.frame_ensemble = weight;
+    options.frame_ensemble_free = true;
+    auto engine = Synthesizer::Create(db_, options);
+    EXPECT_TRUE(engine.ok()) << engine.status();
+    auto result = (*engine)->Run(take_);
+    EXPECT_TRUE(result.ok()) << result.status();
+    return *std::move(result);
+  };
+  const SynthesisResult frames = run("nearest_frame", 0);
+  const SynthesisResult ensemble = run("no_contact", 1);
+  const SynthesisResult plain = run("no_contact", 0);
+  const TakeHand& th = take_.hands[hand_];
+  const std::vector<int> joints = th.resolved.FingerJoints();
+  const Motion& a = frames.motions[th.motion];
+  const Motion& b = ensemble.motions[th.motion];
+  const Motion& c = plain.motions[th.motion];
+  double same = 0, differs = 0;
+  for (int t = 0; t < a.num_frames(); ++t) {
+    for (int j : joints) {
+      same += GeodesicAngle(a.LocalRotation(t, j), b.LocalRotation(t, j));
+      differs += GeodesicAngle(c.LocalRotation(t, j), b.LocalRotation(t, j));
+    }
+  }
+  const double n = static_cast<double>(a.num_frames()) * joints.size();
+  EXPECT_LT(same / n * kRadToDeg, 0.01);
+  EXPECT_GT(differs / n * kRadToDeg, 1.0);  // the two retrievals do differ on this take
 }
 
 TEST_F(Stages, CorrectionMeetsItsBoundMeasureOnlyMeasuresAndNoneLeavesTheMotion) {

@@ -355,21 +355,21 @@ TEST_F(DemoSynthesis, EvaluationRunsEveryMethodOnTheSameTake) {
   const Take take = LoadDemoTake("029_grasp_ball");
   auto ev = EvaluateTake(db_, take, StandardMethods({}));
   ASSERT_TRUE(ev.ok()) << ev.status();
-  ASSERT_EQ(ev->methods.size(), 9u);
+  ASSERT_EQ(ev->methods.size(), 10u);
   std::vector<std::string> names;
   for (const MethodResult& m : ev->methods) names.push_back(m.method);
-  EXPECT_EQ(names, (std::vector<std::string>{"full", "no_contact", "no_correction", "no_graph",
-                                             "nearest", "jhs12", "mean_pose", "mean_pose_corrected",
-                                             "nearest_frame"}));
+  EXPECT_EQ(names, (std::vector<std::string>{"full", "no_contact", "no_ensemble", "no_correction",
+                                             "no_graph", "nearest", "jhs12", "mean_pose",
+                                             "mean_pose_corrected", "nearest_frame"}));
   for (const MethodResult& m : ev->methods) {
     SCOPED_TRACE(m.method);
     EXPECT_EQ(m.summary.frames, take.num_frames() * static_cast<int>(take.hands.size()));
     EXPECT_TRUE(std::isfinite(m.summary.angle_error_deg));
   }
   // The take is in the database: the full method must be far better than holding the mean pose.
-  EXPECT_LT(ev->methods[0].summary.angle_error_deg, ev->methods[6].summary.angle_error_deg);
+  EXPECT_LT(ev->methods[0].summary.angle_error_deg, ev->methods[7].summary.angle_error_deg);
   EXPECT_LE(ev->methods[0].summary.penetration_max_mm, 1.0);
-  EXPECT_GT(ev->methods[2].summary.penetration_max_mm, ev->methods[0].summary.penetration_max_mm);
+  EXPECT_GT(ev->methods[3].summary.penetration_max_mm, ev->methods[0].summary.penetration_max_mm);
 }
 
 }  // namespace

@@ -72,6 +72,7 @@ const char* Colour(const std::string& method) {
   if (method == "full") return "#1f77b4";
   if (method == "no_correction") return "#17becf";
   if (method == "no_contact") return "#e377c2";
+  if (method == "no_ensemble") return "#8c564b";
   if (method == "nearest") return "#ff7f0e";
   if (method == "no_graph") return "#bcbd22";
   if (method == "jhs12") return "#2ca02c";
@@ -263,8 +264,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
     };
     for (const auto& [method, s] : overall) {
       // The ablations are reported below, not checked: they are parts of the method, not baselines.
-      if (method == "full" || method == "no_contact" || method == "no_correction" ||
-          method == "no_graph")
+      if (method == "full" || method == "no_contact" || method == "no_ensemble" ||
+          method == "no_correction" || method == "no_graph")
         continue;
       std::snprintf(b, sizeof b, "%.3f° vs %.3f°", full->angle_error_deg, s.angle_error_deg);
       check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg,
