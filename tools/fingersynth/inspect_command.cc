@@ -1,7 +1,9 @@
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "core/correction.h"
 #include "core/progress.h"
@@ -74,9 +76,42 @@ int RunInspect(const std::string& path, const std::string& report_path) {
               load_s);
   nlohmann::json report = {
       {"take", take.name}, {"frames", take.num_frames()}, {"fps", 1.0 / take.frame_time()}};
-  for (const TakeMotion& m : take.motions) {
+  for (size_t mi = 0; mi < take.motions.size(); ++mi) {
+    const TakeMotion& m = take.motions[mi];
+    const Skeleton& sk = m.motion->skeleton();
     std::printf("  motion %-6s %s: %d joints, %d channels\n", m.id.c_str(), m.path.c_str(),
-                m.motion->skeleton().num_joints(), m.motion->skeleton().num_channels());
+                sk.num_joints(), sk.num_channels());
+    nlohmann::json mj = {{"id", m.id},
+                         {"path", m.path},
+                         {"joints", sk.num_joints()},
+                         {"channels", sk.num_channels()}};
+    // What hand detection finds in this file, side by side (one-hand files as the take reads them:
+    // a ManipNet-style WRIST skeleton takes its side from the take's hand). A single-joint track
+    // (an object's pose) has no hands to look for.
+    if (sk.num_joints() > 1) {
+      std::optional<Side> single;
+      for (const TakeHand& h : take.hands) {
+        if (h.motion == static_cast<int>(mi) && sk.Find("WRIST") >= 0) single = h.side;
+      }
+      for (const HandSearch& hs : FindHands(sk, single)) {
+        std::string what = HandSearchOutcomeName(hs.outcome);
+        std::replace(what.begin(), what.end(), '_', ' ');
+        if (hs.outcome == HandSearchOutcome::kFound) {
+          what = absl::StrCat("found by ", hs.rule, " (wrist ", hs.wrist, ")");
+        } else if (!hs.rule.empty()) {
+          what =
+              absl::StrCat(what, " (", hs.rule, hs.wrist.empty() ? "" : ", wrist ", hs.wrist, ")");
+        }
+        std::printf("    %s hand: %s: %s\n", SideName(hs.side), what.c_str(), hs.reason.c_str());
+        mj["hand_search"].push_back({{"side", SideName(hs.side)},
+                                     {"outcome", HandSearchOutcomeName(hs.outcome)},
+                                     {"rule", hs.rule},
+                                     {"wrist", hs.wrist},
+                                     {"finger_chains", hs.finger_chains},
+                                     {"reason", hs.reason}});
+      }
+    }
+    report["motions"].push_back(mj);
   }
   for (const Collider& c : take.colliders) {
     const TriangleMesh& mesh = c.geometry->mesh();
@@ -113,11 +148,14 @@ int RunInspect(const std::string& path, const std::string& report_path) {
     const double pen_s = Seconds(tp);
     const Summary pen = Summarize(depth);
     std::printf(
-        "  %s hand (%s preset, wrist %s): %zu segments, %d interaction (%.1f%% of frames); "
+        "  %s hand (found by %s, wrist %s): %zu segments, %d interaction (%.1f%% of frames); "
         "segmentation %.0f fps\n",
         SideName(hand.side), hand.map.preset.c_str(), hand.map.wrist.c_str(), segments->size(),
         interaction_segments, 100.0 * interaction_frames / take.num_frames(),
         take.num_frames() / seg_s);
+    const std::string detection =
+        hand.map.detection.empty() ? "an explicit hand map" : hand.map.detection;
+    std::printf("    rule %s: %s\n", hand.map.preset.c_str(), detection.c_str());
     std::printf(
         "    captured finger penetration: mean %.2f mm, p95 %.2f mm, max %.2f mm, %.1f%% of frames "
         "> 1 mm "
@@ -127,6 +165,9 @@ int RunInspect(const std::string& path, const std::string& report_path) {
     nlohmann::json hj = {
         {"side", SideName(hand.side)},
         {"preset", hand.map.preset},
+        {"rule", hand.map.preset},
+        {"wrist", hand.map.wrist},
+        {"detection", detection},
         {"segments", segments->size()},
         {"interaction_segments", interaction_segments},
         {"interaction_fraction", static_cast<double>(interaction_frames) / take.num_frames()},
