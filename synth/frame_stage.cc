@@ -32,32 +32,62 @@ struct FrameIndex {
   std::optional<KnnIndex> index;
 };
 
-absl::StatusOr<std::array<FrameIndex, 2>> BuildFrameIndexes(const HandContext& ctx) {
+// The database frames of each kind, and the interaction frames of each collider class.
+struct FrameIndexes {
+  std::array<FrameIndex, 2> kinds;  // [free, interaction]
+  std::vector<FrameIndex> classes;  // DatabaseContents::classes order
+};
+
+absl::StatusOr<FrameIndexes> BuildFrameIndexes(const HandContext& ctx) {
   const DbHand& dh = ctx.db_hand;
   const DatabaseContents& db = ctx.database.contents();
   const double w_p = db.features.position_weight, w_r = db.features.rotation_weight;
-  std::array<FrameIndex, 2> out;  // [free, interaction]
+  const bool by_class = !ctx.options.nearest_frame_any_class;
+  FrameIndexes out;
+  out.classes.resize(by_class ? db.classes.size() : 0);
   std::array<std::vector<float>, 2> data;
+  std::vector<std::vector<float>> class_data(out.classes.size());
+  float feature[kDim];
   for (int f = 0; f < dh.num_frames(); ++f) {
     const int seg = dh.frame_segment[f];
     FS_DCHECK(seg >= 0 && seg < db.num_segments());
     const int kind = db.segments[seg].interaction() ? 1 : 0;
-    out[kind].frames.push_back(f);
     const float* p = &dh.wrist_position[static_cast<size_t>(f) * 3];
     const float* q = &dh.wrist_rotation[static_cast<size_t>(f) * 4];
-    data[kind].resize(data[kind].size() + kDim);
-    FramePoseFeature(Vec3(p[0], p[1], p[2]), Quat(q[0], q[1], q[2], q[3]), w_p, w_r,
-                     data[kind].data() + data[kind].size() - kDim);
+    FramePoseFeature(Vec3(p[0], p[1], p[2]), Quat(q[0], q[1], q[2], q[3]), w_p, w_r, feature);
+    out.kinds[kind].frames.push_back(f);
+    data[kind].insert(data[kind].end(), feature, feature + kDim);
+    const int c = db.segments[seg].class_id;
+    if (kind == 1 && c >= 0 && c < static_cast<int>(out.classes.size())) {
+      out.classes[c].frames.push_back(f);
+      class_data[c].insert(class_data[c].end(), feature, feature + kDim);
+    }
   }
   KnnParams exact;
   exact.backend = KnnParams::kExact;
-  for (int kind = 0; kind < 2; ++kind) {
-    const int n = static_cast<int>(out[kind].frames.size());
-    if (n == 0) continue;
-    FS_ASSIGN_OR_RETURN(KnnIndex index, KnnIndex::Build(std::move(data[kind]), n, kDim, exact));
-    out[kind].index = std::move(index);
-  }
+  auto build = [&](std::vector<float> values, FrameIndex* fi) -> absl::Status {
+    const int n = static_cast<int>(fi->frames.size());
+    if (n == 0) return absl::OkStatus();
+    FS_ASSIGN_OR_RETURN(KnnIndex index, KnnIndex::Build(std::move(values), n, kDim, exact));
+    fi->index = std::move(index);
+    return absl::OkStatus();
+  };
+  for (int kind = 0; kind < 2; ++kind)
+    FS_RETURN_IF_ERROR(build(std::move(data[kind]), &out.kinds[kind]));
+  for (size_t c = 0; c < out.classes.size(); ++c)
+    FS_RETURN_IF_ERROR(build(std::move(class_data[c]), &out.classes[c]));
   return out;
+}
+
+// The catalog index of an interaction segment's collider class (-1: none, or not in the catalog).
+int SegmentClass(const HandContext& ctx, const Segment& seg) {
+  if (!seg.interaction()) return -1;
+  const std::string& name = ctx.input.colliders[seg.collider].class_name;
+  const DatabaseContents& db = ctx.database.contents();
+  for (size_t k = 0; k < db.classes.size(); ++k) {
+    if (db.classes[k].name == name) return static_cast<int>(k);
+  }
+  return -1;
 }
 
 }  // namespace
@@ -85,10 +115,17 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
     FS_RETURN_IF_ERROR(ctx.Stop("nearest frames"));
     // The segment's kind, else the other one when the database has no frames of it.
     int kind = seg.interaction() ? 1 : 0;
-    if (!indexes[kind].index) kind = 1 - kind;
+    if (!indexes.kinds[kind].index) kind = 1 - kind;
     const int collider = kind == 1 ? seg.collider : -1;
     const int n = seg.length();
-    if (!indexes[kind].index) {  // an empty database hand: the mean pose
+    // An interaction segment searches the frames of its own collider class when the database
+    // holds some, else every interaction frame.
+    const int cls = kind == 1 ? SegmentClass(ctx, seg) : -1;
+    const FrameIndex& fi =
+        cls >= 0 && cls < static_cast<int>(indexes.classes.size()) && indexes.classes[cls].index
+            ? indexes.classes[cls]
+            : indexes.kinds[kind];
+    if (!fi.index) {  // an empty database hand: the mean pose
       for (int t = seg.begin; t < seg.end; ++t)
         std::copy(ctx.mean_pose.begin(), ctx.mean_pose.end(), out.track.Frame(t));
       continue;
@@ -106,7 +143,6 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
       const int i = searched[s];
       FramePoseFeature(traj.positions[i], traj.rotations[i], w_p, w_r, &queries[s * kDim]);
     }
-    const FrameIndex& fi = indexes[kind];
     const int k = std::min<int>(ctx.options.nearest_frame_k, static_cast<int>(fi.frames.size()));
     FS_RETURN_IF_ERROR(fi.index->Search(queries.data(), m, kDim, k, &ids, &dists));
     sum.resize(J);

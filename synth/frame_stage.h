@@ -1,14 +1,15 @@
 // Step 3–6 of the nearest_frame baseline (RetrievalChoice::kNearestFrames): retrieval frame by
 // frame instead of segment by segment. Per input frame, the k database frames of the same hand and
-// kind (interaction / free, from step 1's segments) nearest in the pose of the reference frame
-// relative to the wrist — the collider's for an interaction segment, the body's heading frame for a
-// free one, as index/features.h defines them — are found by exact search; their captured finger
-// rotations are averaged (per joint, hemisphere-aligned quaternion mean) and slerped toward the
-// database's mean pose by SynthesisOptions::nearest_frame_blend. Only every nearest_frame_step_s
-// (rounded to frames) and each segment's last frame are searched; the frames between slerp between
-// their searched neighbours (the exact search dominates the cost; 1/30 s is 4× cheaper at 120 fps).
-// Step 7 then runs as for every method. The full method's ensemble (frame_ensemble, synth/
-// combine_stage.h) blends toward the same frames.
+// kind (interaction / free, from step 1's segments; an interaction segment's own collider class
+// when the database holds frames of it, unless nearest_frame_any_class) nearest in the pose of the
+// reference frame relative to the wrist — the collider's for an interaction segment, the body's
+// heading frame for a free one, as index/features.h defines them — are found by exact search; their
+// captured finger rotations are averaged (per joint, hemisphere-aligned quaternion mean) and
+// slerped toward the database's mean pose by SynthesisOptions::nearest_frame_blend. Only every
+// nearest_frame_step_s (rounded to frames) and each segment's last frame are searched; the frames
+// between slerp between their searched neighbours (the exact search dominates the cost; 1/30 s is
+// 4× cheaper at 120 fps). Step 7 then runs as for every method. The full method's ensemble
+// (frame_ensemble, synth/ combine_stage.h) blends toward the same frames.
 //
 // Pose distance: the reference frame in the wrist's frame, (R, p) = (Rwᵀ, −Rwᵀ pw) for the wrist
 // pose (Rw, pw) in the reference frame, as the 12-vector [w_p p, w_r vec(R)] with the database's

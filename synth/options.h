@@ -87,6 +87,10 @@ struct SynthesisOptions {
   // The frames are searched this far apart (seconds; rounded to whole frames, at least every
   // frame) and each segment's last; the frames between slerp between them. In [0, 1].
   double nearest_frame_step_s = 1.0 / 30;
+  // An interaction segment searches the frames of its collider class when the database holds some
+  // (a grasp of a ball is matched to grasps of balls, not to taps on a table in the same pose
+  // relative to the wrist); with this, every interaction frame whatever its class.
+  bool nearest_frame_any_class = false;
   // Methods with EnsembleChoice::kFrames (full and its ablations) slerp their combined motion, per
   // frame and joint, this far toward the nearest_frame baseline's frames (the two retrievals'
   // errors are partly independent, so their blend is nearer the capture than either; 0: off, the

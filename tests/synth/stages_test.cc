@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <set>
 
 #include "core/contact.h"
 #include "index/features.h"
@@ -295,6 +296,60 @@ TEST_F(Stages, NearestFramesOfATakeInTheDatabaseAreItsOwnFramesAndBlendOneIsTheM
       EXPECT_LT(GeodesicAngle(mean->track.Frame(t)[j], ctx_->mean_pose[j]), 1e-9) << t << " " << j;
     }
   }
+}
+
+// An interaction segment's frames come from database frames of its own collider class (one
+// neighbour, no blend: each output frame is some database frame's captured rotations; brute force
+// over the hand's frames finds which, and its segment's class is the input's). The take is in the
+// database, so its own frames (distance 0) would win whatever the class: its colliders are
+// relabelled as another class the hand touched in the database, whose frames must then be used.
+TEST_F(Stages, NearestFramesOfAnInteractionSegmentComeFromItsClass) {
+  const DatabaseContents& c = db_->contents();
+  const DbHand& dh = db_->contents().hands[take_.hands[hand_].side == Side::kLeft ? 0 : 1];
+  std::set<std::string> own;
+  for (const auto& collider : take_.colliders) own.insert(collider.class_name);
+  std::string other;
+  for (int f = 0; f < dh.num_frames() && other.empty(); ++f) {
+    const DbSegment& s = c.segments[dh.frame_segment[f]];
+    if (s.interaction() && !own.count(c.classes[s.class_id].name))
+      other = c.classes[s.class_id].name;
+  }
+  ASSERT_FALSE(other.empty());
+  for (auto& collider : take_.colliders) collider.class_name = other;
+  SynthesisOptions options;
+  options.nearest_frame_k = 1;
+  options.nearest_frame_blend = 0;
+  options.nearest_frame_step_s = 0;
+  StageChoices stages;
+  stages.retrieval = RetrievalChoice::kNearestFrames;
+  Start(options, stages);
+  auto segments = SegmentInput(*ctx_);
+  ASSERT_TRUE(segments.ok());
+  auto out = NearestFrames(*ctx_, *segments, &ws_);
+  ASSERT_TRUE(out.ok()) << out.status();
+  const int J = ctx_->num_joints;
+  int checked = 0;
+  for (const Segment& seg : segments->segments) {
+    if (!seg.interaction()) continue;
+    const std::string& cls = take_.colliders[seg.collider].class_name;
+    for (int t = seg.begin; t < seg.end; t += 5, ++checked) {
+      int found = -1;
+      for (int f = 0; f < dh.num_frames() && found < 0; ++f) {
+        bool same = true;
+        for (int j = 0; j < J && same; ++j) {
+          const float* r = &dh.rotations[(static_cast<size_t>(f) * J + j) * 4];
+          const Quat q(r[0], r[1], r[2], r[3]);
+          same = GeodesicAngle(q, out->track.Frame(t)[j]) < 1e-6;
+        }
+        if (same) found = f;
+      }
+      ASSERT_GE(found, 0) << "frame " << t << " is no database frame";
+      const DbSegment& s = c.segments[dh.frame_segment[found]];
+      ASSERT_TRUE(s.interaction()) << t;
+      ASSERT_EQ(c.classes[s.class_id].name, cls) << t;
+    }
+  }
+  EXPECT_GT(checked, 10);
 }
 
 // Searching every few frames: the searched frames (every step-th of each segment and its last) are
