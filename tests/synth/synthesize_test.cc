@@ -77,7 +77,7 @@ TEST_F(DemoSynthesis, ATakeInTheDatabaseGetsNearlyItsOwnFingers) {
   const Take take = LoadDemoTake("000_grasp_cup");
   SynthesisOptions options;
   options.average_candidates = 1;  // the chosen candidate alone: it should be the take's own
-  options.frame_ensemble = 0;       // the segment retrieval alone (the ensemble's frames average 32)
+  options.frame_ensemble = 0;      // the segment retrieval alone (the ensemble's frames average 32)
   auto engine = Synthesizer::Create(db_, options);
   ASSERT_TRUE(engine.ok()) << engine.status();
   auto result = (*engine)->Run(take);
