@@ -47,6 +47,7 @@ find_package(Threads REQUIRED)
 # The rest of the design card's stack: FLANN and HDF5 (the database, index/ and ingest/), protobuf and gRPC
 # (proto/, service/, clients/). Found here so that a machine missing any of them fails at configure time.
 find_package(flann CONFIG REQUIRED)
+find_package(nanoflann CONFIG REQUIRED)  # header-only; index/knn_nanoflann.cc only
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)

@@ -7,6 +7,24 @@
 #include "absl/strings/str_cat.h"
 
 namespace fingersynth {
+
+float ExactSquaredDistance(const float* row, const float* query, int dim) {
+  float s = 0.0f;
+  for (int j = 0; j < dim; ++j) {
+    const float diff = row[j] - query[j];
+    s += diff * diff;
+  }
+  return s;
+}
+
+void ExactScan(const KnnMatrix& data, const float* query, int k,
+               std::vector<std::pair<float, int64_t>>* scratch) {
+  scratch->resize(static_cast<size_t>(data.rows));
+  for (int r = 0; r < data.rows; ++r)
+    (*scratch)[r] = {ExactSquaredDistance(data.row(r), query, data.dim), r};
+  std::partial_sort(scratch->begin(), scratch->begin() + k, scratch->end());
+}
+
 namespace {
 
 class ExactKnn final : public KnnBackend {
@@ -15,19 +33,9 @@ class ExactKnn final : public KnnBackend {
 
   absl::Status Search(const float* queries, int n, int k, int stride, int64_t* ids,
                       float* sq_dists) const override {
-    std::vector<std::pair<float, int64_t>> scratch(static_cast<size_t>(data_.rows));
+    std::vector<std::pair<float, int64_t>> scratch;
     for (int i = 0; i < n; ++i) {
-      const float* q = queries + static_cast<size_t>(i) * data_.dim;
-      for (int r = 0; r < data_.rows; ++r) {
-        const float* p = data_.row(r);
-        float s = 0.0f;
-        for (int j = 0; j < data_.dim; ++j) {
-          const float diff = p[j] - q[j];
-          s += diff * diff;
-        }
-        scratch[r] = {s, r};
-      }
-      std::partial_sort(scratch.begin(), scratch.begin() + k, scratch.end());
+      ExactScan(data_, queries + static_cast<size_t>(i) * data_.dim, k, &scratch);
       for (int j = 0; j < k; ++j) {
         sq_dists[static_cast<size_t>(i) * stride + j] = scratch[j].first;
         ids[static_cast<size_t>(i) * stride + j] = scratch[j].second;

@@ -2,10 +2,11 @@
 //
 // This is fingersynth's only kNN interface. KnnIndex is the handle callers use; the algorithm is a
 // backend (index/knn_backend.h) chosen by name from the one registry table (index/knn_registry.h):
-// "exact" (brute force, index/knn_exact.cc) and FLANN's "kdtree" and "kmeans" (index/knn_flann.cc,
-// the only file that sees FLANN's headers; libflann 1.9.2), so a backend can change or be added
-// without touching callers. KnnIndex owns what every backend shares: the data matrix, the input
-// checks, the search contract's padding and the serialized format with its header and hashes.
+// "exact" (brute force, index/knn_exact.cc), FLANN's "kdtree" and "kmeans" (index/knn_flann.cc, the
+// only file that sees FLANN's headers; libflann 1.9.2) and nanoflann's "exact_kdtree"
+// (index/knn_nanoflann.cc: the exact scan's results from a kd-tree), so a backend can change or be
+// added without touching callers. KnnIndex owns what every backend shares: the data matrix, the
+// input checks, the search contract's padding and the serialized format with its header and hashes.
 //
 // Lifecycle: offline ingest calls Build() and Serialize(); the server calls Deserialize() with the
 // same data matrix (stored separately, e.g. in the HDF5 database) and then only queries. A KnnIndex
@@ -28,7 +29,8 @@
 //   offset size field
 //   0      8    magic "FSKNN\0\0\0"
 //   8      4    format version (uint32, only grows)
-//   12     4    backend id (uint32, KnnBackendInfo::id: 0 exact, 1 kdtree, 2 kmeans)
+//   12     4    backend id (uint32, KnnBackendInfo::id: 0 exact, 1 kdtree, 2 kmeans,
+//                3 exact_kdtree)
 //   16     8    rows (uint64)
 //   24     4    dim (uint32)
 //   28     4    trees (int32)
@@ -41,8 +43,8 @@
 //   64     8    blob length in bytes (uint64)
 //   72     8    FNV-1a 64 of bytes [0, 72) (the header itself)
 //   80     ...  backend blob (KnnBackend::SaveBlob(): FLANN saveIndex output for kdtree and kmeans,
-//               empty for exact). The blob does not contain the data matrix, which Deserialize()
-//               takes as an argument.
+//               empty for exact and exact_kdtree). The blob does not contain the data
+//               matrix, which Deserialize() takes as an argument.
 // All parameters are written whatever the backend. Deserialize() checks magic, version, header
 // hash, a known backend id, the parameters, sizes, the blob hash and the data hash before the
 // backend reads a single byte: FLANN 1.9.2 loads mismatched data silently and can std::terminate
@@ -73,6 +75,8 @@ struct KnnParams {
   static constexpr char kKdTree[] = "kdtree";      // FLANN randomized kd-trees: approximate, fast
                                                    // for dim up to ~30.
   static constexpr char kKMeansTree[] = "kmeans";  // FLANN hierarchical k-means tree: approximate.
+  static constexpr char kExactKdTree[] = "exact_kdtree";  // nanoflann kd-tree: the exact scan's
+                                                          // results, fast for low dim.
 
   // Registry name of the backend (KnnBackendNames() lists them). Default kdtree.
   std::string backend = kKdTree;

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "index/knn_exact.h"
 #include "index/knn_flann.h"
+#include "index/knn_nanoflann.h"
 
 namespace fingersynth {
 namespace {
@@ -18,6 +19,7 @@ constexpr KnnBackendInfo kBackends[] = {
     {KnnParams::kExact,      0, &BuildExactKnn,    &LoadExactKnn},
     {KnnParams::kKdTree,     1, &BuildFlannKdTree, &LoadFlannKdTree},
     {KnnParams::kKMeansTree, 2, &BuildFlannKMeans, &LoadFlannKMeans},
+    {KnnParams::kExactKdTree, 3, &BuildNanoflannKdTree, &LoadNanoflannKdTree},
 };
 // clang-format on
 

@@ -55,7 +55,7 @@ absl::StatusOr<ContactFrames> BuildContactFrames(const DbHand& hand,
   }
   if (out.frames.empty()) return out;
   KnnParams exact;
-  exact.backend = KnnParams::kExact;
+  exact.backend = KnnParams::kExactKdTree;
   FS_ASSIGN_OR_RETURN(
       KnnIndex index,
       KnnIndex::Build(std::move(data), static_cast<int>(out.frames.size()), q, exact));

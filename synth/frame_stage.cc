@@ -26,7 +26,8 @@ namespace {
 
 constexpr int kDim = kFramePoseFeatureDim;
 
-// The database's frames of one kind as an exact kNN index over their pose features.
+// The database's frames of one kind as an exact kNN index over their pose features (the kd-tree
+// with the scan's results: index/knn_nanoflann.h).
 struct FrameIndex {
   std::vector<int> frames;  // index row → database frame
   std::optional<KnnIndex> index;
@@ -64,7 +65,7 @@ absl::StatusOr<FrameIndexes> BuildFrameIndexes(const HandContext& ctx) {
     }
   }
   KnnParams exact;
-  exact.backend = KnnParams::kExact;
+  exact.backend = KnnParams::kExactKdTree;
   auto build = [&](std::vector<float> values, FrameIndex* fi) -> absl::Status {
     const int n = static_cast<int>(fi->frames.size());
     if (n == 0) return absl::OkStatus();

@@ -75,6 +75,11 @@ absl::Status MetricOptions::Validate() const {
   if (!(penetration_report_m >= 0 && penetration_report_m < 1)) {
     return absl::InvalidArgumentError("penetration_report_m must be in [0, 1)");
   }
+  if (!(contact_distance_m < contact_miss_bins_m[0] &&
+        contact_miss_bins_m[0] < contact_miss_bins_m[1] && contact_miss_bins_m[1] < 1)) {
+    return absl::InvalidArgumentError(
+        "contact_miss_bins_m must increase from above contact_distance_m to below 1");
+  }
   return counting.Validate();
 }
 
@@ -125,6 +130,22 @@ absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const Han
     m.contact_tp += __builtin_popcount(a & b);
     m.contact_fp += __builtin_popcount(~a & b);
     m.contact_fn += __builtin_popcount(a & ~b);
+    for (int f = 0; f < kNumFingers; ++f) {
+      const unsigned bit = 1u << f;
+      m.finger_tp[f] += (a & b & bit) != 0;
+      m.finger_fp[f] += (~a & b & bit) != 0;
+      m.finger_fn[f] += (a & ~b & bit) != 0;
+    }
+    if (a & ~b) {
+      const std::array<double, kNumFingers> c =
+          TipClearances(model, go, colliders, options.contact_miss_bins_m[1] + 1e-6);
+      for (int f = 0; f < kNumFingers; ++f) {
+        if (!(a & ~b & (1u << f))) continue;
+        ++m.miss_bins[c[f] <= options.contact_miss_bins_m[0]   ? 0
+                      : c[f] <= options.contact_miss_bins_m[1] ? 1
+                                                               : 2];
+      }
+    }
   }
   long n = 0;
   m.jerk = MeanJerk(output, joints, &n);
@@ -143,6 +164,8 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
   double angle = 0, tip = 0, jerk = 0, cjerk = 0;
   double speed = 0, cspeed = 0;
   long tp = 0, fp = 0, fn = 0, jn = 0, sn = 0;
+  std::array<long, kNumFingers> ftp{}, ffp{}, ffn{};
+  std::array<long, 3> miss{};
   for (const HandMetrics* h : hands) {
     s.frames += h->frames;
     for (double v : h->angle_error_deg) angle += v;
@@ -152,6 +175,12 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
     tp += h->contact_tp;
     fp += h->contact_fp;
     fn += h->contact_fn;
+    for (int f = 0; f < kNumFingers; ++f) {
+      ftp[f] += h->finger_tp[f];
+      ffp[f] += h->finger_fp[f];
+      ffn[f] += h->finger_fn[f];
+    }
+    for (int b = 0; b < 3; ++b) miss[b] += h->miss_bins[b];
     jerk += h->jerk * h->jerk_samples;
     cjerk += h->capture_jerk * h->jerk_samples;
     jn += h->jerk_samples;
@@ -172,6 +201,13 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
   s.capture_penetration_max_mm = c.max * 1e3;
   s.contact_precision = tp + fp > 0 ? static_cast<double>(tp) / (tp + fp) : 1.0;
   s.contact_recall = tp + fn > 0 ? static_cast<double>(tp) / (tp + fn) : 1.0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    s.finger_precision[f] =
+        ftp[f] + ffp[f] > 0 ? static_cast<double>(ftp[f]) / (ftp[f] + ffp[f]) : 1.0;
+    s.finger_recall[f] =
+        ftp[f] + ffn[f] > 0 ? static_cast<double>(ftp[f]) / (ftp[f] + ffn[f]) : 1.0;
+  }
+  for (int b = 0; b < 3; ++b) s.miss_fraction[b] = fn > 0 ? static_cast<double>(miss[b]) / fn : 0;
   if (jn > 0) {
     s.jerk = jerk / jn;
     s.capture_jerk = cjerk / jn;

@@ -10,13 +10,17 @@
 //   for the output and, for reference, for the capture itself;
 // - contact: a fingertip is in contact when the sphere of its last bone's radius around it is
 //   within contact_distance_m of a collider surface; precision / recall of the output's contacts
-//   against the capture's, over all (frame, finger) pairs.
+//   against the capture's, over all (frame, finger) pairs; per finger; and the misses (the
+//   capture touches, the output does not) by how far the output's tip is from the surface
+//   (contact_miss_bins_m: within the first bound, the second, beyond), which tells a finger that
+//   nearly touches from one held open.
 // Over the take: angular jerk, the mean norm of the third finite difference of each joint's
 // rotation (rad/s³), for the output and the capture; angular speed, the mean angle between
 // consecutive frames' local rotations over the frame time (the speed ratio output ÷ capture tells
 // a hand that moves like the capture, 1, from one held still, 0).
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -29,7 +33,10 @@ namespace fingersynth::synth {
 struct MetricOptions {
   double contact_distance_m = 0.005;    // fingertip contact threshold (metres); ≥ 0
   double penetration_report_m = 0.001;  // frames deeper than this are counted (metres); ≥ 0
-  CorrectionOptions counting;           // palm_fraction_of_first_bone and the capsule queries
+  // Bounds of the contact misses' bins (metres): (contact_distance_m, [0]], ([0], [1]], beyond.
+  // contact_distance_m < [0] < [1] < 1.
+  std::array<double, 2> contact_miss_bins_m = {0.01, 0.02};
+  CorrectionOptions counting;  // palm_fraction_of_first_bone and the capsule queries
   absl::Status Validate() const;
 };
 
@@ -40,6 +47,8 @@ struct HandMetrics {
   std::vector<double> penetration_m;          // output, per frame
   std::vector<double> capture_penetration_m;  // the capture's own, per frame
   long contact_tp = 0, contact_fp = 0, contact_fn = 0;
+  std::array<long, kNumFingers> finger_tp{}, finger_fp{}, finger_fn{};  // thumb … pinky
+  std::array<long, 3> miss_bins{};    // the misses by the output tip's clearance (MetricOptions)
   double jerk = 0, capture_jerk = 0;  // mean angular jerk (rad/s³)
   // Sums for pooling hands and takes (jerk pooled by its sample count).
   long jerk_samples = 0;
@@ -64,6 +73,8 @@ struct MetricSummary {
   double capture_penetration_mean_mm = 0, capture_penetration_p95_mm = 0,
          capture_penetration_max_mm = 0;
   double contact_precision = 0, contact_recall = 0;
+  std::array<double, kNumFingers> finger_precision{}, finger_recall{};  // thumb … pinky
+  std::array<double, 3> miss_fraction{};  // the misses by bin (MetricOptions), fractions of all
   double jerk = 0, capture_jerk = 0, jerk_ratio = 0;
   // Mean finger joint speed (°/s) of the output and of the capture, and their ratio: a hand held
   // still scores 0, one as lively as the capture 1.

@@ -97,6 +97,7 @@ constexpr KnnGolden kKnnGoldens[] = {
     {"exact", 0, 80, 0x1330983bd0b5a60bull, 4, 256, 1, 32, 11},
     {"kdtree", 1, 6504, 0x0dbeafb0d2734d86ull, 3, 512, 7, 32, 11},
     {"kmeans", 2, 5211, 0xd40cad0fd3218c70ull, 4, 512, 11, 8, 5},
+    {"exact_kdtree", 3, 80, 0x1ae5999146f461f6ull, 4, 256, 1, 32, 11},  // added 2026-12-19
 };
 
 void PrintTo(const KnnGolden& g, std::ostream* os) { *os << g.backend; }

@@ -174,6 +174,52 @@ TEST(KnnIndexTest, ExactBackendIsBruteForce) {
   EXPECT_EQ(d, want_d);
 }
 
+// The exact kd-tree gives the scan's answer bit for bit: clustered data (no ties), and data on a
+// coarse integer grid with duplicate rows, where ties at the k-th place are common and the
+// fallback to the scan decides them.
+TEST(KnnIndexTest, ExactKdTreeIsTheExactScan) {
+  constexpr int kDim = 12;
+  std::vector<float> grid(static_cast<size_t>(3000) * kDim);
+  std::mt19937 rng(23);
+  std::uniform_int_distribution<int> small(-2, 2);
+  for (float& v : grid) v = static_cast<float>(small(rng));
+  for (int r = 0; r < 300; ++r) {  // 300 duplicates of earlier rows
+    std::copy_n(grid.begin() + r * kDim, kDim, grid.begin() + (2700 + r) * kDim);
+  }
+  const std::vector<float> clustered = Clustered(3000, kDim, 8, 19);
+  int fallbacks_possible = 0;
+  for (const std::vector<float>* data :
+       {&clustered, static_cast<const std::vector<float>*>(&grid)}) {
+    const int rows = static_cast<int>(data->size()) / kDim;
+    std::vector<float> q = Clustered(150, kDim, 8, 20);
+    for (int i = 0; i < 50; ++i)  // queries on data rows and on the grid
+      std::copy_n(data->begin() + (i * 37 % rows) * kDim, kDim, q.begin() + i * kDim);
+    const int n = static_cast<int>(q.size()) / kDim;
+    auto tree = KnnIndex::Build(*data, rows, kDim, WithBackend(KnnParams::kExactKdTree));
+    auto scan = KnnIndex::Build(*data, rows, kDim, WithBackend(KnnParams::kExact));
+    ASSERT_TRUE(tree.ok()) << tree.status();
+    ASSERT_TRUE(scan.ok()) << scan.status();
+    for (int k : {1, 7, 32, rows - 1, rows, rows + 3}) {
+      SCOPED_TRACE(testing::Message() << "k " << k << (data == &grid ? " grid" : " clustered"));
+      std::vector<int64_t> ids, want_ids;
+      std::vector<float> d, want_d;
+      ASSERT_TRUE(tree->Search(q.data(), n, kDim, k, &ids, &d).ok());
+      ASSERT_TRUE(scan->Search(q.data(), n, kDim, k, &want_ids, &want_d).ok());
+      EXPECT_EQ(ids, want_ids);
+      EXPECT_EQ(d, want_d);
+      if (data == &grid && k < rows) {
+        for (int i = 0; i < n; ++i) {
+          std::vector<int64_t> all_ids;
+          std::vector<float> all_d;
+          ASSERT_TRUE(scan->Search(q.data() + i * kDim, 1, kDim, k + 1, &all_ids, &all_d).ok());
+          fallbacks_possible += all_d[k - 1] == all_d[k];
+        }
+      }
+    }
+  }
+  EXPECT_GT(fallbacks_possible, 100) << "the grid data should tie at the k-th place often";
+}
+
 TEST(KnnIndexTest, UnknownBackendListsTheKnownOnes) {
   KnnParams p;
   p.backend = "hnsw";

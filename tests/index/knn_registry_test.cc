@@ -24,7 +24,8 @@ std::vector<std::string> Names() {
 
 // Written in version-1 files (tests/data/golden/): these never change.
 TEST(KnnRegistry, BuiltInIdsAreStable) {
-  const std::pair<const char*, uint32_t> stable[] = {{"exact", 0}, {"kdtree", 1}, {"kmeans", 2}};
+  const std::pair<const char*, uint32_t> stable[] = {
+      {"exact", 0}, {"kdtree", 1}, {"kmeans", 2}, {"exact_kdtree", 3}};
   for (const auto& [name, id] : stable) {
     auto by_name = KnnBackendByName(name);
     ASSERT_TRUE(by_name.ok()) << by_name.status();
@@ -33,6 +34,7 @@ TEST(KnnRegistry, BuiltInIdsAreStable) {
   EXPECT_STREQ(KnnParams::kExact, "exact");
   EXPECT_STREQ(KnnParams::kKdTree, "kdtree");
   EXPECT_STREQ(KnnParams::kKMeansTree, "kmeans");
+  EXPECT_STREQ(KnnParams::kExactKdTree, "exact_kdtree");
 }
 
 TEST(KnnRegistry, NamesAndIdsRoundTrip) {

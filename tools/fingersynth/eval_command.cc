@@ -60,6 +60,9 @@ nlohmann::json SummaryJson(const synth::MetricSummary& s) {
           {"capture_penetration_max_mm", s.capture_penetration_max_mm},
           {"contact_precision", s.contact_precision},
           {"contact_recall", s.contact_recall},
+          {"contact_precision_by_finger", s.finger_precision},
+          {"contact_recall_by_finger", s.finger_recall},
+          {"contact_miss_fraction_by_output_clearance", s.miss_fraction},
           {"jerk", s.jerk},
           {"capture_jerk", s.capture_jerk},
           {"jerk_ratio", s.jerk_ratio},
@@ -349,6 +352,10 @@ absl::Status RunEval(EvalFlags flags) {
   const auto t_start = Clock::now();
   synth::MetricOptions metrics;
   metrics.contact_distance_m = flags.contact_mm * 1e-3;
+  // The misses are binned at 2× and 4× the contact distance (10 and 20 mm at the default 5 mm).
+  if (metrics.contact_distance_m > 0) {
+    metrics.contact_miss_bins_m = {2 * metrics.contact_distance_m, 4 * metrics.contact_distance_m};
+  }
   // --methods: any methods of the table (synth/method.h); default: those of the evaluation.
   std::vector<synth::Method> methods;
   if (flags.methods.empty()) {
