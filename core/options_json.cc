@@ -6,6 +6,7 @@ nlohmann::json SegmentationOptionsToJson(const SegmentationOptions& s) {
   return {{"enter_m", s.hysteresis.enter_m},
           {"exit_m", s.hysteresis.exit_m},
           {"cull_distance_m", s.proximity.cull_distance_m},
+          {"exact_signal", s.proximity.exact_signal},
           {"min_interaction_s", s.min_interaction_s},
           {"merge_gap_s", s.merge_gap_s},
           {"min_segment_s", s.min_segment_s},
@@ -20,6 +21,7 @@ absl::Status SegmentationOptionsFromJson(const nlohmann::json& j, const std::str
   FS_RETURN_IF_ERROR(g.Number("enter_m", &s->hysteresis.enter_m, 0, 1));
   FS_RETURN_IF_ERROR(g.Number("exit_m", &s->hysteresis.exit_m, 0, 1));
   FS_RETURN_IF_ERROR(g.Number("cull_distance_m", &s->proximity.cull_distance_m, 0, 10));
+  FS_RETURN_IF_ERROR(g.Bool("exact_signal", &s->proximity.exact_signal));
   FS_RETURN_IF_ERROR(g.Number("min_interaction_s", &s->min_interaction_s, 0, 3600));
   FS_RETURN_IF_ERROR(g.Number("merge_gap_s", &s->merge_gap_s, 0, 3600));
   FS_RETURN_IF_ERROR(g.Number("min_segment_s", &s->min_segment_s, 0, 3600));

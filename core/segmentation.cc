@@ -77,7 +77,8 @@ absl::Status SegmentationOptions::Validate() const {
 }
 
 ProximitySignal ComputeProximity(const Take& take, int hand_index, const HandModel& model,
-                                 const ProximityOptions& options) {
+                                 const ProximityOptions& options,
+                                 std::span<const double> decisions) {
   const TakeHand& hand = take.hands[hand_index];
   const Motion& motion = take.motion_of(hand);
   const int frames = motion.num_frames();
@@ -90,44 +91,80 @@ ProximitySignal ComputeProximity(const Take& take, int hand_index, const HandMod
   for (int c = 0; c < nc; ++c) ignored[c] = IgnoredForHand(take, hand, take.colliders[c]);
   std::vector<Iso3> globals;
   std::vector<HandSample> samples;
-  std::vector<std::pair<double, int>> order;
+  // Per collider of the frame: the samples in increasing order of their lower bound, and the
+  // bounds of the collider's clearance (lb ≤ exact ≤ ub) with the grid's estimate between them.
+  std::vector<std::vector<std::pair<double, int>>> order(nc);
+  std::vector<double> lb(nc), ub(nc), estimate(nc);
+  std::vector<char> culled(nc);
+  std::vector<Iso3> to_local(nc);
   for (int t = 0; t < frames; ++t) {
     motion.GlobalTransforms(t, &globals);
     HandSamples(model, globals, &samples);
+    double frame_lb = kInf, frame_ub = kInf;
     for (int c = 0; c < nc; ++c) {
       if (ignored[c]) continue;
       const ColliderGeometry& g = *take.colliders[c].geometry;
-      const Iso3 to_local = take.ColliderPose(c, t).inverse();
+      to_local[c] = take.ColliderPose(c, t).inverse();
       double box_min = kInf;
       for (HandSample& s : samples) {
-        const Vec3 local = to_local * s.p;
+        const Vec3 local = to_local[c] * s.p;
         box_min = std::min(box_min, g.bounds().exteriorDistance(local) - s.radius);
       }
-      double best;
-      if (box_min > options.cull_distance_m) {
-        best = box_min;
-      } else {
-        best = kInf;
-        // Lower bounds first (the box distance outside the box, and with a distance grid its value
-        // minus the error bound), then exact queries in increasing order of bound until no sample
-        // can lower the minimum: the signal is exactly what querying every sample gives.
-        const DistanceGrid* grid = g.grid();
-        order.clear();
-        for (size_t i = 0; i < samples.size(); ++i) {
-          const Vec3 local = to_local * samples[i].p;
-          // Outside the box its distance bounds the signed distance from below; inside the box
-          // (possibly inside the solid) only the grid does.
-          const double box = g.bounds().exteriorDistance(local);
-          double lb = box > 0 ? box : -kInf;
-          double v = 0;
-          if (grid != nullptr && grid->Lookup(local, &v))
-            lb = std::max(lb, v - grid->error_bound());
-          order.emplace_back(lb - samples[i].radius, static_cast<int>(i));
+      culled[c] = box_min > options.cull_distance_m;
+      lb[c] = box_min;
+      ub[c] = estimate[c] = kInf;
+      if (culled[c]) {
+        frame_lb = std::min(frame_lb, box_min);
+        continue;
+      }
+      // Lower bounds (the box distance outside the box, and with a distance grid its value minus
+      // the error bound), upper bounds (the grid's value plus the error bound) and the grid's
+      // estimate, per sample.
+      const DistanceGrid* grid = g.grid();
+      order[c].clear();
+      for (size_t i = 0; i < samples.size(); ++i) {
+        const Vec3 local = to_local[c] * samples[i].p;
+        // Outside the box its distance bounds the signed distance from below; inside the box
+        // (possibly inside the solid) only the grid does.
+        const double box = g.bounds().exteriorDistance(local);
+        double low = box > 0 ? box : -kInf;
+        double v = 0;
+        if (grid != nullptr && grid->Lookup(local, &v)) {
+          low = std::max(low, v - grid->error_bound());
+          ub[c] = std::min(ub[c], v + grid->error_bound() - samples[i].radius);
+          estimate[c] = std::min(estimate[c], v - samples[i].radius);
         }
-        std::sort(order.begin(), order.end());
-        for (const auto& [lb, i] : order) {
-          if (lb > best) break;
-          best = std::min(best, g.SignedDistance(to_local * samples[i].p) - samples[i].radius);
+        order[c].emplace_back(low - samples[i].radius, static_cast<int>(i));
+      }
+      std::sort(order[c].begin(), order[c].end());
+      lb[c] = order[c].front().first;
+      estimate[c] = std::clamp(estimate[c], lb[c], ub[c]);
+      frame_lb = std::min(frame_lb, lb[c]);
+      frame_ub = std::min(frame_ub, ub[c]);
+    }
+    // With decision thresholds, the grid's bounds alone settle the frame when no threshold lies
+    // within [frame_lb, frame_ub] and only one collider can be the nearest.
+    bool settled = !decisions.empty() && std::isfinite(frame_ub);
+    for (double threshold : decisions)
+      settled = settled && !(threshold >= frame_lb && threshold <= frame_ub);
+    int candidates = 0;
+    for (int c = 0; c < nc && settled; ++c) candidates += !ignored[c] && lb[c] <= frame_ub;
+    settled = settled && candidates == 1;
+    for (int c = 0; c < nc; ++c) {
+      if (ignored[c]) continue;
+      double best;
+      if (culled[c]) {
+        best = lb[c];
+      } else if (settled) {
+        best = lb[c] <= frame_ub ? estimate[c] : lb[c];
+      } else {
+        // Exact queries in increasing order of bound until no sample can lower the minimum: the
+        // value is exactly what querying every sample gives.
+        const ColliderGeometry& g = *take.colliders[c].geometry;
+        best = kInf;
+        for (const auto& [low, i] : order[c]) {
+          if (low > best) break;
+          best = std::min(best, g.SignedDistance(to_local[c] * samples[i].p) - samples[i].radius);
         }
       }
       sig.per_collider(t, c) = best;
@@ -264,7 +301,11 @@ absl::StatusOr<std::vector<Segment>> SegmentHand(const Take& take, int hand, con
     HysteresisOptions h = options.hysteresis;
     h.min_frames = frames(options.min_interaction_s);
     h.merge_gap_frames = static_cast<int>(std::lround(options.merge_gap_s * fps));
-    intervals = HysteresisIntervals(ComputeProximity(take, hand, model, options.proximity), h);
+    const double thresholds[2] = {h.enter_m, h.exit_m};
+    intervals = HysteresisIntervals(
+        ComputeProximity(take, hand, model, options.proximity,
+                         options.proximity.exact_signal ? std::span<const double>() : thresholds),
+        h);
   }
   // Fill the gaps with free intervals.
   std::vector<Interval> all;

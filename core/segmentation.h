@@ -23,6 +23,10 @@ struct ProximityOptions {
   // their distance is then the (smaller, lower-bound) distance to the box. Must exceed the exit
   // threshold. Metres.
   double cull_distance_m = 0.08;
+  // SegmentHand computes the signal exactly everywhere (as ComputeProximity without decision
+  // thresholds does) instead of only where the hysteresis thresholds or the nearest collider
+  // depend on it. The intervals are the same either way; this costs the exact queries.
+  bool exact_signal = false;
   absl::Status Validate() const;
 };
 
@@ -35,8 +39,17 @@ struct ProximitySignal {
 };
 
 // `hand` indexes take.hands; `model` is that hand's HandModel.
+//
+// Without `decisions` the signal is exact within cull_distance_m (a distance grid only prunes
+// exact queries that cannot lower the minimum). With decision thresholds (SegmentHand passes the
+// hysteresis's enter_m and exit_m), a frame whose grid bounds [lower, upper] of d(t) (the grid's
+// value ∓ its error bound per sample; the box distance below) contain no threshold and leave only
+// one collider that can be the nearest takes the grid's estimate (within those bounds) without
+// any exact query: every comparison HysteresisIntervals makes — d against each threshold, the
+// nearest collider — comes out as for the exact signal. The other frames are exact.
 ProximitySignal ComputeProximity(const Take& take, int hand, const HandModel& model,
-                                 const ProximityOptions& options = {});
+                                 const ProximityOptions& options = {},
+                                 std::span<const double> decisions = {});
 
 struct Interval {
   int begin = 0, end = 0;  // frames [begin, end)

@@ -49,7 +49,8 @@ class NanoflannKdTree final : public KnnBackend {
       const int got = static_cast<int>(result.size());
       best.clear();
       for (int r = 0; r < got; ++r)
-        best.emplace_back(ExactSquaredDistance(m.row(static_cast<int>(found[r])), q, m.dim), found[r]);
+        best.emplace_back(ExactSquaredDistance(m.row(static_cast<int>(found[r])), q, m.dim),
+                          found[r]);
       std::sort(best.begin(), best.end());
       // Complete (every row returned), or the k-th strictly nearer than anything not returned.
       bool exact = got == m.rows;
@@ -79,8 +80,8 @@ class NanoflannKdTree final : public KnnBackend {
 
 }  // namespace
 
-absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildNanoflannKdTree(const KnnMatrix& data,
-                                                                       const KnnParams& /*params*/) {
+absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildNanoflannKdTree(
+    const KnnMatrix& data, const KnnParams& /*params*/) {
   try {
     return std::make_unique<const NanoflannKdTree>(data);
   } catch (const std::exception& e) {

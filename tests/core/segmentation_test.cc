@@ -99,6 +99,51 @@ TEST(SegmentationTest, ProximityWithADistanceGridIsExactlyTheTreesProximity) {
   }
 }
 
+// With the hysteresis thresholds as decisions, frames the grid's bounds settle take the grid's
+// estimate: on the same side of both thresholds as the exact signal, with the same nearest
+// collider, so the intervals and segments are those of the exact signal. Every ManipNet take
+// (mug1's dense mesh included), both hands.
+TEST(SegmentationTest, GridSettledProximityMakesTheExactSignalsDecisions) {
+  FS_REQUIRE_DATA("manipnet/mug1/mug1.bvh");
+  int settled = 0, total = 0;
+  for (const char* name : {"cup1", "mug1", "cube_med2", "cyl_med3"}) {
+    SCOPED_TRACE(name);
+    TakeLoadOptions with_grid;
+    with_grid.geometry.distance_grid = true;
+    auto take = LoadTake(
+        testing::SourcePath(std::string("examples/manipnet/") + name + ".take.json"), with_grid);
+    ASSERT_TRUE(take.ok()) << take.status();
+    const SegmentationOptions o;
+    const double thresholds[2] = {o.hysteresis.enter_m, o.hysteresis.exit_m};
+    for (int h = 0; h < 2; ++h) {
+      auto model =
+          HandModel::Build(take->motion_of(take->hands[h]).skeleton(), take->hands[h].resolved);
+      ASSERT_TRUE(model.ok());
+      const ProximitySignal exact = ComputeProximity(*take, h, *model, o.proximity);
+      const ProximitySignal fast = ComputeProximity(*take, h, *model, o.proximity, thresholds);
+      for (size_t t = 0; t < exact.distance.size(); ++t) {
+        const double a = exact.distance[t], b = fast.distance[t];
+        ++total;
+        settled += a != b;
+        for (double th : thresholds) ASSERT_EQ(a < th, b < th) << "frame " << t;
+        ASSERT_EQ(exact.nearest[t], fast.nearest[t]) << "frame " << t;
+      }
+      SegmentationOptions exact_options;
+      exact_options.proximity.exact_signal = true;
+      auto a = SegmentHand(*take, h, *model, exact_options);
+      auto b = SegmentHand(*take, h, *model, o);
+      ASSERT_TRUE(a.ok() && b.ok());
+      ASSERT_EQ(a->size(), b->size());
+      for (size_t i = 0; i < a->size(); ++i) {
+        EXPECT_EQ((*a)[i].begin, (*b)[i].begin);
+        EXPECT_EQ((*a)[i].end, (*b)[i].end);
+        EXPECT_EQ((*a)[i].collider, (*b)[i].collider);
+      }
+    }
+  }
+  EXPECT_GT(settled, total / 4) << "the grid should settle many frames without exact queries";
+}
+
 TEST(SegmentationTest, ManipNetCup1ContactFramesLieInsideInteractions) {
   FS_REQUIRE_DATA("manipnet/cup1/cup1.bvh");
   auto take = LoadTake(testing::SourcePath("examples/manipnet/cup1.take.json"));
