@@ -307,6 +307,66 @@ TEST_F(DemoServer, EveryFlagGivesTheSameOutputInProcessAndOverTheServer) {
   }
 }
 
+// BVH in, BVH out (issue 15, item 4): `synthesize --bvh CLIP --object MESH --object-track TRACK
+// --object-class C` infers the take (hands, unit, collider), writes it beside the result, and
+// writes the same bytes as `--take` with the equivalent hand-written take, in process and over the
+// server.
+TEST_F(DemoServer, ABareBvhClipGivesTheOutputOfItsHandWrittenTake) {
+  const std::string takes = fsys::path(DemoTakePath("000_grasp_cup")).parent_path().string();
+  const std::string clip = takes + "/000_grasp_cup.bvh", track = takes + "/000_grasp_cup_cup.bvh";
+  const std::string mesh = takes + "/../meshes/cup_l.obj";
+  const std::string dir = TempDir("bvh_in");
+  const std::string written = dir + "/written.take.json";
+  {
+    std::ofstream f(written);
+    f << nlohmann::json{{"name", "000_grasp_cup"},
+                        {"unit_scale", 0.01},
+                        {"motions", {{{"id", "000_grasp_cup"}, {"file", clip}}}},
+                        {"hands", {{{"side", "left"}}, {{"side", "right"}}}},
+                        {"colliders",
+                         {{{"name", "cup_l"},
+                           {"class", "cup"},
+                           {"mesh", mesh},
+                           {"pose", {{"type", "track"}, {"file", track}}}}}}}
+             .dump();
+  }
+  auto read = [](const std::string& path) {
+    std::ifstream f(path, std::ios::binary);
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+  };
+  auto run = [&](const std::string& args, const std::string& out) {
+    const std::string cmd = std::string(FINGERSYNTH_CLI_BIN) + " synthesize " + args + " --out " +
+                            out + " >" + out + ".log 2>&1";
+    return std::system(cmd.c_str());
+  };
+  const std::string objects =
+      " --object " + mesh + " --object-track " + track + " --object-class cup";
+  ASSERT_EQ(run("--db " + DemoDb() + " --take " + written, dir + "/take"), 0)
+      << read(dir + "/take.log");
+  ASSERT_EQ(run("--db " + DemoDb() + " --bvh " + clip + objects, dir + "/local"), 0)
+      << read(dir + "/local.log");
+  ASSERT_EQ(run("--server " + server_->address() + " --bvh " + clip + objects, dir + "/remote"), 0)
+      << read(dir + "/remote.log");
+  const std::string expected = read(dir + "/take/000_grasp_cup.bvh");
+  ASSERT_FALSE(expected.empty());
+  EXPECT_TRUE(read(dir + "/local/000_grasp_cup.bvh") == expected);
+  EXPECT_TRUE(read(dir + "/remote/000_grasp_cup.bvh") == expected);
+  // The inferred take is beside the result and loads on its own.
+  const nlohmann::json inferred =
+      nlohmann::json::parse(read(dir + "/local/000_grasp_cup.take.json"));
+  EXPECT_EQ(inferred["unit_scale"], 0.01);
+  EXPECT_EQ(inferred["hands"].size(), 2u);
+  EXPECT_EQ(inferred["hands"][0]["hand_map"]["wrist"], "mixamorig:LeftHand");
+  ASSERT_TRUE(LoadTake(dir + "/local/000_grasp_cup.take.json").ok());
+  // A clip without hands is refused, saying so, and writes nothing.
+  EXPECT_NE(run("--db " + DemoDb() + " --bvh " + track, dir + "/no_hands"), 0);
+  EXPECT_NE(read(dir + "/no_hands.log").find("no hand in this skeleton"), std::string::npos)
+      << read(dir + "/no_hands.log");
+  EXPECT_FALSE(fsys::exists(dir + "/no_hands/000_grasp_cup_cup.bvh"));
+}
+
 TEST_F(DemoServer, InfoDescribesTheDatabase) {
   auto db = Database::Open(DemoDb());
   ASSERT_TRUE(db.ok());

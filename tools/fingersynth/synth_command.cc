@@ -7,6 +7,7 @@
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "core/stats.h"
+#include "core/take_infer.h"
 #include "synth/option_table.h"
 #include "synth/synthesize.h"
 #include "tools/fingersynth/commands.h"
@@ -69,6 +70,48 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
   return absl::OkStatus();
 }
 
+// --bvh: the take inferred from the clip and the objects (core/take_infer.h), written to
+// OUT/<stem>.take.json; flags->take then names it.
+struct BvhFlags {
+  std::string bvh, hand_side;
+  double unit_scale = 0;  // 0: inferred
+  std::vector<std::string> objects, tracks, classes;
+};
+
+absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
+  InferTakeOptions o;
+  o.bvh = b.bvh;
+  if (b.unit_scale != 0) o.unit_scale = b.unit_scale;
+  if (!b.hand_side.empty()) {
+    FS_ASSIGN_OR_RETURN(const Side side, WithContext(ParseSide(b.hand_side), "--hand-side"));
+    o.hand_side = side;
+  }
+  if (b.classes.size() != b.objects.size() || b.tracks.size() > b.objects.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--bvh: every --object needs its --object-class (", b.objects.size(),
+                     " objects, ", b.classes.size(), " classes) and at most one --object-track (",
+                     b.tracks.size(), " tracks; \"static\" for an object that does not move)"));
+  }
+  for (size_t i = 0; i < b.objects.size(); ++i) {
+    InferObject obj;
+    obj.mesh = b.objects[i];
+    obj.class_name = b.classes[i];
+    if (i < b.tracks.size() && b.tracks[i] != "static") obj.track = b.tracks[i];
+    o.objects.push_back(obj);
+  }
+  FS_ASSIGN_OR_RETURN(const InferredTake inferred, InferTake(o));
+  std::error_code ec;
+  std::filesystem::create_directories(flags->out, ec);
+  if (ec) {
+    return absl::InternalError(absl::StrCat(flags->out, ": cannot create folder: ", ec.message()));
+  }
+  flags->take = (std::filesystem::path(flags->out) / (inferred.name + ".take.json")).string();
+  FS_RETURN_IF_ERROR(WriteFileAtomically(flags->take, inferred.json));
+  for (const std::string& note : inferred.notes) std::printf("  %s\n", note.c_str());
+  std::printf("wrote %s (the take inferred from %s)\n", flags->take.c_str(), b.bvh.c_str());
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 void RegisterSynthCommands(CLI::App& app) {
@@ -84,12 +127,36 @@ void RegisterSynthCommands(CLI::App& app) {
   db->excludes(srv);
   cmd->add_option("--deadline-s", deadline_s, "With --server: the call's deadline (seconds)")
       ->capture_default_str();
-  cmd->add_option("--take", flags.take, "Take JSON file (its finger channels are ignored)")
-      ->required();
+  static BvhFlags bvh;
+  auto* take =
+      cmd->add_option("--take", flags.take, "Take JSON file (its finger channels are ignored)");
+  auto* clip = cmd->add_option("--bvh", bvh.bvh,
+                               "Or: a BVH clip; the take is inferred (hands, unit, the --object "
+                               "colliders) and written to OUT/<stem>.take.json");
+  take->excludes(clip);
+  cmd->add_option("--unit-scale", bvh.unit_scale,
+                  "With --bvh: metres per file unit (default: inferred from the hand's length)");
+  cmd->add_option("--hand-side", bvh.hand_side,
+                  "With --bvh: the side of a one-hand clip whose joint names carry none")
+      ->check(CLI::IsMember({"left", "right"}));
+  cmd->add_option("--object", bvh.objects, "With --bvh: a collider mesh (repeat per object)");
+  cmd->add_option("--object-track", bvh.tracks,
+                  "With --bvh: the i-th object's root-only motion BVH, or \"static\"");
+  cmd->add_option("--object-class", bvh.classes, "With --bvh: the i-th object's collider class");
   cmd->add_option("--out", flags.out, "Output folder: one BVH per hand motion file + report.json")
       ->required();
   AddSynthesisOptions(cmd, &flags);
   cmd->callback([&]() {
+    if (flags.take.empty() && bvh.bvh.empty())
+      std::exit(Fail(absl::InvalidArgumentError("synthesize needs --take or --bvh")));
+    if (!bvh.bvh.empty()) {
+      const absl::Status inferred = InferTakeFile(bvh, &flags);
+      if (!inferred.ok()) std::exit(Fail(inferred));
+    } else if (!bvh.objects.empty() || !bvh.tracks.empty() || !bvh.classes.empty() ||
+               bvh.unit_scale != 0 || !bvh.hand_side.empty()) {
+      std::exit(Fail(absl::InvalidArgumentError(
+          "--object, --object-track, --object-class, --unit-scale and --hand-side need --bvh")));
+    }
     if (!server.empty()) std::exit(RunRemoteSynthesize(flags, server, deadline_s));
     if (flags.db.empty())
       std::exit(Fail(absl::InvalidArgumentError("synthesize needs --db or --server")));

@@ -1,0 +1,61 @@
+// A take inferred from a bare BVH clip (issue 15, item 4: "BVH in, BVH out, no JSON needed"):
+// `fingersynth synthesize --bvh CLIP.bvh [--unit-scale S] [--object MESH [--object-track T.bvh]
+// --object-class C]…` builds the take JSON that a user would otherwise write by hand, writes it
+// beside the result (so the run can be repeated and edited), and synthesizes it like any take,
+// in process or over --server.
+//
+// What is inferred:
+// - The motion: the clip itself, with the clip's file stem as its id (the output BVH is
+//   <stem>.bvh).
+// - The hands: core/hand_map.h FindHands (presets, then the structural rule), written as explicit
+//   hand maps so that the take records what was found. A one-hand file whose names carry no side
+//   (ManipNet's WRIST …) needs `hand_side`. A wrist without five finger chains (CMU-style bodies)
+//   and a skeleton with no hand at all (an object track, a quadruped) are errors that say so.
+// - The unit: unit_scale (metres per file unit) when given, else the candidate of
+//   kInferUnitCandidates that makes the hand's length — the joint path from the wrist along the
+//   middle finger to its last joint — nearest kInferHandLengthM on a log scale (both hands found:
+//   their mean). The rule and the length it saw are in the result's notes.
+// - The colliders: one per object, in the clip's unit unless the object says otherwise, with the
+//   pose of a root-only track BVH (the object's rigid motion, same frames as the clip) or, without
+//   a track, static at the identity (the mesh already in the clip's world frame). Names are the
+//   mesh stems, made unique.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/hand_map.h"
+
+namespace fingersynth {
+
+// The typical length from the wrist joint along the middle finger to its last joint (metres).
+inline constexpr double kInferHandLengthM = 0.17;
+// Units a BVH file is commonly in (metres per file unit): m, dm (ManipNet), cm, mm, inch.
+inline constexpr double kInferUnitCandidates[] = {1.0, 0.1, 0.01, 0.001, 0.0254};
+
+struct InferObject {
+  std::string mesh;        // OBJ/OFF/STL/PLY path
+  std::string track;       // root-only BVH of its rigid motion ("" = static at the identity)
+  std::string class_name;  // collider class (required)
+  std::optional<double> unit_scale;  // default: the clip's
+};
+
+struct InferTakeOptions {
+  std::string bvh;                      // the clip
+  std::optional<double> unit_scale;     // metres per file unit; inferred when absent
+  std::optional<Side> hand_side;        // a one-hand file whose joint names carry no side
+  std::vector<InferObject> objects;
+};
+
+struct InferredTake {
+  std::string json;                // the take (schemas/take.schema.json), absolute paths
+  std::string name;                // the clip's stem
+  double unit_scale = 1;           // as given or inferred
+  std::vector<std::string> notes;  // what was inferred and by which rule
+};
+
+absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options);
+
+}  // namespace fingersynth
