@@ -2,11 +2,11 @@
 
 #include <cmath>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <set>
 
 #include "absl/strings/str_cat.h"
 #include "core/bvh.h"
-#include <nlohmann/json.hpp>
 
 namespace fingersynth {
 namespace {
@@ -56,10 +56,10 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
           options.hand_side ? "" : " (a one-hand clip: --hand-side left|right gives its side)"));
     }
     if (s.outcome == HandSearchOutcome::kWristOnly) {
-      return absl::UnimplementedError(absl::StrCat(
-          options.bvh, ": the ", SideName(s.side), " wrist ", s.wrist, " has ", s.finger_chains,
-          " finger chain(s), not five (", s.reason,
-          "); grafting fingers onto a finger-less skeleton is not implemented yet"));
+      return absl::UnimplementedError(
+          absl::StrCat(options.bvh, ": the ", SideName(s.side), " wrist ", s.wrist, " has ",
+                       s.finger_chains, " finger chain(s), not five (", s.reason,
+                       "); grafting fingers onto a finger-less skeleton is not implemented yet"));
     }
     absl::StrAppend(&why, why.empty() ? "" : "; ", SideName(s.side), ": ", s.reason);
   }
@@ -82,8 +82,9 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
     double length = 0;
     for (const HandMap& h : hands) length += HandLength(sk, h) / hands.size();
     if (!(length > 0)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          options.bvh, ": the middle finger has zero length, so the unit cannot be inferred: give "
+      return absl::InvalidArgumentError(
+          absl::StrCat(options.bvh,
+                       ": the middle finger has zero length, so the unit cannot be inferred: give "
                        "--unit-scale"));
     }
     double best = kInferUnitCandidates[0], best_err = INFINITY;
@@ -93,15 +94,16 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
     }
     out.unit_scale = best;
     out.notes.push_back(absl::StrCat("unit: ", best, " m per file unit (inferred: the hand is ",
-                                     length, " file units from the wrist to the middle finger's "
+                                     length,
+                                     " file units from the wrist to the middle finger's "
                                      "last joint, ",
                                      length * best, " m at this unit; --unit-scale overrides)"));
   }
 
   nlohmann::json take;
   take["name"] = out.name;
-  take["description"] = absl::StrCat("inferred by fingersynth synthesize --bvh from ",
-                                     Absolute(options.bvh));
+  take["description"] =
+      absl::StrCat("inferred by fingersynth synthesize --bvh from ", Absolute(options.bvh));
   take["unit_scale"] = out.unit_scale;
   take["motions"] = nlohmann::json::array({{{"id", out.name}, {"file", Absolute(options.bvh)}}});
   take["hands"] = nlohmann::json::array();

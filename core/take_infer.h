@@ -43,9 +43,9 @@ struct InferObject {
 };
 
 struct InferTakeOptions {
-  std::string bvh;                      // the clip
-  std::optional<double> unit_scale;     // metres per file unit; inferred when absent
-  std::optional<Side> hand_side;        // a one-hand file whose joint names carry no side
+  std::string bvh;                   // the clip
+  std::optional<double> unit_scale;  // metres per file unit; inferred when absent
+  std::optional<Side> hand_side;     // a one-hand file whose joint names carry no side
   std::vector<InferObject> objects;
 };
 

@@ -33,11 +33,12 @@ TEST(TakeInfer, ManipNetHandNeedsItsSideAndIsInDecimetres) {
   o.bvh = testing::DataPath("manipnet/mug1/rightHand.bvh");
   auto refused = InferTake(o);
   ASSERT_FALSE(refused.ok());
-  EXPECT_NE(refused.status().message().find("--hand-side"), std::string::npos)
-      << refused.status();
+  EXPECT_NE(refused.status().message().find("--hand-side"), std::string::npos) << refused.status();
   o.hand_side = Side::kRight;
   o.objects.push_back({testing::DataPath("manipnet/meshes/mug1.obj"),
-                       testing::DataPath("manipnet/mug1/mug1.bvh"), "mug", {}});
+                       testing::DataPath("manipnet/mug1/mug1.bvh"),
+                       "mug",
+                       {}});
   auto t = InferTake(o);
   ASSERT_TRUE(t.ok()) << t.status();
   EXPECT_EQ(t->unit_scale, 0.1);  // ../shared/data/README.md: decimetres
@@ -104,8 +105,7 @@ TEST(TakeInfer, ASkeletonWithoutHandsAndBadObjectsAreRefused) {
   auto t = InferTake(o);
   ASSERT_FALSE(t.ok());
   EXPECT_EQ(t.status().code(), absl::StatusCode::kNotFound);
-  EXPECT_NE(t.status().message().find("no hand in this skeleton"), std::string::npos)
-      << t.status();
+  EXPECT_NE(t.status().message().find("no hand in this skeleton"), std::string::npos) << t.status();
   o.bvh = testing::DataPath("edge/jesse_dance.bvh");
   o.objects.push_back({testing::DataPath("manipnet/meshes/mug1.obj"), "", "", {}});
   t = InferTake(o);
