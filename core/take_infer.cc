@@ -39,9 +39,10 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
   out.name = std::filesystem::path(options.bvh).stem().string();
   if (out.name.empty()) out.name = "clip";
 
-  // Hands.
+  // Hands: found, or wrists to graft.
   const std::array<HandSearch, 2> found = FindHands(sk, options.hand_side);
   std::vector<HandMap> hands;
+  std::vector<const HandSearch*> grafts;
   std::string why;
   for (const HandSearch& s : found) {
     if (s.outcome == HandSearchOutcome::kFound) {
@@ -56,14 +57,18 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
           options.hand_side ? "" : " (a one-hand clip: --hand-side left|right gives its side)"));
     }
     if (s.outcome == HandSearchOutcome::kWristOnly) {
-      return absl::UnimplementedError(
-          absl::StrCat(options.bvh, ": the ", SideName(s.side), " wrist ", s.wrist, " has ",
-                       s.finger_chains, " finger chain(s), not five (", s.reason,
-                       "); grafting fingers onto a finger-less skeleton is not implemented yet"));
+      if (!options.graft_rigs[s.side == Side::kLeft ? 0 : 1]) {
+        return absl::UnimplementedError(absl::StrCat(
+            options.bvh, ": the ", SideName(s.side), " wrist ", s.wrist, " has ", s.finger_chains,
+            " finger chain(s), not five (", s.reason,
+            "), and no hand rig to graft was given (grafting needs the database: --db)"));
+      }
+      grafts.push_back(&s);
+      continue;
     }
     absl::StrAppend(&why, why.empty() ? "" : "; ", SideName(s.side), ": ", s.reason);
   }
-  if (hands.empty()) {
+  if (hands.empty() && grafts.empty()) {
     if (!options.hand_side && sk.Find("WRIST") >= 0) {
       return absl::InvalidArgumentError(absl::StrCat(
           options.bvh,
@@ -79,25 +84,60 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
     out.unit_scale = *options.unit_scale;
     out.notes.push_back(absl::StrCat("unit: ", out.unit_scale, " m per file unit (given)"));
   } else {
+    // The hands found, else the forearms of the wrists to graft.
     double length = 0;
-    for (const HandMap& h : hands) length += HandLength(sk, h) / hands.size();
+    double reference = kInferHandLengthM;
+    const char* what = "the hand is";
+    const char* along = "from the wrist to the middle finger's last joint";
+    if (!hands.empty()) {
+      for (const HandMap& h : hands) length += HandLength(sk, h) / hands.size();
+    } else {
+      reference = kInferForearmLengthM;
+      what = "the forearm is";
+      along = "from the elbow to the wrist";
+      for (const HandSearch* g : grafts) {
+        const int w = sk.Find(g->wrist);
+        if (w >= 0) length += sk.joint(w).offset.norm() / grafts.size();
+      }
+    }
     if (!(length > 0)) {
       return absl::InvalidArgumentError(
-          absl::StrCat(options.bvh,
-                       ": the middle finger has zero length, so the unit cannot be inferred: give "
+          absl::StrCat(options.bvh, ": ", what,
+                       " of zero length, so the unit cannot be inferred: give "
                        "--unit-scale"));
     }
     double best = kInferUnitCandidates[0], best_err = INFINITY;
     for (double c : kInferUnitCandidates) {
-      const double err = std::abs(std::log(length * c / kInferHandLengthM));
+      const double err = std::abs(std::log(length * c / reference));
       if (err < best_err) best = c, best_err = err;
     }
     out.unit_scale = best;
-    out.notes.push_back(absl::StrCat("unit: ", best, " m per file unit (inferred: the hand is ",
-                                     length,
-                                     " file units from the wrist to the middle finger's "
-                                     "last joint, ",
-                                     length * best, " m at this unit; --unit-scale overrides)"));
+    out.notes.push_back(absl::StrCat("unit: ", best, " m per file unit (inferred: ", what, " ",
+                                     length, " file units ", along, ", ", length * best,
+                                     " m at this unit; --unit-scale overrides)"));
+  }
+
+  // Grafts: the clip in metres, each wrist given the rig of its side, written in the clip's unit.
+  std::string motion_file = Absolute(options.bvh);
+  if (!grafts.empty()) {
+    if (options.grafted_bvh.empty()) {
+      return absl::InvalidArgumentError("InferTake: grafting needs grafted_bvh");
+    }
+    BvhReadOptions read;
+    read.unit_scale = out.unit_scale;
+    FS_ASSIGN_OR_RETURN(Motion grafted, ReadBvh(options.bvh, read));
+    for (const HandSearch* g : grafts) {
+      const HandRig& rig = *options.graft_rigs[g->side == Side::kLeft ? 0 : 1];
+      FS_ASSIGN_OR_RETURN(GraftResult r,
+                          WithContext(GraftHand(grafted, g->wrist, rig, options.graft),
+                                      absl::StrCat(options.bvh, ": ", SideName(g->side), " hand")));
+      grafted = std::move(r.motion);
+      hands.push_back(r.map);
+      out.notes.push_back(absl::StrCat(SideName(g->side), " hand: ", r.note));
+    }
+    FS_RETURN_IF_ERROR(WriteBvh(grafted, options.grafted_bvh));
+    motion_file = Absolute(options.grafted_bvh);
+    out.notes.push_back(absl::StrCat("wrote the grafted clip to ", options.grafted_bvh));
   }
 
   nlohmann::json take;
@@ -105,7 +145,7 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
   take["description"] =
       absl::StrCat("inferred by fingersynth synthesize --bvh from ", Absolute(options.bvh));
   take["unit_scale"] = out.unit_scale;
-  take["motions"] = nlohmann::json::array({{{"id", out.name}, {"file", Absolute(options.bvh)}}});
+  take["motions"] = nlohmann::json::array({{{"id", out.name}, {"file", motion_file}}});
   take["hands"] = nlohmann::json::array();
   for (const HandMap& h : hands) {
     take["hands"].push_back({{"side", SideName(h.side)},

@@ -10,12 +10,17 @@
 // - The hands: core/hand_map.h FindHands (presets, then the structural rule), written as explicit
 //   hand maps so that the take records what was found. A one-hand file whose names carry no side
 //   (ManipNet's WRIST …) needs `hand_side`. A wrist without five finger chains (CMU-style bodies)
-//   and a skeleton with no hand at all (an object track, a quadruped) are errors that say so.
+//   gets `graft_rigs`' hand of its side grafted (core/graft.h), and the grafted clip, written to
+//   `grafted_bvh` in the clip's own unit with every original channel unchanged, is the take's
+//   motion; without a rig it is an error. A skeleton with no hand at all (an object track, a
+//   quadruped) is an error that says so.
 // - The unit: unit_scale (metres per file unit) when given, else the candidate of
 //   kInferUnitCandidates that makes the hand's length — the joint path from the wrist along the
 //   middle finger to its last joint — nearest kInferHandLengthM on a log scale (both hands found:
-//   their mean). The rule and the length it saw are in the result's notes.
-// - The colliders: one per object, in the clip's unit unless the object says otherwise, with the
+//   their mean; with only wrists, the forearm's length against kInferForearmLengthM). The rule
+//   and the length it saw are in the result's notes.
+// - The colliders: one per object, the mesh in the clip's unit unless the object gives its own (the
+//   track is always in the clip's unit), with the
 //   pose of a root-only track BVH (the object's rigid motion, same frames as the clip) or, without
 //   a track, static at the identity (the mesh already in the clip's world frame). Names are the
 //   mesh stems, made unique.
@@ -26,12 +31,15 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/graft.h"
 #include "core/hand_map.h"
 
 namespace fingersynth {
 
 // The typical length from the wrist joint along the middle finger to its last joint (metres).
 inline constexpr double kInferHandLengthM = 0.17;
+// The typical forearm (elbow joint to wrist joint), for clips with wrists and no fingers (metres).
+inline constexpr double kInferForearmLengthM = 0.26;
 // Units a BVH file is commonly in (metres per file unit): m, dm (ManipNet), cm, mm, inch.
 inline constexpr double kInferUnitCandidates[] = {1.0, 0.1, 0.01, 0.001, 0.0254};
 
@@ -47,6 +55,9 @@ struct InferTakeOptions {
   std::optional<double> unit_scale;  // metres per file unit; inferred when absent
   std::optional<Side> hand_side;     // a one-hand file whose joint names carry no side
   std::vector<InferObject> objects;
+  std::array<std::optional<HandRig>, 2> graft_rigs;  // [left, right]: for wrists without fingers
+  GraftOptions graft;
+  std::string grafted_bvh;  // where the grafted clip goes (needed when a hand is grafted)
 };
 
 struct InferredTake {

@@ -182,6 +182,8 @@ const OptionSpec kOptions[] = {
             "Refuse finger bones differing from the database's by more than this fraction"),
   FS_OPTION("rig_tolerance_min_m", rig_tolerance_min_m, "m", 0, 1, false, false, "--rig-tolerance-min-mm", 1e-3,
             0.003, "… and by more than this length"),
+  FS_OPTION("rig_scale_limit", rig_scale_limit, "", 1, 10, false, false, "--rig-scale-limit", 1, 1.25,
+            "Largest overall scale (and smallest 1/scale) of the take's hand against the database's"),
   FS_OPTION("collider_grid_cell_m", collider_grid_cell_m, "m", 0, 1, false, false, "--grid-cell-mm", 1e-3, 0.003,
             "Signed-distance grid cell of the take's collider meshes (0 = exact queries only)"),
 };

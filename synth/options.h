@@ -157,10 +157,16 @@ struct SynthesisOptions {
   // the ramps left penetrating are corrected again. Avoids correction spikes (jerk). Seconds, ≥ 0.
   double correction_spread_s = 0.02;
 
-  // Refuse a take whose finger bone lengths differ from the database's by more than this fraction
-  // (of the database's length) and more than rig_tolerance_min_m. In [0, 10].
+  // Refuse a take whose finger bone lengths differ from the database's, scaled by the hand's
+  // overall scale s (the take's bone lengths summed ÷ the database's), by more than this fraction
+  // (of the scaled length) and more than rig_tolerance_min_m. In [0, 10]. A hand that is the
+  // database's rig uniformly scaled (a smaller or larger person, a grafted hand) takes the
+  // database's local finger rotations as they are: the same rest frames, the same motion.
   double rig_tolerance = 0.1;
   double rig_tolerance_min_m = 0.002;
+  // Largest overall scale s (and smallest 1/s) of the take's hand against the database's; 1
+  // compares unscaled lengths. In [1, 10].
+  double rig_scale_limit = 1.6;
 
   // Signed-distance grid cell of the take's collider meshes (metres; 0 = exact tree queries only).
   // Read by whoever builds the take's collider geometry — the command line's take loader, the

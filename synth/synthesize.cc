@@ -219,18 +219,40 @@ absl::Status Synthesizer::CheckRig(const Take& take, int hand) const {
                      "; retargeting to another hand rig is not supported yet"));
   }
   const Skeleton& skel = take.motion_of(th).skeleton();
+  // The hand's overall scale against the database's rig.
+  double mine_sum = 0, ref_sum = 0;
+  {
+    int j = 0;
+    for (int f = 0; f < kNumFingers; ++f) {
+      for (int joint : th.resolved.fingers[f]) {
+        mine_sum += skel.joint(joint).offset.norm();
+        ref_sum +=
+            Vec3(dh.rest_offsets[3 * j], dh.rest_offsets[3 * j + 1], dh.rest_offsets[3 * j + 2])
+                .norm();
+        ++j;
+      }
+    }
+  }
+  const double limit = options_.rig_scale_limit;
+  const double scale = limit > 1 && ref_sum > 0 ? mine_sum / ref_sum : 1.0;
+  if (!(scale <= limit && scale >= 1 / limit)) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(who, ": the hand is ", scale, " times the database's (rig_scale_limit ", limit,
+                     "); retargeting to another hand rig is not supported yet"));
+  }
   int j = 0;
   for (int f = 0; f < kNumFingers; ++f) {
     for (int joint : th.resolved.fingers[f]) {
       const double mine = skel.joint(joint).offset.norm();
       const Vec3 theirs(dh.rest_offsets[3 * j], dh.rest_offsets[3 * j + 1],
                         dh.rest_offsets[3 * j + 2]);
-      const double ref = theirs.norm();
+      const double ref = scale * theirs.norm();
       const double diff = std::abs(mine - ref);
       if (diff > options_.rig_tolerance * ref && diff > options_.rig_tolerance_min_m) {
         return absl::FailedPreconditionError(absl::StrCat(
             who, ": the rig differs from the database's: bone to ", skel.joint(joint).name, " is ",
             mine * 1e3, " mm long against the database's ", ref * 1e3, " mm (", dh.joints[j],
+            scale != 1 ? absl::StrCat(", scaled by the hand's overall ", scale) : "",
             "; tolerance ", options_.rig_tolerance * 100,
             " %); retargeting to another hand rig is not supported yet"));
       }

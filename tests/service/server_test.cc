@@ -327,6 +327,7 @@ TEST_F(DemoServer, ABareBvhClipGivesTheOutputOfItsHandWrittenTake) {
                          {{{"name", "cup_l"},
                            {"class", "cup"},
                            {"mesh", mesh},
+                           {"unit_scale", 1.0},
                            {"pose", {{"type", "track"}, {"file", track}}}}}}}
              .dump();
   }
@@ -341,8 +342,8 @@ TEST_F(DemoServer, ABareBvhClipGivesTheOutputOfItsHandWrittenTake) {
                             out + " >" + out + ".log 2>&1";
     return std::system(cmd.c_str());
   };
-  const std::string objects =
-      " --object " + mesh + " --object-track " + track + " --object-class cup";
+  const std::string objects = " --object " + mesh + " --object-track " + track +
+                              " --object-class cup --object-unit-scale 1";
   ASSERT_EQ(run("--db " + DemoDb() + " --take " + written, dir + "/take"), 0)
       << read(dir + "/take.log");
   ASSERT_EQ(run("--db " + DemoDb() + " --bvh " + clip + objects, dir + "/local"), 0)
@@ -365,6 +366,117 @@ TEST_F(DemoServer, ABareBvhClipGivesTheOutputOfItsHandWrittenTake) {
   EXPECT_NE(read(dir + "/no_hands.log").find("no hand in this skeleton"), std::string::npos)
       << read(dir + "/no_hands.log");
   EXPECT_FALSE(fsys::exists(dir + "/no_hands/000_grasp_cup_cup.bvh"));
+}
+
+// Grafting (issue 15, item 1): demo bodies with their finger joints stripped (written here, in the
+// capture's centimetres) go through `synthesize --bvh` from the demo database and from the ManipNet
+// database and come back with fingers: the grafted joints have motion, every original channel is
+// unchanged, and no finger penetrates the take's tracked object by more than 1 mm. Every fifth demo
+// take (both hands: 27 takes of grasps, gestures, table rests and head touches).
+TEST(Server, FingerlessBodiesComeBackWithGraftedFingers) {
+  FS_REQUIRE_DATA("manipnet/cup1/cup1.bvh");
+  const std::string dir = TempDir("graft");
+  const std::string manipnet = dir + "/manipnet.h5";
+  const std::string build = std::string(FINGERSYNTH_INGEST_BIN) + " build --manifest " +
+                            FINGERSYNTH_SOURCE_DIR + "/examples/manipnet/manifest.json --out " +
+                            manipnet + " --jobs 2 >" + dir + "/ingest.log 2>&1";
+  ASSERT_EQ(std::system(build.c_str()), 0);
+  const std::string takes = fsys::path(DemoTakePath("000_grasp_cup")).parent_path().string();
+  std::vector<std::string> names;
+  for (const auto& e : fsys::directory_iterator(takes)) {
+    const std::string n = e.path().filename().string();
+    if (n.size() > 10 && n.substr(n.size() - 10) == ".take.json")
+      names.push_back(n.substr(0, n.size() - 10));
+  }
+  std::sort(names.begin(), names.end());
+  ASSERT_GE(names.size(), 100u);
+  int checked = 0, moving = 0;
+  for (size_t i = 0; i < names.size(); i += 5) {
+    const std::string& name = names[i];
+    SCOPED_TRACE(name);
+    auto take = LoadTake(takes + "/" + name + ".take.json");
+    ASSERT_TRUE(take.ok()) << take.status();
+    // The body without its finger joints.
+    const Motion& body = *take->motions[0].motion;
+    std::vector<bool> finger(body.skeleton().num_joints(), false);
+    for (const TakeHand& h : take->hands) {
+      for (const auto& chain : h.resolved.fingers)
+        for (int j : chain) finger[j] = true;
+      for (int t : h.resolved.tips)
+        if (t >= 0) finger[t] = true;
+    }
+    std::vector<Joint> kept;
+    std::vector<int> index(body.skeleton().num_joints(), -1);
+    std::vector<int> columns;
+    for (int j = 0; j < body.skeleton().num_joints(); ++j) {
+      const Joint& jt = body.skeleton().joint(j);
+      if (finger[j] || (jt.parent >= 0 && index[jt.parent] < 0)) continue;
+      Joint k = jt;
+      k.parent = jt.parent >= 0 ? index[jt.parent] : -1;
+      index[j] = static_cast<int>(kept.size());
+      for (size_t c = 0; c < jt.channels.size(); ++c)
+        columns.push_back(jt.first_channel + static_cast<int>(c));
+      kept.push_back(k);
+    }
+    Motion::ChannelMatrix ch(body.num_frames(), static_cast<Eigen::Index>(columns.size()));
+    for (size_t c = 0; c < columns.size(); ++c) ch.col(c) = body.channels().col(columns[c]);
+    Motion stripped(Skeleton(kept), body.frame_time(), ch);
+    stripped.set_source_unit_scale(0.01);
+    const std::string clip = dir + "/" + name + ".bvh";
+    ASSERT_TRUE(WriteBvh(stripped, clip).ok());
+    std::string objects;
+    for (const Collider& c : take->colliders) {
+      if (c.pose.kind != ColliderPoseSource::Kind::kTrack) continue;
+      objects += " --object " + c.mesh_path + " --object-track " + c.pose.track_path +
+                 " --object-class " + c.class_name + " --object-unit-scale 1";
+    }
+    for (const std::string& db : {DemoDb(), manipnet}) {
+      const std::string out = dir + "/" + name + (db == manipnet ? "_manipnet" : "_demo");
+      const std::string cmd = std::string(FINGERSYNTH_CLI_BIN) + " synthesize --db " + db +
+                              " --bvh " + clip + objects + " --out " + out + " >" + out +
+                              ".log 2>&1";
+      ASSERT_EQ(std::system(cmd.c_str()), 0) << std::ifstream(out + ".log").rdbuf();
+      BvhReadOptions cm;
+      cm.unit_scale = 0.01;
+      auto result = ReadBvh(out + "/" + name + ".bvh", cm);
+      ASSERT_TRUE(result.ok()) << result.status();
+      const Skeleton& sk = result->skeleton();
+      // Every original channel unchanged.
+      for (const Joint& j : stripped.skeleton().joints()) {
+        const int k = sk.Find(j.name);
+        ASSERT_GE(k, 0) << j.name;
+        for (size_t c = 0; c < j.channels.size(); ++c) {
+          ASSERT_TRUE(stripped.channels()
+                          .col(j.first_channel + c)
+                          .isApprox(result->channels().col(sk.joint(k).first_channel + c), 1e-9))
+              << j.name;
+        }
+      }
+      // Fingers with motion where the captured fingers moved.
+      for (const TakeHand& h : take->hands) {
+        const int captured = h.resolved.fingers[1][1];
+        const int k = sk.Find(h.side == Side::kLeft ? "LeftHandIndex2" : "RightHandIndex2");
+        ASSERT_GE(k, 0);
+        double moved = 0, moved_captured = 0;
+        for (int t = 1; t < result->num_frames(); ++t) {
+          moved = std::max(moved,
+                           GeodesicAngle(result->LocalRotation(0, k), result->LocalRotation(t, k)));
+          moved_captured = std::max(moved_captured, GeodesicAngle(body.LocalRotation(0, captured),
+                                                                  body.LocalRotation(t, captured)));
+        }
+        if (moved_captured > 0.1) {
+          EXPECT_GT(moved, 0.02) << SideName(h.side) << " index never moves";
+          ++moving;
+        }
+      }
+      const nlohmann::json report = nlohmann::json::parse(std::ifstream(out + "/report.json"));
+      for (const auto& h : report["hands"])
+        EXPECT_LE(h["penetration_after"]["max_mm"].get<double>(), 1.0);
+    }
+    ++checked;
+  }
+  EXPECT_GE(checked, 20);
+  EXPECT_GE(moving, 20) << "few captured hands move: the check says little";
 }
 
 TEST_F(DemoServer, InfoDescribesTheDatabase) {

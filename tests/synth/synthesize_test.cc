@@ -279,6 +279,40 @@ TEST_F(DemoSynthesis, RefusesARigThatDiffersFromTheDatabase) {
   EXPECT_NE(r2.status().message().find("finger chains"), std::string::npos) << r2.status();
 }
 
+// A hand that is the database's rig uniformly scaled (a 1.3× larger person, a grafted hand) is
+// served: the same local rotations fit the same rest frames. rig_scale_limit bounds the scale, and
+// 1 restores the unscaled comparison.
+TEST_F(DemoSynthesis, AUniformlyScaledHandIsServed) {
+  Take take = LoadDemoTake("009_gesture");
+  auto motion = std::make_shared<Motion>(*take.motions[0].motion);
+  std::vector<Joint> joints = motion->skeleton().joints();
+  for (const TakeHand& h : take.hands) {
+    for (const auto& chain : h.resolved.fingers) {
+      for (int j : chain) joints[j].offset *= 1.3;
+    }
+  }
+  *motion = Motion(Skeleton(joints), motion->frame_time(), motion->channels());
+  for (TakeMotion& m : take.motions) m.motion = motion;
+  auto served = Synthesize(db_, take);
+  ASSERT_TRUE(served.ok()) << served.status();
+  for (const HandSynthesis& h : served->hands) {
+    double max_after = 0;
+    for (double d : h.depth_after) max_after = std::max(max_after, d);
+    EXPECT_LE(max_after, 0.001) << SideName(h.side);
+  }
+  SynthesisOptions unscaled;
+  unscaled.rig_scale_limit = 1;
+  auto refused = Synthesize(db_, take, unscaled);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("rig differs"), std::string::npos) << refused.status();
+  SynthesisOptions tight;
+  tight.rig_scale_limit = 1.2;
+  refused = Synthesize(db_, take, tight);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("times the database"), std::string::npos)
+      << refused.status();
+}
+
 TEST_F(DemoSynthesis, BadInputsGiveClearErrors) {
   // Zero frames.
   Take empty = LoadDemoTake("009_gesture");

@@ -74,8 +74,10 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
 // OUT/<stem>.take.json; flags->take then names it.
 struct BvhFlags {
   std::string bvh, hand_side;
-  double unit_scale = 0;  // 0: inferred
+  double unit_scale = 0;     // 0: inferred
+  double hand_length_m = 0;  // 0: from the forearm (core/graft.h)
   std::vector<std::string> objects, tracks, classes;
+  std::vector<double> object_units;  // the i-th object's mesh unit (default: the clip's)
 };
 
 absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
@@ -86,7 +88,8 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
     FS_ASSIGN_OR_RETURN(const Side side, WithContext(ParseSide(b.hand_side), "--hand-side"));
     o.hand_side = side;
   }
-  if (b.classes.size() != b.objects.size() || b.tracks.size() > b.objects.size()) {
+  if (b.classes.size() != b.objects.size() || b.tracks.size() > b.objects.size() ||
+      b.object_units.size() > b.objects.size()) {
     return absl::InvalidArgumentError(
         absl::StrCat("--bvh: every --object needs its --object-class (", b.objects.size(),
                      " objects, ", b.classes.size(), " classes) and at most one --object-track (",
@@ -97,14 +100,33 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
     obj.mesh = b.objects[i];
     obj.class_name = b.classes[i];
     if (i < b.tracks.size() && b.tracks[i] != "static") obj.track = b.tracks[i];
+    if (i < b.object_units.size()) obj.unit_scale = b.object_units[i];
     o.objects.push_back(obj);
   }
-  FS_ASSIGN_OR_RETURN(const InferredTake inferred, InferTake(o));
+  if (b.hand_length_m != 0) o.graft.hand_length_m = b.hand_length_m;
+  // Wrists without fingers get the database's hand rig of their side (in process only).
+  if (!flags->db.empty()) {
+    FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(flags->db));
+    for (const DbHand& h : db->contents().hands) {
+      if (!h.present) continue;
+      HandRig rig;
+      rig.side = h.side;
+      rig.chain_lengths = h.chain_lengths;
+      for (size_t j = 0; 3 * j + 2 < h.rest_offsets.size(); ++j) {
+        rig.rest_offsets.emplace_back(h.rest_offsets[3 * j], h.rest_offsets[3 * j + 1],
+                                      h.rest_offsets[3 * j + 2]);
+      }
+      o.graft_rigs[h.side == Side::kLeft ? 0 : 1] = rig;
+    }
+  }
+  const std::string stem = std::filesystem::path(b.bvh).stem().string();
   std::error_code ec;
   std::filesystem::create_directories(flags->out, ec);
   if (ec) {
     return absl::InternalError(absl::StrCat(flags->out, ": cannot create folder: ", ec.message()));
   }
+  o.grafted_bvh = (std::filesystem::path(flags->out) / (stem + ".grafted.bvh")).string();
+  FS_ASSIGN_OR_RETURN(const InferredTake inferred, InferTake(o));
   flags->take = (std::filesystem::path(flags->out) / (inferred.name + ".take.json")).string();
   FS_RETURN_IF_ERROR(WriteFileAtomically(flags->take, inferred.json));
   for (const std::string& note : inferred.notes) std::printf("  %s\n", note.c_str());
@@ -139,10 +161,16 @@ void RegisterSynthCommands(CLI::App& app) {
   cmd->add_option("--hand-side", bvh.hand_side,
                   "With --bvh: the side of a one-hand clip whose joint names carry none")
       ->check(CLI::IsMember({"left", "right"}));
+  cmd->add_option(
+      "--hand-length-m", bvh.hand_length_m,
+      "With --bvh, for grafted hands: wrist to the middle finger's last joint (default: "
+      "0.64 × the forearm)");
   cmd->add_option("--object", bvh.objects, "With --bvh: a collider mesh (repeat per object)");
   cmd->add_option("--object-track", bvh.tracks,
                   "With --bvh: the i-th object's root-only motion BVH, or \"static\"");
   cmd->add_option("--object-class", bvh.classes, "With --bvh: the i-th object's collider class");
+  cmd->add_option("--object-unit-scale", bvh.object_units,
+                  "With --bvh: the i-th object's mesh unit, metres per unit (default: the clip's)");
   cmd->add_option("--out", flags.out, "Output folder: one BVH per hand motion file + report.json")
       ->required();
   AddSynthesisOptions(cmd, &flags);
@@ -153,9 +181,11 @@ void RegisterSynthCommands(CLI::App& app) {
       const absl::Status inferred = InferTakeFile(bvh, &flags);
       if (!inferred.ok()) std::exit(Fail(inferred));
     } else if (!bvh.objects.empty() || !bvh.tracks.empty() || !bvh.classes.empty() ||
-               bvh.unit_scale != 0 || !bvh.hand_side.empty()) {
+               !bvh.object_units.empty() || bvh.unit_scale != 0 || !bvh.hand_side.empty() ||
+               bvh.hand_length_m != 0) {
       std::exit(Fail(absl::InvalidArgumentError(
-          "--object, --object-track, --object-class, --unit-scale and --hand-side need --bvh")));
+          "--object, --object-track, --object-class, --unit-scale, --hand-side and "
+          "--hand-length-m need --bvh")));
     }
     if (!server.empty()) std::exit(RunRemoteSynthesize(flags, server, deadline_s));
     if (flags.db.empty())

@@ -1,0 +1,177 @@
+#include "core/graft.h"
+
+#include <cctype>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace fingersynth {
+namespace {
+
+const char* kFingerNames[kNumFingers] = {"Thumb", "Index", "Middle", "Ring", "Pinky"};
+
+// The rest-pose (zero rotations) world positions of every joint.
+std::vector<Vec3> RestPositions(const Skeleton& sk) {
+  std::vector<Vec3> p(sk.num_joints(), Vec3::Zero());
+  for (int j = 0; j < sk.num_joints(); ++j) {
+    const int parent = sk.joint(j).parent;
+    p[j] = (parent >= 0 ? p[parent] : Vec3::Zero()) + sk.joint(j).offset;
+  }
+  return p;
+}
+
+// The body's up in the rest pose: the world axis (±x, ±y, ±z) nearest the direction from the root
+// to a joint named like a head or a neck; +y (BVH's usual up) without one.
+Vec3 UpAxis(const Skeleton& sk) {
+  const std::vector<Vec3> p = RestPositions(sk);
+  for (const char* key : {"head", "neck"}) {
+    for (int j = 0; j < sk.num_joints(); ++j) {
+      std::string name = sk.joint(j).name;
+      for (char& ch : name) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+      if (name.find(key) == std::string::npos) continue;
+      const Vec3 d = p[j] - p[0];
+      if (!(d.norm() > 1e-9)) continue;
+      Eigen::Index axis = 0;
+      d.cwiseAbs().maxCoeff(&axis);
+      return Vec3::Unit(axis) * (d[axis] > 0 ? 1.0 : -1.0);
+    }
+  }
+  return Vec3::UnitY();
+}
+
+// An orthonormal frame (columns: long axis, palm normal, their cross product).
+absl::StatusOr<Eigen::Matrix3d> Frame(Vec3 along, Vec3 normal, const std::string& what) {
+  if (!(along.norm() > 1e-9)) return absl::InvalidArgumentError(what + ": no long axis");
+  along.normalize();
+  normal -= normal.dot(along) * along;
+  if (!(normal.norm() > 1e-6)) {
+    return absl::InvalidArgumentError(what + ": the palm normal is parallel to the long axis");
+  }
+  normal.normalize();
+  Eigen::Matrix3d m;
+  m.col(0) = along;
+  m.col(1) = normal;
+  m.col(2) = along.cross(normal);
+  return m;
+}
+
+}  // namespace
+
+absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& wrist,
+                                      const HandRig& rig, const GraftOptions& options) {
+  const Skeleton& sk = motion.skeleton();
+  const int w = sk.Find(wrist);
+  if (w < 0) return absl::InvalidArgumentError(absl::StrCat("graft: no joint ", wrist));
+  int total = 0;
+  for (int n : rig.chain_lengths) {
+    if (n < 1) return absl::InvalidArgumentError("graft: the rig has a finger without joints");
+    total += n;
+  }
+  if (static_cast<int>(rig.rest_offsets.size()) != total) {
+    return absl::InvalidArgumentError("graft: the rig's offsets do not match its chains");
+  }
+  if (options.hand_length_m &&
+      !(*options.hand_length_m > 0 && std::isfinite(*options.hand_length_m)))
+    return absl::InvalidArgumentError("graft: hand_length_m must be finite and > 0");
+  // The rig's canonical frame.
+  std::array<int, kNumFingers> first{};
+  for (int f = 1; f < kNumFingers; ++f) first[f] = first[f - 1] + rig.chain_lengths[f - 1];
+  const Vec3 a = rig.rest_offsets[first[2]];
+  const Vec3 c = rig.rest_offsets[first[1]] - rig.rest_offsets[first[4]];
+  const Vec3 n = rig.side == Side::kRight ? c.cross(a) : a.cross(c);
+  FS_ASSIGN_OR_RETURN(const Eigen::Matrix3d rig_frame, Frame(a, n, "graft: the rig"));
+  double rig_length = 0;
+  for (int k = 0; k < rig.chain_lengths[2]; ++k)
+    rig_length += rig.rest_offsets[first[2] + k].norm();
+  // The take's.
+  const Vec3 forearm = sk.joint(w).offset;
+  if (sk.joint(w).parent < 0 || !(forearm.norm() > 1e-6)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("graft: the wrist ", wrist,
+                     " has no forearm (no parent, or a zero offset from it), so "
+                     "the hand's direction and size are unknown"));
+  }
+  // The palm normal: given, else the body's down ⟂ the forearm (a T-pose's palms face down), else
+  // for a forearm within kGraftVerticalDeg of vertical (arms hanging) the horizontal direction
+  // toward the body's vertical axis through the root (hanging palms face the thighs).
+  Vec3 palm;
+  if (options.palm_normal) {
+    palm = *options.palm_normal;
+  } else {
+    const Vec3 up = UpAxis(sk), along = forearm.normalized();
+    const Vec3 down = -up - (-up).dot(along) * along;
+    if (down.norm() > std::sin(kGraftVerticalDeg * kDegToRad)) {
+      palm = down;
+    } else {
+      const std::vector<Vec3> p = RestPositions(sk);
+      Vec3 medial = p[0] - p[w];
+      medial -= medial.dot(up) * up;
+      palm = medial;
+    }
+  }
+  FS_ASSIGN_OR_RETURN(const Eigen::Matrix3d take_frame,
+                      Frame(forearm, palm, absl::StrCat("graft: the take's wrist ", wrist)));
+  const Eigen::Matrix3d rot = take_frame * rig_frame.transpose();
+  const double target = options.hand_length_m.value_or(kGraftHandToForearm * forearm.norm());
+  const double s = target / rig_length;
+
+  // The new joints.
+  std::vector<Joint> joints = sk.joints();
+  auto unique = [&](std::string name) {
+    auto taken = [&](const std::string& x) {
+      for (const Joint& j : joints)
+        if (j.name == x) return true;
+      return false;
+    };
+    while (taken(name)) name = "fs_" + name;
+    return name;
+  };
+  const std::string side = rig.side == Side::kLeft ? "Left" : "Right";
+  const std::vector<ChannelType> rot3 = {ChannelType::kZrotation, ChannelType::kXrotation,
+                                         ChannelType::kYrotation};
+  Joint frame;
+  frame.name = unique(side + "HandFrame");
+  frame.parent = w;
+  frame.channels = rot3;
+  const int frame_index = static_cast<int>(joints.size());
+  joints.push_back(frame);
+  GraftResult out;
+  out.map.side = rig.side;
+  out.map.wrist = frame.name;
+  out.map.preset = "graft";
+  int k = 0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    int parent = frame_index;
+    for (int i = 0; i < rig.chain_lengths[f]; ++i, ++k) {
+      Joint j;
+      j.name = unique(absl::StrCat(side, "Hand", kFingerNames[f], i + 1));
+      j.parent = parent;
+      j.offset = s * rig.rest_offsets[k];
+      j.channels = rot3;
+      if (i + 1 == rig.chain_lengths[f]) j.end_site = kGraftTipRatio * j.offset;
+      parent = static_cast<int>(joints.size());
+      out.map.fingers[f].push_back(j.name);
+      joints.push_back(std::move(j));
+    }
+  }
+  // Channels: the original columns as they were, the new ones zero.
+  Skeleton grafted(std::move(joints));
+  Motion::ChannelMatrix ch =
+      Motion::ChannelMatrix::Zero(motion.num_frames(), grafted.num_channels());
+  ch.leftCols(sk.num_channels()) = motion.channels();
+  out.motion = Motion(std::move(grafted), motion.frame_time(), std::move(ch));
+  out.motion.set_source_unit_scale(motion.source_unit_scale());
+  const Quat q(rot);
+  for (int t = 0; t < out.motion.num_frames(); ++t) out.motion.SetLocalRotation(t, frame_index, q);
+  out.scale = s;
+  out.note = absl::StrCat(
+      "grafted under ", wrist, ": hand frame ", frame.name, ", scale ", s, " (hand length ", target,
+      " m",
+      options.hand_length_m
+          ? ", given"
+          : absl::StrCat(" = ", kGraftHandToForearm, " × the forearm's ", forearm.norm(), " m"),
+      "), palm normal ", options.palm_normal ? "given" : "the body's down");
+  return out;
+}
+
+}  // namespace fingersynth

@@ -1,0 +1,79 @@
+// Grafting a database's hand rig onto a wrist that has no fingers (issue 15, item 1): CMU-style and
+// keyframed bodies whose wrists end in nothing, or in degenerate stubs (CMU's LeftFingerBase →
+// LeftHandIndex1 and LThumb), get the five finger chains synthesis needs.
+//
+// What is added below the take's wrist W:
+// - a hand-frame joint "<Side>HandFrame" with three rotation channels held at one constant rotation
+//   R for every frame, and
+// - the rig's finger chains under it: its joints' rest offsets scaled by s, one joint per rig joint
+//   with three rotation channels (zero: the rig's rest pose), the last joint of each chain with an
+//   End Site kGraftTipRatio times its own bone along the same direction.
+// Under the hand frame the chains are the rig itself (scaled), so the rig's captured local finger
+// rotations mean the same motion on the grafted hand and synthesis serves it as it serves the
+// database's own rig (the rig check's overall scale, synth/options.h rig_scale_limit). The hand
+// map's wrist is the hand frame, so the wrist trajectories that retrieval compares are in the
+// database's wrist convention.
+//
+// Conventions:
+// - The canonical hand frame of the rig, in its wrist's frame: the long axis a from the wrist to
+//   the middle finger's base joint, the palm normal n ⟂ a (right hand: c × a, left: a × c, where c
+//   runs from the pinky's base to the index's base, toward the thumb side: a right hand along −x
+//   with its thumb toward +z faces −y).
+// - The take's: its forearm direction A, the wrist's own offset from its parent (the rest pose is
+//   BVH's zero rotations, where every joint's frame is the world's), and the palm normal N: the
+//   hand map's explicit `palm_normal` when given, else the body's down direction (the T-pose's
+//   palms face down; the up axis is the world axis nearest the direction from the root to the
+//   highest joint in the rest pose), made ⟂ A. R maps (a, n) onto (A, N).
+// - Scale: s = target ÷ the rig's hand length (the joint path from the wrist along the middle
+//   finger to its last joint), target = GraftOptions::hand_length_m when given, else
+//   kGraftHandToForearm × the forearm's length (|A| before normalizing).
+// - Names: "<Side>Hand<Finger><k>" (Mixamo's convention without a namespace: LeftHandThumb1 …
+//   RightHandPinky3), k from 1 along the chain; a name the skeleton already has gets the prefix
+//   "fs_" (CMU already has LeftHandIndex1).
+// Every original joint, offset and channel value stays as it was; the written BVH lists the new
+// joints (and their channels) under the wrist.
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/hand_map.h"
+#include "core/motion.h"
+
+namespace fingersynth {
+
+// The rig's wrist-to-middle-last-joint length over the forearm's: 0.64 (about 16.6 cm over 26 cm
+// for an adult; the demo capture's Mixamo body measures 0.67).
+inline constexpr double kGraftHandToForearm = 0.64;
+// A forearm this close to vertical (degrees) takes the hanging arm's palm convention.
+inline constexpr double kGraftVerticalDeg = 30;
+// The End Site of a grafted chain's last joint, as a fraction of that joint's own bone.
+inline constexpr double kGraftTipRatio = 0.8;
+
+// A hand rig to graft: the database's (index/database.h DbHand) or any other.
+struct HandRig {
+  Side side = Side::kRight;
+  std::array<int, kNumFingers> chain_lengths = {};  // joints per finger, thumb … pinky
+  std::vector<Vec3> rest_offsets;  // Σ chain_lengths, base → last per finger (m)
+};
+
+struct GraftOptions {
+  std::optional<double> hand_length_m;  // the target hand length (see above); > 0
+  std::optional<Vec3> palm_normal;      // the take's palm normal in the wrist's rest frame
+};
+
+struct GraftResult {
+  Motion motion;  // the take's clip with the grafted joints
+  HandMap map;    // the grafted hand (preset "graft")
+  double scale = 1;
+  std::string note;  // the frame, scale and names used
+};
+
+// Grafts `rig` onto the joint `wrist` of `motion` (a wrist with fewer than five finger chains).
+absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& wrist,
+                                      const HandRig& rig, const GraftOptions& options = {});
+
+}  // namespace fingersynth
