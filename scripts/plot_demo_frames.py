@@ -55,7 +55,7 @@ def draw(ax, frame, focus, elev, azim, title):
         if j["parent"] >= 0 and "Hand" not in j["name"].split(":")[-1][4:]:
             p, q = j["p"], joints[j["parent"]]["p"]
             ax.plot([p[0], q[0]], [p[2], q[2]], [p[1], q[1]], color="#333333", lw=1.2)
-    for c in frame["capsules"]:
+    for c in frame.get("capsules", []):
         a, b = c["a"], c["b"]
         # Line width in points for the capsule's diameter at this zoom (approximate).
         ax.plot([a[0], b[0]], [a[2], b[2]], [a[1], b[1]], color="#b03030" if c["hand"] == "right" else "#3050b0",
