@@ -25,7 +25,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from plot_demo_frames import draw  # noqa: E402
+from plot_demo_frames import draw, export  # noqa: E402
 
 FINGER = re.compile(r"Hand(Thumb|Index|Middle|Ring|Pinky)\d")
 
@@ -58,14 +58,6 @@ def strip_fingers(text):
     mlines = motion.strip("\n").split("\n")
     frames = [" ".join(v for k, v in enumerate(l.split()) if k not in drop) for l in mlines[2:]]
     return "\n".join(out) + "MOTION\n" + "\n".join(mlines[:2]) + "\n" + "\n".join(frames) + "\n"
-
-
-def export(binary, take_path, frame):
-    with tempfile.TemporaryDirectory() as d:
-        out = os.path.join(d, "frames.json")
-        subprocess.run([binary, "frames", take_path, "--frames", str(frame), "--out", out], check=True)
-        with open(out) as f:
-            return json.load(f)["frames"][0]
 
 
 def main():
