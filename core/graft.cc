@@ -1,5 +1,6 @@
 #include "core/graft.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 
@@ -55,7 +56,51 @@ absl::StatusOr<Eigen::Matrix3d> Frame(Vec3 along, Vec3 normal, const std::string
   return m;
 }
 
+// A chain's knuckle: its third joint from the end, its first for chains of three joints or fewer.
+int Knuckle(int chain_length) { return std::max(0, chain_length - 3); }
+
+// The palm normal of a hand from its long axis a and c (pinky knuckle → index knuckle).
+Vec3 PalmNormal(Side side, const Vec3& a, const Vec3& c) {
+  return side == Side::kRight ? c.cross(a) : a.cross(c);
+}
+
 }  // namespace
+
+HandRig RigOf(const Skeleton& sk, const ResolvedHand& hand) {
+  const std::vector<Vec3> p = RestPositions(sk);
+  HandRig rig;
+  rig.side = hand.side;
+  for (int f = 0; f < kNumFingers; ++f) {
+    const std::vector<int>& chain = hand.fingers[f];
+    rig.chain_lengths[f] = static_cast<int>(chain.size());
+    for (size_t i = 0; i < chain.size(); ++i) {
+      rig.rest_offsets.push_back(i == 0 ? p[chain[0]] - p[hand.wrist] : sk.joint(chain[i]).offset);
+    }
+  }
+  return rig;
+}
+
+absl::StatusOr<HandGeometry> MeasureHand(const Skeleton& sk, const ResolvedHand& hand) {
+  const std::vector<Vec3> p = RestPositions(sk);
+  for (int f : {1, 2, 4}) {
+    if (hand.fingers[f].empty())
+      return absl::InvalidArgumentError("MeasureHand: a finger has no joints");
+  }
+  auto knuckle = [&](int f) {
+    return p[hand.fingers[f][Knuckle(static_cast<int>(hand.fingers[f].size()))]] - p[hand.wrist];
+  };
+  HandGeometry g;
+  g.long_axis = knuckle(2);
+  g.palm_normal = PalmNormal(hand.side, g.long_axis, knuckle(1) - knuckle(4));
+  FS_ASSIGN_OR_RETURN(const Eigen::Matrix3d frame,
+                      Frame(g.long_axis, g.palm_normal, "the hand's knuckles"));
+  g.long_axis = frame.col(0);
+  g.palm_normal = frame.col(1);
+  // The path from the wrist to the middle finger's last joint.
+  for (int j = hand.fingers[2].back(); j != hand.wrist && j >= 0; j = sk.joint(j).parent)
+    g.length_m += sk.joint(j).offset.norm();
+  return g;
+}
 
 absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& wrist,
                                       const HandRig& rig, const GraftOptions& options) {
@@ -70,22 +115,31 @@ absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& w
   if (static_cast<int>(rig.rest_offsets.size()) != total) {
     return absl::InvalidArgumentError("graft: the rig's offsets do not match its chains");
   }
+  if (options.long_axis && !options.long_axis->allFinite())
+    return absl::InvalidArgumentError("graft: long_axis must be finite");
+  if (options.palm_normal && !options.palm_normal->allFinite())
+    return absl::InvalidArgumentError("graft: palm_normal must be finite");
   if (options.hand_length_m &&
       !(*options.hand_length_m > 0 && std::isfinite(*options.hand_length_m)))
     return absl::InvalidArgumentError("graft: hand_length_m must be finite and > 0");
   // The rig's canonical frame.
   std::array<int, kNumFingers> first{};
   for (int f = 1; f < kNumFingers; ++f) first[f] = first[f - 1] + rig.chain_lengths[f - 1];
-  const Vec3 a = rig.rest_offsets[first[2]];
-  const Vec3 c = rig.rest_offsets[first[1]] - rig.rest_offsets[first[4]];
-  const Vec3 n = rig.side == Side::kRight ? c.cross(a) : a.cross(c);
+  auto knuckle = [&](int f) {
+    Vec3 x = Vec3::Zero();
+    for (int k = 0; k <= Knuckle(rig.chain_lengths[f]); ++k) x += rig.rest_offsets[first[f] + k];
+    return x;
+  };
+  const Vec3 a = knuckle(2);
+  const Vec3 n = PalmNormal(rig.side, a, knuckle(1) - knuckle(4));
   FS_ASSIGN_OR_RETURN(const Eigen::Matrix3d rig_frame, Frame(a, n, "graft: the rig"));
   double rig_length = 0;
   for (int k = 0; k < rig.chain_lengths[2]; ++k)
     rig_length += rig.rest_offsets[first[2] + k].norm();
   // The take's.
   const Vec3 forearm = sk.joint(w).offset;
-  if (sk.joint(w).parent < 0 || !(forearm.norm() > 1e-6)) {
+  const bool frame_given = options.long_axis && options.palm_normal && options.hand_length_m;
+  if (!frame_given && (sk.joint(w).parent < 0 || !(forearm.norm() > 1e-6))) {
     return absl::InvalidArgumentError(
         absl::StrCat("graft: the wrist ", wrist,
                      " has no forearm (no parent, or a zero offset from it), so "
@@ -110,7 +164,8 @@ absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& w
     }
   }
   FS_ASSIGN_OR_RETURN(const Eigen::Matrix3d take_frame,
-                      Frame(forearm, palm, absl::StrCat("graft: the take's wrist ", wrist)));
+                      Frame(options.long_axis.value_or(forearm), palm,
+                            absl::StrCat("graft: the take's wrist ", wrist)));
   const Eigen::Matrix3d rot = take_frame * rig_frame.transpose();
   const double target = options.hand_length_m.value_or(kGraftHandToForearm * forearm.norm());
   const double s = target / rig_length;
@@ -170,7 +225,8 @@ absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& w
       options.hand_length_m
           ? ", given"
           : absl::StrCat(" = ", kGraftHandToForearm, " × the forearm's ", forearm.norm(), " m"),
-      "), palm normal ", options.palm_normal ? "given" : "the body's down");
+      "), palm normal ", options.palm_normal ? "given" : "the body's down",
+      options.long_axis ? ", long axis given" : "");
   return out;
 }
 

@@ -16,9 +16,10 @@
 //
 // Conventions:
 // - The canonical hand frame of the rig, in its wrist's frame: the long axis a from the wrist to
-//   the middle finger's base joint, the palm normal n ⟂ a (right hand: c × a, left: a × c, where c
-//   runs from the pinky's base to the index's base, toward the thumb side: a right hand along −x
-//   with its thumb toward +z faces −y).
+//   the middle finger's knuckle, the palm normal n ⟂ a (right hand: c × a, left: a × c, where c
+//   runs from the pinky's knuckle to the index's, toward the thumb side: a right hand along −x
+//   with its thumb toward +z faces −y). A chain's knuckle is its third joint from the end (its
+//   first for chains of three joints or fewer), so metacarpal joints do not count.
 // - The take's: its forearm direction A, the wrist's own offset from its parent (the rest pose is
 //   BVH's zero rotations, where every joint's frame is the world's), and the palm normal N: the
 //   hand map's explicit `palm_normal` when given, else the body's down direction (the T-pose's
@@ -60,10 +61,26 @@ struct HandRig {
   std::vector<Vec3> rest_offsets;  // Σ chain_lengths, base → last per finger (m)
 };
 
+// The rig of a skeleton's hand: each chain's first joint offset from the wrist itself (in-hand
+// joints between, as Perception Neuron has, are folded in), the others from their parents.
+HandRig RigOf(const Skeleton& skeleton, const ResolvedHand& hand);
+
 struct GraftOptions {
   std::optional<double> hand_length_m;  // the target hand length (see above); > 0
   std::optional<Vec3> palm_normal;      // the take's palm normal in the wrist's rest frame
+  std::optional<Vec3> long_axis;        // the take's hand direction there; default the forearm's
 };
+
+// A hand's own canonical frame and size in its wrist's rest frame, by the rig convention above:
+// the long axis to the middle knuckle, the palm normal from the knuckles and the side, the length
+// along the joint path from the wrist to the middle finger's last joint. Retargeting grafts the
+// database's rig onto a take's hand by these (synth/synthesize.h).
+struct HandGeometry {
+  Vec3 long_axis = Vec3::UnitX();
+  Vec3 palm_normal = Vec3::UnitY();
+  double length_m = 0;
+};
+absl::StatusOr<HandGeometry> MeasureHand(const Skeleton& skeleton, const ResolvedHand& hand);
 
 struct GraftResult {
   Motion motion;  // the take's clip with the grafted joints

@@ -1,5 +1,6 @@
 #include "core/motion.h"
 
+#include <algorithm>
 #include <array>
 
 namespace fingersynth {
@@ -73,6 +74,8 @@ Iso3 Motion::GlobalTransform(int frame, int joint) const {
 }
 
 Motion Motion::Slice(int begin, int end) const {
+  begin = std::clamp(begin, 0, num_frames());
+  end = std::clamp(end, begin, num_frames());
   Motion m(skeleton_, frame_time_, channels_.middleRows(begin, end - begin));
   m.source_unit_scale_ = source_unit_scale_;
   return m;

@@ -48,7 +48,7 @@ class Motion {
   // World transform of one joint (walks up the chain).
   Iso3 GlobalTransform(int frame, int joint) const;
 
-  // A copy holding frames [begin, end).
+  // A copy holding frames [begin, end), the range clamped to the clip's frames.
   Motion Slice(int begin, int end) const;
 
  private:
