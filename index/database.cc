@@ -654,4 +654,15 @@ absl::Status Database::Search(int partition, const float* raw_queries, int n, in
   return absl::OkStatus();
 }
 
+HandRig RigOf(const DbHand& hand) {
+  HandRig rig;
+  rig.side = hand.side;
+  rig.chain_lengths = hand.chain_lengths;
+  for (size_t j = 0; 3 * j + 2 < hand.rest_offsets.size(); ++j) {
+    rig.rest_offsets.emplace_back(hand.rest_offsets[3 * j], hand.rest_offsets[3 * j + 1],
+                                  hand.rest_offsets[3 * j + 2]);
+  }
+  return rig;
+}
+
 }  // namespace fingersynth

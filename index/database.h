@@ -30,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "core/graft.h"
 #include "core/hand_map.h"
 #include "core/status.h"
 #include "index/features.h"
@@ -195,5 +196,8 @@ class Database {
   std::string path_;
   DatabaseContents contents_;
 };
+
+// The database hand's rig (its chains and rest offsets), for grafting and retargeting.
+HandRig RigOf(const DbHand& hand);
 
 }  // namespace fingersynth

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "core/contact.h"
+#include "core/graft.h"
 #include "core/stats.h"
 
 namespace fingersynth::synth {
@@ -103,6 +104,9 @@ absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const Han
     for (int j : model.joints(f)) joints.push_back(j);
   }
   HandMetrics m;
+  FS_ASSIGN_OR_RETURN(const HandGeometry geometry,
+                      WithContext(MeasureHand(cap.skeleton(), th.resolved), capture.source));
+  m.hand_length_m = geometry.length_m;
   m.frames = cap.num_frames();
   m.angle_error_deg.resize(m.frames);
   m.fingertip_error_mm.resize(m.frames);
@@ -161,7 +165,7 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
                         const MetricOptions& options) {
   MetricSummary s;
   std::vector<double> pen, cap;
-  double angle = 0, tip = 0, jerk = 0, cjerk = 0;
+  double angle = 0, tip = 0, tip_pct = 0, jerk = 0, cjerk = 0;
   double speed = 0, cspeed = 0;
   long tp = 0, fp = 0, fn = 0, jn = 0, sn = 0;
   std::array<long, kNumFingers> ftp{}, ffp{}, ffn{};
@@ -169,7 +173,10 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
   for (const HandMetrics* h : hands) {
     s.frames += h->frames;
     for (double v : h->angle_error_deg) angle += v;
-    for (double v : h->fingertip_error_mm) tip += v;
+    for (double v : h->fingertip_error_mm) {
+      tip += v;
+      if (h->hand_length_m > 0) tip_pct += v * 0.1 / h->hand_length_m;
+    }
     pen.insert(pen.end(), h->penetration_m.begin(), h->penetration_m.end());
     cap.insert(cap.end(), h->capture_penetration_m.begin(), h->capture_penetration_m.end());
     tp += h->contact_tp;
@@ -191,6 +198,7 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
   if (s.frames == 0) return s;
   s.angle_error_deg = angle / s.frames;
   s.fingertip_error_mm = tip / s.frames;
+  s.fingertip_error_pct = tip_pct / s.frames;
   const fingersynth::Summary p = fingersynth::Summarize(pen), c = fingersynth::Summarize(cap);
   s.penetration_mean_mm = p.mean * 1e3;
   s.penetration_p95_mm = p.p95 * 1e3;

@@ -44,6 +44,8 @@ struct HandMetrics {
   int frames = 0;
   std::vector<double> angle_error_deg;  // per frame
   std::vector<double> fingertip_error_mm;
+  // The hand's length (core/graft.h MeasureHand): fingertip errors over it compare rigs.
+  double hand_length_m = 0;
   std::vector<double> penetration_m;          // output, per frame
   std::vector<double> capture_penetration_m;  // the capture's own, per frame
   long contact_tp = 0, contact_fp = 0, contact_fn = 0;
@@ -68,6 +70,8 @@ struct MetricSummary {
   int frames = 0;
   double angle_error_deg = 0;     // mean over frames
   double fingertip_error_mm = 0;  // mean over frames
+  // The same over each hand's length, %: independent of the rig's size and joints (cross-rig).
+  double fingertip_error_pct = 0;
   double penetration_mean_mm = 0, penetration_p95_mm = 0, penetration_max_mm = 0;
   double frames_over_pct = 0;  // % of frames deeper than penetration_report_m
   double capture_penetration_mean_mm = 0, capture_penetration_p95_mm = 0,

@@ -38,6 +38,10 @@ const std::vector<const char*>& EvidenceChoices() {
                                                  "sensors+proximity", "votes+proximity"};
   return names;
 }
+const std::vector<const char*>& RetargetChoices() {
+  static const std::vector<const char*> names = {"on", "off"};
+  return names;
+}
 const std::vector<const char*>& SolverChoices() {
   static const std::vector<const char*> names = {"push_out", "least_change"};
   return names;
@@ -184,6 +188,10 @@ const OptionSpec kOptions[] = {
             0.003, "… and by more than this length"),
   FS_OPTION("rig_scale_limit", rig_scale_limit, "", 1, 10, false, false, "--rig-scale-limit", 1, 1.25,
             "Largest overall scale (and smallest 1/scale) of the take's hand against the database's"),
+  FS_CHOICE_OPTION("retarget", retarget, RetargetChoices, "--retarget", 1,
+                   "A hand of another rig: retarget it (on) or refuse it (off)"),
+  FS_OPTION("retarget_tip_weight", retarget_tip_weight, "", 0, 1, false, false, "--retarget-tip-weight", 1, 0.5,
+            "Retargeting: how far each fingertip moves toward the database rig's (0 = directions only)"),
   FS_OPTION("collider_grid_cell_m", collider_grid_cell_m, "m", 0, 1, false, false, "--grid-cell-mm", 1e-3, 0.003,
             "Signed-distance grid cell of the take's collider meshes (0 = exact queries only)"),
 };

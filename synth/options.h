@@ -167,6 +167,14 @@ struct SynthesisOptions {
   // Largest overall scale s (and smallest 1/s) of the take's hand against the database's; 1
   // compares unscaled lengths. In [1, 10].
   double rig_scale_limit = 1.6;
+  // A hand the checks above refuse (other bone lengths, other joints per chain, another scale) is
+  // retargeted: "on" synthesizes it on the database's rig grafted onto its wrist at its own hand's
+  // size and frame (core/graft.h MeasureHand), carries the result onto its own rig (core/
+  // retarget.h) and runs step 7 again there with its own capsules. "off" keeps the refusal.
+  std::string retarget = "on";
+  // The retargeting fingertip pass: the fraction of the way each of the take's fingertips moves
+  // toward the database rig's (core/retarget.h RetargetOptions::tip_weight). In [0, 1].
+  double retarget_tip_weight = 1.0;
 
   // Signed-distance grid cell of the take's collider meshes (metres; 0 = exact tree queries only).
   // Read by whoever builds the take's collider geometry — the command line's take loader, the

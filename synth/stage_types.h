@@ -37,7 +37,8 @@ struct SynthesisTimes {  // seconds
   double cost = 0;    // exact re-ranking (and query-time correction)
   double graph = 0;   // transition costs + shortest path
   double combine = 0;
-  double contact = 0;  // contact transfer
+  double contact = 0;   // contact transfer
+  double retarget = 0;  // transfer to the take's own rig (its step 7 counts as correct/smooth)
   double correct = 0;
   double smooth = 0;
   double write = 0;  // rotations into the output motions' channels

@@ -5,8 +5,10 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "core/graft.h"
 #include "core/json_util.h"
 #include "core/options_json.h"
+#include "core/retarget.h"
 #include "synth/candidate_source.h"
 #include "synth/candidate_stage.h"
 #include "synth/combine_stage.h"
@@ -59,6 +61,12 @@ void WriteTrack(const std::vector<int>& joints, const Track& track, Motion* moti
     const Quat* q = &track.q[static_cast<size_t>(t) * track.joints];
     for (size_t j = 0; j < joints.size(); ++j) motion->SetLocalRotation(t, joints[j], q[j]);
   }
+}
+
+RetargetOptions RetargetOptionsOf(const SynthesisOptions& o) {
+  RetargetOptions r;
+  r.tip_weight = o.retarget_tip_weight;
+  return r;
 }
 
 absl::Status CheckFinite(const Take& take) {
@@ -204,8 +212,10 @@ absl::Status Synthesizer::CheckRig(const Take& take, int hand) const {
   if (!dh.present) {
     return absl::FailedPreconditionError(
         absl::StrCat(who, ": the database ", db_->path(), " has no ", SideName(th.side),
-                     "-hand capture (mirroring / retargeting is not supported yet)"));
+                     "-hand capture (mirroring is not supported yet)"));
   }
+  const char* off =
+      options_.retarget == "off" ? "; retarget is off (on carries the motion to this rig)" : "";
   std::array<int, kNumFingers> lengths;
   for (int f = 0; f < kNumFingers; ++f)
     lengths[f] = static_cast<int>(th.resolved.fingers[f].size());
@@ -213,48 +223,37 @@ absl::Status Synthesizer::CheckRig(const Take& take, int hand) const {
     auto list = [](const std::array<int, kNumFingers>& a) {
       return absl::StrCat(a[0], "/", a[1], "/", a[2], "/", a[3], "/", a[4]);
     };
-    return absl::FailedPreconditionError(
-        absl::StrCat(who, ": the rig differs from the database's: finger chains of ", list(lengths),
-                     " joints (thumb/index/middle/ring/pinky) against ", list(dh.chain_lengths),
-                     "; retargeting to another hand rig is not supported yet"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        who, ": the rig differs from the database's: finger chains of ", list(lengths),
+        " joints (thumb/index/middle/ring/pinky) against ", list(dh.chain_lengths), off));
   }
   const Skeleton& skel = take.motion_of(th).skeleton();
+  const HandRig rig = RigOf(dh);
   // The hand's overall scale against the database's rig.
   double mine_sum = 0, ref_sum = 0;
-  {
-    int j = 0;
-    for (int f = 0; f < kNumFingers; ++f) {
-      for (int joint : th.resolved.fingers[f]) {
-        mine_sum += skel.joint(joint).offset.norm();
-        ref_sum +=
-            Vec3(dh.rest_offsets[3 * j], dh.rest_offsets[3 * j + 1], dh.rest_offsets[3 * j + 2])
-                .norm();
-        ++j;
-      }
+  for (int f = 0, j = 0; f < kNumFingers; ++f) {
+    for (int joint : th.resolved.fingers[f]) {
+      mine_sum += skel.joint(joint).offset.norm();
+      ref_sum += rig.rest_offsets[j++].norm();
     }
   }
   const double limit = options_.rig_scale_limit;
   const double scale = limit > 1 && ref_sum > 0 ? mine_sum / ref_sum : 1.0;
   if (!(scale <= limit && scale >= 1 / limit)) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(who, ": the hand is ", scale, " times the database's (rig_scale_limit ", limit,
-                     "); retargeting to another hand rig is not supported yet"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        who, ": the hand is ", scale, " times the database's (rig_scale_limit ", limit, ")", off));
   }
-  int j = 0;
-  for (int f = 0; f < kNumFingers; ++f) {
+  for (int f = 0, j = 0; f < kNumFingers; ++f) {
     for (int joint : th.resolved.fingers[f]) {
       const double mine = skel.joint(joint).offset.norm();
-      const Vec3 theirs(dh.rest_offsets[3 * j], dh.rest_offsets[3 * j + 1],
-                        dh.rest_offsets[3 * j + 2]);
-      const double ref = scale * theirs.norm();
+      const double ref = scale * rig.rest_offsets[j].norm();
       const double diff = std::abs(mine - ref);
       if (diff > options_.rig_tolerance * ref && diff > options_.rig_tolerance_min_m) {
         return absl::FailedPreconditionError(absl::StrCat(
             who, ": the rig differs from the database's: bone to ", skel.joint(joint).name, " is ",
             mine * 1e3, " mm long against the database's ", ref * 1e3, " mm (", dh.joints[j],
             scale != 1 ? absl::StrCat(", scaled by the hand's overall ", scale) : "",
-            "; tolerance ", options_.rig_tolerance * 100,
-            " %); retargeting to another hand rig is not supported yet"));
+            "; tolerance ", options_.rig_tolerance * 100, " %)", off));
       }
       ++j;
     }
@@ -287,11 +286,79 @@ absl::StatusOr<PreparedInput> PrepareInput(const Take& take, const HandModelOpti
 
 }  // namespace
 
+namespace {
+
+// The take's fingers of the hands in `joints` at rest in a proxy motion: nothing reads them.
+void RestFingers(const std::vector<int>& joints, Motion* motion) {
+  HoldPose(joints, std::vector<Quat>(joints.size(), Quat::Identity()), motion);
+}
+
+}  // namespace
+
 absl::StatusOr<PreparedInput> Synthesizer::Prepare(const Take& take) const {
   FS_RETURN_IF_ERROR(CheckTake(take));
-  for (int h = 0; h < static_cast<int>(take.hands.size()); ++h)
-    FS_RETURN_IF_ERROR(CheckRig(take, h));
-  return PrepareInput(take, *options_.hand_model, *this);
+  // Hands of another rig: the database's rig grafted onto their wrists in copies of their motions.
+  Take proxy = take;
+  std::vector<std::optional<RetargetedHand>> retargeted(take.hands.size());
+  std::vector<std::shared_ptr<Motion>> grafted(take.motions.size());
+  for (int h = 0; h < static_cast<int>(take.hands.size()); ++h) {
+    const absl::Status rig = CheckRig(take, h);
+    if (rig.ok()) continue;
+    const TakeHand& th = take.hands[h];
+    const DbHand& dh = db_->contents().hands[SideIndex(th.side)];
+    if (options_.retarget == "off" || !dh.present) return rig;
+    const std::string who = absl::StrCat(take.source, ": ", SideName(th.side), " hand");
+    const Skeleton& own = take.motion_of(th).skeleton();
+    FS_ASSIGN_OR_RETURN(const HandGeometry g,
+                        WithContext(MeasureHand(own, th.resolved), who + ": retargeting"));
+    GraftOptions go;
+    go.hand_length_m = g.length_m;
+    go.long_axis = g.long_axis;
+    go.palm_normal = g.palm_normal;
+    std::shared_ptr<Motion>& m = grafted[th.motion];
+    if (!m) m = std::make_shared<Motion>(*take.motions[th.motion].motion);
+    FS_ASSIGN_OR_RETURN(GraftResult gr,
+                        WithContext(GraftHand(*m, own.joint(th.resolved.wrist).name, RigOf(dh), go),
+                                    who + ": retargeting"));
+    *m = std::move(gr.motion);
+    RetargetedHand rt{th, {}, {}, {}, {}};
+    rt.report.on = true;
+    rt.report.reason = std::string(rig.message());
+    rt.report.graft = gr.note;
+    TakeHand& ph = proxy.hands[h];
+    ph.map = gr.map;
+    FS_ASSIGN_OR_RETURN(ph.resolved, WithContext(ResolveHandMap(gr.map, m->skeleton()), who));
+    retargeted[h] = std::move(rt);
+  }
+  for (size_t i = 0; i < grafted.size(); ++i) {
+    if (!grafted[i]) continue;
+    for (const std::optional<RetargetedHand>& rt : retargeted) {
+      if (rt && rt->hand.motion == static_cast<int>(i))
+        RestFingers(rt->hand.resolved.FingerJoints(), grafted[i].get());
+    }
+    proxy.motions[i].motion = grafted[i];
+  }
+  FS_ASSIGN_OR_RETURN(PreparedInput p, PrepareInput(proxy, *options_.hand_model, *this));
+  // The take's own hands: their models, and the mean pose carried onto them (frame 0 of the proxy
+  // holds it on the grafted rig).
+  for (int h = 0; h < static_cast<int>(retargeted.size()); ++h) {
+    if (!retargeted[h]) continue;
+    RetargetedHand& rt = *retargeted[h];
+    const Motion& own = take.motion_of(rt.hand);
+    FS_ASSIGN_OR_RETURN(
+        rt.model,
+        WithContext(HandModel::Build(own.skeleton(), rt.hand.resolved, *options_.hand_model),
+                    absl::StrCat(take.source, ": ", SideName(rt.hand.side), " hand")));
+    rt.joints = FlatJoints(rt.model);
+    FS_ASSIGN_OR_RETURN(const HandRetarget carry,
+                        HandRetarget::Create(&p.models[h], &rt.model, RetargetOptionsOf(options_)));
+    Motion one = own.Slice(0, 1);
+    FS_RETURN_IF_ERROR(
+        carry.Transfer(p.take.motion_of(p.take.hands[h]).Slice(0, 1), &one).status());
+    for (int j : rt.joints) rt.mean_pose.push_back(one.LocalRotation(0, j));
+  }
+  p.retargeted = std::move(retargeted);
+  return p;
 }
 
 HandContext Synthesizer::Context(const PreparedInput& input, int h, const StageChoices& stages,
@@ -409,6 +476,75 @@ absl::StatusOr<SynthesisResult> Synthesizer::HoldMeanPose(const Take& take) cons
   return RunStages(take, *mean, {}, nullptr);
 }
 
+absl::StatusOr<CorrectedMotion> Synthesizer::CarryToOwnRig(
+    const Take& take, const PreparedInput& input, int h, const StageChoices& stages,
+    const RunControl& control, CorrectedMotion corrected, Workspace* ws, SynthesisTimes* times,
+    HandSynthesis* hs) const {
+  const RetargetedHand& rt = *input.retargeted[h];
+  const int J = static_cast<int>(rt.joints.size());
+  const HandContext ctx{take,
+                        h,
+                        rt.model,
+                        take.motion_of(rt.hand),
+                        *db_,
+                        db_->contents().hands[SideIndex(rt.hand.side)],
+                        J,
+                        take.frame_time(),
+                        rt.mean_pose,
+                        options_,
+                        stages,
+                        control,
+                        static_cast<int>(take.hands.size()),
+                        times,
+                        &self_nn_,
+                        nullptr};
+  FS_RETURN_IF_ERROR(ctx.Stop("retarget"));
+  const Clock::time_point t0 = Clock::now();
+  // The result on the grafted rig, then carried frame by frame.
+  Motion proxy = input.take.motion_of(input.take.hands[h]);
+  const std::vector<int>& grafted = input.joints[h];
+  if (corrected.held) {
+    HoldPose(grafted,
+             std::vector<Quat>(corrected.track.Frame(0),
+                               corrected.track.Frame(0) + corrected.track.joints),
+             &proxy);
+  } else {
+    WriteTrack(grafted, corrected.track, &proxy);
+  }
+  FS_ASSIGN_OR_RETURN(const HandRetarget carry, HandRetarget::Create(&input.models[h], &rt.model,
+                                                                     RetargetOptionsOf(options_)));
+  Motion own = take.motion_of(rt.hand);
+  FS_ASSIGN_OR_RETURN(const RetargetStats rs, carry.Transfer(proxy, &own));
+  CombinedMotion carried;
+  carried.track.frames = own.num_frames();
+  carried.track.joints = J;
+  carried.track.q.reserve(static_cast<size_t>(own.num_frames()) * J);
+  for (int t = 0; t < own.num_frames(); ++t) {
+    for (int j : rt.joints) carried.track.q.push_back(own.LocalRotation(t, j));
+  }
+  times->retarget += Seconds(t0);
+  // Step 7 again, with the take's own capsules.
+  FS_ASSIGN_OR_RETURN(CorrectedMotion mine, CorrectMotion(ctx, std::move(carried), ws));
+  hs->joints = rt.joints;
+  hs->num_joints = J;
+  hs->retarget = rt.report;
+  hs->retarget.tip_solves = rs.tip_solves;
+  hs->retarget.tip_gap_mean_m = rs.mean_tip_gap_m;
+  hs->retarget.tip_gap_max_m = rs.max_tip_gap_m;
+  for (double d : mine.depth_before)
+    hs->retarget.depth_after_transfer_max_m = std::max(hs->retarget.depth_after_transfer_max_m, d);
+  hs->retarget.frames_corrected = mine.frames_corrected;
+  // The report's "before step 7" stays the combined motion's; the rest is the grafted rig's pass
+  // and, for the output, the take's own.
+  mine.depth_before = std::move(corrected.depth_before);
+  mine.frames_corrected = corrected.frames_corrected;
+  mine.rounds = corrected.rounds;
+  mine.fallbacks = corrected.fallbacks;
+  mine.frames_multi_round = corrected.frames_multi_round;
+  mine.max_rounds_reached = corrected.max_rounds_reached || mine.max_rounds_reached;
+  return mine;
+}
+
 absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const MethodSpec& method,
                                                        const RunControl& control,
                                                        Workspace* ws) const {
@@ -446,6 +582,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
       hs.contact = cs;
       times.contact += Seconds(tc);
     }
+    if (input.retargeted[h]) {
+      FS_ASSIGN_OR_RETURN(corrected, CarryToOwnRig(take, input, h, stages, control,
+                                                   std::move(corrected), ws, &times, &hs));
+    }
     hs.depth_before = std::move(corrected.depth_before);
     hs.depth_after = std::move(corrected.depth_after);
     hs.frames_corrected = corrected.frames_corrected;
@@ -472,10 +612,10 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
 }
 
 nlohmann::json SynthesisTimesJson(const SynthesisTimes& t) {
-  return {{"prepare", t.prepare}, {"segment", t.segment}, {"search", t.search},
-          {"cost", t.cost},       {"graph", t.graph},     {"combine", t.combine},
-          {"contact", t.contact}, {"correct", t.correct}, {"smooth", t.smooth},
-          {"write", t.write},     {"total", t.total}};
+  return {{"prepare", t.prepare}, {"segment", t.segment},   {"search", t.search},
+          {"cost", t.cost},       {"graph", t.graph},       {"combine", t.combine},
+          {"contact", t.contact}, {"retarget", t.retarget}, {"correct", t.correct},
+          {"smooth", t.smooth},   {"write", t.write},       {"total", t.total}};
 }
 
 std::string SynthesisResult::ReportJson(const Take& take, const Database& database) const {
@@ -506,6 +646,16 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
           {"out_of_reach", h.contact.out_of_reach},   {"backed_off", h.contact.backed_off}};
     }
     hj["max_rounds_reached"] = h.max_rounds_reached;
+    if (h.retarget.on) {
+      const RetargetReport& r = h.retarget;
+      hj["retarget"] = {{"reason", r.reason},
+                        {"graft", r.graft},
+                        {"tip_solves", r.tip_solves},
+                        {"tip_gap_mean_mm", r.tip_gap_mean_m * 1e3},
+                        {"tip_gap_max_mm", r.tip_gap_max_m * 1e3},
+                        {"penetration_after_transfer_max_mm", r.depth_after_transfer_max_m * 1e3},
+                        {"frames_corrected", r.frames_corrected}};
+    }
     auto depth = [](const std::vector<double>& d) {
       nlohmann::json x;
       double mx = 0, sum = 0;

@@ -10,8 +10,11 @@
 //  7.   CorrectMotion      (correct_stage.h)    correction + smoother loop   → CorrectedMotion
 // (step 2, the corrected database, is ingest's). The options are synth/options.h.
 //
-// The input take's rig must match the database's: the same finger joints per chain and bone lengths
-// within rig_tolerance; otherwise Run() refuses it (retargeting is not implemented yet).
+// A take hand whose rig is not the database's (other finger joints per chain, bone lengths beyond
+// rig_tolerance, a scale beyond rig_scale_limit) is retargeted (options retarget, on by default):
+// the stages run on the database's rig grafted onto the take's wrist at the take's own hand size
+// and frame (core/graft.h), the result is carried onto the take's own rig (core/retarget.h), and
+// step 7 runs again there with the take's own capsules. With retarget off such a hand is refused.
 //
 // A Synthesizer is immutable once created and Run() is const and thread-safe: one engine can serve
 // concurrent requests (the service keeps one per database), each with its own Workspace.
@@ -44,6 +47,20 @@ struct SegmentChoice {
   double nearest_cost = 0;     // the cheapest segment cost of the layer
 };
 
+// What retargeting did for one hand (HandSynthesis::retarget).
+struct RetargetReport {
+  bool on = false;            // the hand was retargeted
+  std::string reason;         // why: the rig check's finding
+  std::string graft;          // the database rig's graft (core/graft.h GraftResult::note)
+  int tip_solves = 0;         // (frame, finger) pairs the fingertip pass moved
+  double tip_gap_mean_m = 0;  // take's fingertip → database rig's after the transfer
+  double tip_gap_max_m = 0;
+  // Deepest penetration of the take's own capsules right after the transfer, and what its own
+  // step 7 then did.
+  double depth_after_transfer_max_m = 0;
+  int frames_corrected = 0;
+};
+
 struct HandSynthesis {
   int take_hand = 0;  // index into Take::hands
   Side side = Side::kRight;
@@ -63,6 +80,7 @@ struct HandSynthesis {
   // Contact transfer (synth/contact_stage.h): what it did with the (frame, finger) pairs.
   bool contact_transfer = false;  // the method ran it (the report then says what it did)
   ContactTransferStats contact;
+  RetargetReport retarget;
 };
 
 // The stage times as JSON ({"prepare": s, …, "total": s}), as report, eval and bench print them.
@@ -83,10 +101,20 @@ struct SynthesisResult {
 
 // A take ready for the stages: its finger channels replaced by the database's mean pose (nothing
 // after this reads the input's own fingers), each hand's model and finger joints.
+// For a retargeted hand, `take` holds the database's rig grafted onto the hand's wrist (the proxy
+// the stages run on), and `retargeted` the take's own hand.
+struct RetargetedHand {
+  TakeHand hand;                // the take's own hand
+  HandModel model;              // … its model
+  std::vector<int> joints;      // … its finger joints, thumb … pinky, base → last
+  std::vector<Quat> mean_pose;  // the database's mean pose carried onto it (step 7's fallback)
+  RetargetReport report;        // reason and graft filled in
+};
 struct PreparedInput {
   Take take;
   std::vector<HandModel> models;
   std::vector<std::vector<int>> joints;  // per hand: the finger joints, thumb … pinky, base → last
+  std::vector<std::optional<RetargetedHand>> retargeted;  // per hand; empty = the database's rig
 };
 
 class Synthesizer {
@@ -116,7 +144,8 @@ class Synthesizer {
   const std::vector<Quat>& mean_pose(Side side) const { return mean_pose_[static_cast<int>(side)]; }
   const std::vector<float>& self_nn(int partition) const { return self_nn_[partition]; }
 
-  // Checks that the take's hand rig matches the database's (see SynthesisOptions::rig_tolerance).
+  // Checks that the take's hand rig matches the database's (see SynthesisOptions::rig_tolerance);
+  // FAILED_PRECONDITION saying how it differs. Run retargets such a hand unless retarget is off.
   absl::Status CheckRig(const Take& take, int hand) const;
 
   // What Run does before and around the stages, for callers that run stages alone (tests, tools):
@@ -129,6 +158,13 @@ class Synthesizer {
   Synthesizer() = default;
   absl::StatusOr<SynthesisResult> RunStages(const Take& take, const MethodSpec& method,
                                             const RunControl& control, Workspace* ws) const;
+  // A retargeted hand's result on the grafted rig carried onto the take's own rig and step 7 run
+  // there; fills hs's joints and retarget report.
+  absl::StatusOr<CorrectedMotion> CarryToOwnRig(const Take& take, const PreparedInput& input,
+                                                int hand, const StageChoices& stages,
+                                                const RunControl& control,
+                                                CorrectedMotion corrected, Workspace* ws,
+                                                SynthesisTimes* times, HandSynthesis* hs) const;
   std::shared_ptr<const Database> db_;
   SynthesisOptions options_;
   const MethodSpec* method_ = nullptr;

@@ -643,8 +643,9 @@ TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
     for (int i = 0; i < 12; ++i) t->add_m(i % 5 == 0 ? 2.0 : 0.0);
     expect(req, grpc::StatusCode::INVALID_ARGUMENT, "not a rotation");
   }
-  {  // A rig the database cannot serve: 30 % longer finger bones.
+  {  // A rig the database does not serve with retarget off: 30 % longer finger bones.
     pb::SynthesizeRequest req = RequestFor(take);
+    req.mutable_options()->set_retarget("off");
     pb::Skeleton* sk = req.mutable_take()->mutable_motions(0)->mutable_skeleton();
     for (pb::Joint& j : *sk->mutable_joints()) {
       if (j.name().find("Index") != std::string::npos) {
@@ -653,7 +654,7 @@ TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
         j.mutable_offset()->set_z(j.offset().z() * 1.3);
       }
     }
-    expect(req, grpc::StatusCode::FAILED_PRECONDITION, "retargeting");
+    expect(req, grpc::StatusCode::FAILED_PRECONDITION, "retarget is off");
   }
   {  // A zero-norm quaternion in a query.
     pb::QueryNearestSegmentsRequest q;

@@ -249,7 +249,7 @@ TEST_F(DemoSynthesis, IgnoresTheInputFingers) {
   }
 }
 
-TEST_F(DemoSynthesis, RefusesARigThatDiffersFromTheDatabase) {
+TEST_F(DemoSynthesis, WithRetargetOffARigThatDiffersIsRefused) {
   Take take = LoadDemoTake("009_gesture");
   auto motion = std::make_shared<Motion>(*take.motions[0].motion);
   // Longer finger bones (a bigger hand): 30 % on the right index finger.
@@ -262,11 +262,13 @@ TEST_F(DemoSynthesis, RefusesARigThatDiffersFromTheDatabase) {
   for (int j : right->resolved.fingers[1]) joints[j].offset *= 1.3;
   *motion = Motion(Skeleton(joints), motion->frame_time(), motion->channels());
   take.motions[right->motion].motion = motion;
-  auto result = Synthesize(db_, take);
+  SynthesisOptions off;
+  off.retarget = "off";
+  auto result = Synthesize(db_, take, off);
   ASSERT_FALSE(result.ok());
   EXPECT_EQ(result.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(result.status().message().find("rig differs"), std::string::npos) << result.status();
-  EXPECT_NE(result.status().message().find("retargeting"), std::string::npos);
+  EXPECT_NE(result.status().message().find("retarget is off"), std::string::npos);
   EXPECT_NE(result.status().message().find("Index"), std::string::npos) << result.status();
 
   // A different number of finger joints.
@@ -274,7 +276,7 @@ TEST_F(DemoSynthesis, RefusesARigThatDiffersFromTheDatabase) {
   for (TakeHand& h : fewer.hands) {
     if (h.side == Side::kLeft) h.resolved.fingers[4].pop_back();
   }
-  auto r2 = Synthesize(db_, fewer);
+  auto r2 = Synthesize(db_, fewer, off);
   ASSERT_FALSE(r2.ok());
   EXPECT_NE(r2.status().message().find("finger chains"), std::string::npos) << r2.status();
 }
@@ -301,11 +303,13 @@ TEST_F(DemoSynthesis, AUniformlyScaledHandIsServed) {
     EXPECT_LE(max_after, 0.001) << SideName(h.side);
   }
   SynthesisOptions unscaled;
+  unscaled.retarget = "off";
   unscaled.rig_scale_limit = 1;
   auto refused = Synthesize(db_, take, unscaled);
   ASSERT_FALSE(refused.ok());
   EXPECT_NE(refused.status().message().find("rig differs"), std::string::npos) << refused.status();
   SynthesisOptions tight;
+  tight.retarget = "off";
   tight.rig_scale_limit = 1.2;
   refused = Synthesize(db_, take, tight);
   ASSERT_FALSE(refused.ok());

@@ -51,6 +51,7 @@ nlohmann::json SummaryJson(const synth::MetricSummary& s) {
   return {{"frames", s.frames},
           {"angle_error_deg", s.angle_error_deg},
           {"fingertip_error_mm", s.fingertip_error_mm},
+          {"fingertip_error_pct_of_hand", s.fingertip_error_pct},
           {"penetration_mean_mm", s.penetration_mean_mm},
           {"penetration_p95_mm", s.penetration_p95_mm},
           {"penetration_max_mm", s.penetration_max_mm},
@@ -239,17 +240,19 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   nlohmann::json checks = nlohmann::json::array();
   std::string md = "# fingersynth eval (" + mode + ")\n\n";
   md +=
-      "| method | angle error (°) | fingertip error (mm) | penetration mean / p95 / max (mm) | "
+      "| method | angle error (°) | fingertip error (mm / % of hand) | penetration mean / p95 / "
+      "max (mm) | "
       "frames > 1 mm | contact P / R | jerk ÷ capture | speed ÷ capture | synthesis (s) |\n";
   md += "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   char b[512];
   for (const auto& [method, s] : overall) {
-    std::snprintf(
-        b, sizeof b,
-        "| %s | %.2f | %.1f | %.2f / %.2f / %.2f | %.2f %% | %.2f / %.2f | %.2f | %.2f | %.1f |\n",
-        method.c_str(), s.angle_error_deg, s.fingertip_error_mm, s.penetration_mean_mm,
-        s.penetration_p95_mm, s.penetration_max_mm, s.frames_over_pct, s.contact_precision,
-        s.contact_recall, s.jerk_ratio, s.speed_ratio, method_seconds[method]);
+    std::snprintf(b, sizeof b,
+                  "| %s | %.2f | %.1f / %.2f | %.2f / %.2f / %.2f | %.2f %% | %.2f / %.2f | %.2f | "
+                  "%.2f | %.1f |\n",
+                  method.c_str(), s.angle_error_deg, s.fingertip_error_mm, s.fingertip_error_pct,
+                  s.penetration_mean_mm, s.penetration_p95_mm, s.penetration_max_mm,
+                  s.frames_over_pct, s.contact_precision, s.contact_recall, s.jerk_ratio,
+                  s.speed_ratio, method_seconds[method]);
     md += b;
   }
   if (!overall.empty()) {

@@ -109,14 +109,7 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
     FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(flags->db));
     for (const DbHand& h : db->contents().hands) {
       if (!h.present) continue;
-      HandRig rig;
-      rig.side = h.side;
-      rig.chain_lengths = h.chain_lengths;
-      for (size_t j = 0; 3 * j + 2 < h.rest_offsets.size(); ++j) {
-        rig.rest_offsets.emplace_back(h.rest_offsets[3 * j], h.rest_offsets[3 * j + 1],
-                                      h.rest_offsets[3 * j + 2]);
-      }
-      o.graft_rigs[h.side == Side::kLeft ? 0 : 1] = rig;
+      o.graft_rigs[h.side == Side::kLeft ? 0 : 1] = RigOf(h);
     }
   }
   const std::string stem = std::filesystem::path(b.bvh).stem().string();
