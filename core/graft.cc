@@ -59,6 +59,20 @@ absl::StatusOr<Eigen::Matrix3d> Frame(Vec3 along, Vec3 normal, const std::string
 // A chain's knuckle: its third joint from the end, its first for chains of three joints or fewer.
 int Knuckle(int chain_length) { return std::max(0, chain_length - 3); }
 
+// The rest position of a rig chain's knuckle in the rig's wrist frame (`first`: each chain's first
+// joint in the rig's flat order).
+Vec3 RigKnuckle(const HandRig& rig, const std::array<int, kNumFingers>& first, int f) {
+  Vec3 x = Vec3::Zero();
+  for (int k = 0; k <= Knuckle(rig.chain_lengths[f]); ++k) x += rig.rest_offsets[first[f] + k];
+  return x;
+}
+
+std::array<int, kNumFingers> FirstJoints(const HandRig& rig) {
+  std::array<int, kNumFingers> first{};
+  for (int f = 1; f < kNumFingers; ++f) first[f] = first[f - 1] + rig.chain_lengths[f - 1];
+  return first;
+}
+
 // The palm normal of a hand from its long axis a and c (pinky knuckle → index knuckle).
 Vec3 PalmNormal(Side side, const Vec3& a, const Vec3& c) {
   return side == Side::kRight ? c.cross(a) : a.cross(c);
@@ -70,6 +84,7 @@ HandRig RigOf(const Skeleton& sk, const ResolvedHand& hand) {
   const std::vector<Vec3> p = RestPositions(sk);
   HandRig rig;
   rig.side = hand.side;
+  rig.mirrored = hand.mirrored;
   for (int f = 0; f < kNumFingers; ++f) {
     const std::vector<int>& chain = hand.fingers[f];
     rig.chain_lengths[f] = static_cast<int>(chain.size());
@@ -78,6 +93,51 @@ HandRig RigOf(const Skeleton& sk, const ResolvedHand& hand) {
     }
   }
   return rig;
+}
+
+double CurlAlongPalm(const HandRig& rig, int frames,
+                     const std::function<Quat(int frame, int joint)>& rotation) {
+  const std::array<int, kNumFingers> first = FirstJoints(rig);
+  auto rest_knuckle = [&](int f) { return RigKnuckle(rig, first, f); };
+  const Vec3 a = rest_knuckle(2);
+  const Vec3 n = PalmNormal(rig.side, a, rest_knuckle(1) - rest_knuckle(4));
+  double length = 0;
+  for (int k = 0; k < rig.chain_lengths[2]; ++k) length += rig.rest_offsets[first[2] + k].norm();
+  if (frames <= 0 || !(n.norm() > 1e-12) || !(length > 0)) return 0;
+  const Vec3 normal = n.normalized();
+  const int samples = std::min(frames, kCurlFrames);
+  double sum = 0;
+  int count = 0;
+  for (int s = 0; s < samples; ++s) {
+    const int t = static_cast<int>(static_cast<long>(s) * frames / samples);
+    for (int f : {1, 2, 3}) {
+      // Forward kinematics of the chain in the wrist's frame.
+      Vec3 p = Vec3::Zero(), knuckle = Vec3::Zero();
+      Quat q = Quat::Identity();
+      for (int k = 0; k < rig.chain_lengths[f]; ++k) {
+        p += q * rig.rest_offsets[first[f] + k];
+        q = q * rotation(t, first[f] + k);
+        if (k == Knuckle(rig.chain_lengths[f])) knuckle = p;
+      }
+      sum += (p - knuckle).dot(normal) / length;
+      ++count;
+    }
+  }
+  return count > 0 ? sum / count : 0;
+}
+
+std::optional<bool> MirroredByCurl(const Motion& motion, const ResolvedHand& hand) {
+  ResolvedHand plain = hand;
+  plain.mirrored = false;
+  const HandRig rig = RigOf(motion.skeleton(), plain);
+  std::vector<int> joints;
+  for (const std::vector<int>& chain : hand.fingers)
+    joints.insert(joints.end(), chain.begin(), chain.end());
+  const double curl = CurlAlongPalm(
+      rig, motion.num_frames(), [&](int t, int k) { return motion.LocalRotation(t, joints[k]); });
+  if (curl < -kMirrorCurl) return true;
+  if (curl > kMirrorCurl) return false;
+  return std::nullopt;
 }
 
 absl::StatusOr<HandGeometry> MeasureHand(const Skeleton& sk, const ResolvedHand& hand) {
@@ -91,7 +151,7 @@ absl::StatusOr<HandGeometry> MeasureHand(const Skeleton& sk, const ResolvedHand&
   };
   HandGeometry g;
   g.long_axis = knuckle(2);
-  g.palm_normal = PalmNormal(hand.side, g.long_axis, knuckle(1) - knuckle(4));
+  g.palm_normal = PalmNormal(hand.geometric_side(), g.long_axis, knuckle(1) - knuckle(4));
   FS_ASSIGN_OR_RETURN(const Eigen::Matrix3d frame,
                       Frame(g.long_axis, g.palm_normal, "the hand's knuckles"));
   g.long_axis = frame.col(0);
@@ -123,15 +183,11 @@ absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& w
       !(*options.hand_length_m > 0 && std::isfinite(*options.hand_length_m)))
     return absl::InvalidArgumentError("graft: hand_length_m must be finite and > 0");
   // The rig's canonical frame.
-  std::array<int, kNumFingers> first{};
-  for (int f = 1; f < kNumFingers; ++f) first[f] = first[f - 1] + rig.chain_lengths[f - 1];
-  auto knuckle = [&](int f) {
-    Vec3 x = Vec3::Zero();
-    for (int k = 0; k <= Knuckle(rig.chain_lengths[f]); ++k) x += rig.rest_offsets[first[f] + k];
-    return x;
-  };
+  const std::array<int, kNumFingers> first = FirstJoints(rig);
+  auto knuckle = [&](int f) { return RigKnuckle(rig, first, f); };
   const Vec3 a = knuckle(2);
-  const Vec3 n = PalmNormal(rig.side, a, knuckle(1) - knuckle(4));
+  const Vec3 n =
+      PalmNormal(rig.mirrored ? OtherSide(rig.side) : rig.side, a, knuckle(1) - knuckle(4));
   FS_ASSIGN_OR_RETURN(const Eigen::Matrix3d rig_frame, Frame(a, n, "graft: the rig"));
   double rig_length = 0;
   for (int k = 0; k < rig.chain_lengths[2]; ++k)
@@ -181,7 +237,7 @@ absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& w
     while (taken(name)) name = "fs_" + name;
     return name;
   };
-  const std::string side = rig.side == Side::kLeft ? "Left" : "Right";
+  const std::string side = options.side.value_or(rig.side) == Side::kLeft ? "Left" : "Right";
   const std::vector<ChannelType> rot3 = {ChannelType::kZrotation, ChannelType::kXrotation,
                                          ChannelType::kYrotation};
   Joint frame;
@@ -191,7 +247,9 @@ absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& w
   const int frame_index = static_cast<int>(joints.size());
   joints.push_back(frame);
   GraftResult out;
-  out.map.side = rig.side;
+  const Side shape = rig.mirrored ? OtherSide(rig.side) : rig.side;
+  out.map.side = options.side.value_or(rig.side);
+  out.map.mirrored = shape != out.map.side;
   out.map.wrist = frame.name;
   out.map.preset = "graft";
   int k = 0;

@@ -36,6 +36,7 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -57,6 +58,7 @@ inline constexpr double kGraftTipRatio = 0.8;
 // A hand rig to graft: the database's (index/database.h DbHand) or any other.
 struct HandRig {
   Side side = Side::kRight;
+  bool mirrored = false;  // the mirror image of a `side` hand (core/hand_map.h HandMap::mirrored)
   std::array<int, kNumFingers> chain_lengths = {};  // joints per finger, thumb … pinky
   std::vector<Vec3> rest_offsets;  // Σ chain_lengths, base → last per finger (m)
 };
@@ -65,10 +67,27 @@ struct HandRig {
 // joints between, as Perception Neuron has, are folded in), the others from their parents.
 HandRig RigOf(const Skeleton& skeleton, const ResolvedHand& hand);
 
+// How a hand's fingers curl, the evidence for HandMap::mirrored: over up to kCurlFrames frames
+// spread over the clip, the mean offset of the index, middle and ring fingers' last joints from
+// their knuckles along the palm normal the side's convention gives (the rig frame above, as if
+// not mirrored), in the wrist's frame, over the hand's length. Fingers curl toward the palm, so a
+// value below −kMirrorCurl says the rig is mirrored and one above kMirrorCurl that it is not; flat
+// or frozen fingers in between say nothing. `rotation(frame, k)` is the local rotation of the rig's
+// joint k (flat, thumb … pinky) at that frame.
+inline constexpr int kCurlFrames = 64;
+inline constexpr double kMirrorCurl = 0.02;
+double CurlAlongPalm(const HandRig& rig, int frames,
+                     const std::function<Quat(int frame, int joint)>& rotation);
+// The decision for a hand of a motion: true or false by the curl, nullopt without evidence.
+std::optional<bool> MirroredByCurl(const Motion& motion, const ResolvedHand& hand);
+
 struct GraftOptions {
   std::optional<double> hand_length_m;  // the target hand length (see above); > 0
   std::optional<Vec3> palm_normal;      // the take's palm normal in the wrist's rest frame
   std::optional<Vec3> long_axis;        // the take's hand direction there; default the forearm's
+  // The grafted hand's side (the wrist's); default the rig's. Its map is mirrored when the rig's
+  // shape (geometric side) is not this side.
+  std::optional<Side> side;
 };
 
 // A hand's own canonical frame and size in its wrist's rest frame, by the rig convention above:

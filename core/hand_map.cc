@@ -1129,6 +1129,7 @@ absl::StatusOr<ResolvedHand> ResolveHandMap(const HandMap& map, const Skeleton& 
   }
   ResolvedHand r;
   r.side = map.side;
+  r.mirrored = map.mirrored.value_or(false);
   r.wrist = sk.Find(map.wrist);
   std::set<int> used = {r.wrist};
   std::vector<std::string> problems;
@@ -1289,8 +1290,9 @@ absl::StatusOr<HandMap> ParseHandMapJson(std::string_view text, const std::strin
   if (!j.is_object())
     return absl::InvalidArgumentError(absl::StrCat(name, ": a hand map is a JSON object"));
   for (const auto& [key, value] : j.items()) {
-    if (key != "side" && key != "wrist" && key != "fingers" && key != "tips" && key != "$schema") {
-      return field_error(key, "unknown field (expected side, wrist, fingers, tips)");
+    if (key != "side" && key != "wrist" && key != "fingers" && key != "tips" && key != "mirrored" &&
+        key != "$schema") {
+      return field_error(key, "unknown field (expected side, wrist, fingers, tips, mirrored)");
     }
   }
   HandMap m;
@@ -1299,6 +1301,10 @@ absl::StatusOr<HandMap> ParseHandMapJson(std::string_view text, const std::strin
   auto side = ParseSide(j["side"].get<std::string>());
   if (!side.ok()) return field_error("side", std::string(side.status().message()));
   m.side = *side;
+  if (j.contains("mirrored")) {
+    if (!j["mirrored"].is_boolean()) return field_error("mirrored", "must be true or false");
+    m.mirrored = j["mirrored"].get<bool>();
+  }
   if (!j.contains("wrist") || !j["wrist"].is_string())
     return field_error("wrist", "required string");
   m.wrist = j["wrist"].get<std::string>();
@@ -1349,6 +1355,7 @@ std::string HandMapToJson(const HandMap& m) {
     j["fingers"][std::string(kFingerNames[f])] = m.fingers[f];
     if (!m.tips[f].empty()) j["tips"][std::string(kFingerNames[f])] = m.tips[f];
   }
+  if (m.mirrored) j["mirrored"] = *m.mirrored;
   return j.dump(2);
 }
 

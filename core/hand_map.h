@@ -87,7 +87,8 @@ namespace fingersynth {
 enum class Side { kLeft, kRight };
 enum class Finger { kThumb = 0, kIndex, kMiddle, kRing, kPinky };
 inline constexpr int kNumFingers = 5;
-const char* SideName(Side s);        // "left" / "right"
+const char* SideName(Side s);  // "left" / "right"
+inline Side OtherSide(Side s) { return s == Side::kLeft ? Side::kRight : Side::kLeft; }
 const char* FingerName(int finger);  // "thumb", "index", ...
 absl::StatusOr<Side> ParseSide(std::string_view s);
 
@@ -103,6 +104,10 @@ struct HandMap {
   // Detection only (not in the JSON form): how the rule found the hand, e.g. the structural rule's
   // thumb and side evidence, or which presets were incomplete before it.
   std::string detection;
+  // The rig is the mirror image of a hand of its side (captured in a left-handed frame, as
+  // ManipNet's is): its geometry is the other side's. Unset: decided when a take is loaded from
+  // how the motion's fingers curl (core/take.h ResolveTakeHand), else false. JSON "mirrored".
+  std::optional<bool> mirrored;
 };
 
 // A hand map resolved against one skeleton: joint indices.
@@ -111,8 +116,12 @@ struct ResolvedHand {
   int wrist = -1;
   std::array<std::vector<int>, kNumFingers> fingers;
   std::array<int, kNumFingers> tips = {-1, -1, -1, -1, -1};  // -1 = no tip joint
+  bool mirrored = false;                                     // HandMap::mirrored, decided
   // Every joint that belongs to a finger chain (what synthesis writes), sorted.
   std::vector<int> FingerJoints() const;
+  // The side whose geometry the hand has: its side, the other one when mirrored. The side-dependent
+  // conventions of the hand's geometry (palm normal, abduction, the graft's frame) use it.
+  Side geometric_side() const { return mirrored ? OtherSide(side) : side; }
 };
 
 // Checks the map against the skeleton: every joint exists, each chain is parent-linked (2–5

@@ -76,7 +76,12 @@ absl::StatusOr<HandModel> HandModel::Build(const Skeleton& sk, const ResolvedHan
   Vec3 forward = Vec3::Zero();
   for (int f = 1; f < kNumFingers; ++f) forward += rest[hand.fingers[f].front()] - wrist;
   const Vec3 radial = index_base - pinky_base;  // toward the thumb
-  Vec3 palm = hand.side == Side::kRight ? radial.cross(forward) : forward.cross(radial);
+  // The joint-limit axes follow the hand map's side, not its geometric side: a mirrored capture
+  // (ManipNet's) also twists its finger bases by about 180° about their bones, which turns the
+  // frames its other joints flex in back to this convention (tests/core/retarget_test.cc
+  // AMirroredCaptureFitsTheLimitsOfItsSidesConvention).
+  const Side side = hand.side;
+  Vec3 palm = side == Side::kRight ? radial.cross(forward) : forward.cross(radial);
   if (palm.norm() < 1e-9 || radial.norm() < 1e-9) {
     return absl::InvalidArgumentError(
         "hand rest pose is degenerate: the finger bases are collinear with the wrist, so the palm "
@@ -126,7 +131,7 @@ absl::StatusOr<HandModel> HandModel::Build(const Skeleton& sk, const ResolvedHan
       lim.twist_axis = bone;
       // Positive abduction moves the bone toward the little finger on both hands (the mirror image
       // of a right hand's axis for a left hand).
-      lim.abduction_axis = hand.side == Side::kRight ? s : Vec3(-s);
+      lim.abduction_axis = side == Side::kRight ? s : Vec3(-s);
       lim.flexion_axis = bone.cross(s).normalized();
       const bool hinge = i >= n - 2;
       lim.kind = hinge ? JointLimit::Kind::kHinge : JointLimit::Kind::kTwoAxis;

@@ -38,10 +38,11 @@ absl::StatusOr<HandRetarget> HandRetarget::Create(const HandModel* source, const
   if (source == nullptr || target == nullptr)
     return absl::InvalidArgumentError("retarget: no hand model");
   FS_RETURN_IF_ERROR(options.Validate());
-  if (source->side() != target->side()) {
-    return absl::InvalidArgumentError(absl::StrCat("retarget: a ", SideName(source->side()),
-                                                   " hand onto a ", SideName(target->side()),
-                                                   " hand (mirroring is not supported)"));
+  const Side ss = source->hand().geometric_side(), ts = target->hand().geometric_side();
+  if (ss != ts) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("retarget: a ", SideName(ss), " hand onto a ", SideName(ts),
+                     " hand, by their geometry (mirroring one into the other is not supported)"));
   }
   HandRetarget r;
   r.source_ = source;

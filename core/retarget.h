@@ -55,7 +55,8 @@ struct RetargetStats {
 
 class HandRetarget {
  public:
-  // Both models must be of the same side; the retargeter keeps pointers to them.
+  // Both models must have the same geometric side (core/hand_map.h ResolvedHand::geometric_side);
+  // the retargeter keeps pointers to them.
   static absl::StatusOr<HandRetarget> Create(const HandModel* source, const HandModel* target,
                                              const RetargetOptions& options = {});
 

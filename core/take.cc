@@ -6,6 +6,7 @@
 #include <set>
 
 #include "core/analytic_geometry.h"
+#include "core/graft.h"
 #include "core/json_util.h"
 
 namespace fingersynth {
@@ -116,6 +117,12 @@ absl::StatusOr<std::shared_ptr<const ColliderGeometry>> ParseShape(const Ctx& ct
 }
 
 }  // namespace
+
+absl::StatusOr<ResolvedHand> ResolveTakeHand(const HandMap& map, const Motion& motion) {
+  FS_ASSIGN_OR_RETURN(ResolvedHand r, ResolveHandMap(map, motion.skeleton()));
+  if (!map.mirrored) r.mirrored = MirroredByCurl(motion, r).value_or(false);
+  return r;
+}
 
 Iso3 Take::ColliderPose(int c, int frame) const {
   const Collider& col = colliders[c];
@@ -280,7 +287,7 @@ absl::StatusOr<Take> ParseTake(std::string_view text, const std::string& name,
       if (th.map.side != th.side) {
         return ctx.Error(field + ".hand_map", "its side differs from the hand's side");
       }
-      auto resolved = ResolveHandMap(th.map, sk);
+      auto resolved = ResolveTakeHand(th.map, *take.motions[th.motion].motion);
       if (!resolved.ok()) {
         return WithContext(resolved.status(), absl::StrCat(name, ": ", field, " (",
                                                            take.motions[th.motion].path, ")"));

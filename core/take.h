@@ -70,6 +70,10 @@ struct Take {
   absl::Status Validate() const;
 };
 
+// Resolves a hand map against a motion's skeleton and, where the map leaves `mirrored` unset,
+// decides it from how the motion's fingers curl (core/graft.h MirroredByCurl; no evidence: false).
+absl::StatusOr<ResolvedHand> ResolveTakeHand(const HandMap& map, const Motion& motion);
+
 struct TakeLoadOptions {
   // Shared mesh cache (optional; one per process is typical). When null, meshes are loaded per
   // take.

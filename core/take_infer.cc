@@ -128,8 +128,10 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
     FS_ASSIGN_OR_RETURN(Motion grafted, ReadBvh(options.bvh, read));
     for (const HandSearch* g : grafts) {
       const HandRig& rig = *options.graft_rigs[g->side == Side::kLeft ? 0 : 1];
+      GraftOptions graft = options.graft;
+      graft.side = g->side;  // named by its wrist, whatever the rig's side
       FS_ASSIGN_OR_RETURN(GraftResult r,
-                          WithContext(GraftHand(grafted, g->wrist, rig, options.graft),
+                          WithContext(GraftHand(grafted, g->wrist, rig, graft),
                                       absl::StrCat(options.bvh, ": ", SideName(g->side), " hand")));
       grafted = std::move(r.motion);
       hands.push_back(r.map);

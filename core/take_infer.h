@@ -55,7 +55,9 @@ struct InferTakeOptions {
   std::optional<double> unit_scale;  // metres per file unit; inferred when absent
   std::optional<Side> hand_side;     // a one-hand file whose joint names carry no side
   std::vector<InferObject> objects;
-  std::array<std::optional<HandRig>, 2> graft_rigs;  // [left, right]: for wrists without fingers
+  // [left, right] by the rig's shape (a mirrored rig's is its other side): for wrists without
+  // fingers; the grafted hand is named by its wrist's side.
+  std::array<std::optional<HandRig>, 2> graft_rigs;
   GraftOptions graft;
   std::string grafted_bvh;  // where the grafted clip goes (needed when a hand is grafted)
 };

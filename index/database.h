@@ -197,7 +197,8 @@ class Database {
   DatabaseContents contents_;
 };
 
-// The database hand's rig (its chains and rest offsets), for grafting and retargeting.
+// The database hand's rig (its chains and rest offsets, and whether it is mirrored, from how its
+// captured fingers curl: core/graft.h CurlAlongPalm), for grafting and retargeting.
 HandRig RigOf(const DbHand& hand);
 
 }  // namespace fingersynth

@@ -237,6 +237,7 @@ void TakeToProto(const Take& take, pb::Take* out) {
     if (any_tip) {
       for (int f = 0; f < kNumFingers; ++f) ph->add_tips(h.map.tips[f]);
     }
+    if (h.map.mirrored) ph->set_mirrored(*h.map.mirrored);
   }
   for (const Collider& c : take.colliders) {
     pb::ColliderSpec* pc = out->add_colliders();
@@ -314,7 +315,8 @@ absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptio
       return Invalid(field + ".tips", absl::StrCat("needs 0 or 5 entries, got ", ph.tips_size()));
     }
     for (int f = 0; f < ph.tips_size(); ++f) th.map.tips[f] = ph.tips(f);
-    auto resolved = ResolveHandMap(th.map, take.motions[th.motion].motion->skeleton());
+    if (ph.has_mirrored()) th.map.mirrored = ph.mirrored();
+    auto resolved = ResolveTakeHand(th.map, *take.motions[th.motion].motion);
     if (!resolved.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(field, ": ", resolved.status().message()));
     }

@@ -110,6 +110,8 @@ absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const Han
   m.frames = cap.num_frames();
   m.angle_error_deg.resize(m.frames);
   m.fingertip_error_mm.resize(m.frames);
+  m.bone_direction_error_deg.resize(m.frames);
+  std::vector<Vec3> pc, po;
   m.penetration_m.resize(m.frames);
   m.capture_penetration_m.resize(m.frames);
   std::vector<Iso3> gc, go;
@@ -126,6 +128,19 @@ absl::StatusOr<HandMetrics> CompareHand(const Take& capture, int hand, const Han
     double tip = 0;
     for (int f = 0; f < kNumFingers; ++f) tip += (wc * tc[f] - wo * to[f]).norm();
     m.fingertip_error_mm[t] = tip / kNumFingers * 1e3;
+    double bone_angle = 0;
+    int bones = 0;
+    for (int f = 0; f < kNumFingers; ++f) {
+      model.FingerPoints(gc, f, &pc);
+      model.FingerPoints(go, f, &po);
+      for (size_t i = 0; i + 1 < pc.size(); ++i) {
+        const Vec3 a = wc.linear() * (pc[i + 1] - pc[i]), b = wo.linear() * (po[i + 1] - po[i]);
+        if (!(a.norm() > 1e-12 && b.norm() > 1e-12)) continue;
+        bone_angle += std::acos(std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0));
+        ++bones;
+      }
+    }
+    m.bone_direction_error_deg[t] = bones > 0 ? bone_angle / bones * kRadToDeg : 0;
     const std::vector<PlacedCollider> colliders = PlaceColliders(capture, hand, t);
     m.penetration_m[t] = PosePenetration(model, go, colliders, options.counting);
     m.capture_penetration_m[t] = PosePenetration(model, gc, colliders, options.counting);
@@ -165,7 +180,7 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
                         const MetricOptions& options) {
   MetricSummary s;
   std::vector<double> pen, cap;
-  double angle = 0, tip = 0, tip_pct = 0, jerk = 0, cjerk = 0;
+  double angle = 0, tip = 0, tip_pct = 0, bone = 0, jerk = 0, cjerk = 0;
   double speed = 0, cspeed = 0;
   long tp = 0, fp = 0, fn = 0, jn = 0, sn = 0;
   std::array<long, kNumFingers> ftp{}, ffp{}, ffn{};
@@ -173,6 +188,7 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
   for (const HandMetrics* h : hands) {
     s.frames += h->frames;
     for (double v : h->angle_error_deg) angle += v;
+    for (double v : h->bone_direction_error_deg) bone += v;
     for (double v : h->fingertip_error_mm) {
       tip += v;
       if (h->hand_length_m > 0) tip_pct += v * 0.1 / h->hand_length_m;
@@ -199,6 +215,7 @@ MetricSummary Summarize(const std::vector<const HandMetrics*>& hands,
   s.angle_error_deg = angle / s.frames;
   s.fingertip_error_mm = tip / s.frames;
   s.fingertip_error_pct = tip_pct / s.frames;
+  s.bone_direction_error_deg = bone / s.frames;
   const fingersynth::Summary p = fingersynth::Summarize(pen), c = fingersynth::Summarize(cap);
   s.penetration_mean_mm = p.mean * 1e3;
   s.penetration_p95_mm = p.p95 * 1e3;

@@ -44,6 +44,10 @@ struct HandMetrics {
   int frames = 0;
   std::vector<double> angle_error_deg;  // per frame
   std::vector<double> fingertip_error_mm;
+  // Per frame, the mean angle between each finger bone's direction (joint → next joint, the last
+  // → the fingertip) in the output and in the capture, in the wrist's frame: a joint-angle error
+  // that ignores twist about the bones, which rigs define differently (cross-rig comparison).
+  std::vector<double> bone_direction_error_deg;
   // The hand's length (core/graft.h MeasureHand): fingertip errors over it compare rigs.
   double hand_length_m = 0;
   std::vector<double> penetration_m;          // output, per frame
@@ -72,6 +76,7 @@ struct MetricSummary {
   double fingertip_error_mm = 0;  // mean over frames
   // The same over each hand's length, %: independent of the rig's size and joints (cross-rig).
   double fingertip_error_pct = 0;
+  double bone_direction_error_deg = 0;  // mean over frames
   double penetration_mean_mm = 0, penetration_p95_mm = 0, penetration_max_mm = 0;
   double frames_over_pct = 0;  // % of frames deeper than penetration_report_m
   double capture_penetration_mean_mm = 0, capture_penetration_p95_mm = 0,

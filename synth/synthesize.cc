@@ -201,6 +201,7 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
   }
   for (int side = 0; side < 2; ++side) {
     FS_ASSIGN_OR_RETURN(s->contact_frames_[side], BuildContactFrames(c.hands[side], sensors));
+    if (c.hands[side].present) s->rigs_[side] = RigOf(c.hands[side]);
   }
   return std::shared_ptr<const Synthesizer>(std::move(s));
 }
@@ -227,8 +228,14 @@ absl::Status Synthesizer::CheckRig(const Take& take, int hand) const {
         who, ": the rig differs from the database's: finger chains of ", list(lengths),
         " joints (thumb/index/middle/ring/pinky) against ", list(dh.chain_lengths), off));
   }
+  const HandRig& rig = rigs_[SideIndex(th.side)];
+  if (rig.mirrored != th.resolved.mirrored) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        who, ": the rig is ", th.resolved.mirrored ? "" : "not ",
+        "mirrored (its fingers curl to the other side of the palm) and the database's is ",
+        rig.mirrored ? "" : "not", off));
+  }
   const Skeleton& skel = take.motion_of(th).skeleton();
-  const HandRig rig = RigOf(dh);
   // The hand's overall scale against the database's rig.
   double mine_sum = 0, ref_sum = 0;
   for (int f = 0, j = 0; f < kNumFingers; ++f) {
@@ -305,9 +312,23 @@ absl::StatusOr<PreparedInput> Synthesizer::Prepare(const Take& take) const {
     const absl::Status rig = CheckRig(take, h);
     if (rig.ok()) continue;
     const TakeHand& th = take.hands[h];
-    const DbHand& dh = db_->contents().hands[SideIndex(th.side)];
-    if (options_.retarget == "off" || !dh.present) return rig;
+    if (options_.retarget == "off" || !db_->contents().hands[SideIndex(th.side)].present)
+      return rig;
     const std::string who = absl::StrCat(take.source, ": ", SideName(th.side), " hand");
+    // The database's hand of the same geometry (a mirrored rig's is the other side's).
+    int db_side = -1;
+    for (int s = 0; s < 2; ++s) {
+      const Side named = s == 0 ? Side::kLeft : Side::kRight;
+      if (db_->contents().hands[s].present &&
+          (rigs_[s].mirrored ? OtherSide(named) : named) == th.resolved.geometric_side())
+        db_side = s;
+    }
+    if (db_side < 0) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(who, ": the database ", db_->path(), " has no hand shaped as a ",
+                       SideName(th.resolved.geometric_side()), " hand to retarget from"));
+    }
+    const HandRig& db_rig = rigs_[db_side];
     const Skeleton& own = take.motion_of(th).skeleton();
     FS_ASSIGN_OR_RETURN(const HandGeometry g,
                         WithContext(MeasureHand(own, th.resolved), who + ": retargeting"));
@@ -318,14 +339,16 @@ absl::StatusOr<PreparedInput> Synthesizer::Prepare(const Take& take) const {
     std::shared_ptr<Motion>& m = grafted[th.motion];
     if (!m) m = std::make_shared<Motion>(*take.motions[th.motion].motion);
     FS_ASSIGN_OR_RETURN(GraftResult gr,
-                        WithContext(GraftHand(*m, own.joint(th.resolved.wrist).name, RigOf(dh), go),
+                        WithContext(GraftHand(*m, own.joint(th.resolved.wrist).name, db_rig, go),
                                     who + ": retargeting"));
     *m = std::move(gr.motion);
     RetargetedHand rt{th, {}, {}, {}, {}};
     rt.report.on = true;
     rt.report.reason = std::string(rig.message());
     rt.report.graft = gr.note;
+    // The proxy is the database's hand (its side, mirrored or not) under the take's wrist.
     TakeHand& ph = proxy.hands[h];
+    ph.side = db_rig.side;
     ph.map = gr.map;
     FS_ASSIGN_OR_RETURN(ph.resolved, WithContext(ResolveHandMap(gr.map, m->skeleton()), who));
     retargeted[h] = std::move(rt);
@@ -525,6 +548,7 @@ absl::StatusOr<CorrectedMotion> Synthesizer::CarryToOwnRig(
   times->retarget += Seconds(t0);
   // Step 7 again, with the take's own capsules.
   FS_ASSIGN_OR_RETURN(CorrectedMotion mine, CorrectMotion(ctx, std::move(carried), ws));
+  hs->side = rt.hand.side;
   hs->joints = rt.joints;
   hs->num_joints = J;
   hs->retarget = rt.report;

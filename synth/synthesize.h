@@ -174,6 +174,7 @@ class Synthesizer {
   // places an input segment's nearest distance in this distribution.
   std::vector<std::vector<float>> self_nn_;
   std::array<ContactFrames, 2> contact_frames_;  // per side (synth/contact_stage.h)
+  std::array<HandRig, 2> rigs_;                  // per side: the database's rig (index RigOf)
 };
 
 // One-shot convenience: Create + Run.

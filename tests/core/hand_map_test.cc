@@ -115,7 +115,19 @@ TEST(HandMapTest, JsonRoundTripAndResolve) {
   EXPECT_EQ(parsed->wrist, detected->wrist);
   EXPECT_EQ(parsed->fingers, detected->fingers);
   EXPECT_EQ(parsed->tips, detected->tips);
+  EXPECT_FALSE(parsed->mirrored.has_value());
   EXPECT_TRUE(ResolveHandMap(*parsed, sk).ok());
+  // An explicit mirrored flag survives the round trip and reaches the resolved hand's geometry.
+  HandMap mirrored = *detected;
+  mirrored.mirrored = true;
+  auto again = ParseHandMapJson(HandMapToJson(mirrored), "mirrored.json");
+  ASSERT_TRUE(again.ok()) << again.status();
+  ASSERT_TRUE(again->mirrored.has_value());
+  EXPECT_TRUE(*again->mirrored);
+  auto resolved = ResolveHandMap(*again, sk);
+  ASSERT_TRUE(resolved.ok());
+  EXPECT_EQ(resolved->side, Side::kLeft);
+  EXPECT_EQ(resolved->geometric_side(), Side::kRight);
 }
 
 TEST(HandMapTest, JsonErrorsNameTheField) {
@@ -133,6 +145,7 @@ TEST(HandMapTest, JsonErrorsNameTheField) {
       {R"({"side": "left", "wrist": "W", "fingers": {"toe": ["a"]}})", "fingers.toe"},
       {R"({"side": "left", "wrist": "W", "fingers": {"thumb": [1, 2]}})", "fingers.thumb[0]"},
       {R"({"side": "left", "wrist": "W", "fingerz": {}})", "fingerz"},
+      {R"({"side": "left", "wrist": "W", "fingers": {}, "mirrored": "yes"})", "mirrored"},
   };
   for (const Case& c : cases) {
     auto m = ParseHandMapJson(c.json, "map.json");

@@ -2,8 +2,9 @@
 // - a rig retargeted onto an exact copy of itself gives back its own rotations;
 // - with the fingertip pass off, every matched target bone points where its source bone points;
 // - captured finger motion of one real rig (jesse_dance's, 4 joints per finger) carried to another
-//   (ManipNet's: a 4-joint thumb with a split CMC, 3-joint fingers) and back moves the fingertips,
-//   in the wrist's frame, by less than 2 % of the hand's length on average (issue 15's bound).
+//   (ManipNet's: a 4-joint thumb with a split CMC, 3-joint fingers, mirrored) and back moves the
+//   fingertips, in the wrist's frame, by less than 2 % of the hand's length on average (issue 15's
+//   bound).
 #include "core/retarget.h"
 
 #include <gtest/gtest.h>
@@ -12,6 +13,7 @@
 
 #include "core/bvh.h"
 #include "core/graft.h"
+#include "core/take.h"
 #include "tests/test_data.h"
 
 namespace fingersynth {
@@ -27,7 +29,7 @@ absl::StatusOr<LoadedHand> Load(const std::string& rel, double unit, Side side) 
   o.unit_scale = unit;
   FS_ASSIGN_OR_RETURN(Motion m, ReadBvh(testing::DataPath(rel), o));
   FS_ASSIGN_OR_RETURN(HandMap map, DetectHandMap(m.skeleton(), side));
-  FS_ASSIGN_OR_RETURN(ResolvedHand r, ResolveHandMap(map, m.skeleton()));
+  FS_ASSIGN_OR_RETURN(ResolvedHand r, ResolveTakeHand(map, m));
   return LoadedHand{std::move(m), r};
 }
 
@@ -111,9 +113,10 @@ TEST(Retarget, ARigOntoItselfGivesBackItsRotations) {
 
 TEST(Retarget, WithoutTheTipPassMatchedBonesPointAsTheSourcesDo) {
   FS_REQUIRE_DATA("edge/jesse_dance.bvh");
-  FS_REQUIRE_DATA("manipnet/mug1/rightHand.bvh");
+  FS_REQUIRE_DATA("manipnet/mug1/leftHand.bvh");
+  // ManipNet's (mirrored) left hand is shaped as jesse's right.
   auto body = Load("edge/jesse_dance.bvh", 0.01, Side::kRight);
-  auto manip = Load("manipnet/mug1/rightHand.bvh", 0.1, Side::kRight);
+  auto manip = Load("manipnet/mug1/leftHand.bvh", 0.1, Side::kLeft);
   ASSERT_TRUE(body.ok() && manip.ok());
   const LoadedHand a{body->motion.Slice(0, 200), body->hand};
   auto b = GraftAt(a, RigOf(manip->motion.skeleton(), manip->hand));
@@ -159,12 +162,18 @@ TEST(Retarget, ARoundTripBetweenTwoRealRigsKeepsTheFingertips) {
   int trips = 0;
   for (Side side : {Side::kLeft, Side::kRight}) {
     SCOPED_TRACE(SideName(side));
+    // ManipNet's hands are mirrored (captured in a left-handed frame): its left hand is shaped as
+    // a right hand, and the pair retargets by shape.
+    const Side manip_side = OtherSide(side);
     const std::string manip_file =
-        side == Side::kLeft ? "manipnet/mug1/leftHand.bvh" : "manipnet/mug1/rightHand.bvh";
+        manip_side == Side::kLeft ? "manipnet/mug1/leftHand.bvh" : "manipnet/mug1/rightHand.bvh";
     FS_REQUIRE_DATA(manip_file);
     auto body = Load("edge/jesse_dance.bvh", 0.01, side);
-    auto manip = Load(manip_file, 0.1, side);
+    auto manip = Load(manip_file, 0.1, manip_side);
     ASSERT_TRUE(body.ok() && manip.ok());
+    EXPECT_FALSE(body->hand.mirrored);
+    EXPECT_TRUE(manip->hand.mirrored) << "ManipNet's fingers curl to the other side of the palm";
+    ASSERT_EQ(body->hand.geometric_side(), manip->hand.geometric_side());
     // Each rig's captured motion to the other and back.
     struct Pair {
       const char* name;
@@ -187,7 +196,8 @@ TEST(Retarget, ARoundTripBetweenTwoRealRigsKeepsTheFingertips) {
       ASSERT_TRUE(ma.ok() && mb.ok());
       auto there = HandRetarget::Create(&*ma, &*mb);
       auto back = HandRetarget::Create(&*mb, &*ma);
-      ASSERT_TRUE(there.ok() && back.ok());
+      ASSERT_TRUE(there.ok()) << there.status();
+      ASSERT_TRUE(back.ok()) << back.status();
       Motion mid = b->motion;
       ASSERT_TRUE(there->Transfer(p.a.motion, &mid).ok());
       // The way back starts from the rest pose: nothing of the original fingers survives.
@@ -228,6 +238,8 @@ TEST(Retarget, BadInputIsRefused) {
   auto mr = HandModel::Build(right->motion.skeleton(), right->hand);
   auto ml = HandModel::Build(left->motion.skeleton(), left->hand);
   ASSERT_TRUE(mr.ok() && ml.ok());
+  // Both mirrored: shaped as a left and a right hand.
+  ASSERT_TRUE(right->hand.mirrored && left->hand.mirrored);
   auto sides = HandRetarget::Create(&*mr, &*ml);
   ASSERT_FALSE(sides.ok());
   EXPECT_NE(sides.status().message().find("mirroring"), std::string::npos);
@@ -242,6 +254,58 @@ TEST(Retarget, BadInputIsRefused) {
   auto frames = same->Transfer(right->motion, &shorter);
   ASSERT_FALSE(frames.ok());
   EXPECT_NE(frames.status().message().find("frames"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace fingersynth
+
+namespace fingersynth {
+namespace {
+
+// The palm side decides which way flexion goes in the joint limits (core/hand_model.h). ManipNet's
+// hands are mirrored in the world (their fingers curl to the other side of the palm the side's
+// convention gives), yet their captured local rotations fit the limits of the side's convention:
+// the capture twists each finger base by about 180° about its bone, which flips the frames the
+// joints after it flex in. So the hand model keeps the side's convention, and only the graft's
+// frame and the choice of the database hand for retargeting use the geometric side. If the model
+// took the geometric side, this test fails.
+TEST(Retarget, AMirroredCaptureFitsTheLimitsOfItsSidesConvention) {
+  for (const char* file : {"manipnet/cup1/leftHand.bvh", "manipnet/cup1/rightHand.bvh"}) {
+    SCOPED_TRACE(file);
+    FS_REQUIRE_DATA(file);
+    const Side side =
+        std::string(file).find("left") != std::string::npos ? Side::kLeft : Side::kRight;
+    auto hand = Load(file, 0.1, side);
+    ASSERT_TRUE(hand.ok()) << hand.status();
+    ASSERT_TRUE(hand->hand.mirrored);
+    auto within = [&](const ResolvedHand& r) {
+      auto model = HandModel::Build(hand->motion.skeleton(), r);
+      EXPECT_TRUE(model.ok());
+      long in = 0, all = 0;
+      for (int t = 0; t < hand->motion.num_frames(); t += 10) {
+        for (int f = 1; f < kNumFingers; ++f) {  // the long fingers' flexion
+          const std::vector<Quat> q = model->ChainRotations(hand->motion, t, f);
+          for (size_t i = 0; i < q.size(); ++i) {
+            in += WithinLimit(model->chain(f).limits[i], q[i], 5 * kDegToRad);
+            ++all;
+          }
+        }
+      }
+      return static_cast<double>(in) / all;
+    };
+    // The model as built (mirrored or not, it follows the side), and one whose palm is on the
+    // geometric side: the same hand map with the other side's name.
+    ResolvedHand geometric = hand->hand;
+    geometric.side = OtherSide(geometric.side);
+    geometric.mirrored = false;
+    const double conventional_in = within(hand->hand), mirrored_in = within(geometric);
+    std::printf(
+        "%s: %.0f %% of the long fingers' joint rotations within the limits of the model "
+        "built for it, %.0f %% with its palm on the geometric side\n",
+        file, 100 * conventional_in, 100 * mirrored_in);
+    EXPECT_GT(conventional_in, 0.9);
+    EXPECT_GT(conventional_in, mirrored_in + 0.15);
+  }
 }
 
 }  // namespace

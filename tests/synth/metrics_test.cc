@@ -27,6 +27,10 @@ TEST(Metrics, ACaptureAgainstItselfIsPerfect) {
     const MetricSummary s = Summarize({&*m});
     EXPECT_NEAR(s.angle_error_deg, 0, 1e-9);
     EXPECT_NEAR(s.fingertip_error_mm, 0, 1e-9);
+    EXPECT_NEAR(s.fingertip_error_pct, 0, 1e-9);
+    EXPECT_NEAR(s.bone_direction_error_deg, 0, 1e-6);
+    EXPECT_GT(m->hand_length_m, 0.1);  // an adult hand, in metres
+    EXPECT_LT(m->hand_length_m, 0.3);
     EXPECT_NEAR(s.penetration_max_mm, s.capture_penetration_max_mm, 1e-12);
     EXPECT_GT(m->contact_tp, 0);  // cup1 has contacts
     EXPECT_EQ(m->contact_fp, 0);
@@ -55,6 +59,43 @@ TEST(Metrics, AKnownRotationOffsetGivesItsAngle) {
   // displacement (≤ 2 sin(6°) × its distance to the PIP) / 5.
   EXPECT_GT(Summarize({&*m}).fingertip_error_mm, 0.1);
   EXPECT_LT(Summarize({&*m}).fingertip_error_mm, 2 * std::sin(6 * kDegToRad) * 60 / 5);
+  EXPECT_NEAR(Summarize({&*m}).fingertip_error_pct,
+              Summarize({&*m}).fingertip_error_mm / 10 / m->hand_length_m, 1e-9);
+}
+
+// Bone directions ignore twist about a bone and see a swing of it: the index's last joint turned
+// 12° about its own bone (to the fingertip) leaves every direction as it was; turned 12° about an
+// axis across that bone, it moves that one bone of J by exactly 12°.
+TEST(Metrics, BoneDirectionsIgnoreTwistAndSeeSwing) {
+  FS_REQUIRE_DATA("manipnet/cup1/rightHand.bvh");
+  const Take take = LoadCup1();
+  const TakeHand& th = take.hands[1];
+  auto model = HandModel::Build(take.motion_of(th).skeleton(), th.resolved);
+  ASSERT_TRUE(model.ok());
+  const int dip = th.resolved.fingers[1].back();
+  const Vec3 bone = model->chain(1).tip_offset.normalized();  // DIP → tip in the DIP's frame
+  const int J = static_cast<int>(th.resolved.FingerJoints().size());
+  for (const bool twist : {true, false}) {
+    SCOPED_TRACE(twist ? "twist" : "swing");
+    const Vec3 axis = twist ? bone : bone.cross(Vec3::UnitZ()).normalized();
+    const Quat turn(Eigen::AngleAxisd(12 * kDegToRad, axis));
+    Motion out = take.motion_of(th).Slice(0, 300);
+    Take short_take = take;
+    for (TakeMotion& tm : short_take.motions)
+      tm.motion = std::make_shared<Motion>(tm.motion->Slice(0, 300));
+    for (int t = 0; t < out.num_frames(); ++t)
+      out.SetLocalRotation(t, dip, out.LocalRotation(t, dip) * turn);
+    auto m = CompareHand(short_take, 1, *model, out);
+    ASSERT_TRUE(m.ok()) << m.status();
+    for (int t = 0; t < m->frames; t += 37) {
+      if (twist) {
+        EXPECT_NEAR(m->bone_direction_error_deg[t], 0, 1e-6) << t;
+      } else {
+        EXPECT_NEAR(m->bone_direction_error_deg[t], 12.0 / J, 1e-6) << t;
+      }
+      EXPECT_NEAR(m->angle_error_deg[t], 12.0 / J, 1e-6) << t;
+    }
+  }
 }
 
 TEST(Metrics, SpeedIsTheCapturesForItselfZeroHeldStillAndKnownForAConstantSpin) {

@@ -13,6 +13,7 @@
 #include "core/correction.h"
 #include "synth/evaluate.h"
 #include "synth/metrics.h"
+#include "tests/test_data.h"
 
 namespace fingersynth::synth {
 namespace {
@@ -249,19 +250,22 @@ TEST_F(DemoSynthesis, IgnoresTheInputFingers) {
   }
 }
 
-TEST_F(DemoSynthesis, WithRetargetOffARigThatDiffersIsRefused) {
-  Take take = LoadDemoTake("009_gesture");
+// A demo take whose right index bones are 30 % longer (another rig), its motions sharing the
+// changed skeleton.
+Take WithLongerRightIndex(Take take) {
   auto motion = std::make_shared<Motion>(*take.motions[0].motion);
-  // Longer finger bones (a bigger hand): 30 % on the right index finger.
-  const TakeHand* right = nullptr;
-  for (const TakeHand& h : take.hands) {
-    if (h.side == Side::kRight) right = &h;
-  }
-  ASSERT_NE(right, nullptr);
   std::vector<Joint> joints = motion->skeleton().joints();
-  for (int j : right->resolved.fingers[1]) joints[j].offset *= 1.3;
+  for (const TakeHand& h : take.hands) {
+    if (h.side != Side::kRight) continue;
+    for (int j : h.resolved.fingers[1]) joints[j].offset *= 1.3;
+  }
   *motion = Motion(Skeleton(joints), motion->frame_time(), motion->channels());
-  take.motions[right->motion].motion = motion;
+  for (TakeMotion& m : take.motions) m.motion = motion;
+  return take;
+}
+
+TEST_F(DemoSynthesis, WithRetargetOffARigThatDiffersIsRefused) {
+  const Take take = WithLongerRightIndex(LoadDemoTake("009_gesture"));
   SynthesisOptions off;
   off.retarget = "off";
   auto result = Synthesize(db_, take, off);
@@ -279,6 +283,85 @@ TEST_F(DemoSynthesis, WithRetargetOffARigThatDiffersIsRefused) {
   auto r2 = Synthesize(db_, fewer, off);
   ASSERT_FALSE(r2.ok());
   EXPECT_NE(r2.status().message().find("finger chains"), std::string::npos) << r2.status();
+}
+
+// A hand of another rig is retargeted (retarget on, the default): a demo take whose right index
+// bones are 30 % longer comes back with fingers on its own rig, written on its own joints only,
+// with no finger deeper than step 7 allows into the take's colliders; its left hand, the
+// database's rig, goes the usual way.
+TEST_F(DemoSynthesis, AHandOfAnotherRigIsRetargeted) {
+  const Take take = WithLongerRightIndex(LoadDemoTake("000_grasp_cup"));
+  const Motion* motion = take.motions[0].motion.get();
+  auto result = Synthesize(db_, take);
+  ASSERT_TRUE(result.ok()) << result.status();
+  for (const HandSynthesis& h : result->hands) {
+    SCOPED_TRACE(SideName(h.side));
+    EXPECT_EQ(h.retarget.on, h.side == Side::kRight);
+    const TakeHand& th = take.hands[h.take_hand];
+    EXPECT_EQ(h.joints, [&] {
+      std::vector<int> own;
+      for (const auto& chain : th.resolved.fingers)
+        own.insert(own.end(), chain.begin(), chain.end());
+      return own;
+    }());
+    double max_after = 0;
+    for (double d : h.depth_after) max_after = std::max(max_after, d);
+    EXPECT_LE(max_after, 0.001 + 1e-6);
+    if (h.retarget.on) {
+      EXPECT_NE(h.retarget.reason.find("Index"), std::string::npos) << h.retarget.reason;
+      EXPECT_LT(h.retarget.tip_gap_mean_m, 0.005);
+    }
+  }
+  // Only finger channels change, and the output has the take's skeleton.
+  const Motion& out = result->motions[0];
+  ASSERT_EQ(out.skeleton().num_joints(), motion->skeleton().num_joints());
+  std::vector<bool> finger(out.skeleton().num_joints(), false);
+  for (const TakeHand& h : take.hands)
+    for (int j : h.resolved.FingerJoints()) finger[j] = true;
+  for (int j = 0; j < out.skeleton().num_joints(); ++j) {
+    if (finger[j]) continue;
+    const Joint& jt = out.skeleton().joint(j);
+    for (size_t c = 0; c < jt.channels.size(); ++c) {
+      const int col = jt.first_channel + static_cast<int>(c);
+      ASSERT_EQ(out.channels().col(col), motion->channels().col(col)) << jt.name;
+    }
+  }
+}
+
+// Real capture of another rig and chirality: ManipNet's hands (a 4-joint thumb, mirrored) from
+// the demo database (Mixamo's 3-joint chains). Each is served by the demo hand of its shape, and
+// the fingers come back moving, on ManipNet's joints, without penetrating the captured cup.
+TEST_F(DemoSynthesis, ManipNetHandsAreRetargetedFromTheDemoRig) {
+  FS_REQUIRE_DATA("manipnet/cup1/rightHand.bvh");
+  TakeLoadOptions load;
+  load.geometry.distance_grid = true;
+  auto full = LoadTake(testing::SourcePath("examples/manipnet/cup1.take.json"), load);
+  ASSERT_TRUE(full.ok()) << full.status();
+  const Take& take = *full;
+  auto result = Synthesize(db_, take);
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_EQ(result->hands.size(), 2u);
+  for (const HandSynthesis& h : result->hands) {
+    SCOPED_TRACE(SideName(h.side));
+    ASSERT_TRUE(h.retarget.on);
+    EXPECT_NE(h.retarget.reason.find("finger chains of 4/3/3/3/3"), std::string::npos)
+        << h.retarget.reason;
+    // Mirrored: the right hand is shaped as a left one and grafted from the demo's left hand.
+    const char* frame = h.side == Side::kRight ? "LeftHandFrame" : "RightHandFrame";
+    EXPECT_NE(h.retarget.graft.find(frame), std::string::npos) << h.retarget.graft;
+    EXPECT_EQ(h.num_joints, 16);  // ManipNet's joints
+    double max_after = 0;
+    for (double d : h.depth_after) max_after = std::max(max_after, d);
+    EXPECT_LE(max_after, 0.001 + 1e-6);
+    // The fingers move (not a held pose).
+    double moved = 0;
+    for (int t = 1; t < take.num_frames(); t += 7)
+      for (int j = 0; j < h.num_joints; ++j)
+        moved = std::max(
+            moved,
+            GeodesicAngle(h.rotations[static_cast<size_t>(t) * h.num_joints + j], h.rotations[j]));
+    EXPECT_GT(moved * kRadToDeg, 10);
+  }
 }
 
 // A hand that is the database's rig uniformly scaled (a 1.3× larger person, a grafted hand) is

@@ -52,6 +52,7 @@ nlohmann::json SummaryJson(const synth::MetricSummary& s) {
           {"angle_error_deg", s.angle_error_deg},
           {"fingertip_error_mm", s.fingertip_error_mm},
           {"fingertip_error_pct_of_hand", s.fingertip_error_pct},
+          {"bone_direction_error_deg", s.bone_direction_error_deg},
           {"penetration_mean_mm", s.penetration_mean_mm},
           {"penetration_p95_mm", s.penetration_p95_mm},
           {"penetration_max_mm", s.penetration_max_mm},
@@ -240,25 +241,27 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   nlohmann::json checks = nlohmann::json::array();
   std::string md = "# fingersynth eval (" + mode + ")\n\n";
   md +=
-      "| method | angle error (°) | fingertip error (mm / % of hand) | penetration mean / p95 / "
+      "| method | angle error (°) | bone direction error (°) | fingertip error (mm / % of hand) | "
+      "penetration mean / p95 / "
       "max (mm) | "
       "frames > 1 mm | contact P / R | jerk ÷ capture | speed ÷ capture | synthesis (s) |\n";
-  md += "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+  md += "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   char b[512];
   for (const auto& [method, s] : overall) {
     std::snprintf(b, sizeof b,
-                  "| %s | %.2f | %.1f / %.2f | %.2f / %.2f / %.2f | %.2f %% | %.2f / %.2f | %.2f | "
-                  "%.2f | %.1f |\n",
-                  method.c_str(), s.angle_error_deg, s.fingertip_error_mm, s.fingertip_error_pct,
-                  s.penetration_mean_mm, s.penetration_p95_mm, s.penetration_max_mm,
-                  s.frames_over_pct, s.contact_precision, s.contact_recall, s.jerk_ratio,
-                  s.speed_ratio, method_seconds[method]);
+                  "| %s | %.2f | %.2f | %.1f / %.2f | %.2f / %.2f / %.2f | %.2f %% | %.2f / %.2f | "
+                  "%.2f | %.2f | %.1f |\n",
+                  method.c_str(), s.angle_error_deg, s.bone_direction_error_deg,
+                  s.fingertip_error_mm, s.fingertip_error_pct, s.penetration_mean_mm,
+                  s.penetration_p95_mm, s.penetration_max_mm, s.frames_over_pct,
+                  s.contact_precision, s.contact_recall, s.jerk_ratio, s.speed_ratio,
+                  method_seconds[method]);
     md += b;
   }
   if (!overall.empty()) {
     const synth::MetricSummary& c = overall.front().second;
     std::snprintf(
-        b, sizeof b, "| (capture itself) | 0 | 0 | %.2f / %.2f / %.2f | | 1 / 1 | 1 | 1 | |\n",
+        b, sizeof b, "| (capture itself) | 0 | 0 | 0 | %.2f / %.2f / %.2f | | 1 / 1 | 1 | 1 | |\n",
         c.capture_penetration_mean_mm, c.capture_penetration_p95_mm, c.capture_penetration_max_mm);
     md += b;
   }
@@ -275,6 +278,16 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
         continue;
       std::snprintf(b, sizeof b, "%.3f° vs %.3f°", full->angle_error_deg, s.angle_error_deg);
       check("full beats " + method + " on angle error", full->angle_error_deg < s.angle_error_deg,
+            b);
+      if (method != "mean_pose") continue;
+      // The rig-independent pair (cross-rig evaluation: issue 15).
+      std::snprintf(b, sizeof b, "%.3f° vs %.3f°", full->bone_direction_error_deg,
+                    s.bone_direction_error_deg);
+      check("full beats mean_pose on bone directions",
+            full->bone_direction_error_deg < s.bone_direction_error_deg, b);
+      std::snprintf(b, sizeof b, "%.3f %% vs %.3f %% of the hand's length",
+                    full->fingertip_error_pct, s.fingertip_error_pct);
+      check("full beats mean_pose on fingertips", full->fingertip_error_pct < s.fingertip_error_pct,
             b);
     }
     std::snprintf(b, sizeof b, "precision %.2f, recall %.2f", full->contact_precision,
