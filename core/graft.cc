@@ -126,6 +126,29 @@ double CurlAlongPalm(const HandRig& rig, int frames,
   return count > 0 ? sum / count : 0;
 }
 
+HandRig RigOfRecords(Side side, const std::array<int, kNumFingers>& chain_lengths,
+                     const std::vector<float>& rest_offsets, const std::vector<float>& rotations,
+                     int frames) {
+  HandRig rig;
+  rig.side = side;
+  rig.chain_lengths = chain_lengths;
+  for (size_t j = 0; 3 * j + 2 < rest_offsets.size(); ++j)
+    rig.rest_offsets.emplace_back(rest_offsets[3 * j], rest_offsets[3 * j + 1],
+                                  rest_offsets[3 * j + 2]);
+  // Mirrored or not, by how the captured fingers curl; no evidence: not.
+  int J = 0;
+  for (int n : chain_lengths) J += n;
+  if (static_cast<int>(rig.rest_offsets.size()) == J && J > 0 && frames > 0 &&
+      rotations.size() == static_cast<size_t>(frames) * J * 4) {
+    const double curl = CurlAlongPalm(rig, frames, [&](int t, int k) {
+      const float* q = &rotations[(static_cast<size_t>(t) * J + k) * 4];
+      return Quat(q[0], q[1], q[2], q[3]).normalized();
+    });
+    rig.mirrored = curl < -kMirrorCurl;
+  }
+  return rig;
+}
+
 std::optional<bool> MirroredByCurl(const Motion& motion, const ResolvedHand& hand) {
   ResolvedHand plain = hand;
   plain.mirrored = false;

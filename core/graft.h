@@ -80,6 +80,12 @@ double CurlAlongPalm(const HandRig& rig, int frames,
                      const std::function<Quat(int frame, int joint)>& rotation);
 // The decision for a hand of a motion: true or false by the curl, nullopt without evidence.
 std::optional<bool> MirroredByCurl(const Motion& motion, const ResolvedHand& hand);
+// The rig of a stored hand (the database's /hands/<side> records, index/database.h): its rest
+// offsets (J × 3 metres, thumb … pinky, base → last) and, for `mirrored` by the curl, its captured
+// local rotations (frames × J × 4, w x y z; fewer: not mirrored).
+HandRig RigOfRecords(Side side, const std::array<int, kNumFingers>& chain_lengths,
+                     const std::vector<float>& rest_offsets, const std::vector<float>& rotations,
+                     int frames);
 
 struct GraftOptions {
   std::optional<double> hand_length_m;  // the target hand length (see above); > 0

@@ -78,12 +78,28 @@ void HandRetarget::TransferFrame(const std::vector<Iso3>& sg, const std::vector<
     const Quat bs(source_->ChainBase(sg, f).linear());
     const Iso3 base = target_->ChainBase(tg, f);
     const Quat bt(base.linear());
+    const FingerChainModel& tc = target_->chain(f);
     local.resize(nt);
     Quat prev = bt;
+    Vec3 at = base.translation();  // target joint i's world position
     for (int i = 0; i < nt; ++i) {
       const int k = match_[f][i];
+      at += prev * tc.offsets[i];
       Quat t = prev;
-      if (k >= 0) {
+      if (k < 0) {
+        // No source joint (a split thumb CMC, a metacarpal): the bone swings from its rest
+        // direction to aim at where the source has the next matched joint, so the matched bones
+        // after it start where the source's do. A rest rotation would keep a rig's rest-pose
+        // oddities (ManipNet's thumb CMC lies about 90° from any captured pose at rest).
+        int next = i + 1;
+        while (next < nt && match_[f][next] < 0) ++next;
+        if (next < nt) {
+          const Vec3 rest = prev * target_bone_[f][i];
+          const Vec3 aim = sg[sj[match_[f][next]]].translation() - at;
+          if (rest.norm() > kNoDirectionM && aim.norm() > kNoDirectionM)
+            t = (Quat::FromTwoVectors(rest, aim) * prev).normalized();
+        }
+      } else {
         const Quat delta = Quat(sg[sj[k]].linear()) * bs.conjugate();
         const Vec3 dt = bt * target_bone_[f][i], ds = bs * source_bone_[f][k];
         const Quat align = dt.norm() > kNoDirectionM && ds.norm() > kNoDirectionM

@@ -7,9 +7,12 @@
 // wrist (core/graft.h, oriented and scaled by the take's own hand: MeasureHand), the target the
 // take's hand. Per frame and finger:
 // 1. Correspondence from the tip: the target chain's last joint takes the source's last, and so
-//    on toward the base. Target joints with no source joint (a metacarpal, a fourth thumb joint)
-//    keep their rest rotation; source joints with none (the same, the other way) pass their
-//    rotation on through the absolute directions of step 2.
+//    on toward the base. A target joint with no source joint (a metacarpal, a split thumb CMC)
+//    swings its bone from its rest direction to aim at the source's next matched joint, so the
+//    matched bones after it start where the source's do (a rest rotation would keep the rig's
+//    rest-pose oddities: ManipNet's thumb CMC is about 90° from every captured pose at rest);
+//    source joints with none (the same, the other way) pass their rotation on through the
+//    absolute directions of step 2.
 // 2. Direction transfer, rest-pose aligned: a matched target bone gets the source bone's rotation
 //    away from its rest in the world, D = Q · B_s⁻¹ (Q the source joint's world rotation, B_s its
 //    chain base's), applied after C, the shortest rotation taking the target bone's rest direction

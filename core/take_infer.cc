@@ -130,6 +130,8 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
       const HandRig& rig = *options.graft_rigs[g->side == Side::kLeft ? 0 : 1];
       GraftOptions graft = options.graft;
       graft.side = g->side;  // named by its wrist, whatever the rig's side
+      if (const auto& n = options.palm_normals[g->side == Side::kLeft ? 0 : 1])
+        graft.palm_normal = n;
       FS_ASSIGN_OR_RETURN(GraftResult r,
                           WithContext(GraftHand(grafted, g->wrist, rig, graft),
                                       absl::StrCat(options.bvh, ": ", SideName(g->side), " hand")));

@@ -59,6 +59,9 @@ struct InferTakeOptions {
   // fingers; the grafted hand is named by its wrist's side.
   std::array<std::optional<HandRig>, 2> graft_rigs;
   GraftOptions graft;
+  // [left, right] by the wrist's side: the palm normal of a grafted hand in the clip's rest pose
+  // (GraftOptions::palm_normal; overrides graft.palm_normal for that side).
+  std::array<std::optional<Vec3>, 2> palm_normals;
   std::string grafted_bvh;  // where the grafted clip goes (needed when a hand is grafted)
 };
 

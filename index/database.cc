@@ -655,24 +655,8 @@ absl::Status Database::Search(int partition, const float* raw_queries, int n, in
 }
 
 HandRig RigOf(const DbHand& hand) {
-  HandRig rig;
-  rig.side = hand.side;
-  rig.chain_lengths = hand.chain_lengths;
-  for (size_t j = 0; 3 * j + 2 < hand.rest_offsets.size(); ++j) {
-    rig.rest_offsets.emplace_back(hand.rest_offsets[3 * j], hand.rest_offsets[3 * j + 1],
-                                  hand.rest_offsets[3 * j + 2]);
-  }
-  // Mirrored or not, by how the captured fingers curl (core/graft.h); no evidence: not.
-  const int J = hand.num_joints();
-  if (static_cast<int>(rig.rest_offsets.size()) == J && J > 0 &&
-      hand.rotations.size() == static_cast<size_t>(hand.num_frames()) * J * 4) {
-    const double curl = CurlAlongPalm(rig, hand.num_frames(), [&](int t, int k) {
-      const float* q = &hand.rotations[(static_cast<size_t>(t) * J + k) * 4];
-      return Quat(q[0], q[1], q[2], q[3]).normalized();
-    });
-    rig.mirrored = curl < -kMirrorCurl;
-  }
-  return rig;
+  return RigOfRecords(hand.side, hand.chain_lengths, hand.rest_offsets, hand.rotations,
+                      hand.num_frames());
 }
 
 }  // namespace fingersynth

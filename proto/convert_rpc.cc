@@ -59,12 +59,31 @@ ServerInfo DescribeDatabase(const DatabaseContents& c, const std::string& path) 
       hs.chain_lengths_m[f] = length;
       j0 += h.chain_lengths[f];
     }
+    const HandRig rig =
+        RigOfRecords(h.side, h.chain_lengths, h.rest_offsets, h.rotations, h.num_frames());
+    hs.rest_offsets_m = rig.rest_offsets;
+    hs.mirrored = rig.mirrored;
     info.hands.push_back(hs);
   }
   for (const DbClass& k : c.classes) info.collider_classes.push_back(k.name);
   info.feature_samples = c.features.samples;
   info.feature_up_axis = c.features.up_axis;
   return info;
+}
+
+absl::StatusOr<HandRig> RigOf(const HandSummary& hand) {
+  if (hand.rest_offsets_m.empty() ||
+      static_cast<int>(hand.rest_offsets_m.size()) != hand.num_joints) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("the server's ", SideName(hand.side),
+                     " hand comes without its rig (HandInfo.rest_offsets_m): an older server?"));
+  }
+  HandRig rig;
+  rig.side = hand.side;
+  rig.mirrored = hand.mirrored;
+  rig.chain_lengths = hand.joints_per_finger;
+  rig.rest_offsets = hand.rest_offsets_m;
+  return rig;
 }
 
 void DatabaseInfoToProto(const ServerInfo& info, pb::DatabaseInfo* out) {
@@ -84,6 +103,10 @@ void DatabaseInfoToProto(const ServerInfo& info, pb::DatabaseInfo* out) {
       hi->add_joints_per_finger(h.joints_per_finger[f]);
       hi->add_chain_lengths_m(h.chain_lengths_m[f]);
     }
+    for (const Vec3& o : h.rest_offsets_m) {
+      for (int k = 0; k < 3; ++k) hi->add_rest_offsets_m(o[k]);
+    }
+    hi->set_mirrored(h.mirrored);
   }
   for (const std::string& k : info.collider_classes) out->add_collider_classes(k);
   for (const std::string& k : info.catalog_classes) out->add_catalog_classes(k);
@@ -157,6 +180,20 @@ absl::StatusOr<ServerInfo> DatabaseInfoFromProto(const pb::DatabaseInfo& m) {
                      absl::StrCat(h.num_joints(), ", but joints_per_finger add up to ", joints));
     }
     hs.num_joints = joints;
+    if (h.rest_offsets_m_size() != 0 && h.rest_offsets_m_size() != 3 * joints) {
+      return Invalid(field + ".rest_offsets_m",
+                     absl::StrCat("needs 3 numbers per joint (", 3 * joints, ") or none, got ",
+                                  h.rest_offsets_m_size()));
+    }
+    for (int k = 0; k < h.rest_offsets_m_size(); ++k) {
+      if (!std::isfinite(h.rest_offsets_m(k)))
+        return Invalid(absl::StrCat(field, ".rest_offsets_m[", k, "]"), "not a finite number");
+    }
+    for (int k = 0; k + 2 < h.rest_offsets_m_size(); k += 3) {
+      hs.rest_offsets_m.emplace_back(h.rest_offsets_m(k), h.rest_offsets_m(k + 1),
+                                     h.rest_offsets_m(k + 2));
+    }
+    hs.mirrored = h.mirrored();
     info.hands.push_back(hs);
   }
   if (segments > info.num_segments) {

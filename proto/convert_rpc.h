@@ -46,7 +46,14 @@ struct HandSummary {
   int num_segments = 0;  // database segments of this hand
   std::array<int, kNumFingers> joints_per_finger = {};
   std::array<double, kNumFingers> chain_lengths_m = {};  // base joint to last joint (metres)
+  // The rig (core/graft.h HandRig): per finger joint, thumb → pinky, base → last; empty when the
+  // server did not send it.
+  std::vector<Vec3> rest_offsets_m;
+  bool mirrored = false;
 };
+
+// The hand rig a HandSummary describes, for grafting (an error when it carries none).
+absl::StatusOr<HandRig> RigOf(const HandSummary& hand);
 
 // What a server serves: DatabaseInfo field by field (the proto documents each).
 struct ServerInfo {

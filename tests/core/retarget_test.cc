@@ -47,6 +47,25 @@ absl::StatusOr<LoadedHand> GraftAt(const LoadedHand& body, const HandRig& rig) {
   return LoadedHand{std::move(r.motion), h};
 }
 
+// `a`'s fingers carried onto `rig` grafted at its hand, directions only (no fingertip pass).
+struct Carried {
+  HandModel source, target;
+  Motion motion;  // the grafted rig's, with the carried fingers
+  std::array<std::vector<int>, kNumFingers> match;
+};
+absl::StatusOr<Carried> CarryWithoutTipPass(const LoadedHand& a, const HandRig& rig) {
+  FS_ASSIGN_OR_RETURN(LoadedHand b, GraftAt(a, rig));
+  FS_ASSIGN_OR_RETURN(HandModel ma, HandModel::Build(a.motion.skeleton(), a.hand));
+  FS_ASSIGN_OR_RETURN(HandModel mb, HandModel::Build(b.motion.skeleton(), b.hand));
+  Carried c{std::move(ma), std::move(mb), std::move(b.motion), {}};
+  RetargetOptions o;
+  o.tip_weight = 0;
+  FS_ASSIGN_OR_RETURN(const HandRetarget r, HandRetarget::Create(&c.source, &c.target, o));
+  FS_RETURN_IF_ERROR(r.Transfer(a.motion, &c.motion).status());
+  c.match = r.correspondence();
+  return c;
+}
+
 // Mean and max fingertip distance between two hands of one body (their wrists move together), in
 // the first's wrist frame over frames with a stride, divided by the hand's length; and the mean per
 // finger.
@@ -119,18 +138,12 @@ TEST(Retarget, WithoutTheTipPassMatchedBonesPointAsTheSourcesDo) {
   auto manip = Load("manipnet/mug1/leftHand.bvh", 0.1, Side::kLeft);
   ASSERT_TRUE(body.ok() && manip.ok());
   const LoadedHand a{body->motion.Slice(0, 200), body->hand};
-  auto b = GraftAt(a, RigOf(manip->motion.skeleton(), manip->hand));
-  ASSERT_TRUE(b.ok()) << b.status();
-  auto ma = HandModel::Build(a.motion.skeleton(), a.hand);
-  auto mb = HandModel::Build(b->motion.skeleton(), b->hand);
-  ASSERT_TRUE(ma.ok() && mb.ok());
-  RetargetOptions o;
-  o.tip_weight = 0;
-  auto r = HandRetarget::Create(&*ma, &*mb, o);
-  ASSERT_TRUE(r.ok()) << r.status();
+  auto carried = CarryWithoutTipPass(a, RigOf(manip->motion.skeleton(), manip->hand));
+  ASSERT_TRUE(carried.ok()) << carried.status();
   // jesse's thumb has 4 joints like ManipNet's: all matched; so are the fingers' last 3.
-  Motion target = b->motion;
-  ASSERT_TRUE(r->Transfer(a.motion, &target).ok());
+  const HandModel *ma = &carried->source, *mb = &carried->target;
+  const Motion& target = carried->motion;
+  const auto& match_of = carried->match;
   std::vector<Iso3> gs, gt;
   std::vector<Vec3> ps, pt;
   double worst_deg = 0;
@@ -141,7 +154,7 @@ TEST(Retarget, WithoutTheTipPassMatchedBonesPointAsTheSourcesDo) {
     for (int f = 0; f < kNumFingers; ++f) {
       ma->FingerPoints(gs, f, &ps);
       mb->FingerPoints(gt, f, &pt);
-      const std::vector<int>& match = r->correspondence()[f];
+      const std::vector<int>& match = match_of[f];
       for (size_t i = 0; i < match.size(); ++i) {
         if (match[i] < 0) continue;
         const Vec3 ds = ps[match[i] + 1] - ps[match[i]], dt = pt[i + 1] - pt[i];
@@ -154,6 +167,70 @@ TEST(Retarget, WithoutTheTipPassMatchedBonesPointAsTheSourcesDo) {
   }
   EXPECT_GT(checked, 0);
   EXPECT_LT(worst_deg, 1e-4) << "a matched bone does not point as its source";
+}
+
+// A target joint with no source joint swings its bone to aim at the source's next matched joint.
+// The target here is jesse's own hand with a stub joint inserted before each thumb and index base,
+// whose rest points 90° away from where the base lies (as ManipNet's thumb CMC does): halfway along
+// the base's offset, then the other half turned. Aimed, the stub ends on the source's base joint
+// and every matched joint after it coincides with the source's, frame by frame; a stub held at its
+// rest rotation would move the whole finger by the turned half-offset (about 1.4 × its length).
+TEST(Retarget, AJointWithoutASourceAimsAtTheNextMatchedJoint) {
+  FS_REQUIRE_DATA("edge/jesse_dance.bvh");
+  auto body = Load("edge/jesse_dance.bvh", 0.01, Side::kRight);
+  ASSERT_TRUE(body.ok()) << body.status();
+  const LoadedHand a{body->motion.Slice(0, 300), body->hand};
+  const HandRig own = RigOf(a.motion.skeleton(), a.hand);
+  HandRig stubbed = own;
+  stubbed.rest_offsets.clear();
+  const Eigen::AngleAxisd turn(0.5 * kPi, Vec3::UnitY());
+  size_t k = 0;
+  for (int f = 0; f < kNumFingers; ++f) {
+    const int n = own.chain_lengths[f];
+    if (f <= 1) {
+      const Vec3 half = 0.5 * own.rest_offsets[k];
+      stubbed.rest_offsets.push_back(half);
+      stubbed.rest_offsets.push_back(turn * half);
+      ++stubbed.chain_lengths[f];
+    } else {
+      stubbed.rest_offsets.push_back(own.rest_offsets[k]);
+    }
+    for (int i = 1; i < n; ++i) stubbed.rest_offsets.push_back(own.rest_offsets[k + i]);
+    k += n;
+  }
+  auto carried = CarryWithoutTipPass(a, stubbed);
+  ASSERT_TRUE(carried.ok()) << carried.status();
+  for (int f = 0; f < kNumFingers; ++f) EXPECT_EQ(carried->match[f][0], f <= 1 ? -1 : 0);
+  const HandModel *ma = &carried->source, *mb = &carried->target;
+  const Motion& target = carried->motion;
+  std::vector<Iso3> gs, gt;
+  std::vector<Vec3> ps, pt;
+  // The graft places the copy within its own precision (its frame and scale are measured from the
+  // rig, so the unchanged fingers are a few mm apart at their ends; the stubbed ones are aimed at
+  // the source's joints and end much closer).
+  double worst = 0, reference = 0, swing_deg = 0;
+  for (int t = 0; t < target.num_frames(); t += 3) {
+    a.motion.GlobalTransforms(t, &gs);
+    target.GlobalTransforms(t, &gt);
+    for (int f = 0; f < kNumFingers; ++f) {
+      ma->FingerPoints(gs, f, &ps);
+      mb->FingerPoints(gt, f, &pt);
+      const size_t d = f <= 1 ? 1 : 0;  // target joint i + d is the source's joint i
+      double& w = f <= 1 ? worst : reference;
+      for (size_t i = d; i + 1 < pt.size(); ++i) w = std::max(w, (pt[i] - ps[i - d]).norm());
+      if (f <= 1) {
+        swing_deg = std::max(
+            swing_deg,
+            GeodesicAngle(Quat::Identity(), target.LocalRotation(t, mb->joints(f)[0])) * kRadToDeg);
+      }
+    }
+  }
+  std::printf(
+      "matched joints after an aimed stub: at most %.2g m from the source's (unchanged fingers "
+      "%.2g m); the stubs turned up to %.0f° from rest\n",
+      worst, reference, swing_deg);
+  EXPECT_LT(worst, 1e-3);
+  EXPECT_GT(swing_deg, 60) << "a stub held near its rest would leave the finger displaced";
 }
 
 TEST(Retarget, ARoundTripBetweenTwoRealRigsKeepsTheFingertips) {

@@ -135,7 +135,27 @@ TEST(DatabaseInfoConvert, RoundTripsBitForBit) {
     for (int f = 0; f < kNumFingers; ++f) {
       EXPECT_TRUE(SameBits(back->hands[h].chain_lengths_m[f], info.hands[h].chain_lengths_m[f]));
     }
+    ASSERT_EQ(back->hands[h].rest_offsets_m.size(), info.hands[h].rest_offsets_m.size());
+    EXPECT_GT(info.hands[h].rest_offsets_m.size(), 0u);
+    for (size_t j = 0; j < info.hands[h].rest_offsets_m.size(); ++j) {
+      for (int k = 0; k < 3; ++k) {
+        EXPECT_TRUE(
+            SameBits(back->hands[h].rest_offsets_m[j][k], info.hands[h].rest_offsets_m[j][k]));
+      }
+    }
+    EXPECT_EQ(back->hands[h].mirrored, info.hands[h].mirrored);
+    auto rig = RigOf(back->hands[h]);
+    ASSERT_TRUE(rig.ok()) << rig.status();
+    EXPECT_EQ(rig->chain_lengths, info.hands[h].joints_per_finger);
   }
+  // A hand without its rig (an older server) is described, but cannot be grafted.
+  ServerInfo old = info;
+  old.hands[0].rest_offsets_m.clear();
+  DatabaseInfoToProto(old, &msg);
+  back = DatabaseInfoFromProto(msg);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(IsError(RigOf(back->hands[0]).status(), absl::StatusCode::kFailedPrecondition,
+                      "without its rig"));
   EXPECT_EQ(back->collider_classes, info.collider_classes);
   EXPECT_EQ(back->catalog_classes, info.catalog_classes);
   EXPECT_EQ(back->feature_samples, info.feature_samples);
@@ -175,6 +195,12 @@ TEST(DatabaseInfoConvert, MalformedMessagesNameTheField) {
   m = good;
   m.mutable_hands(1)->set_chain_lengths_m(3, std::numeric_limits<double>::quiet_NaN());
   expect(m, "hands[1].chain_lengths_m[3]");
+  m = good;
+  m.mutable_hands(1)->mutable_rest_offsets_m()->RemoveLast();
+  expect(m, "hands[1].rest_offsets_m: needs 3 numbers per joint");
+  m = good;
+  m.mutable_hands(0)->set_rest_offsets_m(4, std::numeric_limits<double>::infinity());
+  expect(m, "hands[0].rest_offsets_m[4]: not a finite number");
   m = good;
   m.mutable_hands(1)->set_num_joints(11);
   expect(m, "hands[1].num_joints: 11, but joints_per_finger add up to 10");

@@ -311,6 +311,37 @@ TEST_F(DemoServer, EveryFlagGivesTheSameOutputInProcessAndOverTheServer) {
 // --object-class C` infers the take (hands, unit, collider), writes it beside the result, and
 // writes the same bytes as `--take` with the equivalent hand-written take, in process and over the
 // server.
+// The first motion of a demo take without its hands' finger joints (and tips), in the capture's
+// centimetres: a finger-less body clip with every other channel as captured.
+Motion WithoutFingers(const Take& take) {
+  const Motion& body = *take.motions[0].motion;
+  std::vector<bool> finger(body.skeleton().num_joints(), false);
+  for (const TakeHand& h : take.hands) {
+    for (const auto& chain : h.resolved.fingers)
+      for (int j : chain) finger[j] = true;
+    for (int t : h.resolved.tips)
+      if (t >= 0) finger[t] = true;
+  }
+  std::vector<Joint> kept;
+  std::vector<int> index(body.skeleton().num_joints(), -1);
+  std::vector<int> columns;
+  for (int j = 0; j < body.skeleton().num_joints(); ++j) {
+    const Joint& jt = body.skeleton().joint(j);
+    if (finger[j] || (jt.parent >= 0 && index[jt.parent] < 0)) continue;
+    Joint k = jt;
+    k.parent = jt.parent >= 0 ? index[jt.parent] : -1;
+    index[j] = static_cast<int>(kept.size());
+    for (size_t c = 0; c < jt.channels.size(); ++c)
+      columns.push_back(jt.first_channel + static_cast<int>(c));
+    kept.push_back(k);
+  }
+  Motion::ChannelMatrix ch(body.num_frames(), static_cast<Eigen::Index>(columns.size()));
+  for (size_t c = 0; c < columns.size(); ++c) ch.col(c) = body.channels().col(columns[c]);
+  Motion stripped(Skeleton(kept), body.frame_time(), ch);
+  stripped.set_source_unit_scale(0.01);
+  return stripped;
+}
+
 TEST_F(DemoServer, ABareBvhClipGivesTheOutputOfItsHandWrittenTake) {
   const std::string takes = fsys::path(DemoTakePath("000_grasp_cup")).parent_path().string();
   const std::string clip = takes + "/000_grasp_cup.bvh", track = takes + "/000_grasp_cup_cup.bvh";
@@ -366,6 +397,35 @@ TEST_F(DemoServer, ABareBvhClipGivesTheOutputOfItsHandWrittenTake) {
   EXPECT_NE(read(dir + "/no_hands.log").find("no hand in this skeleton"), std::string::npos)
       << read(dir + "/no_hands.log");
   EXPECT_FALSE(fsys::exists(dir + "/no_hands/000_grasp_cup_cup.bvh"));
+  // The same body without its fingers: the server's GetDatabaseInfo gives the client the rigs to
+  // graft (HandInfo.rest_offsets_m), so the output is the in-process one, byte for byte.
+  auto take = LoadTake(DemoTakePath("000_grasp_cup"));
+  ASSERT_TRUE(take.ok()) << take.status();
+  const std::string bare = dir + "/bare.bvh";
+  ASSERT_TRUE(WriteBvh(WithoutFingers(*take), bare).ok());
+  ASSERT_EQ(run("--db " + DemoDb() + " --bvh " + bare + objects, dir + "/bare_local"), 0)
+      << read(dir + "/bare_local.log");
+  ASSERT_EQ(
+      run("--server " + server_->address() + " --bvh " + bare + objects, dir + "/bare_remote"), 0)
+      << read(dir + "/bare_remote.log");
+  const std::string grafted = read(dir + "/bare_local/bare.bvh");
+  EXPECT_NE(grafted.find("LeftHandIndex1"), std::string::npos);
+  EXPECT_TRUE(read(dir + "/bare_remote/bare.bvh") == grafted);
+  EXPECT_TRUE(read(dir + "/bare_remote/bare.take.json").size() > 0);
+  // A palm normal given per side turns that hand's graft (the palms up instead of the T-pose's
+  // down), and says so; a degenerate one is refused, naming the flag.
+  ASSERT_EQ(run("--db " + DemoDb() + " --bvh " + bare + objects + " --right-palm-normal 0 1 0",
+                dir + "/bare_up"),
+            0)
+      << read(dir + "/bare_up.log");
+  EXPECT_NE(read(dir + "/bare_up.log").find("palm normal given"), std::string::npos)
+      << read(dir + "/bare_up.log");
+  EXPECT_FALSE(read(dir + "/bare_up/bare.bvh") == grafted);
+  EXPECT_NE(
+      run("--db " + DemoDb() + " --bvh " + bare + " --left-palm-normal 0 0 0", dir + "/bare_zero"),
+      0);
+  EXPECT_NE(read(dir + "/bare_zero.log").find("--left-palm-normal"), std::string::npos)
+      << read(dir + "/bare_zero.log");
 }
 
 // Grafting (issue 15, item 1): demo bodies with their finger joints stripped (written here, in the
@@ -398,30 +458,7 @@ TEST(Server, FingerlessBodiesComeBackWithGraftedFingers) {
     ASSERT_TRUE(take.ok()) << take.status();
     // The body without its finger joints.
     const Motion& body = *take->motions[0].motion;
-    std::vector<bool> finger(body.skeleton().num_joints(), false);
-    for (const TakeHand& h : take->hands) {
-      for (const auto& chain : h.resolved.fingers)
-        for (int j : chain) finger[j] = true;
-      for (int t : h.resolved.tips)
-        if (t >= 0) finger[t] = true;
-    }
-    std::vector<Joint> kept;
-    std::vector<int> index(body.skeleton().num_joints(), -1);
-    std::vector<int> columns;
-    for (int j = 0; j < body.skeleton().num_joints(); ++j) {
-      const Joint& jt = body.skeleton().joint(j);
-      if (finger[j] || (jt.parent >= 0 && index[jt.parent] < 0)) continue;
-      Joint k = jt;
-      k.parent = jt.parent >= 0 ? index[jt.parent] : -1;
-      index[j] = static_cast<int>(kept.size());
-      for (size_t c = 0; c < jt.channels.size(); ++c)
-        columns.push_back(jt.first_channel + static_cast<int>(c));
-      kept.push_back(k);
-    }
-    Motion::ChannelMatrix ch(body.num_frames(), static_cast<Eigen::Index>(columns.size()));
-    for (size_t c = 0; c < columns.size(); ++c) ch.col(c) = body.channels().col(columns[c]);
-    Motion stripped(Skeleton(kept), body.frame_time(), ch);
-    stripped.set_source_unit_scale(0.01);
+    const Motion stripped = WithoutFingers(*take);
     const std::string clip = dir + "/" + name + ".bvh";
     ASSERT_TRUE(WriteBvh(stripped, clip).ok());
     std::string objects;
@@ -500,6 +537,14 @@ TEST_F(DemoServer, InfoDescribesTheDatabase) {
       EXPECT_GT(l, 0.01);  // adult fingers: centimetres, not metres or millimetres
       EXPECT_LT(l, 0.2);
     }
+    // The rig, as the database has it (for grafting on the client).
+    const Side side = h.side() == "left" ? Side::kLeft : Side::kRight;
+    const HandRig rig = RigOf(c.hands[side == Side::kLeft ? 0 : 1]);
+    ASSERT_EQ(h.rest_offsets_m_size(), 3 * h.num_joints());
+    ASSERT_EQ(rig.rest_offsets.size(), static_cast<size_t>(h.num_joints()));
+    for (int j = 0; j < h.num_joints(); ++j)
+      for (int k = 0; k < 3; ++k) EXPECT_EQ(h.rest_offsets_m(3 * j + k), rig.rest_offsets[j][k]);
+    EXPECT_EQ(h.mirrored(), rig.mirrored);
   }
   EXPECT_EQ(segments, c.num_segments());
   EXPECT_GT(info.max_receive_bytes(), 4 << 20) << "above gRPC's default 4 MiB";

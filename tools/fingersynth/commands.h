@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/geometry.h"
+#include "core/graft.h"
 #include "synth/synthesize.h"
 
 namespace fingersynth::cli {
@@ -34,5 +35,10 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* flags);
 
 // `synthesize --server ADDR`: the take over RPC (SynthesizeStream), outputs as in process.
 int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s);
+
+// The hand rigs a server's database would graft onto finger-less wrists (its GetDatabaseInfo),
+// indexed by their geometric side (0 left, 1 right).
+absl::StatusOr<std::array<std::optional<HandRig>, 2>> RemoteGraftRigs(const std::string& server,
+                                                                      double deadline_s);
 
 }  // namespace fingersynth::cli

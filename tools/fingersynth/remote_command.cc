@@ -28,6 +28,28 @@ int FailRpc(const grpc::Status& s) {
 
 }  // namespace
 
+absl::StatusOr<std::array<std::optional<HandRig>, 2>> RemoteGraftRigs(const std::string& server,
+                                                                      double deadline_s) {
+  client::ClientOptions co;
+  co.deadline_s = deadline_s;
+  client::Client c(server, co);
+  pb::DatabaseInfo msg;
+  const grpc::Status s = c.Info(&msg);
+  if (!s.ok()) {
+    return absl::UnavailableError(absl::StrCat(
+        "server ", server, ": GetDatabaseInfo: ", s.error_code(), " ", s.error_message()));
+  }
+  FS_ASSIGN_OR_RETURN(const proto::ServerInfo info,
+                      WithContext(proto::DatabaseInfoFromProto(msg), "server " + server));
+  std::array<std::optional<HandRig>, 2> rigs;
+  for (const proto::HandSummary& h : info.hands) {
+    FS_ASSIGN_OR_RETURN(const HandRig rig, WithContext(proto::RigOf(h), "server " + server));
+    const Side shape = rig.mirrored ? OtherSide(rig.side) : rig.side;
+    rigs[shape == Side::kLeft ? 0 : 1] = rig;
+  }
+  return rigs;
+}
+
 int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
                         double deadline_s) {
   auto take = LoadTake(flags.take);

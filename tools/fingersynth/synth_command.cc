@@ -74,8 +74,11 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
 // OUT/<stem>.take.json; flags->take then names it.
 struct BvhFlags {
   std::string bvh, hand_side;
-  double unit_scale = 0;     // 0: inferred
-  double hand_length_m = 0;  // 0: from the forearm (core/graft.h)
+  double unit_scale = 0;               // 0: inferred
+  double hand_length_m = 0;            // 0: from the forearm (core/graft.h)
+  std::vector<double> palm_normal[2];  // per side (0 left): x y z in the clip's rest frame
+  std::string server;                  // grafting's rigs come from here without --db
+  double deadline_s = 600;
   std::vector<std::string> objects, tracks, classes;
   std::vector<double> object_units;  // the i-th object's mesh unit (default: the clip's)
 };
@@ -104,8 +107,21 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
     o.objects.push_back(obj);
   }
   if (b.hand_length_m != 0) o.graft.hand_length_m = b.hand_length_m;
-  // Wrists without fingers get the database's hand rig of their side (in process only).
-  if (!flags->db.empty()) {
+  for (int s = 0; s < 2; ++s) {
+    if (b.palm_normal[s].empty()) continue;
+    const std::string flag = s == 0 ? "--left-palm-normal" : "--right-palm-normal";
+    const Vec3 n(b.palm_normal[s][0], b.palm_normal[s][1], b.palm_normal[s][2]);
+    if (!n.allFinite() || !(n.norm() > 0)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(flag, ": the palm normal must be a finite, non-zero direction"));
+    }
+    o.palm_normals[s] = n.normalized();
+  }
+  // Wrists without fingers get the database's hand rig of their shape: from the database file, or
+  // from the server's GetDatabaseInfo.
+  if (flags->db.empty() && !b.server.empty()) {
+    FS_ASSIGN_OR_RETURN(o.graft_rigs, RemoteGraftRigs(b.server, b.deadline_s));
+  } else if (!flags->db.empty()) {
     FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(flags->db));
     for (const DbHand& h : db->contents().hands) {
       if (!h.present) continue;
@@ -161,6 +177,14 @@ void RegisterSynthCommands(CLI::App& app) {
       "--hand-length-m", bvh.hand_length_m,
       "With --bvh, for grafted hands: wrist to the middle finger's last joint (default: "
       "0.64 × the forearm)");
+  cmd->add_option("--left-palm-normal", bvh.palm_normal[0],
+                  "With --bvh, for a grafted left hand: the direction its palm faces in the "
+                  "clip's rest pose, X Y Z (default: the body's down, or toward the body's axis "
+                  "for hanging arms)")
+      ->expected(3);
+  cmd->add_option("--right-palm-normal", bvh.palm_normal[1],
+                  "With --bvh, for a grafted right hand: as --left-palm-normal")
+      ->expected(3);
   cmd->add_option("--object", bvh.objects, "With --bvh: a collider mesh (repeat per object)");
   cmd->add_option("--object-track", bvh.tracks,
                   "With --bvh: the i-th object's root-only motion BVH, or \"static\"");
@@ -174,14 +198,17 @@ void RegisterSynthCommands(CLI::App& app) {
     if (flags.take.empty() && bvh.bvh.empty())
       std::exit(Fail(absl::InvalidArgumentError("synthesize needs --take or --bvh")));
     if (!bvh.bvh.empty()) {
+      bvh.server = server;
+      bvh.deadline_s = deadline_s;
       const absl::Status inferred = InferTakeFile(bvh, &flags);
       if (!inferred.ok()) std::exit(Fail(inferred));
     } else if (!bvh.objects.empty() || !bvh.tracks.empty() || !bvh.classes.empty() ||
                !bvh.object_units.empty() || bvh.unit_scale != 0 || !bvh.hand_side.empty() ||
-               bvh.hand_length_m != 0) {
+               bvh.hand_length_m != 0 || !bvh.palm_normal[0].empty() ||
+               !bvh.palm_normal[1].empty()) {
       std::exit(Fail(absl::InvalidArgumentError(
-          "--object, --object-track, --object-class, --unit-scale, --hand-side and "
-          "--hand-length-m need --bvh")));
+          "--object, --object-track, --object-class, --unit-scale, --hand-side, "
+          "--hand-length-m and --left/right-palm-normal need --bvh")));
     }
     if (!server.empty()) std::exit(RunRemoteSynthesize(flags, server, deadline_s));
     if (flags.db.empty())
