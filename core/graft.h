@@ -21,10 +21,11 @@
 //   with its thumb toward +z faces −y). A chain's knuckle is its third joint from the end (its
 //   first for chains of three joints or fewer), so metacarpal joints do not count.
 // - The take's: its forearm direction A, the wrist's own offset from its parent (the rest pose is
-//   BVH's zero rotations, where every joint's frame is the world's), and the palm normal N: the
-//   hand map's explicit `palm_normal` when given, else the body's down direction (the T-pose's
-//   palms face down; the up axis is the world axis nearest the direction from the root to the
-//   highest joint in the rest pose), made ⟂ A. R maps (a, n) onto (A, N).
+//   BVH's zero rotations, where every joint's frame is the world's), and the palm normal N:
+//   GraftOptions::palm_normal when given (`synthesize --bvh … --left-palm-normal X Y Z`, per
+//   side), else the body's down direction (the T-pose's palms face down; the up axis is the
+//   world axis nearest the direction from the root to the highest joint in the rest pose), made
+//   ⟂ A. R maps (a, n) onto (A, N).
 // - Scale: s = target ÷ the rig's hand length (the joint path from the wrist along the middle
 //   finger to its last joint), target = GraftOptions::hand_length_m when given, else
 //   kGraftHandToForearm × the forearm's length (|A| before normalizing).

@@ -428,12 +428,13 @@ TEST_F(DemoServer, ABareBvhClipGivesTheOutputOfItsHandWrittenTake) {
       << read(dir + "/bare_zero.log");
 }
 
-// Grafting (issue 15, item 1): demo bodies with their finger joints stripped (written here, in the
+// Any skeleton in (issue 15): demo bodies with their finger joints stripped (written here, in the
 // capture's centimetres) go through `synthesize --bvh` from the demo database and from the ManipNet
 // database and come back with fingers: the grafted joints have motion, every original channel is
 // unchanged, and no finger penetrates the take's tracked object by more than 1 mm. Every fifth demo
-// take (both hands: 27 takes of grasps, gestures, table rests and head touches).
-TEST(Server, FingerlessBodiesComeBackWithGraftedFingers) {
+// take (both hands: 27 takes of grasps, gestures, table rests and head touches), or every
+// FINGERSYNTH_GRAFT_STRIDE-th; then every body and hand clip of ../shared/data as it is (below).
+TEST(Server, EveryBodyAndHandClipComesBackWithFingers) {
   FS_REQUIRE_DATA("manipnet/cup1/cup1.bvh");
   const std::string dir = TempDir("graft");
   const std::string manipnet = dir + "/manipnet.h5";
@@ -451,7 +452,10 @@ TEST(Server, FingerlessBodiesComeBackWithGraftedFingers) {
   std::sort(names.begin(), names.end());
   ASSERT_GE(names.size(), 100u);
   int checked = 0, moving = 0;
-  for (size_t i = 0; i < names.size(); i += 5) {
+  // Every fifth take in CI; FINGERSYNTH_GRAFT_STRIDE=1 runs every take (about 5× as long).
+  const char* stride_env = std::getenv("FINGERSYNTH_GRAFT_STRIDE");
+  const size_t stride = stride_env && std::atoi(stride_env) > 0 ? std::atoi(stride_env) : 5;
+  for (size_t i = 0; i < names.size(); i += stride) {
     const std::string& name = names[i];
     SCOPED_TRACE(name);
     auto take = LoadTake(takes + "/" + name + ".take.json");
@@ -512,8 +516,77 @@ TEST(Server, FingerlessBodiesComeBackWithGraftedFingers) {
     }
     ++checked;
   }
-  EXPECT_GE(checked, 20);
-  EXPECT_GE(moving, 20) << "few captured hands move: the check says little";
+  EXPECT_GE(checked, static_cast<int>(names.size() / stride));
+  if (stride <= 5) EXPECT_GE(moving, 20) << "few captured hands move: the check says little";
+
+  // Every body or hand clip of ../shared/data as it is, from both databases: jesse_dance (another
+  // rig, frozen fingers) and each ManipNet take's two hands (one-hand files: --hand-side) with
+  // their object. Each comes back with moving fingers that do not penetrate the object by more
+  // than 1 mm; an object track is refused as a skeleton without a hand.
+  struct Clip {
+    std::string file, args;
+  };
+  std::vector<Clip> clips = {{testing::DataPath("edge/jesse_dance.bvh"), ""}};
+  const std::pair<const char*, const char*> objects_of[] = {{"cup1", "cup1 cup"},
+                                                            {"mug1", "mug1 mug"},
+                                                            {"cube_med2", "cube_med box"},
+                                                            {"cyl_med3", "cyl_med cylinder"}};
+  for (const auto& [take_name, object] : objects_of) {
+    const std::string o(object);
+    const std::string mesh = o.substr(0, o.find(' ')), cls = o.substr(o.find(' ') + 1);
+    for (const char* side : {"left", "right"}) {
+      const std::string base = testing::DataPath(std::string("manipnet/") + take_name);
+      clips.push_back({base + "/" + side + "Hand.bvh",
+                       std::string(" --hand-side ") + side + " --object " +
+                           testing::DataPath("manipnet/meshes/" + mesh + ".obj") +
+                           " --object-track " + base + "/" + mesh + ".bvh --object-class " + cls});
+    }
+  }
+  int clip_index = 0;
+  for (const Clip& clip : clips) {
+    SCOPED_TRACE(clip.file);
+    for (const std::string& db : {DemoDb(), manipnet}) {
+      const std::string out =
+          dir + "/clip" + std::to_string(clip_index) + (db == manipnet ? "_manipnet" : "_demo");
+      const std::string cmd = std::string(FINGERSYNTH_CLI_BIN) + " synthesize --db " + db +
+                              " --bvh " + clip.file + clip.args + " --out " + out + " >" + out +
+                              ".log 2>&1";
+      ASSERT_EQ(std::system(cmd.c_str()), 0) << std::ifstream(out + ".log").rdbuf();
+      const nlohmann::json report = nlohmann::json::parse(std::ifstream(out + "/report.json"));
+      ASSERT_GE(report["hands"].size(), 1u);
+      const std::string stem = fsys::path(clip.file).stem().string();
+      auto result = ReadBvh(out + "/" + stem + ".bvh");
+      ASSERT_TRUE(result.ok()) << result.status();
+      for (const auto& h : report["hands"])
+        EXPECT_LE(h["penetration_after"]["max_mm"].get<double>(), 1.0);
+      // The finger joints, by the hand maps of the take inferred beside the result.
+      const nlohmann::json inferred =
+          nlohmann::json::parse(std::ifstream(out + "/" + stem + ".take.json"));
+      for (const auto& h : inferred["hands"]) {
+        double moved = 0;
+        for (const auto& [finger, names] : h["hand_map"]["fingers"].items()) {
+          const int j = result->skeleton().Find(names.back().get<std::string>());
+          ASSERT_GE(j, 0) << finger;
+          for (int t = 1; t < result->num_frames(); t += 11) {
+            moved = std::max(
+                moved, GeodesicAngle(result->LocalRotation(0, j), result->LocalRotation(t, j)));
+          }
+        }
+        EXPECT_GT(moved * kRadToDeg, 5) << "the fingers never move";
+      }
+    }
+    ++clip_index;
+  }
+  EXPECT_EQ(clip_index, 9);
+  const std::string track = testing::DataPath("manipnet/cup1/cup1.bvh");
+  const std::string refused = dir + "/track";
+  EXPECT_NE(std::system((std::string(FINGERSYNTH_CLI_BIN) + " synthesize --db " + manipnet +
+                         " --bvh " + track + " --out " + refused + " >" + refused + ".log 2>&1")
+                            .c_str()),
+            0);
+  std::stringstream log;
+  log << std::ifstream(refused + ".log").rdbuf();
+  EXPECT_NE(log.str().find("no hand in this skeleton"), std::string::npos) << log.str();
 }
 
 TEST_F(DemoServer, InfoDescribesTheDatabase) {
