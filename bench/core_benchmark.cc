@@ -4,7 +4,9 @@
 //   against an analytic sphere (core/analytic_geometry.h) vs. its 20k-triangle mesh;
 // - FABRIK finger IK solve;
 // - BVH parsing vs. merely reading the file's bytes;
-// - correcting one hand pose against the ManipNet cup.
+// - correcting one hand pose against the ManipNet cup;
+// - retargeting one frame between two real rigs: directions only (the baseline), then with the
+//   fingertip pass at 0 and 3 IK restarts.
 // Run: build/bench/core_benchmark --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
 
@@ -16,6 +18,8 @@
 #include "core/correction.h"
 #include "core/file_io.h"
 #include "core/geometry.h"
+#include "core/graft.h"
+#include "core/retarget.h"
 #include "core/take.h"
 #include "democap/rig.h"
 #include "democap/shapes.h"
@@ -200,6 +204,57 @@ void BM_CorrectHandPoseCup1(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_CorrectHandPoseCup1);
+
+// ManipNet's captured right hand (mirrored: shaped as a left hand; a 4-joint thumb) carried onto
+// the demo rig's left hand (3-joint chains) grafted under its wrist at its own size and frame, as
+// synthesis carries a result the other way. Arg 0: directions only; 1 and 2: with the fingertip
+// pass at 0 and 3 IK restarts (RetargetOptions::ik.max_restarts).
+void BM_RetargetFrame(benchmark::State& state) {
+  struct Setup {
+    Motion source, target;
+    HandModel source_model, target_model;
+  };
+  static const std::shared_ptr<const Setup> s = []() -> std::shared_ptr<const Setup> {
+    auto m = ReadBvh(Data("manipnet/cup1/rightHand.bvh"), {.unit_scale = 0.1});
+    if (!m.ok()) return nullptr;
+    const Motion source = m->Slice(0, 600);
+    const ResolvedHand hand =
+        *ResolveTakeHand(*DetectHandMap(source.skeleton(), Side::kRight), source);
+    const democap::DemoRig demo = democap::MakeDemoRig();
+    const HandRig rig = RigOf(demo.skeleton, *ResolveHandMap(demo.hand_maps[0], demo.skeleton));
+    const HandGeometry g = *MeasureHand(source.skeleton(), hand);
+    GraftOptions o;
+    o.hand_length_m = g.length_m;
+    o.long_axis = g.long_axis;
+    o.palm_normal = g.palm_normal;
+    GraftResult grafted = *GraftHand(source, source.skeleton().joint(hand.wrist).name, rig, o);
+    const ResolvedHand target = *ResolveHandMap(grafted.map, grafted.motion.skeleton());
+    return std::make_shared<const Setup>(
+        Setup{source, grafted.motion, *HandModel::Build(source.skeleton(), hand),
+              *HandModel::Build(grafted.motion.skeleton(), target)});
+  }();
+  if (!s) return state.SkipWithError("real data missing");
+  RetargetOptions o;
+  o.tip_weight = state.range(0) == 0 ? 0.0 : 1.0;
+  o.ik.max_restarts = state.range(0) == 2 ? 3 : 0;
+  const HandRetarget r = *HandRetarget::Create(&s->source_model, &s->target_model, o);
+  std::vector<Iso3> gs, gt;
+  std::vector<Quat> out;
+  RetargetStats stats;
+  int t = 0;
+  for (auto _ : state) {
+    const int frame = t++ % s->source.num_frames();
+    s->source.GlobalTransforms(frame, &gs);
+    s->target.GlobalTransforms(frame, &gt);
+    r.TransferFrame(gs, gt, &out, &stats);
+    benchmark::DoNotOptimize(out.data());
+  }
+  state.counters["tip_solves_per_frame"] =
+      benchmark::Counter(static_cast<double>(stats.tip_solves) / state.iterations());
+  state.counters["mean_tip_gap_mm"] =
+      benchmark::Counter(1e3 * stats.mean_tip_gap_m / std::max(1, stats.finger_frames));
+}
+BENCHMARK(BM_RetargetFrame)->Arg(0)->Arg(1)->Arg(2);
 
 }  // namespace
 }  // namespace fingersynth

@@ -43,7 +43,11 @@ struct RetargetOptions {
   double tip_weight = 1.0;
   // The fingertip pass skips fingers whose tip is already this close (metres); > 0.
   double tip_tolerance_m = 1e-4;
-  // Iterations and restarts of the fingertip pass.
+  // Iterations and restarts of the fingertip pass. Restarts cost most where a target is just out
+  // of reach, as many are between two rigs (3 restarts take 2.1× the time of none there: bench/
+  // core_benchmark BM_RetargetFrame), and they find the reachable ones exactly: without them the
+  // ManipNet ↔ jesse_dance round trip moves the fingertips 1.92 % of the hand on average instead
+  // of 1.31 % (3.5 % instead of 2.4 % for ManipNet's left hand).
   IkOptions ik;
   absl::Status Validate() const;
 };

@@ -192,6 +192,8 @@ const OptionSpec kOptions[] = {
                    "A hand of another rig: retarget it (on) or refuse it (off)"),
   FS_OPTION("retarget_tip_weight", retarget_tip_weight, "", 0, 1, false, false, "--retarget-tip-weight", 1, 0.5,
             "Retargeting: how far each fingertip moves toward the database rig's (0 = directions only)"),
+  FS_OPTION("retarget_ik_restarts", retarget_ik_restarts, "", 0, 10, false, false, "--retarget-ik-restarts", 1, 2,
+            "Retargeting: IK restarts of the fingertip pass after a stall"),
   FS_OPTION("collider_grid_cell_m", collider_grid_cell_m, "m", 0, 1, false, false, "--grid-cell-mm", 1e-3, 0.003,
             "Signed-distance grid cell of the take's collider meshes (0 = exact queries only)"),
 };

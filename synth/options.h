@@ -175,6 +175,9 @@ struct SynthesisOptions {
   // The retargeting fingertip pass: the fraction of the way each of the take's fingertips moves
   // toward the database rig's (core/retarget.h RetargetOptions::tip_weight). In [0, 1].
   double retarget_tip_weight = 1.0;
+  // … and its IK restarts after a stall (core/ik.h IkOptions::max_restarts; core/retarget.h
+  // RetargetOptions::ik says what they cost and buy). In [0, 10].
+  int retarget_ik_restarts = 3;
 
   // Signed-distance grid cell of the take's collider meshes (metres; 0 = exact tree queries only).
   // Read by whoever builds the take's collider geometry — the command line's take loader, the

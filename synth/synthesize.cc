@@ -66,6 +66,7 @@ void WriteTrack(const std::vector<int>& joints, const Track& track, Motion* moti
 RetargetOptions RetargetOptionsOf(const SynthesisOptions& o) {
   RetargetOptions r;
   r.tip_weight = o.retarget_tip_weight;
+  r.ik.max_restarts = o.retarget_ik_restarts;
   return r;
 }
 
