@@ -36,12 +36,11 @@ def with_motions(take_path, folder, out_path):
     base = os.path.dirname(os.path.abspath(take_path))
     for m in take["motions"]:
         m["file"] = os.path.join(folder, m["id"] + ".bvh")
-    for c in take.get("colliders", []):
-        for key in ("mesh",):
-            if key in c and not os.path.isabs(c[key]):
-                c[key] = os.path.normpath(os.path.join(base, c[key]))
+    for c in take.get("colliders", []):  # relative paths were the take's (join keeps absolute ones)
+        if "mesh" in c:
+            c["mesh"] = os.path.normpath(os.path.join(base, c["mesh"]))
         pose = c.get("pose", {})
-        if "file" in pose and not os.path.isabs(pose["file"]):
+        if "file" in pose:
             pose["file"] = os.path.normpath(os.path.join(base, pose["file"]))
     take.pop("$schema", None)
     with open(out_path, "w") as f:

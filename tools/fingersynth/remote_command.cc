@@ -44,8 +44,7 @@ absl::StatusOr<std::array<std::optional<HandRig>, 2>> RemoteGraftRigs(const std:
   std::array<std::optional<HandRig>, 2> rigs;
   for (const proto::HandSummary& h : info.hands) {
     FS_ASSIGN_OR_RETURN(const HandRig rig, WithContext(proto::RigOf(h), "server " + server));
-    const Side shape = rig.mirrored ? OtherSide(rig.side) : rig.side;
-    rigs[shape == Side::kLeft ? 0 : 1] = rig;
+    PutGraftRig(rig, &rigs);
   }
   return rigs;
 }

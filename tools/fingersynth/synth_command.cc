@@ -125,10 +125,7 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
     FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(flags->db));
     for (const DbHand& h : db->contents().hands) {
       if (!h.present) continue;
-      // By the rig's geometry: a mirrored database's left hand is shaped as a right hand.
-      const HandRig rig = RigOf(h);
-      const Side shape = rig.mirrored ? OtherSide(rig.side) : rig.side;
-      o.graft_rigs[shape == Side::kLeft ? 0 : 1] = rig;
+      PutGraftRig(RigOf(h), &o.graft_rigs);
     }
   }
   const std::string stem = std::filesystem::path(b.bvh).stem().string();
