@@ -48,6 +48,8 @@ find_package(Threads REQUIRED)
 # (proto/, service/, clients/). Found here so that a machine missing any of them fails at configure time.
 find_package(flann CONFIG REQUIRED)
 find_package(nanoflann CONFIG REQUIRED)  # header-only; index/knn_nanoflann.cc only
+# hnswlib (header-only, no CMake package): index/knn_hnsw.cc and the kNN peers bench.
+find_path(HNSWLIB_INCLUDE_DIR hnswlib/hnswlib.h REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)

@@ -16,3 +16,8 @@ target_link_libraries(fingersynth-rpc-bench PRIVATE fingersynth::client fingersy
                       nlohmann_json::nlohmann_json fingersynth_warnings)
 target_compile_definitions(fingersynth-rpc-bench PRIVATE FINGERSYNTH_SERVER_BIN="$<TARGET_FILE:fingersynth-server>")
 add_dependencies(fingersynth-rpc-bench fingersynth-server)
+
+# kNN backends against their peers (FLANN autotuned, hnswlib) at 1e4-1e6 rows: docs/performance.md.
+add_executable(fingersynth-knn-bench knn_bench.cc)
+target_link_libraries(fingersynth-knn-bench PRIVATE fingersynth::index fingersynth::core flann::flann_cpp
+                      HDF5::HDF5 CLI11::CLI11 nlohmann_json::nlohmann_json fingersynth_warnings)

@@ -21,6 +21,7 @@
 #include "core/graft.h"
 #include "core/retarget.h"
 #include "core/take.h"
+#include "core/triangle_bvh.h"
 #include "democap/rig.h"
 #include "democap/shapes.h"
 
@@ -102,6 +103,48 @@ void BM_SignedDistanceTree(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(g.SignedDistance(pts[i++ % pts.size()]));
 }
 BENCHMARK(BM_SignedDistanceTree);
+
+// Closest point only (no inside test) through the BVH, at points within 1 cm of the surface (what
+// capsule correction asks): arg 0 the mustard bottle, arg 1 the ManipNet mug.
+void BM_ClosestNearSurface(benchmark::State& state) {
+  static const std::shared_ptr<const MeshGeometry> mug = [] {
+    auto mesh = LoadMesh(Data("manipnet/meshes/mug1.obj"));
+    if (!mesh.ok()) mesh = democap::Sphere(0.05, 5);
+    return *MeshGeometry::Build(*std::move(mesh));
+  }();
+  const MeshGeometry& g = state.range(0) == 0 ? Bottle() : *mug;
+  const TriangleBvh bvh(g.mesh().vertices, g.mesh().faces);
+  std::vector<Vec3> near;
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<double> u(-0.01, 0.01);
+  for (const Vec3& p : QueryPoints(g, 1024)) {
+    const SurfacePoint s = g.Query(p);
+    near.push_back(s.closest + Vec3(u(rng), u(rng), u(rng)));
+  }
+  size_t i = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(bvh.Closest(near[i++ % near.size()]).face);
+  state.counters["triangles"] = static_cast<double>(g.mesh().faces.size());
+}
+BENCHMARK(BM_ClosestNearSurface)->Arg(0)->Arg(1);
+
+// Building a MeshGeometry for the ManipNet mug on one thread: the trees only (arg 0, the baseline)
+// and with the distance grid at the synthesis default of 2 mm (arg 1), which is what loading a take
+// with that mesh costs.
+void BM_MeshGeometryBuild(benchmark::State& state) {
+  auto mesh = LoadMesh(Data("manipnet/meshes/mug1.obj"));
+  if (!mesh.ok()) mesh = democap::Sphere(0.05, 5);
+  GeometryOptions options;
+  options.distance_grid = state.range(0) == 1;
+  options.grid.threads = 1;
+  long points = 0;
+  for (auto _ : state) {
+    auto g = MeshGeometry::Build(*mesh, options);
+    if (g.ok() && (*g)->grid() != nullptr) points = (*g)->grid()->num_points();
+    benchmark::DoNotOptimize(g);
+  }
+  state.counters["grid_points"] = static_cast<double>(points);
+}
+BENCHMARK(BM_MeshGeometryBuild)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 void BM_CapsuleNearSurface(benchmark::State& state) {
   const MeshGeometry& g = Bottle();

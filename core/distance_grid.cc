@@ -21,6 +21,12 @@ absl::Status DistanceGridOptions::Validate() const {
 std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
     const std::function<double(const Vec3&)>& signed_distance, const Eigen::AlignedBox3d& bounds,
     const DistanceGridOptions& options) {
+  return Build([&](const Vec3& p, GridSample*) { return signed_distance(p); }, bounds, options);
+}
+
+std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
+    const std::function<double(const Vec3&, GridSample*)>& signed_distance,
+    const Eigen::AlignedBox3d& bounds, const DistanceGridOptions& options) {
   std::unique_ptr<DistanceGrid> g(new DistanceGrid());
   const Vec3 lo = bounds.min() - Vec3::Constant(options.margin_m);
   const Vec3 extent = bounds.sizes() + Vec3::Constant(2 * options.margin_m);
@@ -44,13 +50,21 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
   const int threads = std::max(
       1, std::min(nz, options.threads > 0 ? options.threads
                                           : static_cast<int>(std::thread::hardware_concurrency())));
+  // A neighbour's value decides this corner's sign when it is farther from zero than the spacing
+  // (with room for the float rounding of the stored value).
+  const float sure = static_cast<float>(cell * (1 + 1e-6) + 1e-9);
+  auto sign_from = [sure](float v) { return v > sure ? 1 : (v < -sure ? -1 : 0); };
   auto fill = [&](int t) {
     for (int z = t; z < nz; z += threads) {
       for (int y = 0; y < ny; ++y) {
+        GridSample sample;
+        float* row = &g->values_[(static_cast<size_t>(z) * ny + y) * nx];
+        const float* below = y > 0 ? row - nx : nullptr;
         for (int x = 0; x < nx; ++x) {
+          sample.known_sign = x > 0 ? sign_from(row[x - 1]) : 0;
+          if (sample.known_sign == 0 && below != nullptr) sample.known_sign = sign_from(below[x]);
           const Vec3 p = lo + Vec3(x, y, z) * cell;
-          g->values_[(static_cast<size_t>(z) * ny + y) * nx + x] =
-              static_cast<float>(signed_distance(p));
+          row[x] = static_cast<float>(signed_distance(p, &sample));
         }
       }
     }

@@ -32,12 +32,30 @@ struct DistanceGridOptions {
   absl::Status Validate() const;
 };
 
+// What the grid tells its distance function about a corner while it builds (rows along x, one
+// thread per z slab), so that an expensive exact query can start from what its neighbours found.
+struct GridSample {
+  // Opaque to the grid: whatever the function left here at the previous corner of the same row
+  // (-1 at a row's start), e.g. the closest face, to test first.
+  int hint = -1;
+  // +1 / -1 when the sign of this corner is certain from a neighbour already computed (the previous
+  // corner of the row, else the one below in the same slab): a 1-Lipschitz signed distance whose
+  // value there is farther from zero than the corners' spacing cannot change sign in between. 0
+  // when unknown. Only valid for functions that are 1-Lipschitz (a closed mesh's signed distance);
+  // others ignore it.
+  int known_sign = 0;
+};
+
 class DistanceGrid {
  public:
   // `signed_distance` must be thread-safe (it is called from `threads` threads).
   static std::unique_ptr<const DistanceGrid> Build(
       const std::function<double(const Vec3&)>& signed_distance, const Eigen::AlignedBox3d& bounds,
       const DistanceGridOptions& options);
+  // The same, with what the neighbours found (GridSample); the corner values must not depend on it.
+  static std::unique_ptr<const DistanceGrid> Build(
+      const std::function<double(const Vec3&, GridSample*)>& signed_distance,
+      const Eigen::AlignedBox3d& bounds, const DistanceGridOptions& options);
 
   // Trilinear signed distance at p; false outside the grid or in an unreliable cell.
   bool Lookup(const Vec3& p, double* value) const;

@@ -1,9 +1,11 @@
-// MeshGeometry over a CGAL AABB tree. One of the two translation units that include CGAL.
+// MeshGeometry: closest points on our own BVH, inside tests over a CGAL AABB tree. One of the two
+// translation units that include CGAL.
 //
-// - Closest point: CGAL's AABB tree traversed closest-child-first with our own traversal traits.
-//   The traits run Ericson's closest-point-on-triangle test, which also says which feature (face,
-//   edge or vertex) is closest, so that its angle-weighted pseudo-normal (Baerentzen & Aanaes 2005)
-//   can be used. This avoids CGAL's hint KD-tree, which allocates on every query.
+// - Closest point: core/triangle_bvh.h (float boxes rounded outward, nearest child first, a hint
+//   face tested first). Its closest-point-on-triangle test also says which feature (face, edge or
+//   vertex) is closest, so that its angle-weighted pseudo-normal (Baerentzen & Aanaes 2005) can be
+//   used. It replaced closest-child-first traversal traits over CGAL's tree (the same-run
+//   comparison is in docs/performance.md).
 // - Inside test (closed meshes): the crossings of a segment from the point to outside the bounding
 //   box, with exact predicates (Epick orientation). They are counted as a winding number when every
 //   edge is used once in each direction (so overlapping closed parts, as in a convex decomposition,
@@ -29,6 +31,8 @@
 #include <utility>
 #include <vector>
 
+#include "core/triangle_bvh.h"
+
 namespace fingersynth {
 namespace {
 
@@ -43,100 +47,6 @@ using Tree = CGAL::AABB_tree<Traits>;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// Closest feature of a triangle (a, b, c): its interior, an edge k (from corner k to corner k+1 mod
-// 3), or a corner k.
-enum Feature : int {
-  kFace = 0,
-  kEdge0 = 1,
-  kEdge1 = 2,
-  kEdge2 = 3,
-  kCorner0 = 4,
-  kCorner1 = 5,
-  kCorner2 = 6
-};
-
-inline Vec3 ToVec(const Point& p) { return Vec3(p.x(), p.y(), p.z()); }
-
-// Closest point to p on segment [a, b]; t in [0, 1].
-inline Vec3 ClosestOnSegment(const Vec3& p, const Vec3& a, const Vec3& b, double* t) {
-  const Vec3 ab = b - a;
-  const double len2 = ab.squaredNorm();
-  *t = len2 > 0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
-  return a + *t * ab;
-}
-
-// Ericson, Real-Time Collision Detection, 5.1.5, with the Voronoi region reported. Degenerate
-// triangles fall back to the closest of the three edges.
-inline Vec3 ClosestOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c,
-                              int* feature) {
-  const Vec3 ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0) {
-    *feature = kCorner0;
-    return a;
-  }
-  const Vec3 bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) {
-    *feature = kCorner1;
-    return b;
-  }
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0 && d1 - d3 > 0) {
-    *feature = kEdge0;
-    return a + (d1 / (d1 - d3)) * ab;
-  }
-  const Vec3 cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) {
-    *feature = kCorner2;
-    return c;
-  }
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0 && d2 - d6 > 0) {
-    *feature = kEdge2;
-    return a + (d2 / (d2 - d6)) * ac;
-  }
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0 && (d4 - d3) + (d5 - d6) > 0) {
-    *feature = kEdge1;
-    return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b);
-  }
-  const double sum = va + vb + vc;
-  if (sum > 0 && std::isfinite(sum)) {
-    *feature = kFace;
-    return a + ab * (vb / sum) + ac * (vc / sum);
-  }
-  // Degenerate (collinear) triangle: closest of the edges.
-  double t = 0;
-  Vec3 best = ClosestOnSegment(p, a, b, &t);
-  double best_d2 = (p - best).squaredNorm();
-  *feature = kEdge0;
-  const Vec3 q1 = ClosestOnSegment(p, b, c, &t);
-  if ((p - q1).squaredNorm() < best_d2) {
-    best = q1;
-    best_d2 = (p - q1).squaredNorm();
-    *feature = kEdge1;
-  }
-  const Vec3 q2 = ClosestOnSegment(p, c, a, &t);
-  if ((p - q2).squaredNorm() < best_d2) {
-    best = q2;
-    *feature = kEdge2;
-  }
-  return best;
-}
-
-inline double AxisGap(double x, double lo, double hi) {
-  return x < lo ? lo - x : (x > hi ? x - hi : 0.0);
-}
-
-inline double BoxSquaredDistance(const Vec3& p, const CGAL::Bbox_3& box) {
-  const double dx = AxisGap(p.x(), box.xmin(), box.xmax());
-  const double dy = AxisGap(p.y(), box.ymin(), box.ymax());
-  const double dz = AxisGap(p.z(), box.zmin(), box.zmax());
-  return dx * dx + dy * dy + dz * dz;
-}
 
 // The box of the vertices the faces use.
 Eigen::AlignedBox3d FaceBounds(const TriangleMesh& mesh) {
@@ -159,7 +69,8 @@ struct MeshGeometry::Impl {
   std::vector<Vec3> face_normals;    // unit (zero for a zero-area face)
   std::vector<Vec3> edge_normals;    // 3 per face, edge k from corner k to corner k+1
   std::vector<Vec3> vertex_normals;  // angle-weighted, unit
-  Tree tree;
+  Tree tree;                         // CGAL's, for the exact inside test (Parity)
+  TriangleBvh bvh;                   // closest points
   Eigen::AlignedBox3d box;
   double diagonal = 0;
   bool closed = false;
@@ -171,50 +82,6 @@ struct MeshGeometry::Impl {
     if (feature <= kEdge2) return edge_normals[3 * face + (feature - kEdge0)];
     return vertex_normals[mesh.faces[face][feature - kCorner0]];
   }
-
-  // Closest-point traversal traits for Tree::traversal_with_priority: children nearer to the query
-  // are visited first and nodes farther than the best distance so far are pruned.
-  struct ClosestTraits {
-    const Impl& impl;
-    Vec3 p;
-    double best_d2 = kInf;
-    int best_face = -1;
-    int best_feature = kFace;
-    Vec3 best_point = Vec3::Zero();
-    using Priority = double;
-
-    bool go_further() const { return true; }
-    void TestFace(int face) {
-      const Triangle& t = impl.triangles[face];
-      const Vec3 a = ToVec(t[0]), b = ToVec(t[1]), c = ToVec(t[2]);
-      // The triangle's own box first: leaves of two primitives are tested without a box check.
-      const Vec3 gap =
-          (a.cwiseMin(b).cwiseMin(c) - p).cwiseMax(p - a.cwiseMax(b).cwiseMax(c)).cwiseMax(0.0);
-      if (gap.squaredNorm() >= best_d2) return;
-      int feature = kFace;
-      const Vec3 q = ClosestOnTriangle(p, a, b, c, &feature);
-      const double d2 = (p - q).squaredNorm();
-      if (d2 < best_d2) {
-        best_d2 = d2;
-        best_face = face;
-        best_feature = feature;
-        best_point = q;
-      }
-    }
-    template <class Query>
-    void intersection(const Query&, const Primitive& primitive) {
-      TestFace(static_cast<int>(primitive.id() - impl.triangles.begin()));
-    }
-    template <class Query, class Node>
-    bool do_intersect(const Query&, const Node& node) const {
-      return BoxSquaredDistance(p, node.bbox()) < best_d2;
-    }
-    template <class Query, class Node>
-    std::pair<bool, Priority> do_intersect_with_priority(const Query&, const Node& node) const {
-      const double d2 = BoxSquaredDistance(p, node.bbox());
-      return {d2 < best_d2, -d2};
-    }
-  };
 
   // Counts the crossings of segment [o, d] with the triangles, exactly; flags a segment through an
   // edge or a vertex (degenerate: retry) and an origin lying on a triangle.
@@ -268,15 +135,12 @@ struct MeshGeometry::Impl {
   // `hint_face` (if ≥ 0) is tested first: a nearby face (e.g. the previous query's along a capsule
   // axis) makes the traversal prune from the start. The result does not depend on it.
   SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh, int hint_face) const {
-    ClosestTraits traits{*this, p};
-    if (hint_face >= 0) traits.TestFace(hint_face);
-    tree.traversal_with_priority(p, traits);
+    const ClosestFace c = bvh.Closest(p, hint_face);
     SurfacePoint out;
-    out.face = traits.best_face;
-    out.closest = traits.best_point;
-    out.signed_distance = std::sqrt(traits.best_d2);
-    if (traits.best_face >= 0)
-      out.normal = PseudoNormal(traits.best_face, traits.best_feature, mesh);
+    out.face = c.face;
+    out.closest = c.point;
+    out.signed_distance = std::sqrt(c.squared_distance);
+    if (c.face >= 0) out.normal = PseudoNormal(c.face, c.feature, mesh);
     return out;
   }
 
@@ -415,9 +279,9 @@ MeshGeometry::MeshGeometry(TriangleMesh mesh)
       for (Vec3& n : impl.vertex_normals) n = -n;
     }
   }
+  impl.bvh = TriangleBvh(v, faces);
   impl.tree.insert(impl.triangles.cbegin(), impl.triangles.cend());
   impl.tree.build();
-  impl.tree.do_not_accelerate_distance_queries();
 }
 
 MeshGeometry::~MeshGeometry() = default;
@@ -444,8 +308,18 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
     std::unique_ptr<MeshGeometry> g(new MeshGeometry(std::move(mesh)));
     if (geometry_options.distance_grid) {
       const MeshGeometry* raw = g.get();
-      g->grid_ = DistanceGrid::Build([raw](const Vec3& p) { return raw->SignedDistance(p); },
-                                     g->bounds(), geometry_options.grid);
+      // Each corner starts from the previous corner's closest face, and a closed mesh's corner
+      // whose sign a neighbour settles skips the inside test (the values are the exact ones).
+      g->grid_ = DistanceGrid::Build(
+          [raw](const Vec3& p, GridSample* sample) {
+            const Side side = !raw->impl_->closed || sample->known_sign == 0 ? Side::kUnknown
+                              : sample->known_sign > 0                       ? Side::kOutside
+                                                                             : Side::kInside;
+            const SurfacePoint sp = raw->impl_->Query(p, raw->mesh_, sample->hint, side);
+            sample->hint = sp.face;
+            return sp.signed_distance;
+          },
+          g->bounds(), geometry_options.grid);
     }
     return std::shared_ptr<const MeshGeometry>(std::move(g));
   } catch (const std::bad_alloc&) {

@@ -21,9 +21,8 @@
 //   out of the solid.
 // - Non-finite query points give signed_distance = NaN and face = -1.
 //
-// Implementation notes: closest points use our own traversal traits over CGAL's AABB tree (closest
-// child first, no hint KD-tree), which are allocation-free and report the closest feature for the
-// pseudo-normal.
+// Implementation notes: closest points use our own BVH (core/triangle_bvh.h: allocation-free,
+// reports the closest feature for the pseudo-normal); CGAL's AABB tree answers the inside test.
 #pragma once
 
 #include <memory>

@@ -41,6 +41,12 @@ std::string KnnParamsToJson(const KnnParams& p) {
   nlohmann::json j = {{"backend", p.backend},     {"trees", p.trees},
                       {"checks", p.checks},       {"seed", p.seed},
                       {"branching", p.branching}, {"iterations", p.iterations}};
+  // Written only when used, so that the JSON of the other backends reads as before.
+  if (p.backend == KnnParams::kHnsw) {
+    j["hnsw_m"] = p.hnsw_m;
+    j["hnsw_ef_construction"] = p.hnsw_ef_construction;
+    j["hnsw_ef_search"] = p.hnsw_ef_search;
+  }
   return j.dump();
 }
 
@@ -55,6 +61,9 @@ absl::StatusOr<KnnParams> KnnParamsFromJson(const nlohmann::json& j, const std::
   FS_RETURN_IF_ERROR(f.Integer("seed", &seed, 0, std::numeric_limits<int>::max()));
   FS_RETURN_IF_ERROR(f.Integer("branching", &p.branching, 2, 1024));
   FS_RETURN_IF_ERROR(f.Integer("iterations", &p.iterations, 1, 1000));
+  FS_RETURN_IF_ERROR(f.Integer("hnsw_m", &p.hnsw_m, 2, 200));
+  FS_RETURN_IF_ERROR(f.Integer("hnsw_ef_construction", &p.hnsw_ef_construction, 1, 10000));
+  FS_RETURN_IF_ERROR(f.Integer("hnsw_ef_search", &p.hnsw_ef_search, 1, 10000));
   FS_RETURN_IF_ERROR(f.Finish());
   p.seed = static_cast<uint32_t>(seed);
   FS_RETURN_IF_ERROR(WithContext(p.Validate(), name));

@@ -59,12 +59,12 @@ absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildExactKnn(const KnnMatrix&
 
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadExactKnn(std::string_view blob,
                                                                const KnnMatrix& data,
-                                                               const KnnParams& params) {
+                                                               KnnParams* params) {
   if (!blob.empty()) {
     return absl::DataLossError(absl::StrCat("exact backend stores no blob, but ", blob.size(),
                                             " bytes follow the header"));
   }
-  return BuildExactKnn(data, params);
+  return BuildExactKnn(data, *params);
 }
 
 }  // namespace fingersynth

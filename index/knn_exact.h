@@ -33,6 +33,6 @@ absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildExactKnn(const KnnMatrix&
                                                                 const KnnParams& params);
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadExactKnn(std::string_view blob,
                                                                const KnnMatrix& data,
-                                                               const KnnParams& params);
+                                                               KnnParams* params);
 
 }  // namespace fingersynth

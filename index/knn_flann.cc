@@ -205,8 +205,8 @@ absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildFlannKdTree(const KnnMatr
 }
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadFlannKdTree(std::string_view blob,
                                                                   const KnnMatrix& data,
-                                                                  const KnnParams& params) {
-  return LoadFlann(FlannKind::kKdTree, blob, data, params);
+                                                                  KnnParams* params) {
+  return LoadFlann(FlannKind::kKdTree, blob, data, *params);
 }
 absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildFlannKMeans(const KnnMatrix& data,
                                                                    const KnnParams& params) {
@@ -214,8 +214,8 @@ absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildFlannKMeans(const KnnMatr
 }
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadFlannKMeans(std::string_view blob,
                                                                   const KnnMatrix& data,
-                                                                  const KnnParams& params) {
-  return LoadFlann(FlannKind::kKMeans, blob, data, params);
+                                                                  KnnParams* params) {
+  return LoadFlann(FlannKind::kKMeans, blob, data, *params);
 }
 
 }  // namespace fingersynth

@@ -30,11 +30,11 @@ absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildFlannKdTree(const KnnMatr
                                                                    const KnnParams& params);
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadFlannKdTree(std::string_view blob,
                                                                   const KnnMatrix& data,
-                                                                  const KnnParams& params);
+                                                                  KnnParams* params);
 absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildFlannKMeans(const KnnMatrix& data,
                                                                    const KnnParams& params);
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadFlannKMeans(std::string_view blob,
                                                                   const KnnMatrix& data,
-                                                                  const KnnParams& params);
+                                                                  KnnParams* params);
 
 }  // namespace fingersynth

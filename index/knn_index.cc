@@ -75,6 +75,18 @@ absl::Status KnnParams::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("KnnParams.iterations must be in [1, 1000], got ", iterations));
   }
+  if (hnsw_m < 2 || hnsw_m > 200) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("KnnParams.hnsw_m must be in [2, 200], got ", hnsw_m));
+  }
+  if (hnsw_ef_construction < 1 || hnsw_ef_construction > 10000) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "KnnParams.hnsw_ef_construction must be in [1, 10000], got ", hnsw_ef_construction));
+  }
+  if (hnsw_ef_search < 1 || hnsw_ef_search > 10000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("KnnParams.hnsw_ef_search must be in [1, 10000], got ", hnsw_ef_search));
+  }
   return absl::OkStatus();
 }
 
@@ -221,7 +233,7 @@ absl::StatusOr<KnnIndex> KnnIndex::Deserialize(std::string_view bytes, std::vect
   impl->params = std::move(params);
   impl->info = info;
   impl->data_hash = data_hash;
-  FS_ASSIGN_OR_RETURN(impl->backend, WithContext(info->load(blob, impl->Matrix(), impl->params),
+  FS_ASSIGN_OR_RETURN(impl->backend, WithContext(info->load(blob, impl->Matrix(), &impl->params),
                                                  absl::StrCat(kCtx, ": ", info->name, " backend")));
   return KnnIndex(std::move(impl));
 }

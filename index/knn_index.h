@@ -4,7 +4,8 @@
 // backend (index/knn_backend.h) chosen by name from the one registry table (index/knn_registry.h):
 // "exact" (brute force, index/knn_exact.cc), FLANN's "kdtree" and "kmeans" (index/knn_flann.cc, the
 // only file that sees FLANN's headers; libflann 1.9.2) and nanoflann's "exact_kdtree"
-// (index/knn_nanoflann.cc: the exact scan's results from a kd-tree), so a backend can change or be
+// (index/knn_nanoflann.cc: the exact scan's results from a kd-tree) and hnswlib's "hnsw"
+// (index/knn_hnsw.cc: an HNSW graph, approximate, for 1e5+ rows), so a backend can change or be
 // added without touching callers. KnnIndex owns what every backend shares: the data matrix, the
 // input checks, the search contract's padding and the serialized format with its header and hashes.
 //
@@ -30,7 +31,7 @@
 //   0      8    magic "FSKNN\0\0\0"
 //   8      4    format version (uint32, only grows)
 //   12     4    backend id (uint32, KnnBackendInfo::id: 0 exact, 1 kdtree, 2 kmeans,
-//                3 exact_kdtree)
+//                3 exact_kdtree, 4 hnsw)
 //   16     8    rows (uint64)
 //   24     4    dim (uint32)
 //   28     4    trees (int32)
@@ -43,7 +44,8 @@
 //   64     8    blob length in bytes (uint64)
 //   72     8    FNV-1a 64 of bytes [0, 72) (the header itself)
 //   80     ...  backend blob (KnnBackend::SaveBlob(): FLANN saveIndex output for kdtree and kmeans,
-//               empty for exact and exact_kdtree). The blob does not contain the data
+//               empty for exact and exact_kdtree, the graph and its parameters for hnsw,
+//               index/knn_hnsw.h). The blob does not contain the data
 //               matrix, which Deserialize() takes as an argument.
 // All parameters are written whatever the backend. Deserialize() checks magic, version, header
 // hash, a known backend id, the parameters, sizes, the blob hash and the data hash before the
@@ -77,6 +79,7 @@ struct KnnParams {
   static constexpr char kKMeansTree[] = "kmeans";  // FLANN hierarchical k-means tree: approximate.
   static constexpr char kExactKdTree[] = "exact_kdtree";  // nanoflann kd-tree: the exact scan's
                                                           // results, fast for low dim.
+  static constexpr char kHnsw[] = "hnsw";  // hnswlib HNSW graph: approximate, fastest at 1e5+ rows.
 
   // Registry name of the backend (KnnBackendNames() lists them). Default kdtree.
   std::string backend = kKdTree;
@@ -94,6 +97,14 @@ struct KnnParams {
   int branching = 32;
   // k-means tree: maximum k-means iterations per node, in [1, 1000].
   int iterations = 11;
+  // hnsw: links per node and level (2 × at level 0), in [2, 200]. More: better recall, more memory
+  // and build time. 16 (hnswlib's usual value): recall@10 0.99 at 1e5 rows with ef_search 20.
+  int hnsw_m = 16;
+  // hnsw: candidate list while building, in [1, 10000] (raised to hnsw_m if lower).
+  int hnsw_ef_construction = 200;
+  // hnsw: candidate list per query, in [1, 10000] (at least k is used). Default 32: recall@10
+  // 0.996 at 1e5 and 0.97 at 1e6 rows of segment features (docs/performance.md).
+  int hnsw_ef_search = 32;
 
   // OK, or InvalidArgument naming the offending field (an unknown backend: with the known names).
   absl::Status Validate() const;

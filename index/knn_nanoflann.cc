@@ -91,12 +91,12 @@ absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildNanoflannKdTree(
 
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadNanoflannKdTree(std::string_view blob,
                                                                       const KnnMatrix& data,
-                                                                      const KnnParams& params) {
+                                                                      KnnParams* params) {
   if (!blob.empty()) {
     return absl::DataLossError(absl::StrCat("exact_kdtree backend stores no blob, but ",
                                             blob.size(), " bytes follow the header"));
   }
-  return BuildNanoflannKdTree(data, params);
+  return BuildNanoflannKdTree(data, *params);
 }
 
 }  // namespace fingersynth

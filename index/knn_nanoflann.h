@@ -35,6 +35,6 @@ absl::StatusOr<std::unique_ptr<const KnnBackend>> BuildNanoflannKdTree(const Knn
                                                                        const KnnParams& params);
 absl::StatusOr<std::unique_ptr<const KnnBackend>> LoadNanoflannKdTree(std::string_view blob,
                                                                       const KnnMatrix& data,
-                                                                      const KnnParams& params);
+                                                                      KnnParams* params);
 
 }  // namespace fingersynth

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "index/knn_exact.h"
 #include "index/knn_flann.h"
+#include "index/knn_hnsw.h"
 #include "index/knn_nanoflann.h"
 
 namespace fingersynth {
@@ -20,6 +21,7 @@ constexpr KnnBackendInfo kBackends[] = {
     {KnnParams::kKdTree,     1, &BuildFlannKdTree, &LoadFlannKdTree},
     {KnnParams::kKMeansTree, 2, &BuildFlannKMeans, &LoadFlannKMeans},
     {KnnParams::kExactKdTree, 3, &BuildNanoflannKdTree, &LoadNanoflannKdTree},
+    {KnnParams::kHnsw,       4, &BuildHnsw,        &LoadHnsw},
 };
 // clang-format on
 

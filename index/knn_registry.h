@@ -33,9 +33,11 @@ namespace fingersynth {
 
 using KnnBuildFn = absl::StatusOr<std::unique_ptr<const KnnBackend>> (*)(const KnnMatrix& data,
                                                                          const KnnParams& params);
+// `params` holds the header's (version-1) parameters; a backend whose tunables live in its blob
+// fills them in (KnnIndex::params() then reports them).
 using KnnLoadFn = absl::StatusOr<std::unique_ptr<const KnnBackend>> (*)(std::string_view blob,
                                                                         const KnnMatrix& data,
-                                                                        const KnnParams& params);
+                                                                        KnnParams* params);
 
 struct KnnBackendInfo {
   const char* name;  // KnnParams::backend: lowercase letters, digits and '_', unique

@@ -5,7 +5,7 @@ set -euo pipefail
 
 PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config git
-  libeigen3-dev libcgal-dev libflann-dev libnanoflann-dev libhdf5-dev liblz4-dev
+  libeigen3-dev libcgal-dev libflann-dev libnanoflann-dev libhnswlib-dev libhdf5-dev liblz4-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy python3-matplotlib python3-grpcio python3-protobuf python3-jsonschema

@@ -98,6 +98,7 @@ constexpr KnnGolden kKnnGoldens[] = {
     {"kdtree", 1, 6504, 0x0dbeafb0d2734d86ull, 3, 512, 7, 32, 11},
     {"kmeans", 2, 5211, 0xd40cad0fd3218c70ull, 4, 512, 11, 8, 5},
     {"exact_kdtree", 3, 80, 0x1ae5999146f461f6ull, 4, 256, 1, 32, 11},  // added 2026-12-19
+    {"hnsw", 4, 11032, 0x2720df705eaa3462ull, 4, 256, 3, 32, 11},       // added 2026-12-20
 };
 
 void PrintTo(const KnnGolden& g, std::ostream* os) { *os << g.backend; }
@@ -188,6 +189,11 @@ TEST_P(GoldenKnnV1Backend, ReadsToTheRecordedIndex) {
   EXPECT_EQ(index->params().seed, g.seed);
   EXPECT_EQ(index->params().branching, g.branching);
   EXPECT_EQ(index->params().iterations, g.iterations);
+  if (std::string(g.backend) == KnnParams::kHnsw) {  // its parameters live in its blob
+    EXPECT_EQ(index->params().hnsw_m, 8);
+    EXPECT_EQ(index->params().hnsw_ef_construction, 64);
+    EXPECT_EQ(index->params().hnsw_ef_search, 256);
+  }
   EXPECT_EQ(index->rows(), kKnnRows);
   EXPECT_EQ(index->dim(), kKnnDim);
   // The writer still writes version 1 byte for byte.

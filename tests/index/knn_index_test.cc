@@ -222,11 +222,11 @@ TEST(KnnIndexTest, ExactKdTreeIsTheExactScan) {
 
 TEST(KnnIndexTest, UnknownBackendListsTheKnownOnes) {
   KnnParams p;
-  p.backend = "hnsw";
+  p.backend = "annoy";
   const absl::Status s = p.Validate();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find("KnnParams.backend"), std::string::npos) << s;
-  EXPECT_NE(s.message().find("\"hnsw\""), std::string::npos) << s;
+  EXPECT_NE(s.message().find("\"annoy\""), std::string::npos) << s;
   for (const KnnBackendInfo& b : KnnBackends()) {
     EXPECT_NE(s.message().find(b.name), std::string::npos) << b.name << ": " << s;
   }

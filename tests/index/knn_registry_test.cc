@@ -63,9 +63,9 @@ TEST(KnnRegistry, NamesAndIdsRoundTrip) {
 
 TEST(KnnRegistry, UnknownNamesAndIdsListTheKnownOnes) {
   EXPECT_EQ(KnnBackendNames().rfind("exact, kdtree, kmeans", 0), 0u) << KnnBackendNames();
-  const absl::Status name = KnnBackendByName("hnsw").status();
+  const absl::Status name = KnnBackendByName("annoy").status();
   EXPECT_EQ(name.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_NE(name.message().find("\"hnsw\""), std::string::npos) << name;
+  EXPECT_NE(name.message().find("\"annoy\""), std::string::npos) << name;
   EXPECT_NE(name.message().find(KnnBackendNames()), std::string::npos) << name;
   const absl::Status id = KnnBackendById(4000000000u).status();
   EXPECT_EQ(id.code(), absl::StatusCode::kUnimplemented);
@@ -101,7 +101,7 @@ TEST(KnnRegistry, ParamsJsonRoundTripsEveryBackend) {
 }
 
 TEST(KnnRegistry, UnknownBackendInJsonNamesTheFieldAndTheKnownOnes) {
-  auto r = KnnParamsFromJson(nlohmann::json::parse(R"({"backend": "hnsw"})"), "build.index");
+  auto r = KnnParamsFromJson(nlohmann::json::parse(R"({"backend": "annoy"})"), "build.index");
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(r.status().message().find("build.index: backend"), std::string::npos) << r.status();
