@@ -1,6 +1,6 @@
 # ingest: manifest reading, parallel per-take processing, corrected variants per collider class, the
 # database build; and the fingersynth-ingest command.
-add_library(fingersynth_ingest STATIC manifest.cc build.cc)
+add_library(fingersynth_ingest STATIC manifest.cc build.cc merge.cc)
 add_library(fingersynth::ingest ALIAS fingersynth_ingest)
 target_link_libraries(fingersynth_ingest
   PUBLIC fingersynth::index fingersynth::core

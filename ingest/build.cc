@@ -9,6 +9,7 @@
 #include <random>
 #include <thread>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/contact.h"
 #include "core/hash.h"
@@ -333,15 +334,6 @@ void MergeHands(TakeResult&& part, TakeResult* into) {
   into->summary.seconds += part.summary.seconds;
 }
 
-std::string UtcNow() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 // Appends one take's hand data to the database contents.
 absl::Status Append(const TakeResult& r, int take_index, const std::string& take_name,
                     DatabaseContents* c) {
@@ -446,6 +438,22 @@ std::string BuildReport::Summary() const {
   return s;
 }
 
+std::string UtcNow() {
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+std::string NewBuildId(const std::string& build_time, const std::string& manifest_hash) {
+  std::random_device rd;
+  return HexHash(
+      Fnv1a(build_time.data(), build_time.size(),
+            Fnv1a(manifest_hash.data(), manifest_hash.size(), (uint64_t{rd()} << 32) ^ rd())));
+}
+
 absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
                                                const BuildOptions& options, BuildReport* report) {
   const auto wall0 = Clock::now();
@@ -467,10 +475,7 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   }
   c.features = params.features;
   c.knn = params.knn;
-  std::random_device rd;
-  c.build_id = HexHash(
-      Fnv1a(c.build_time.data(), c.build_time.size(),
-            Fnv1a(c.manifest_hash.data(), c.manifest_hash.size(), (uint64_t{rd()} << 32) ^ rd())));
+  c.build_id = NewBuildId(c.build_time, c.manifest_hash);
 
   // The database's class catalog: the manifest's without options.exclude_classes. Takes are
   // checked against the whole manifest when loaded and against this catalog once the excluded
@@ -510,6 +515,30 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   }
   if (selected.empty()) {
     return absl::InvalidArgumentError(manifest.path + ": no take is in the selected splits");
+  }
+  // Positions (in `selected`, i.e. manifest order) of the takes this build keeps: every one, or
+  // this shard's.
+  if (options.shard_count < 1 || options.shard_index < 0 ||
+      options.shard_index >= options.shard_count) {
+    return absl::InvalidArgumentError(absl::StrCat("--shard ", options.shard_index, "/",
+                                                   options.shard_count, ": need 0 <= I < N"));
+  }
+  const bool sharded = options.shard_count > 1;
+  const int selected_count = static_cast<int>(selected.size());
+  std::vector<int> positions;
+  {
+    std::vector<const ManifestTake*> mine;
+    for (size_t i = 0; i < selected.size(); ++i) {
+      if (static_cast<int>(i % options.shard_count) != options.shard_index) continue;
+      mine.push_back(selected[i]);
+      positions.push_back(static_cast<int>(i));
+    }
+    if (mine.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(manifest.path, ": shard ", options.shard_index, "/", options.shard_count,
+                       " has no takes (the manifest selects ", selected.size(), ")"));
+    }
+    selected = std::move(mine);
   }
   int jobs =
       options.jobs > 0 ? options.jobs : static_cast<int>(std::thread::hardware_concurrency());
@@ -584,12 +613,28 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
     }
     included.push_back(i);
   }
+  std::vector<std::string> excluded_found;
   for (const std::string& x : options.exclude_takes) {
-    if (std::find(names.begin(), names.end(), x) == names.end()) {
+    if (std::find(names.begin(), names.end(), x) != names.end()) {
+      excluded_found.push_back(x);
+    } else if (!sharded) {
       return absl::InvalidArgumentError("--exclude: no take named \"" + x + "\"");
     }
   }
   if (included.empty()) return absl::InvalidArgumentError("every take was excluded");
+  if (sharded) {
+    nlohmann::json j = nlohmann::json::parse(c.build_params_json);
+    std::vector<int> kept;
+    for (size_t n : included) kept.push_back(positions[n]);
+    j["shard"] = {{"index", options.shard_index},
+                  {"count", options.shard_count},
+                  {"positions", kept},
+                  {"selected", selected_count},
+                  {"exclude_takes", options.exclude_takes},
+                  {"excluded_found", excluded_found},
+                  {"exclude_classes", options.exclude_classes}};
+    c.build_params_json = j.dump(2);  // as BuildParams::ToJson writes it
+  }
 
   // Phase 2: segment, features, corrected variants, one work unit per hand of a take, longest
   // first (for balance; the assembly below is in manifest order whatever the schedule).

@@ -30,6 +30,15 @@ struct BuildOptions {
   // so their colliders take the query-time path). A take kept in the database must not use one
   // (InvalidArgument naming both): leave such takes out too.
   std::vector<std::string> exclude_classes;
+  // Shard `shard_index` of `shard_count` (fingersynth-ingest build --shard I/N): only the selected
+  // takes at positions i with i % shard_count == shard_index (manifest order, before exclusions)
+  // are built, into a partial database that `MergeShards` (ingest/merge.h) joins with the other
+  // shards into the single build's tables. The shard, its take positions and the exclusions are
+  // recorded under "shard" in the partial's build parameters. An --exclude that names no take of
+  // this shard is not an error here (another shard may hold it); the merge checks that some shard
+  // found it. shard_count 1 = the whole build.
+  int shard_index = 0;
+  int shard_count = 1;
   bool progress = true;  // progress display on a terminal (stderr)
   std::string generator = "fingersynth-ingest";
 };
@@ -65,6 +74,11 @@ struct BuildReport {
   // A readable summary (what the command prints at the end).
   std::string Summary() const;
 };
+
+// Provenance shared by builds and merges: the current UTC time (ISO 8601) and a build id unique
+// per call (the time and manifest hash mixed with std::random_device).
+std::string UtcNow();
+std::string NewBuildId(const std::string& build_time, const std::string& manifest_hash);
 
 // Builds the in-memory contents (everything but the file).
 absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,

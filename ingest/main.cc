@@ -1,7 +1,8 @@
 // fingersynth-ingest: builds the database file from a manifest, and describes a database file.
 //
 //   fingersynth-ingest build --manifest M.json --out db.h5 [--jobs N] [--exclude TAKE]...
-//                            [--exclude-class CLASS]...
+//                            [--exclude-class CLASS]... [--shard I/N]
+//   fingersynth-ingest merge --out db.h5 SHARD.h5...   (the N shards of one build: ingest/merge.h)
 //   fingersynth-ingest inspect db.h5
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -12,13 +13,15 @@
 #include "core/stats.h"
 #include "index/database.h"
 #include "ingest/build.h"
+#include "ingest/merge.h"
 
 namespace fingersynth::ingest {
 namespace {
 
 int RunBuild(const std::string& manifest_path, const std::string& out, int jobs,
              const std::vector<std::string>& exclude,
-             const std::vector<std::string>& exclude_classes, bool quiet) {
+             const std::vector<std::string>& exclude_classes, const std::string& shard,
+             bool quiet) {
   absl::StatusOr<Manifest> manifest = LoadManifest(manifest_path);
   if (!manifest.ok()) {
     std::fprintf(stderr, "fingersynth-ingest: %s\n", manifest.status().ToString().c_str());
@@ -29,6 +32,17 @@ int RunBuild(const std::string& manifest_path, const std::string& out, int jobs,
   options.exclude_takes = exclude;
   options.exclude_classes = exclude_classes;
   options.progress = !quiet;
+  if (!shard.empty()) {
+    int i = -1, n = -1;
+    char tail = 0;
+    if (std::sscanf(shard.c_str(), "%d/%d%c", &i, &n, &tail) != 2 || n < 1 || i < 0 || i >= n) {
+      std::fprintf(stderr, "fingersynth-ingest: --shard \"%s\": expected I/N with 0 <= I < N\n",
+                   shard.c_str());
+      return 2;
+    }
+    options.shard_index = i;
+    options.shard_count = n;
+  }
   BuildReport report;
   const absl::Status s = BuildDatabase(*manifest, out, options, &report);
   if (!s.ok()) {
@@ -100,6 +114,34 @@ std::string Describe(const Database& db) {
   return s;
 }
 
+int RunMerge(const std::vector<std::string>& inputs, const std::string& out, bool quiet) {
+  std::vector<std::shared_ptr<const Database>> dbs;
+  std::vector<MergePart> parts;
+  for (const std::string& path : inputs) {
+    auto db = Database::Open(path);
+    if (!db.ok()) {
+      std::fprintf(stderr, "fingersynth-ingest: %s\n", db.status().ToString().c_str());
+      return 1;
+    }
+    dbs.push_back(*db);
+  }
+  for (size_t i = 0; i < dbs.size(); ++i) parts.push_back({&dbs[i]->contents(), inputs[i]});
+  auto merged = MergeShards(parts, "fingersynth-ingest merge");
+  if (!merged.ok()) {
+    std::fprintf(stderr, "fingersynth-ingest: %s\n", merged.status().ToString().c_str());
+    return 1;
+  }
+  if (const absl::Status s = WriteDatabase(*merged, out); !s.ok()) {
+    std::fprintf(stderr, "fingersynth-ingest: %s\n", s.ToString().c_str());
+    return 1;
+  }
+  if (!quiet) {
+    std::printf("wrote %s: %zu takes, %d segments from %zu shards\n", out.c_str(),
+                merged->takes.size(), merged->num_segments(), parts.size());
+  }
+  return 0;
+}
+
 int RunInspect(const std::string& path) {
   auto db = Database::Open(path);
   if (!db.ok()) {
@@ -129,7 +171,17 @@ int main(int argc, char** argv) {
   std::vector<std::string> exclude_classes;
   build->add_option("--exclude-class", exclude_classes,
                     "leave a class out of the catalog (no variants for it; repeatable)");
+  std::string shard;
+  build->add_option("--shard", shard,
+                    "build shard I of N (I/N, 0-based): every N-th selected take from the I-th, "
+                    "into a partial database for `merge`");
   build->add_flag("--quiet", quiet, "no progress and no summary");
+  std::vector<std::string> merge_inputs;
+  std::string merge_out;
+  CLI::App* merge = app.add_subcommand("merge", "join the shards of one build into one database");
+  merge->add_option("--out", merge_out, "database file to write (atomically)")->required();
+  merge->add_option("shards", merge_inputs, "the N partial databases (any order)")->required();
+  merge->add_flag("--quiet", quiet, "no summary");
   CLI::App* inspect = app.add_subcommand("inspect", "describe a database file");
   inspect->add_option("database", inspect_path, "db.h5")->required();
   try {
@@ -137,7 +189,10 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   }
-  if (*build)
-    return fingersynth::ingest::RunBuild(manifest, out, jobs, exclude, exclude_classes, quiet);
+  if (*build) {
+    return fingersynth::ingest::RunBuild(manifest, out, jobs, exclude, exclude_classes, shard,
+                                         quiet);
+  }
+  if (*merge) return fingersynth::ingest::RunMerge(merge_inputs, merge_out, quiet);
   return fingersynth::ingest::RunInspect(inspect_path);
 }
