@@ -81,8 +81,13 @@ struct KnnParams {
                                                           // results, fast for low dim.
   static constexpr char kHnsw[] = "hnsw";  // hnswlib HNSW graph: approximate, fastest at 1e5+ rows.
 
-  // Registry name of the backend (KnnBackendNames() lists them). Default kdtree.
-  std::string backend = kKdTree;
+  // Registry name of the backend (KnnBackendNames() lists them). Default exact_kdtree: exact and
+  // deterministic, the fastest exact backend, and at the databases' sizes (partitions of 10^2–10^4
+  // segments) faster than FLANN's approximate kd-tree; at 10^5 rows 7–9× the scan, at 10^6 ~10×
+  // (docs/performance.md, "kNN against its peers"), where `hnsw` is the fast approximate choice.
+  // Until 2026-12-20 the default was FLANN's `kdtree`, whose builds are not reproducible; the
+  // quality figures are the same with either at two decimals (docs/quality.md).
+  std::string backend = kExactKdTree;
   // kd-tree: number of randomized trees, in [1, 64]. More trees: better recall, more memory.
   int trees = 4;
   // kd-tree / k-means tree: maximum number of leaf points examined per query, in [1, 1<<30]; higher

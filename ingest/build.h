@@ -6,8 +6,8 @@
 //
 // Parallel over takes (BuildOptions::jobs threads); each take is processed by one thread and the
 // results are assembled in manifest order, so the segment tables, features and corrected variants
-// are identical whatever the number of jobs. (The FLANN index itself is not reproducible: Debian's
-// FLANN shuffles with std::random_device; the file stores the built index.)
+// are identical whatever the number of jobs. (So is the default kNN index, exact_kdtree; FLANN's
+// backends are not reproducible: Debian's FLANN shuffles with std::random_device.)
 //
 // Every hand of every take must have the same finger chain lengths per side as the first take that
 // has that side (the database stores one joint layout per side); a mismatch is an error naming the

@@ -47,6 +47,11 @@ fingersynth_add_tests(ingest fingersynth::ingest fingersynth::democap nlohmann_j
 target_compile_definitions(ingest_build_test PRIVATE
   FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>")
 add_dependencies(ingest_build_test fingersynth-ingest)
+# Sharded build on a local Dask cluster (scripts/dask_build.py, Debian's python3-distributed).
+add_test(NAME ingest_dask_sharded_build
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/ingest/dask_build_test.sh
+                 $<TARGET_FILE:fingersynth-ingest> ${PROJECT_SOURCE_DIR} ${FINGERSYNTH_DATA_DIR})
+set_tests_properties(ingest_dask_sharded_build PROPERTIES TIMEOUT 900)
 set(synth_synthesize_test_PROPERTIES FIXTURES_REQUIRED demo_db
     ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}")
 set(synth_stages_test_PROPERTIES FIXTURES_REQUIRED demo_db

@@ -94,9 +94,15 @@ TEST(KnnRegistry, ParamsJsonRoundTripsEveryBackend) {
   auto defaults = KnnParamsFromJson(nlohmann::json::object(), "ctx");
   ASSERT_TRUE(defaults.ok());
   EXPECT_EQ(defaults->backend, KnnParams().backend);
-  // What version-1 databases hold in @index_params (the default kd-tree), byte for byte.
+  // What version-1 databases hold in @index_params, byte for byte: the default (exact_kdtree, since
+  // 2026-12-20) and FLANN's kd-tree, the default before.
   EXPECT_EQ(
       KnnParamsToJson(KnnParams()),
+      R"({"backend":"exact_kdtree","branching":32,"checks":256,"iterations":11,"seed":1,"trees":4})");
+  KnnParams flann;
+  flann.backend = KnnParams::kKdTree;
+  EXPECT_EQ(
+      KnnParamsToJson(flann),
       R"({"backend":"kdtree","branching":32,"checks":256,"iterations":11,"seed":1,"trees":4})");
 }
 

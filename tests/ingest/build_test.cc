@@ -76,6 +76,12 @@ TEST(Build, SameContentsWhateverTheNumberOfJobs) {
         << "segment " << i;
   }
   EXPECT_EQ(a->raw_features, b->raw_features);
+  // The default kNN backend (exact_kdtree) builds the same index: the whole file is reproducible.
+  ASSERT_EQ(a->partitions.size(), b->partitions.size());
+  for (size_t p = 0; p < a->partitions.size(); ++p) {
+    EXPECT_EQ(a->partitions[p].features, b->partitions[p].features);
+    EXPECT_TRUE(a->partitions[p].knn_blob == b->partitions[p].knn_blob) << a->partitions[p].name();
+  }
   for (int h = 0; h < 2; ++h) {
     EXPECT_EQ(a->hands[h].rotations, b->hands[h].rotations);
     EXPECT_EQ(a->hands[h].wrist_position, b->hands[h].wrist_position);

@@ -83,7 +83,7 @@ TEST(Manifest, ErrorsNameTheMember) {
       R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"features": {"samples": 1}}})",
       "build: features: samples: 1 is outside [2, 256]");
   ExpectError(
-      R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"index": {"backend": "hnsw"}}})",
+      R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"index": {"backend": "annoy"}}})",
       "build: index: backend");
   ExpectError(R"({"takes": [{"file": "a"}], )" + classes +
                   R"(, "build": {"segmentation": {"enter_m": 0.05, "exit_m": 0.01}}})",

@@ -103,7 +103,7 @@ def main():
     check(manifest.is_valid(good), "a manifest with build parameters must validate")
     for what, change in [("unknown build member", {"bogus": 1}),
                          ("misspelt option", {"features": {"sample": 6}}),
-                         ("bad backend", {"index": {"backend": "hnsw"}}),
+                         ("bad backend", {"index": {"backend": "annoy"}}),
                          ("bad split", {"splits": ["test"]})]:
         d = copy.deepcopy(good); d["build"] = change
         check(not manifest.is_valid(d), f"schema accepted a manifest with {what}")
