@@ -3,6 +3,7 @@
 //   fingersynth-synth-bench --manifest examples/manipnet/manifest.json --take cyl_med3
 //                           [--repeats 5]
 //   fingersynth-synth-bench --db db.h5 --take-file take.json
+//   fingersynth-synth-bench --manifest … --take mug1 --unseen-class   (its classes left out too)
 //
 // With --manifest the database is built in memory without the take (leave-one-take-out, as in the
 // evaluation). The take's collider meshes are loaded once with their distance grids (timed apart:
@@ -110,6 +111,10 @@ int main(int argc, char** argv) {
   app.add_option("--json", json_out, "Also write the figures as JSON here");
   bool grid_only = false;
   app.add_flag("--grid-only", grid_only, "Skip the exact-query baseline (for profiling)");
+  bool unseen_class = false;
+  app.add_flag("--unseen-class", unseen_class,
+               "With --manifest: also leave the take's collider classes out of the catalog (the "
+               "unseen-class protocol: they take the query-time path)");
   CLI11_PARSE(app, argc, argv);
 
   std::shared_ptr<const fs::Database> db;
@@ -121,14 +126,37 @@ int main(int argc, char** argv) {
     auto m = fs::ingest::LoadManifest(manifest_path);
     if (!m.ok()) return Fail(m.status());
     manifest = *std::move(m);
+    std::vector<std::string> take_classes;
     for (const auto& mt : manifest.takes) {
       auto t = fs::ingest::LoadManifestTake(manifest, mt);
-      if (t.ok() && t->name == take_name) manifest_take = &mt;
+      if (t.ok() && t->name == take_name) {
+        manifest_take = &mt;
+        for (const fs::Collider& c : t->colliders) {
+          if (std::find(take_classes.begin(), take_classes.end(), c.class_name) ==
+              take_classes.end())
+            take_classes.push_back(c.class_name);
+        }
+      }
     }
     if (manifest_take == nullptr)
       return Fail(absl::NotFoundError("no take " + take_name + " in " + manifest_path));
     fs::ingest::BuildOptions build;
     build.exclude_takes = {take_name};
+    if (unseen_class) {
+      // As eval's protocol (synth/protocol.cc): the take's classes, and every take using one.
+      build.exclude_classes = take_classes;
+      for (const auto& mt : manifest.takes) {
+        auto t = fs::ingest::LoadManifestTake(manifest, mt);
+        if (!t.ok() || t->name == take_name) continue;
+        for (const fs::Collider& other : t->colliders) {
+          if (std::find(take_classes.begin(), take_classes.end(), other.class_name) !=
+              take_classes.end()) {
+            build.exclude_takes.push_back(t->name);
+            break;
+          }
+        }
+      }
+    }
     build.progress = false;
     fs::ingest::BuildReport report;
     const auto t0 = Clock::now();
