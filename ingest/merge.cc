@@ -89,16 +89,24 @@ absl::Status AppendTake(const DatabaseContents& from, int t, int take_index,
     const DbHand& fh = from.hands[side];
     if (!fh.present) continue;
     // The take's rows of this hand: contiguous (takes are appended whole).
-    int r0 = -1, r1 = -1;
+    int r0 = -1, r1 = -1, take_rows = 0;
     for (int r = 0; r < fh.num_frames(); ++r) {
       if (fh.frame_take[r] != t) continue;
       if (r0 < 0) r0 = r;
       r1 = r + 1;
+      ++take_rows;
     }
     if (r0 < 0) continue;  // this hand is not in the take
     std::vector<int> segs;
     for (int s = 0; s < from.num_segments(); ++s) {
       if (from.segments[s].take == t && from.segments[s].hand == side) segs.push_back(s);
+    }
+    // Ingest writes a take's rows and a (take, hand)'s segments as contiguous blocks; the
+    // re-basing below relies on it.
+    if (take_rows != r1 - r0 || segs.empty() ||
+        segs.back() - segs.front() + 1 != static_cast<int>(segs.size())) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          part, ": take \"", from.takes[t].name, "\": its rows or segments are not contiguous"));
     }
     DbHand& h = into->hands[side];
     if (!h.present) {
@@ -128,9 +136,7 @@ absl::Status AppendTake(const DatabaseContents& from, int t, int take_index,
     }
     const int new_variant0 = h.num_variant_rows;
     auto new_id = [&](int old) -> int32_t {
-      if (old < 0) return -1;
-      const auto it = std::find(segs.begin(), segs.end(), old);
-      return first_segment + static_cast<int32_t>(it - segs.begin());
+      return old < 0 ? -1 : first_segment + (old - segs.front());
     };
     for (int s : segs) {
       DbSegment d = from.segments[s];
