@@ -3,6 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <optional>
+#include <type_traits>
 
 #include "core/file_io.h"
 #include "core/hash.h"
@@ -23,11 +26,6 @@ std::vector<uint64_t> Dims(std::initializer_list<int64_t> d) {
   std::vector<uint64_t> out;
   for (int64_t x : d) out.push_back(static_cast<uint64_t>(x));
   return out;
-}
-
-absl::Status WriteText(h5::H5Writer& w, const std::string& path, const std::string& text) {
-  return w.WriteDataset<uint8_t>(path, reinterpret_cast<const uint8_t*>(text.data()),
-                                 Dims({static_cast<int64_t>(text.size())}));
 }
 
 absl::StatusOr<std::string> ReadText(const h5::H5Reader& r, const std::string& path) {
@@ -93,20 +91,201 @@ bool AllFinite(const std::vector<float>& v) {
   return std::all_of(v.begin(), v.end(), [](float x) { return std::isfinite(x); });
 }
 
-absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
-  FS_ASSIGN_OR_RETURN(h5::H5Writer w, h5::H5Writer::Create(path));
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// DatabaseStreamWriter
+
+struct DatabaseStreamWriter::Impl {
+  // A dataset written, for the verification: its path, row count, row size and the FNV-1a hash of
+  // its bytes in order (appendable datasets hash as they grow).
+  struct Written {
+    std::string path;
+    size_t elem_size = 0;
+    char dtype = 'f';  // f float, d double, i int32, l int64, b uint8
+    uint64_t rows = 0, row_elems = 1;
+    uint64_t hash = kFnvOffsetBasis;
+  };
+  // A hand's layout as fixed by its first Flush.
+  struct HandLayout {
+    bool created = false;
+    int64_t joints = 0, sensors = 0;
+    bool tips = false;
+  };
+  std::string path;
+  std::optional<h5::H5Writer> w;
+  std::vector<Written> written;
+  std::map<std::string, size_t> appendable;  // path → index into written
+  std::array<HandLayout, 2> hands;
+  int64_t num_classes = -1;
+  std::vector<std::string> class_names;
+  StreamedRows streamed;
+  bool finished = false;
+
+  template <typename T>
+  static char Code() {
+    if constexpr (std::is_same_v<T, float>) return 'f';
+    if constexpr (std::is_same_v<T, double>) return 'd';
+    if constexpr (std::is_same_v<T, int32_t>) return 'i';
+    if constexpr (std::is_same_v<T, int64_t>) return 'l';
+    return 'b';
+  }
+
+  template <typename T>
+  absl::Status Put(const std::string& p, const T* data, const std::vector<uint64_t>& dims) {
+    FS_RETURN_IF_ERROR(w->WriteDataset<T>(p, data, dims));
+    Written x{p, sizeof(T), Code<T>(), dims.empty() ? 1 : dims[0], 1, kFnvOffsetBasis};
+    for (size_t i = 1; i < dims.size(); ++i) x.row_elems *= dims[i];
+    x.hash = Fnv1a(data, x.rows * x.row_elems * sizeof(T));
+    written.push_back(std::move(x));
+    return absl::OkStatus();
+  }
+  template <typename T>
+  absl::Status Put(const std::string& p, const std::vector<T>& v,
+                   const std::vector<uint64_t>& dims) {
+    return Put<T>(p, v.data(), dims);
+  }
+  absl::Status PutText(const std::string& p, const std::string& text) {
+    return Put<uint8_t>(p, reinterpret_cast<const uint8_t*>(text.data()),
+                        Dims({static_cast<int64_t>(text.size())}));
+  }
+  absl::Status MakeAppendable(const std::string& p, const std::vector<uint64_t>& row_dims) {
+    FS_RETURN_IF_ERROR(w->CreateAppendable<float>(p, row_dims));
+    Written x{p, sizeof(float), 'f', 0, 1, kFnvOffsetBasis};
+    for (uint64_t d : row_dims) x.row_elems *= d;
+    appendable[p] = written.size();
+    written.push_back(std::move(x));
+    return absl::OkStatus();
+  }
+  // Appends rows of floats (checked finite first: `what` names them in the error).
+  absl::Status Append(const std::string& p, const std::vector<float>& v) {
+    Written& x = written[appendable.at(p)];
+    if (v.size() % x.row_elems != 0) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ": ", p, ": ", v.size(), " values are not whole rows of ", x.row_elems));
+    }
+    if (!AllFinite(v)) return absl::InvalidArgumentError(path + ": " + p + ": non-finite values");
+    const uint64_t rows = v.size() / x.row_elems;
+    FS_RETURN_IF_ERROR(w->AppendRows<float>(p, v.data(), rows));
+    x.hash = Fnv1a(v.data(), v.size() * sizeof(float), x.hash);
+    x.rows += rows;
+    return absl::OkStatus();
+  }
+
+  // Fixes the class catalog and a hand's layout at its first flush, creating its datasets.
+  absl::Status EnsureHand(const DatabaseContents& c, int hi) {
+    const DbHand& h = c.hands[hi];
+    const std::string g = kHandGroups[hi];
+    if (num_classes < 0) {
+      num_classes = static_cast<int64_t>(c.classes.size());
+      for (const DbClass& k : c.classes) class_names.push_back(k.name);
+    } else if (static_cast<int64_t>(c.classes.size()) != num_classes) {
+      return absl::InvalidArgumentError(path + ": the class catalog changed while streaming");
+    }
+    HandLayout& l = hands[hi];
+    const int64_t j = h.num_joints();
+    const bool tips = !h.tip_clearance.empty();
+    if (l.created) {
+      if (j != l.joints || h.num_contact_sensors != l.sensors ||
+          (tips != l.tips && !(h.tip_clearance.empty() && h.rotations.empty()))) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": ", g, ": the hand's layout changed while streaming"));
+      }
+      return absl::OkStatus();
+    }
+    if (static_cast<int64_t>(h.variants.size()) != num_classes) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ": ", g, ": ", h.variants.size(), " variant sets for ", num_classes, " classes"));
+    }
+    l = {true, j, h.num_contact_sensors, tips};
+    FS_RETURN_IF_ERROR(w->CreateGroup(g));
+    FS_RETURN_IF_ERROR(MakeAppendable(g + "/rotations", Dims({j, 4})));
+    FS_RETURN_IF_ERROR(MakeAppendable(g + "/wrist_position", Dims({3})));
+    FS_RETURN_IF_ERROR(MakeAppendable(g + "/wrist_rotation", Dims({4})));
+    if (tips) FS_RETURN_IF_ERROR(MakeAppendable(g + "/tip_clearance", Dims({kNumFingers})));
+    if (l.sensors > 0) {
+      FS_RETURN_IF_ERROR(MakeAppendable(g + "/contact_sensors", Dims({l.sensors})));
+    }
+    FS_RETURN_IF_ERROR(w->CreateGroup(g + "/variants"));
+    for (const std::string& name : class_names) {
+      const std::string vg = g + "/variants/" + name;
+      FS_RETURN_IF_ERROR(w->CreateGroup(vg));
+      FS_RETURN_IF_ERROR(MakeAppendable(vg + "/rotations", Dims({j, 4})));
+      FS_RETURN_IF_ERROR(MakeAppendable(vg + "/change", {}));
+      FS_RETURN_IF_ERROR(MakeAppendable(vg + "/depth_before", {}));
+      FS_RETURN_IF_ERROR(MakeAppendable(vg + "/depth_after", {}));
+    }
+    return absl::OkStatus();
+  }
+
+  // Appends the in-memory rows of every present hand (not clearing them).
+  absl::Status AppendRowsOf(const DatabaseContents& c) {
+    for (int hi = 0; hi < 2; ++hi) {
+      const DbHand& h = c.hands[hi];
+      if (!h.present) continue;
+      FS_RETURN_IF_ERROR(EnsureHand(c, hi));
+      const std::string g = kHandGroups[hi];
+      const uint64_t j4 = static_cast<uint64_t>(h.num_joints()) * 4;
+      const uint64_t rows = j4 == 0 ? 0 : h.rotations.size() / j4;
+      if (h.rotations.size() != rows * j4 || h.wrist_position.size() != rows * 3 ||
+          h.wrist_rotation.size() != rows * 4 ||
+          h.tip_clearance.size() != (hands[hi].tips ? rows * kNumFingers : 0) ||
+          h.contact_sensors.size() != rows * static_cast<uint64_t>(hands[hi].sensors)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(path, ": ", g, ": per-frame arrays disagree in length"));
+      }
+      for (float t : h.tip_clearance) {
+        if (!(std::abs(t) <= kTipClearanceCap)) {
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ": ", g, "/tip_clearance: values outside ±1 m or not finite"));
+        }
+      }
+      FS_RETURN_IF_ERROR(Append(g + "/rotations", h.rotations));
+      FS_RETURN_IF_ERROR(Append(g + "/wrist_position", h.wrist_position));
+      FS_RETURN_IF_ERROR(Append(g + "/wrist_rotation", h.wrist_rotation));
+      if (hands[hi].tips) FS_RETURN_IF_ERROR(Append(g + "/tip_clearance", h.tip_clearance));
+      if (hands[hi].sensors > 0) {
+        FS_RETURN_IF_ERROR(Append(g + "/contact_sensors", h.contact_sensors));
+      }
+      uint64_t vrows = 0;
+      for (size_t k = 0; k < h.variants.size(); ++k) {
+        const DbVariant& v = h.variants[k];
+        const uint64_t n = v.change.size();
+        if (k == 0) vrows = n;
+        const std::string vg = g + "/variants/" + class_names[k];
+        if (n != vrows || v.rotations.size() != n * j4 || v.depth_before.size() != n ||
+            v.depth_after.size() != n) {
+          return absl::InvalidArgumentError(absl::StrCat(path, ": ", vg, ": wrong lengths"));
+        }
+        FS_RETURN_IF_ERROR(Append(vg + "/rotations", v.rotations));
+        FS_RETURN_IF_ERROR(Append(vg + "/change", v.change));
+        FS_RETURN_IF_ERROR(Append(vg + "/depth_before", v.depth_before));
+        FS_RETURN_IF_ERROR(Append(vg + "/depth_after", v.depth_after));
+      }
+      streamed.frames[hi] += static_cast<int64_t>(rows);
+      streamed.variant_rows[hi] += static_cast<int64_t>(vrows);
+    }
+    return absl::OkStatus();
+  }
+
+  absl::Status WriteRest(const DatabaseContents& c);
+  absl::Status Verify() const;
+};
+
+absl::Status DatabaseStreamWriter::Impl::WriteRest(const DatabaseContents& c) {
+  h5::H5Writer& out = *w;
   // Root attributes.
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "format", kDatabaseFormat));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "format_version_major", kDatabaseVersionMajor));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "format_version_minor", kDatabaseVersionMinor));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "build_id", c.build_id));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "build_time", c.build_time));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "generator", c.generator));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "manifest_hash", c.manifest_hash));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "feature_spec", c.features.ToJson()));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "index_params", KnnParamsToJson(c.knn)));
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "hand_model", c.hand_model_json));
-  FS_RETURN_IF_ERROR(w.WriteAttribute(
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "format", kDatabaseFormat));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "format_version_major", kDatabaseVersionMajor));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "format_version_minor", kDatabaseVersionMinor));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "build_id", c.build_id));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "build_time", c.build_time));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "generator", c.generator));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "manifest_hash", c.manifest_hash));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "feature_spec", c.features.ToJson()));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "index_params", KnnParamsToJson(c.knn)));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "hand_model", c.hand_model_json));
+  FS_RETURN_IF_ERROR(out.WriteAttribute(
       "/", "feature_hash",
       HexHash(HashFloatMatrix(c.raw_features, c.num_segments(), c.features.raw_dim()))));
   nlohmann::json skeleton = nlohmann::json::object();
@@ -115,14 +294,14 @@ absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
     skeleton[SideName(h.side)] = {
         {"wrist", h.wrist}, {"joints", h.joints}, {"chain_lengths", h.chain_lengths}};
   }
-  FS_RETURN_IF_ERROR(w.WriteAttribute("/", "skeleton", skeleton.dump()));
+  FS_RETURN_IF_ERROR(out.WriteAttribute("/", "skeleton", skeleton.dump()));
 
-  FS_RETURN_IF_ERROR(w.CreateGroup("/build"));
-  FS_RETURN_IF_ERROR(WriteText(w, "/build/manifest_json", c.manifest_json));
-  FS_RETURN_IF_ERROR(WriteText(w, "/build/params_json", c.build_params_json));
+  FS_RETURN_IF_ERROR(out.CreateGroup("/build"));
+  FS_RETURN_IF_ERROR(PutText("/build/manifest_json", c.manifest_json));
+  FS_RETURN_IF_ERROR(PutText("/build/params_json", c.build_params_json));
 
   // Takes and classes.
-  FS_RETURN_IF_ERROR(w.CreateGroup("/takes"));
+  FS_RETURN_IF_ERROR(out.CreateGroup("/takes"));
   nlohmann::json takes = nlohmann::json::array();
   std::vector<int32_t> frames;
   std::vector<double> frame_time;
@@ -132,11 +311,11 @@ absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
     frame_time.push_back(t.frame_time);
   }
   const int64_t num_takes = static_cast<int64_t>(c.takes.size());
-  FS_RETURN_IF_ERROR(WriteText(w, "/takes/catalog_json", takes.dump()));
-  FS_RETURN_IF_ERROR(w.WriteDataset("/takes/frames", frames, Dims({num_takes})));
-  FS_RETURN_IF_ERROR(w.WriteDataset("/takes/frame_time", frame_time, Dims({num_takes})));
+  FS_RETURN_IF_ERROR(PutText("/takes/catalog_json", takes.dump()));
+  FS_RETURN_IF_ERROR(Put("/takes/frames", frames, Dims({num_takes})));
+  FS_RETURN_IF_ERROR(Put("/takes/frame_time", frame_time, Dims({num_takes})));
 
-  FS_RETURN_IF_ERROR(w.CreateGroup("/classes"));
+  FS_RETURN_IF_ERROR(out.CreateGroup("/classes"));
   nlohmann::json classes = nlohmann::json::array();
   std::vector<double> centres;
   for (const DbClass& k : c.classes) {
@@ -144,86 +323,154 @@ absl::Status WriteContents(const DatabaseContents& c, const std::string& path) {
     centres.insert(centres.end(), k.centre.begin(), k.centre.end());
   }
   const int64_t num_classes = static_cast<int64_t>(c.classes.size());
-  FS_RETURN_IF_ERROR(WriteText(w, "/classes/catalog_json", classes.dump()));
-  FS_RETURN_IF_ERROR(w.WriteDataset("/classes/centre", centres, Dims({num_classes, 3})));
+  FS_RETURN_IF_ERROR(PutText("/classes/catalog_json", classes.dump()));
+  FS_RETURN_IF_ERROR(Put("/classes/centre", centres, Dims({num_classes, 3})));
 
-  // Hands.
-  FS_RETURN_IF_ERROR(w.CreateGroup("/hands"));
+  // Hands: what is not streamed.
   for (int hi = 0; hi < 2; ++hi) {
     const DbHand& h = c.hands[hi];
     if (!h.present) continue;
     const std::string g = kHandGroups[hi];
-    const int64_t f = h.num_frames(), j = h.num_joints(), v = h.num_variant_rows;
-    FS_RETURN_IF_ERROR(w.CreateGroup(g));
-    FS_RETURN_IF_ERROR(w.WriteAttribute(g, "wrist", h.wrist));
-    FS_RETURN_IF_ERROR(w.WriteAttribute(g, "joints", nlohmann::json(h.joints).dump()));
-    FS_RETURN_IF_ERROR(w.WriteAttribute(
+    const int64_t f = h.num_frames(), j = h.num_joints();
+    FS_RETURN_IF_ERROR(out.WriteAttribute(g, "wrist", h.wrist));
+    FS_RETURN_IF_ERROR(out.WriteAttribute(g, "joints", nlohmann::json(h.joints).dump()));
+    FS_RETURN_IF_ERROR(out.WriteAttribute(
         g, "chain_lengths", std::vector<int64_t>(h.chain_lengths.begin(), h.chain_lengths.end())));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/rest_offsets", h.rest_offsets, Dims({j, 3})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/frame_take", h.frame_take, Dims({f})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/frame_index", h.frame_index, Dims({f})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/frame_segment", h.frame_segment, Dims({f})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/rotations", h.rotations, Dims({f, j, 4})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/wrist_position", h.wrist_position, Dims({f, 3})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/wrist_rotation", h.wrist_rotation, Dims({f, 4})));
-    if (!h.tip_clearance.empty()) {
-      FS_RETURN_IF_ERROR(
-          w.WriteDataset(g + "/tip_clearance", h.tip_clearance, Dims({f, kNumFingers})));
-    }
-    if (h.num_contact_sensors > 0) {
-      FS_RETURN_IF_ERROR(w.WriteDataset(g + "/contact_sensors", h.contact_sensors,
-                                        Dims({f, h.num_contact_sensors})));
-    }
-    FS_RETURN_IF_ERROR(w.CreateGroup(g + "/variants"));
-    for (size_t k = 0; k < c.classes.size(); ++k) {
-      const DbVariant& var = h.variants[k];
-      const std::string vg = g + "/variants/" + c.classes[k].name;
-      FS_RETURN_IF_ERROR(w.CreateGroup(vg));
-      FS_RETURN_IF_ERROR(w.WriteDataset(vg + "/rotations", var.rotations, Dims({v, j, 4})));
-      FS_RETURN_IF_ERROR(w.WriteDataset(vg + "/change", var.change, Dims({v})));
-      FS_RETURN_IF_ERROR(w.WriteDataset(vg + "/depth_before", var.depth_before, Dims({v})));
-      FS_RETURN_IF_ERROR(w.WriteDataset(vg + "/depth_after", var.depth_after, Dims({v})));
-    }
+    FS_RETURN_IF_ERROR(Put(g + "/rest_offsets", h.rest_offsets, Dims({j, 3})));
+    FS_RETURN_IF_ERROR(Put(g + "/frame_take", h.frame_take, Dims({f})));
+    FS_RETURN_IF_ERROR(Put(g + "/frame_index", h.frame_index, Dims({f})));
+    FS_RETURN_IF_ERROR(Put(g + "/frame_segment", h.frame_segment, Dims({f})));
   }
 
   // Segments.
-  FS_RETURN_IF_ERROR(w.CreateGroup("/segments"));
+  FS_RETURN_IF_ERROR(out.CreateGroup("/segments"));
   const int64_t s = c.num_segments();
   std::vector<int32_t> column(s);
   for (const SegmentColumn& col : kSegmentColumns) {
     for (int64_t i = 0; i < s; ++i) column[i] = c.segments[i].*col.field;
-    FS_RETURN_IF_ERROR(w.WriteDataset(std::string("/segments/") + col.name, column, Dims({s})));
+    FS_RETURN_IF_ERROR(Put(std::string("/segments/") + col.name, column, Dims({s})));
   }
   for (int64_t i = 0; i < s; ++i) column[i] = static_cast<int32_t>(c.segments[i].kind);
-  FS_RETURN_IF_ERROR(w.WriteDataset("/segments/kind", column, Dims({s})));
+  FS_RETURN_IF_ERROR(Put("/segments/kind", column, Dims({s})));
 
   // Features and indices.
-  FS_RETURN_IF_ERROR(w.CreateGroup("/features"));
-  FS_RETURN_IF_ERROR(
-      w.WriteDataset("/features/raw", c.raw_features, Dims({s, c.features.raw_dim()})));
-  FS_RETURN_IF_ERROR(w.CreateGroup("/index"));
+  FS_RETURN_IF_ERROR(out.CreateGroup("/features"));
+  FS_RETURN_IF_ERROR(Put("/features/raw", c.raw_features, Dims({s, c.features.raw_dim()})));
+  FS_RETURN_IF_ERROR(out.CreateGroup("/index"));
   for (const DbPartition& p : c.partitions) {
     const std::string g = "/index/" + p.name();
     const int64_t n = static_cast<int64_t>(p.segments.size());
     const int64_t raw = p.projection.raw_dim, dim = p.projection.dim;
-    FS_RETURN_IF_ERROR(w.CreateGroup(g));
-    FS_RETURN_IF_ERROR(w.WriteAttribute(g, "hand", static_cast<int64_t>(p.hand)));
-    FS_RETURN_IF_ERROR(w.WriteAttribute(g, "kind", SegmentKindName(p.kind)));
-    FS_RETURN_IF_ERROR(w.WriteAttribute(g, "dim", dim));
-    FS_RETURN_IF_ERROR(w.WriteAttribute(g, "kept_variance", p.projection.kept_variance));
+    FS_RETURN_IF_ERROR(out.CreateGroup(g));
+    FS_RETURN_IF_ERROR(out.WriteAttribute(g, "hand", static_cast<int64_t>(p.hand)));
+    FS_RETURN_IF_ERROR(out.WriteAttribute(g, "kind", SegmentKindName(p.kind)));
+    FS_RETURN_IF_ERROR(out.WriteAttribute(g, "dim", dim));
+    FS_RETURN_IF_ERROR(out.WriteAttribute(g, "kept_variance", p.projection.kept_variance));
     FS_RETURN_IF_ERROR(
-        w.WriteAttribute(g, "feature_hash", HexHash(HashFloatMatrix(p.features, n, dim))));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/segments", p.segments, Dims({n})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/mean", p.projection.mean, Dims({raw})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/basis", p.projection.basis,
-                                      Dims({raw, p.projection.basis.empty() ? 0 : dim})));
-    FS_RETURN_IF_ERROR(w.WriteDataset(g + "/features", p.features, Dims({n, dim})));
-    FS_RETURN_IF_ERROR(w.WriteDataset<uint8_t>(g + "/knn",
-                                               reinterpret_cast<const uint8_t*>(p.knn_blob.data()),
-                                               Dims({static_cast<int64_t>(p.knn_blob.size())})));
+        out.WriteAttribute(g, "feature_hash", HexHash(HashFloatMatrix(p.features, n, dim))));
+    FS_RETURN_IF_ERROR(Put(g + "/segments", p.segments, Dims({n})));
+    FS_RETURN_IF_ERROR(Put(g + "/mean", p.projection.mean, Dims({raw})));
+    FS_RETURN_IF_ERROR(
+        Put(g + "/basis", p.projection.basis, Dims({raw, p.projection.basis.empty() ? 0 : dim})));
+    FS_RETURN_IF_ERROR(Put(g + "/features", p.features, Dims({n, dim})));
+    FS_RETURN_IF_ERROR(Put<uint8_t>(g + "/knn", reinterpret_cast<const uint8_t*>(p.knn_blob.data()),
+                                    Dims({static_cast<int64_t>(p.knn_blob.size())})));
   }
-  return w.Close();
+  return absl::OkStatus();
 }
+
+// Reads every dataset written back in slabs of at most kVerifySlabBytes and compares its rows
+// and hash with what was written.
+absl::Status DatabaseStreamWriter::Impl::Verify() const {
+  constexpr uint64_t kVerifySlabBytes = uint64_t{16} << 20;
+  FS_ASSIGN_OR_RETURN(h5::H5Reader r, h5::H5Reader::Open(path));
+  for (const Written& x : written) {
+    FS_ASSIGN_OR_RETURN(h5::ObjectInfo info, r.Describe(x.path));
+    uint64_t stored_elems = 1;
+    for (uint64_t d : info.dims) stored_elems *= d;
+    if (info.dims.empty() || info.dims[0] != x.rows || stored_elems != x.rows * x.row_elems) {
+      return absl::DataLossError(absl::StrCat(path, ": ", x.path, ": verification found ",
+                                              info.dims.empty() ? 0 : info.dims[0], " rows, wrote ",
+                                              x.rows));
+    }
+    const uint64_t slab =
+        std::max<uint64_t>(1, kVerifySlabBytes / std::max<uint64_t>(1, x.row_elems * x.elem_size));
+    uint64_t h = kFnvOffsetBasis;
+    auto hash_rows = [&](auto tag, uint64_t r0, uint64_t n) -> absl::Status {
+      using T = decltype(tag);
+      FS_ASSIGN_OR_RETURN(auto a, r.ReadRows<T>(x.path, r0, n));
+      h = Fnv1a(a.data.data(), a.data.size() * sizeof(T), h);
+      return absl::OkStatus();
+    };
+    for (uint64_t r0 = 0; r0 < x.rows; r0 += slab) {
+      const uint64_t n = std::min(slab, x.rows - r0);
+      switch (x.dtype) {
+        case 'f':
+          FS_RETURN_IF_ERROR(hash_rows(float{}, r0, n));
+          break;
+        case 'd':
+          FS_RETURN_IF_ERROR(hash_rows(double{}, r0, n));
+          break;
+        case 'i':
+          FS_RETURN_IF_ERROR(hash_rows(int32_t{}, r0, n));
+          break;
+        case 'l':
+          FS_RETURN_IF_ERROR(hash_rows(int64_t{}, r0, n));
+          break;
+        default:
+          FS_RETURN_IF_ERROR(hash_rows(uint8_t{}, r0, n));
+          break;
+      }
+    }
+    if (h != x.hash) {
+      return absl::DataLossError(
+          absl::StrCat(path, ": ", x.path, ": verification read back other bytes than written"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+DatabaseStreamWriter::DatabaseStreamWriter(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+DatabaseStreamWriter::~DatabaseStreamWriter() = default;
+
+absl::StatusOr<std::unique_ptr<DatabaseStreamWriter>> DatabaseStreamWriter::Create(
+    const std::string& path) {
+  auto impl = std::make_unique<Impl>();
+  impl->path = path;
+  FS_ASSIGN_OR_RETURN(h5::H5Writer w, h5::H5Writer::Create(path));
+  impl->w.emplace(std::move(w));
+  FS_RETURN_IF_ERROR(impl->w->CreateGroup("/hands"));
+  return std::unique_ptr<DatabaseStreamWriter>(new DatabaseStreamWriter(std::move(impl)));
+}
+
+const StreamedRows& DatabaseStreamWriter::streamed() const { return impl_->streamed; }
+
+absl::Status DatabaseStreamWriter::Flush(DatabaseContents* c) {
+  if (impl_->finished) return absl::FailedPreconditionError(impl_->path + ": already finished");
+  FS_RETURN_IF_ERROR(impl_->AppendRowsOf(*c));
+  for (DbHand& h : c->hands) {
+    if (!h.present) continue;
+    for (std::vector<float>* v : {&h.rotations, &h.wrist_position, &h.wrist_rotation,
+                                  &h.tip_clearance, &h.contact_sensors}) {
+      std::vector<float>().swap(*v);
+    }
+    for (DbVariant& v : h.variants) v = DbVariant();
+  }
+  return absl::OkStatus();
+}
+
+absl::Status DatabaseStreamWriter::Finish(const DatabaseContents& c) {
+  if (impl_->finished) return absl::FailedPreconditionError(impl_->path + ": already finished");
+  impl_->finished = true;
+  FS_RETURN_IF_ERROR(WithContext(c.Validate(&impl_->streamed), impl_->path));
+  FS_RETURN_IF_ERROR(impl_->AppendRowsOf(c));
+  FS_RETURN_IF_ERROR(impl_->WriteRest(c));
+  FS_RETURN_IF_ERROR(impl_->w->Close());
+  impl_->w.reset();
+  return impl_->Verify();
+}
+
+namespace {
 
 template <typename T>
 absl::StatusOr<std::vector<T>> Read(const h5::H5Reader& r, const std::string& path,
@@ -441,7 +688,7 @@ std::string DbPartition::name() const {
   return absl::StrCat(hand == 0 ? "left" : "right", "_", SegmentKindName(kind));
 }
 
-absl::Status DatabaseContents::Validate() const {
+absl::Status DatabaseContents::Validate(const StreamedRows* streamed) const {
   FS_RETURN_IF_ERROR(features.Validate());
   const int raw = features.raw_dim();
   const int64_t s = num_segments();
@@ -453,13 +700,21 @@ absl::Status DatabaseContents::Validate() const {
     const DbHand& h = hands[hi];
     if (!h.present) continue;
     const std::string g = kHandGroups[hi];
-    const size_t f = h.num_frames(), j = h.num_joints(), v = h.num_variant_rows;
+    const size_t f = h.num_frames(), j = h.num_joints();
+    // Rows of the float arrays held in memory (all of them unless streamed).
+    const int64_t sf = streamed != nullptr ? streamed->frames[hi] : 0;
+    const int64_t sv = streamed != nullptr ? streamed->variant_rows[hi] : 0;
+    if (sf < 0 || sf > static_cast<int64_t>(f) || sv < 0 || sv > h.num_variant_rows) {
+      return absl::DataLossError(g + ": more rows streamed than the tables have");
+    }
+    const size_t mf = f - static_cast<size_t>(sf);
+    const size_t v = static_cast<size_t>(h.num_variant_rows - sv);
     if (h.frame_index.size() != f || h.frame_segment.size() != f ||
-        h.rotations.size() != f * j * 4 || h.wrist_position.size() != f * 3 ||
-        h.wrist_rotation.size() != f * 4 || h.rest_offsets.size() != j * 3 ||
-        (!h.tip_clearance.empty() && h.tip_clearance.size() != f * kNumFingers) ||
+        h.rotations.size() != mf * j * 4 || h.wrist_position.size() != mf * 3 ||
+        h.wrist_rotation.size() != mf * 4 || h.rest_offsets.size() != j * 3 ||
+        (!h.tip_clearance.empty() && h.tip_clearance.size() != mf * kNumFingers) ||
         h.num_contact_sensors < 0 || h.num_contact_sensors > 1024 ||
-        h.contact_sensors.size() != f * h.num_contact_sensors ||
+        h.contact_sensors.size() != mf * h.num_contact_sensors ||
         h.variants.size() != classes.size()) {
       return absl::DataLossError(g + ": per-frame arrays disagree in length");
     }
@@ -575,13 +830,8 @@ absl::Status BuildPartitions(DatabaseContents* c) {
 absl::Status WriteDatabase(const DatabaseContents& contents, const std::string& path) {
   FS_RETURN_IF_ERROR(WithContext(contents.Validate(), path));
   return CommitFileAtomically(path, [&](const std::string& tmp) -> absl::Status {
-    FS_RETURN_IF_ERROR(WriteContents(contents, tmp));
-    // Reopen and verify before the file may replace the previous one.
-    FS_ASSIGN_OR_RETURN(auto db, Database::Open(tmp));
-    if (db->contents().num_segments() != contents.num_segments()) {
-      return absl::InternalError(tmp + ": verification read back a different segment count");
-    }
-    return absl::OkStatus();
+    FS_ASSIGN_OR_RETURN(auto w, DatabaseStreamWriter::Create(tmp));
+    return w->Finish(contents);
   });
 }
 

@@ -128,6 +128,15 @@ struct DbPartition {
   std::string name() const;  // e.g. "left_interaction"
 };
 
+// Rows of each hand's per-frame float arrays (rotations, wrist poses, tip clearance, contact
+// sensors) and variant arrays that a DatabaseStreamWriter has already moved to the file. In a
+// streamed DatabaseContents those arrays hold only the rows after these; the integer frame tables
+// (frame_take, frame_index, frame_segment), num_variant_rows and everything else stay whole.
+struct StreamedRows {
+  std::array<int64_t, 2> frames = {0, 0};
+  std::array<int64_t, 2> variant_rows = {0, 0};
+};
+
 struct DatabaseContents {
   // Provenance (root attributes).
   std::string build_id;           // unique per build
@@ -148,8 +157,10 @@ struct DatabaseContents {
   std::vector<DbPartition> partitions;
 
   int num_segments() const { return static_cast<int>(segments.size()); }
-  // Consistency of tables and arrays (what Open verifies after reading).
-  absl::Status Validate() const;
+  // Consistency of tables and arrays (what Open verifies after reading). With `streamed`, the
+  // float arrays hold only the rows after the streamed ones (their values were checked when they
+  // were streamed).
+  absl::Status Validate(const StreamedRows* streamed = nullptr) const;
 };
 
 // kNN parameters as JSON (the root @index_params, a manifest's build.index) and back; strict,
@@ -160,8 +171,40 @@ absl::StatusOr<KnnParams> KnnParamsFromJson(const nlohmann::json& j, const std::
 // Fits each partition's projection and builds its kNN index from contents->raw_features.
 absl::Status BuildPartitions(DatabaseContents* contents);
 
-// Writes the file atomically and verifies it (see above).
+// Writes the file atomically and verifies it (see above): a DatabaseStreamWriter inside
+// CommitFileAtomically.
 absl::Status WriteDatabase(const DatabaseContents& contents, const std::string& path);
+
+// Writes a database file whose bulk (the per-frame float arrays and the corrected variants, some
+// 95 % of the bytes) is streamed: the caller appends takes to a DatabaseContents and calls Flush
+// now and then, which moves those rows to the file and out of memory, so a build holds only the
+// integer frame tables, segments and features of everything (about 5 % of the file) and the rows
+// since the last Flush. The file is the same as WriteDatabase's (the same datasets, dims and
+// values; those arrays are appendable datasets in both). Finish validates what is left in memory
+// against the streamed counts (DatabaseContents::Validate), writes the rest, closes the file and
+// verifies it: every dataset written is read back in slabs and its FNV-1a hash compared with the
+// hash of what was written. It writes `path` in place: run it inside CommitFileAtomically (as
+// WriteDatabase and the ingest build do) so a failure never replaces an existing file.
+class DatabaseStreamWriter {
+ public:
+  static absl::StatusOr<std::unique_ptr<DatabaseStreamWriter>> Create(const std::string& path);
+  ~DatabaseStreamWriter();
+  DatabaseStreamWriter(const DatabaseStreamWriter&) = delete;
+  DatabaseStreamWriter& operator=(const DatabaseStreamWriter&) = delete;
+
+  // Appends the rows `c` holds in memory (checked finite) and clears them from `c`. A hand's
+  // layout (joints, contact sensors, whether it has tip clearances) and the class catalog are
+  // fixed by the first Flush that sees them; a later change is InvalidArgument.
+  absl::Status Flush(DatabaseContents* c);
+  // Everything else, then close and verify (see above). Once only.
+  absl::Status Finish(const DatabaseContents& c);
+  const StreamedRows& streamed() const;
+
+ private:
+  struct Impl;
+  explicit DatabaseStreamWriter(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
 
 struct DatabaseSearchResult {
   std::vector<int64_t> segments;  // n × k segment ids (-1: fewer than k found)

@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <map>
 #include <mutex>
 #include <string>
 #include <type_traits>
@@ -226,11 +227,20 @@ std::vector<hsize_t> ChooseChunk(const std::vector<uint64_t>& dims, uint64_t ele
 // H5Writer
 
 struct H5Writer::Impl {
+  // An open appendable dataset.
+  struct Appendable {
+    Hid ds;
+    size_t elem_size = 0;
+    std::vector<hsize_t> dims;  // current extent: {rows, row dims...}
+    uint64_t row_elems = 1;     // prod(row dims)
+  };
   std::string path;
   Hid file;
+  std::map<std::string, Appendable> appendables;
   ~Impl() {
-    if (file.ok()) {
+    if (file.ok() || !appendables.empty()) {
       Hdf5Lock lock;
+      appendables.clear();
       file.Reset();
       H5Eclear2(H5E_DEFAULT);
     }
@@ -436,11 +446,105 @@ absl::Status H5Writer::WriteDataset(const std::string& path, const T* data,
   return absl::OkStatus();
 }
 
+template <typename T>
+absl::Status H5Writer::CreateAppendable(const std::string& path,
+                                        const std::vector<uint64_t>& row_dims) {
+  if (!impl_) return absl::FailedPreconditionError("H5Writer: moved-from object");
+  Hdf5Lock lock;
+  const std::string p = Normalize(path);
+  const std::string& file = impl_->path;
+  FS_RETURN_IF_ERROR(impl_->CheckOpen(p));
+  if (row_dims.size() > 31) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(Where(file, p), ": rank must be 1..32, got ", row_dims.size() + 1));
+  }
+  uint64_t row_bytes = 0;
+  if (!SizeWithin(row_dims, sizeof(T), kMaxDatasetBytes, &row_bytes) || row_bytes == 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        Where(file, p), ": row dims ", DimsText(row_dims), " give empty or oversized rows"));
+  }
+  if (impl_->appendables.count(p)) {
+    return absl::InvalidArgumentError(Where(file, p) + ": appendable dataset exists already");
+  }
+  Impl::Appendable a;
+  a.elem_size = sizeof(T);
+  a.row_elems = row_bytes / sizeof(T);
+  a.dims.push_back(0);
+  a.dims.insert(a.dims.end(), row_dims.begin(), row_dims.end());
+  std::vector<hsize_t> maxdims = a.dims;
+  maxdims[0] = H5S_UNLIMITED;
+  std::vector<uint64_t> chunk_request(a.dims.begin(), a.dims.end());
+  chunk_request[0] = std::max<uint64_t>(1, kAppendChunkBytes / row_bytes);
+  std::vector<hsize_t> chunk = ChooseChunk(chunk_request, sizeof(T));
+  const int rank = static_cast<int>(a.dims.size());
+  Hid space(H5Screate_simple(rank, a.dims.data(), maxdims.data()), H5Sclose);
+  Hid dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+  if (!space.ok() || !dcpl.ok() || H5Pset_chunk(dcpl.get(), rank, chunk.data()) < 0 ||
+      H5Pset_fletcher32(dcpl.get()) < 0) {
+    return Hdf5Error(absl::StatusCode::kInternal, file, p, "cannot set up an appendable dataset");
+  }
+  a.ds = Hid(H5Dcreate2(impl_->file.get(), p.c_str(), TypeInfo<T>::File(), space.get(), H5P_DEFAULT,
+                        dcpl.get(), H5P_DEFAULT),
+             H5Dclose);
+  if (!a.ds.ok()) {
+    return Hdf5Error(absl::StatusCode::kInternal, file, p,
+                     "cannot create dataset (does it exist already, or its parent not?)");
+  }
+  impl_->appendables.emplace(p, std::move(a));
+  return absl::OkStatus();
+}
+
+template <typename T>
+absl::Status H5Writer::AppendRows(const std::string& path, const T* data, uint64_t rows) {
+  if (!impl_) return absl::FailedPreconditionError("H5Writer: moved-from object");
+  Hdf5Lock lock;
+  const std::string p = Normalize(path);
+  const std::string& file = impl_->path;
+  FS_RETURN_IF_ERROR(impl_->CheckOpen(p));
+  auto it = impl_->appendables.find(p);
+  if (it == impl_->appendables.end()) {
+    return absl::NotFoundError(Where(file, p) + ": no appendable dataset (CreateAppendable first)");
+  }
+  Impl::Appendable& a = it->second;
+  if (a.elem_size != sizeof(T)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(Where(file, p), ": appending ", TypeInfo<T>::kName, " to another dtype"));
+  }
+  if (rows == 0) return absl::OkStatus();
+  if (data == nullptr) return absl::InvalidArgumentError(Where(file, p) + ": null data");
+  std::vector<uint64_t> grown(a.dims.begin(), a.dims.end());
+  grown[0] += rows;
+  uint64_t bytes = 0;
+  if (grown[0] < rows || !SizeWithin(grown, sizeof(T), kMaxDatasetBytes, &bytes)) {
+    return absl::ResourceExhaustedError(absl::StrCat(Where(file, p), ": dataset ", DimsText(grown),
+                                                     " of ", TypeInfo<T>::kName, " exceeds ",
+                                                     kMaxDatasetBytes, " bytes"));
+  }
+  std::vector<hsize_t> extent(grown.begin(), grown.end());
+  if (H5Dset_extent(a.ds.get(), extent.data()) < 0) {
+    return Hdf5Error(absl::StatusCode::kInternal, file, p, "cannot extend dataset");
+  }
+  Hid fspace(H5Dget_space(a.ds.get()), H5Sclose);
+  std::vector<hsize_t> start(extent.size(), 0), count = extent;
+  start[0] = a.dims[0];
+  count[0] = rows;
+  Hid mspace(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), H5Sclose);
+  if (!fspace.ok() || !mspace.ok() ||
+      H5Sselect_hyperslab(fspace.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                          nullptr) < 0 ||
+      H5Dwrite(a.ds.get(), TypeInfo<T>::Mem(), mspace.get(), fspace.get(), H5P_DEFAULT, data) < 0) {
+    return Hdf5Error(absl::StatusCode::kInternal, file, p, "cannot append rows");
+  }
+  a.dims[0] = extent[0];
+  return absl::OkStatus();
+}
+
 absl::Status H5Writer::Close() {
   if (!impl_) return absl::FailedPreconditionError("H5Writer: moved-from object");
   Hdf5Lock lock;
   FS_RETURN_IF_ERROR(impl_->CheckOpen(""));
   absl::Status s;
+  impl_->appendables.clear();
   if (H5Fflush(impl_->file.get(), H5F_SCOPE_GLOBAL) < 0) {
     s = Hdf5Error(absl::StatusCode::kInternal, impl_->path, "", "flush failed");
   }
@@ -726,18 +830,16 @@ absl::StatusOr<std::vector<int64_t>> H5Reader::ReadAttributeInt64s(const std::st
   return impl_->ReadNumericAttr<int64_t>(object_path, name, true);
 }
 
+namespace {
+// Opens dataset `p` of `file` for reading as T: checks the dtype; fills dims.
 template <typename T>
-absl::StatusOr<Array<T>> H5Reader::ReadDataset(const std::string& path,
-                                               const ExpectedShape& expected) const {
-  if (!impl_) return absl::FailedPreconditionError("H5Reader: moved-from object");
-  Hdf5Lock lock;
-  const std::string& file = impl_->path;
-  const std::string p = Normalize(path);
-  if (!LinkPathExists(impl_->file.get(), p)) {
+absl::StatusOr<Hid> OpenForRead(hid_t fid, const std::string& file, const std::string& p,
+                                std::vector<uint64_t>* dims) {
+  if (!LinkPathExists(fid, p)) {
     H5Eclear2(H5E_DEFAULT);
     return absl::NotFoundError(absl::StrCat(Where(file, p), ": no such dataset"));
   }
-  Hid ds(H5Dopen2(impl_->file.get(), p.c_str(), H5P_DEFAULT), H5Dclose);
+  Hid ds(H5Dopen2(fid, p.c_str(), H5P_DEFAULT), H5Dclose);
   if (!ds.ok()) {
     return Hdf5Error(absl::StatusCode::kDataLoss, file, p, "cannot open dataset (is it a group?)");
   }
@@ -762,8 +864,21 @@ absl::StatusOr<Array<T>> H5Reader::ReadDataset(const std::string& path,
   if (rank > 0 && H5Sget_simple_extent_dims(space.get(), hdims.data(), nullptr) < 0) {
     return Hdf5Error(absl::StatusCode::kDataLoss, file, p, "cannot read dims");
   }
+  dims->assign(hdims.begin(), hdims.end());
+  return ds;
+}
+}  // namespace
+
+template <typename T>
+absl::StatusOr<Array<T>> H5Reader::ReadDataset(const std::string& path,
+                                               const ExpectedShape& expected) const {
+  if (!impl_) return absl::FailedPreconditionError("H5Reader: moved-from object");
+  Hdf5Lock lock;
+  const std::string& file = impl_->path;
+  const std::string p = Normalize(path);
   Array<T> out;
-  out.dims.assign(hdims.begin(), hdims.end());
+  FS_ASSIGN_OR_RETURN(Hid ds, OpenForRead<T>(impl_->file.get(), file, p, &out.dims));
+  const int rank = static_cast<int>(out.dims.size());
   const int want_rank =
       expected.dims.empty() ? expected.rank : static_cast<int>(expected.dims.size());
   if (want_rank >= 0 && rank != want_rank) {
@@ -797,11 +912,57 @@ absl::StatusOr<Array<T>> H5Reader::ReadDataset(const std::string& path,
   return out;
 }
 
-#define FS_H5_INSTANTIATE(T)                                                              \
-  template absl::Status H5Writer::WriteDataset<T>(                                        \
-      const std::string&, const T*, const std::vector<uint64_t>&, const DatasetOptions&); \
-  template absl::StatusOr<Array<T>> H5Reader::ReadDataset<T>(const std::string&,          \
-                                                             const ExpectedShape&) const;
+template <typename T>
+absl::StatusOr<Array<T>> H5Reader::ReadRows(const std::string& path, uint64_t row0,
+                                            uint64_t rows) const {
+  if (!impl_) return absl::FailedPreconditionError("H5Reader: moved-from object");
+  Hdf5Lock lock;
+  const std::string& file = impl_->path;
+  const std::string p = Normalize(path);
+  std::vector<uint64_t> stored;
+  FS_ASSIGN_OR_RETURN(Hid ds, OpenForRead<T>(impl_->file.get(), file, p, &stored));
+  if (stored.empty()) return absl::InvalidArgumentError(Where(file, p) + ": a scalar dataset");
+  if (row0 > stored[0] || rows > stored[0] - row0) {
+    return absl::OutOfRangeError(absl::StrCat(Where(file, p), ": rows [", row0, ", ", row0 + rows,
+                                              ") outside the ", stored[0], " stored"));
+  }
+  Array<T> out;
+  out.dims = stored;
+  out.dims[0] = rows;
+  uint64_t bytes = 0;
+  if (!SizeWithin(out.dims, sizeof(T), kMaxDatasetBytes, &bytes)) {
+    return absl::ResourceExhaustedError(absl::StrCat(Where(file, p), ": rows ", DimsText(out.dims),
+                                                     " exceed ", kMaxDatasetBytes, " bytes"));
+  }
+  out.data.resize(bytes / sizeof(T));
+  if (bytes == 0) return out;
+  std::vector<hsize_t> start(stored.size(), 0), count(out.dims.begin(), out.dims.end());
+  start[0] = row0;
+  Hid fspace(H5Dget_space(ds.get()), H5Sclose);
+  Hid mspace(H5Screate_simple(static_cast<int>(count.size()), count.data(), nullptr), H5Sclose);
+  if (!fspace.ok() || !mspace.ok() ||
+      H5Sselect_hyperslab(fspace.get(), H5S_SELECT_SET, start.data(), nullptr, count.data(),
+                          nullptr) < 0) {
+    return Hdf5Error(absl::StatusCode::kInternal, file, p, "cannot select rows");
+  }
+  if (H5Dread(ds.get(), TypeInfo<T>::Mem(), mspace.get(), fspace.get(), H5P_DEFAULT,
+              out.data.data()) < 0) {
+    return Hdf5Error(absl::StatusCode::kDataLoss, file, p,
+                     "cannot read rows (corrupted or truncated? checksum failure?)");
+  }
+  return out;
+}
+
+#define FS_H5_INSTANTIATE(T)                                                                      \
+  template absl::Status H5Writer::WriteDataset<T>(                                                \
+      const std::string&, const T*, const std::vector<uint64_t>&, const DatasetOptions&);         \
+  template absl::StatusOr<Array<T>> H5Reader::ReadDataset<T>(const std::string&,                  \
+                                                             const ExpectedShape&) const;         \
+  template absl::Status H5Writer::CreateAppendable<T>(const std::string&,                         \
+                                                      const std::vector<uint64_t>&);              \
+  template absl::Status H5Writer::AppendRows<T>(const std::string&, const T*, uint64_t);          \
+  template absl::StatusOr<Array<T>> H5Reader::ReadRows<T>(const std::string&, uint64_t, uint64_t) \
+      const;
 FS_H5_INSTANTIATE(float)
 FS_H5_INSTANTIATE(double)
 FS_H5_INSTANTIATE(int32_t)

@@ -40,6 +40,10 @@ namespace fingersynth::h5 {
 inline constexpr uint64_t kMaxDatasetBytes = uint64_t{8} << 30;
 // Upper bound on the automatically chosen chunk size.
 inline constexpr uint64_t kMaxChunkBytes = uint64_t{1} << 20;
+// Chunk size of an appendable dataset (H5Writer::CreateAppendable): its final size is unknown when
+// it is created and HDF5 allocates whole chunks, so it is smaller than kMaxChunkBytes (a nearly
+// empty appendable dataset costs at most this much).
+inline constexpr uint64_t kAppendChunkBytes = uint64_t{64} << 10;
 // Largest attribute value that is read (strings and arrays): 64 MiB.
 inline constexpr uint64_t kMaxAttributeBytes = uint64_t{64} << 20;
 
@@ -105,6 +109,21 @@ class H5Writer {
     return WriteDataset<T>(path, data.data(), dims, options);
   }
 
+  // An appendable dataset: created empty (first dim 0, unlimited), grown by AppendRows. A row is
+  // prod(row_dims) elements (row_dims may be empty: a 1-D dataset). Chunked to about
+  // kAppendChunkBytes, Fletcher32 on; it stays open until Close. The total stays within
+  // kMaxDatasetBytes (ResourceExhausted naming the dataset).
+  template <typename T>
+  absl::Status CreateAppendable(const std::string& path, const std::vector<uint64_t>& row_dims);
+  // Appends `rows` rows (rows × prod(row_dims) elements, row-major) to an appendable dataset of the
+  // same T. rows 0 is a no-op.
+  template <typename T>
+  absl::Status AppendRows(const std::string& path, const T* data, uint64_t rows);
+  template <typename T>
+  absl::Status AppendRows(const std::string& path, const std::vector<T>& data, uint64_t rows) {
+    return AppendRows<T>(path, data.data(), rows);
+  }
+
   // Flushes and closes the file; reports errors. Further calls fail with FailedPrecondition.
   absl::Status Close();
 
@@ -158,6 +177,10 @@ class H5Reader {
   template <typename T>
   absl::StatusOr<Array<T>> ReadDataset(const std::string& path,
                                        const ExpectedShape& expected = {}) const;
+  // Reads rows [row0, row0 + rows) of a dataset of rank >= 1 (dims [rows, the stored dims after the
+  // first]); the same dtype checks. A range outside the stored rows is OutOfRange.
+  template <typename T>
+  absl::StatusOr<Array<T>> ReadRows(const std::string& path, uint64_t row0, uint64_t rows) const;
 
  private:
   struct Impl;

@@ -3,7 +3,10 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <ctime>
+#include <functional>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <random>
@@ -12,6 +15,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/contact.h"
+#include "core/file_io.h"
 #include "core/hash.h"
 #include "core/progress.h"
 
@@ -454,8 +458,14 @@ std::string NewBuildId(const std::string& build_time, const std::string& manifes
             Fnv1a(manifest_hash.data(), manifest_hash.size(), (uint64_t{rd()} << 32) ^ rd())));
 }
 
-absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
-                                               const BuildOptions& options, BuildReport* report) {
+namespace {
+
+// Called after each take is appended to the contents (in manifest order).
+using TakeSink = std::function<absl::Status(DatabaseContents*)>;
+
+// The build shared by BuildContents and BuildDatabase: fills *out (partitions built).
+absl::Status RunBuild(const Manifest& manifest, const BuildOptions& options, BuildReport* report,
+                      DatabaseContents* out, const TakeSink& sink) {
   const auto wall0 = Clock::now();
   BuildReport local_report;
   BuildReport& rep = report != nullptr ? *report : local_report;
@@ -463,7 +473,8 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   const BuildParams& params = manifest.build;
   FS_RETURN_IF_ERROR(params.Validate());
 
-  DatabaseContents c;
+  DatabaseContents& c = *out;
+  c = DatabaseContents();
   c.generator = options.generator;
   c.build_time = UtcNow();
   c.manifest_json = manifest.text;
@@ -544,88 +555,197 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
       options.jobs > 0 ? options.jobs : static_cast<int>(std::thread::hardware_concurrency());
   jobs = std::clamp(jobs, 1, std::max(1, static_cast<int>(selected.size())));
   rep.jobs = jobs;
+  const int window = options.max_takes_in_flight > 0 ? options.max_takes_in_flight : 2 * jobs;
 
-  // Runs fn(i) for i in [0, n) on `jobs` threads; stops handing out work after a failure.
-  auto parallel = [jobs](size_t n, const std::function<bool(size_t)>& fn) {
-    std::atomic<size_t> next{0};
-    std::atomic<bool> failed{false};
-    auto worker = [&]() {
-      for (;;) {
-        const size_t i = next.fetch_add(1);
-        if (i >= n || failed.load()) return;
-        if (!fn(i)) failed.store(true);
+  // Takes stream through in manifest order: work units are (take, hand) pairs, claimed in order
+  // by `jobs` workers, at most `window` takes ahead of the next one to assemble. The first unit
+  // of a take loads it (the second waits for the load); the main thread assembles finished takes
+  // in manifest order (checks that need the takes before it, Append, the sink) and drops them, so
+  // at most `window` takes and their results are held whatever the manifest's size. The first
+  // error in manifest order is reported whatever the number of jobs (work stops being handed
+  // out after a failure).
+  struct Slot {
+    std::mutex mu;
+    std::condition_variable loaded_cv;
+    bool load_done = false;
+    absl::StatusOr<LoadedTake> loaded = absl::UnknownError("not loaded");
+    bool excluded = false;
+    std::array<std::optional<absl::StatusOr<TakeResult>>, 2> hands;
+    int hands_done = 0;  // units finished (2 per take; a unit beyond the take's hands is a no-op)
+  };
+  const size_t n = selected.size();
+  std::vector<std::unique_ptr<Slot>> slots(n);
+  for (auto& sl : slots) sl = std::make_unique<Slot>();
+  std::mutex mu;  // guards next_unit, assembled, stop
+  std::condition_variable cv;
+  size_t next_unit = 0, assembled = 0;
+  bool stop = false;
+  Progress progress("ingest", static_cast<long>(n));
+
+  auto worker = [&]() {
+    for (;;) {
+      size_t u;
+      {
+        std::unique_lock<std::mutex> lock(mu);
+        cv.wait(lock,
+                [&] { return stop || next_unit >= 2 * n || next_unit / 2 < assembled + window; });
+        if (stop || next_unit >= 2 * n) return;
+        u = next_unit++;
       }
-    };
-    std::vector<std::thread> threads;
-    for (int j = 1; j < jobs; ++j) threads.emplace_back(worker);
-    worker();
+      const size_t i = u / 2;
+      const int h = static_cast<int>(u % 2);
+      Slot& sl = *slots[i];
+      if (h == 0) {
+        absl::StatusOr<LoadedTake> l = LoadForBuild(manifest, *selected[i], &mesh_cache);
+        bool excluded = false;
+        if (l.ok()) {
+          excluded = std::find(options.exclude_takes.begin(), options.exclude_takes.end(),
+                               l->take->name) != options.exclude_takes.end();
+        }
+        std::lock_guard<std::mutex> lock(sl.mu);
+        sl.loaded = std::move(l);
+        sl.excluded = excluded;
+        sl.load_done = true;
+        sl.loaded_cv.notify_all();
+      } else {
+        std::unique_lock<std::mutex> lock(sl.mu);
+        sl.loaded_cv.wait(lock, [&] { return sl.load_done; });
+      }
+      // The take is loaded (and stays so until both units are done).
+      std::optional<absl::StatusOr<TakeResult>> result;
+      if (sl.loaded.ok() && !sl.excluded && h < static_cast<int>(sl.loaded->take->hands.size())) {
+        result = ProcessTake(catalog, *selected[i], *sl.loaded, classes, h);
+      }
+      bool failed = result.has_value() && !result->ok();
+      {
+        std::lock_guard<std::mutex> lock(sl.mu);
+        if (result.has_value()) sl.hands[h] = std::move(*result);
+        ++sl.hands_done;
+        if (h == 0 && !sl.loaded.ok()) failed = true;
+      }
+      std::lock_guard<std::mutex> lock(mu);
+      if (failed) stop = true;
+      cv.notify_all();
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 0; j < jobs; ++j) threads.emplace_back(worker);
+  auto stop_workers = [&]() {
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      stop = true;
+    }
+    cv.notify_all();
     for (std::thread& t : threads) t.join();
+    threads.clear();
   };
 
-  // Phase 1: load every take and check what can be checked cheaply (in manifest order, so the
-  // first error reported does not depend on the number of jobs).
-  std::vector<absl::StatusOr<LoadedTake>> loaded;
-  loaded.reserve(selected.size());
-  for (size_t i = 0; i < selected.size(); ++i)
-    loaded.emplace_back(absl::UnknownError("not loaded"));
-  parallel(selected.size(), [&](size_t i) {
-    loaded[i] = LoadForBuild(manifest, *selected[i], &mesh_cache);
-    return loaded[i].ok();
-  });
-  for (const auto& l : loaded) {
-    if (!l.ok() && !absl::IsUnknown(l.status())) return l.status();
-  }
-  std::vector<size_t> included;
+  // Assembly, in manifest order.
   std::vector<std::string> names;
+  std::vector<std::string> excluded_found;
+  std::vector<int> kept;
   std::array<std::optional<std::array<int, kNumFingers>>, 2> layout;
   std::array<std::string, 2> layout_from;
-  for (size_t i = 0; i < loaded.size(); ++i) {
-    const Take& take = *loaded[i]->take;
-    if (std::find(options.exclude_takes.begin(), options.exclude_takes.end(), take.name) !=
-        options.exclude_takes.end()) {
+  absl::Status failure;
+  for (size_t i = 0; i < n && failure.ok(); ++i) {
+    Slot& sl = *slots[i];
+    {
+      std::unique_lock<std::mutex> lock(mu);
+      // Done, or stopped by a failure with this take's claimed units done (the failure is then
+      // this take's own: units are claimed in order).
+      cv.wait(lock, [&] {
+        const int claimed =
+            next_unit <= 2 * i ? 0 : static_cast<int>(std::min<size_t>(2, next_unit - 2 * i));
+        std::lock_guard<std::mutex> slot_lock(sl.mu);
+        return sl.hands_done == 2 || (stop && sl.hands_done == claimed);
+      });
+    }
+    std::lock_guard<std::mutex> slot_lock(sl.mu);
+    const bool complete = sl.hands_done == 2;
+    auto check = [&]() -> absl::Status {
+      FS_RETURN_IF_ERROR(sl.loaded.status());
+      const Take& take = *sl.loaded->take;
+      if (sl.excluded) {
+        excluded_found.push_back(take.name);
+        names.push_back(take.name);
+        return absl::OkStatus();
+      }
+      if (std::find(names.begin(), names.end(), take.name) != names.end()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(selected[i]->name, ": take name \"", take.name, "\" is used twice"));
+      }
       names.push_back(take.name);
-      continue;
-    }
-    if (std::find(names.begin(), names.end(), take.name) != names.end()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(selected[i]->name, ": take name \"", take.name, "\" is used twice"));
-    }
-    names.push_back(take.name);
-    for (const Collider& col : take.colliders) {
-      if (catalog.FindClass(col.class_name) < 0) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            selected[i]->name, ": collider \"", col.name, "\" has class \"", col.class_name,
-            "\", which is excluded from the catalog; exclude the take too"));
+      for (const Collider& col : take.colliders) {
+        if (catalog.FindClass(col.class_name) < 0) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              selected[i]->name, ": collider \"", col.name, "\" has class \"", col.class_name,
+              "\", which is excluded from the catalog; exclude the take too"));
+        }
       }
-    }
-    for (const TakeHand& th : take.hands) {
-      const int side = th.side == Side::kLeft ? 0 : 1;
-      const auto chains = ChainLengths(th);
-      if (!layout[side]) {
-        layout[side] = chains;
-        layout_from[side] = selected[i]->name;
-      } else if (*layout[side] != chains) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            selected[i]->name, ": the ", SideName(th.side), " hand's finger chains have ",
-            ChainText(chains), " joints, those of ", layout_from[side], " ",
-            ChainText(*layout[side]), " (one joint layout per side; retarget the take first)"));
+      for (const TakeHand& th : take.hands) {
+        const int side = th.side == Side::kLeft ? 0 : 1;
+        const auto chains = ChainLengths(th);
+        if (!layout[side]) {
+          layout[side] = chains;
+          layout_from[side] = selected[i]->name;
+        } else if (*layout[side] != chains) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              selected[i]->name, ": the ", SideName(th.side), " hand's finger chains have ",
+              ChainText(chains), " joints, those of ", layout_from[side], " ",
+              ChainText(*layout[side]), " (one joint layout per side; retarget the take first)"));
+        }
       }
+      TakeResult r;
+      for (auto& part : sl.hands) {
+        if (!part.has_value()) continue;
+        FS_RETURN_IF_ERROR(part->status());
+        MergeHands(*std::move(*part), &r);
+      }
+      const int take_index = static_cast<int>(c.takes.size());
+      c.takes.push_back(r.take);
+      FS_RETURN_IF_ERROR(Append(r, take_index, selected[i]->name, &c));
+      kept.push_back(positions[i]);
+      rep.takes.push_back(r.summary);
+      rep.times.load += r.times.load;
+      rep.times.segment += r.times.segment;
+      rep.times.features += r.times.features;
+      rep.times.correct += r.times.correct;
+      for (const HandResult& hr : r.hands) rep.hand_frames += hr.present ? r.take.frames : 0;
+      rep.variant_frames += r.summary.variant_frames;
+      if (options.progress) {
+        const TakeSummary& s = r.summary;
+        progress.Message(absl::StrFormat(
+            "  [%4d/%d] %-28s %6d frames %4d segments (%d interaction) %6.2f s", i + 1, n, s.name,
+            s.frames, s.segments, s.interaction_segments, s.seconds));
+      }
+      return sink(&c);
+    };
+    failure = check();
+    if (failure.ok() && !complete) {
+      failure = absl::InternalError("the build stopped before take " + selected[i]->name);
     }
-    included.push_back(i);
+    sl.loaded = absl::UnknownError("assembled");  // the take and its results are dropped
+    sl.hands = {};
+    {
+      std::lock_guard<std::mutex> lock(mu);
+      assembled = i + 1;
+    }
+    cv.notify_all();
+    if (options.progress) progress.Update(static_cast<long>(i + 1), selected[i]->name);
   }
-  std::vector<std::string> excluded_found;
+  stop_workers();
+  progress.Finish();
+  FS_RETURN_IF_ERROR(failure);
+
   for (const std::string& x : options.exclude_takes) {
-    if (std::find(names.begin(), names.end(), x) != names.end()) {
-      excluded_found.push_back(x);
-    } else if (!sharded) {
+    if (std::find(excluded_found.begin(), excluded_found.end(), x) == excluded_found.end() &&
+        !sharded) {
       return absl::InvalidArgumentError("--exclude: no take named \"" + x + "\"");
     }
   }
-  if (included.empty()) return absl::InvalidArgumentError("every take was excluded");
+  if (c.takes.empty()) return absl::InvalidArgumentError("every take was excluded");
   if (sharded) {
     nlohmann::json j = nlohmann::json::parse(c.build_params_json);
-    std::vector<int> kept;
-    for (size_t n : included) kept.push_back(positions[n]);
     j["shard"] = {{"index", options.shard_index},
                   {"count", options.shard_count},
                   {"positions", kept},
@@ -636,75 +756,6 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
     c.build_params_json = j.dump(2);  // as BuildParams::ToJson writes it
   }
 
-  // Phase 2: segment, features, corrected variants, one work unit per hand of a take, longest
-  // first (for balance; the assembly below is in manifest order whatever the schedule).
-  struct Unit {
-    size_t n;  // index into `included`
-    int hand;
-    int frames;
-  };
-  std::vector<Unit> units;
-  for (size_t n = 0; n < included.size(); ++n) {
-    const Take& take = *loaded[included[n]]->take;
-    for (size_t h = 0; h < take.hands.size(); ++h) {
-      units.push_back({n, static_cast<int>(h), take.num_frames()});
-    }
-  }
-  std::stable_sort(units.begin(), units.end(),
-                   [](const Unit& a, const Unit& b) { return a.frames > b.frames; });
-  std::vector<absl::StatusOr<TakeResult>> unit_results;
-  unit_results.reserve(units.size());
-  for (size_t u = 0; u < units.size(); ++u)
-    unit_results.emplace_back(absl::UnknownError("not processed"));
-  std::vector<std::atomic<int>> remaining(included.size());
-  for (const Unit& u : units) remaining[u.n].fetch_add(1);
-  std::atomic<long> done{0};
-  Progress progress("ingest", static_cast<long>(units.size()));
-  parallel(units.size(), [&](size_t u) {
-    const Unit& unit = units[u];
-    const size_t i = included[unit.n];
-    unit_results[u] = ProcessTake(catalog, *selected[i], *loaded[i], classes, unit.hand);
-    const bool ok = unit_results[u].ok();
-    const std::string side = SideName(loaded[i]->take->hands[unit.hand].side);
-    if (remaining[unit.n].fetch_sub(1) == 1) loaded[i]->take.reset();  // no longer needed
-    if (!ok) return false;
-    const TakeSummary& s = unit_results[u]->summary;
-    const long d = ++done;
-    if (options.progress) {
-      progress.Message(absl::StrFormat(
-          "  [%3d/%d] %-28s %-5s %6d frames %4d segments (%d interaction) %6.2f s", d, units.size(),
-          s.name, side, s.frames, s.segments, s.interaction_segments, s.seconds));
-      progress.Update(d, s.name);
-    }
-    return true;
-  });
-  progress.Finish();
-  for (const auto& r : unit_results) {
-    if (!r.ok() && !absl::IsUnknown(r.status())) return r.status();
-  }
-  std::vector<absl::StatusOr<TakeResult>> results;
-  results.reserve(included.size());
-  for (size_t n = 0; n < included.size(); ++n) results.emplace_back(TakeResult());
-  for (size_t u = 0; u < units.size(); ++u) {
-    if (!unit_results[u].ok()) return unit_results[u].status();
-    MergeHands(*std::move(unit_results[u]), &*results[units[u].n]);
-  }
-  // Assemble in manifest order.
-  for (size_t n = 0; n < results.size(); ++n) {
-    if (!results[n].ok()) return results[n].status();
-    const TakeResult& r = *results[n];
-    const int take_index = static_cast<int>(c.takes.size());
-    c.takes.push_back(r.take);
-    FS_RETURN_IF_ERROR(Append(r, take_index, selected[included[n]]->name, &c));
-    rep.takes.push_back(r.summary);
-    rep.times.load += r.times.load;
-    rep.times.segment += r.times.segment;
-    rep.times.features += r.times.features;
-    rep.times.correct += r.times.correct;
-    for (const HandResult& h : r.hands) rep.hand_frames += h.present ? r.take.frames : 0;
-    rep.variant_frames += r.summary.variant_frames;
-  }
-
   const auto t0 = Clock::now();
   FS_RETURN_IF_ERROR(BuildPartitions(&c));
   rep.times.index = Since(t0);
@@ -712,6 +763,16 @@ absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
   rep.segments = c.num_segments();
   for (const DbSegment& s : c.segments) rep.interaction_segments += s.interaction();
   rep.wall_seconds = Since(wall0);
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<DatabaseContents> BuildContents(const Manifest& manifest,
+                                               const BuildOptions& options, BuildReport* report) {
+  DatabaseContents c;
+  FS_RETURN_IF_ERROR(
+      RunBuild(manifest, options, report, &c, [](DatabaseContents*) { return absl::OkStatus(); }));
   return c;
 }
 
@@ -720,10 +781,25 @@ absl::Status BuildDatabase(const Manifest& manifest, const std::string& out_path
   const auto wall0 = Clock::now();
   BuildReport local_report;
   BuildReport& rep = report != nullptr ? *report : local_report;
-  FS_ASSIGN_OR_RETURN(DatabaseContents c, BuildContents(manifest, options, &rep));
-  const auto t0 = Clock::now();
-  FS_RETURN_IF_ERROR(WriteDatabase(c, out_path));
-  rep.times.write = Since(t0);
+  // The takes' rows go to the file as they are assembled (DatabaseStreamWriter), so the build
+  // holds the window's takes and the small tables only.
+  const absl::Status written =
+      CommitFileAtomically(out_path, [&](const std::string& tmp) -> absl::Status {
+        FS_ASSIGN_OR_RETURN(auto writer, DatabaseStreamWriter::Create(tmp));
+        double flush_seconds = 0;
+        DatabaseContents c;
+        FS_RETURN_IF_ERROR(RunBuild(manifest, options, &rep, &c, [&](DatabaseContents* cc) {
+          const auto t = Clock::now();
+          absl::Status s = writer->Flush(cc);
+          flush_seconds += Since(t);
+          return s;
+        }));
+        const auto t0 = Clock::now();
+        FS_RETURN_IF_ERROR(writer->Finish(c));
+        rep.times.write = flush_seconds + Since(t0);
+        return absl::OkStatus();
+      });
+  FS_RETURN_IF_ERROR(written);
   rep.wall_seconds = Since(wall0);
   return absl::OkStatus();
 }

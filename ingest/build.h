@@ -4,8 +4,9 @@
 // against the canonical mesh of every class of the catalog. Then each (hand, kind) partition gets
 // its projection and kNN index, and the file is written atomically (index/database.h).
 //
-// Parallel over takes (BuildOptions::jobs threads); each take is processed by one thread and the
-// results are assembled in manifest order, so the segment tables, features and corrected variants
+// Parallel over takes' hands (BuildOptions::jobs threads), streamed: at most
+// BuildOptions::max_takes_in_flight takes are held at once, and the results are assembled in
+// manifest order, so the segment tables, features and corrected variants
 // are identical whatever the number of jobs. (So is the default kNN index, exact_kdtree; FLANN's
 // backends are not reproducible: Debian's FLANN shuffles with std::random_device.)
 //
@@ -39,6 +40,11 @@ struct BuildOptions {
   // found it. shard_count 1 = the whole build.
   int shard_index = 0;
   int shard_count = 1;
+  // Takes held at once (loaded, being processed, or waiting to be assembled in manifest order);
+  // 0 = 2 × jobs. A build's memory is about this many takes plus the small tables (segments,
+  // features, frame tables: some 5 % of the file), whatever the manifest's size: BuildDatabase
+  // streams each assembled take's rows to the file (index/database.h, DatabaseStreamWriter).
+  int max_takes_in_flight = 0;
   bool progress = true;  // progress display on a terminal (stderr)
   std::string generator = "fingersynth-ingest";
 };

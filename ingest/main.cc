@@ -1,8 +1,9 @@
 // fingersynth-ingest: builds the database file from a manifest, and describes a database file.
 //
 //   fingersynth-ingest build --manifest M.json --out db.h5 [--jobs N] [--exclude TAKE]...
-//                            [--exclude-class CLASS]... [--shard I/N]
-//   fingersynth-ingest merge --out db.h5 SHARD.h5...   (the N shards of one build: ingest/merge.h)
+//                            [--exclude-class CLASS]... [--shard I/N] [--max-takes-in-flight N]
+//   fingersynth-ingest merge --out db.h5 PART.h5...   (the N shards of a build, and/or whole
+//                                                      databases to join: ingest/merge.h)
 //   fingersynth-ingest inspect db.h5
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -18,19 +19,13 @@
 namespace fingersynth::ingest {
 namespace {
 
-int RunBuild(const std::string& manifest_path, const std::string& out, int jobs,
-             const std::vector<std::string>& exclude,
-             const std::vector<std::string>& exclude_classes, const std::string& shard,
-             bool quiet) {
+int RunBuild(const std::string& manifest_path, const std::string& out, BuildOptions options,
+             const std::string& shard, bool quiet) {
   absl::StatusOr<Manifest> manifest = LoadManifest(manifest_path);
   if (!manifest.ok()) {
     std::fprintf(stderr, "fingersynth-ingest: %s\n", manifest.status().ToString().c_str());
     return 2;
   }
-  BuildOptions options;
-  options.jobs = jobs;
-  options.exclude_takes = exclude;
-  options.exclude_classes = exclude_classes;
   options.progress = !quiet;
   if (!shard.empty()) {
     int i = -1, n = -1;
@@ -136,7 +131,7 @@ int RunMerge(const std::vector<std::string>& inputs, const std::string& out, boo
     return 1;
   }
   if (!quiet) {
-    std::printf("wrote %s: %zu takes, %d segments from %zu shards\n", out.c_str(),
+    std::printf("wrote %s: %zu takes, %d segments from %zu parts\n", out.c_str(),
                 merged->takes.size(), merged->num_segments(), parts.size());
   }
   return 0;
@@ -159,17 +154,20 @@ int main(int argc, char** argv) {
   CLI::App app{"fingersynth-ingest: build the finger-motion database from a capture manifest"};
   app.require_subcommand(1);
   std::string manifest, out, inspect_path;
-  int jobs = 0;
+  fingersynth::ingest::BuildOptions options;
   bool quiet = false;
-  std::vector<std::string> exclude;
   CLI::App* build = app.add_subcommand("build", "segment, correct per class, index, write db.h5");
   build->add_option("--manifest", manifest, "manifest JSON (schemas/manifest.schema.json)")
       ->required();
   build->add_option("--out", out, "database file to write (atomically)")->required();
-  build->add_option("--jobs", jobs, "worker threads (0 = all cores)")->check(CLI::Range(0, 1024));
-  build->add_option("--exclude", exclude, "leave a take out (by name; repeatable)");
-  std::vector<std::string> exclude_classes;
-  build->add_option("--exclude-class", exclude_classes,
+  build->add_option("--jobs", options.jobs, "worker threads (0 = all cores)")
+      ->check(CLI::Range(0, 1024));
+  build
+      ->add_option("--max-takes-in-flight", options.max_takes_in_flight,
+                   "takes held in memory at once (0 = 2 x jobs); the build streams the rest")
+      ->check(CLI::Range(0, 100000));
+  build->add_option("--exclude", options.exclude_takes, "leave a take out (by name; repeatable)");
+  build->add_option("--exclude-class", options.exclude_classes,
                     "leave a class out of the catalog (no variants for it; repeatable)");
   std::string shard;
   build->add_option("--shard", shard,
@@ -178,9 +176,15 @@ int main(int argc, char** argv) {
   build->add_flag("--quiet", quiet, "no progress and no summary");
   std::vector<std::string> merge_inputs;
   std::string merge_out;
-  CLI::App* merge = app.add_subcommand("merge", "join the shards of one build into one database");
+  CLI::App* merge = app.add_subcommand(
+      "merge",
+      "join the shards of a build, or an existing database and new takes' database, into one");
   merge->add_option("--out", merge_out, "database file to write (atomically)")->required();
-  merge->add_option("shards", merge_inputs, "the N partial databases (any order)")->required();
+  merge
+      ->add_option("parts", merge_inputs,
+                   "the partial databases: a build's N shards in any order; the builds of "
+                   "several manifests in the order their takes should come")
+      ->required();
   merge->add_flag("--quiet", quiet, "no summary");
   CLI::App* inspect = app.add_subcommand("inspect", "describe a database file");
   inspect->add_option("database", inspect_path, "db.h5")->required();
@@ -190,8 +194,7 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   if (*build) {
-    return fingersynth::ingest::RunBuild(manifest, out, jobs, exclude, exclude_classes, shard,
-                                         quiet);
+    return fingersynth::ingest::RunBuild(manifest, out, options, shard, quiet);
   }
   if (*merge) return fingersynth::ingest::RunMerge(merge_inputs, merge_out, quiet);
   return fingersynth::ingest::RunInspect(inspect_path);

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <ctime>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <set>
@@ -16,20 +17,29 @@ namespace fingersynth::ingest {
 namespace {
 
 struct ShardInfo {
+  bool whole = false;  // a whole database (built without --shard)
   int index = 0, count = 0, selected = 0;
   std::vector<int> positions;
   std::vector<std::string> exclude_takes, excluded_found, exclude_classes;
   std::string params_without_shard;  // the build parameters as a single build records them
 };
 
+// A part's build: the shard it is, or (a whole database) shard 0 of 1 holding every take.
 absl::StatusOr<ShardInfo> ReadShard(const MergePart& part) {
   const std::string ctx = part.name + ": /build/params_json";
   FS_ASSIGN_OR_RETURN(nlohmann::json j, ParseJson(part.contents->build_params_json, ctx));
-  if (!j.is_object() || !j.contains("shard")) {
-    return absl::InvalidArgumentError(
-        part.name + ": not a shard (built without --shard; a whole database needs no merge)");
-  }
+  if (!j.is_object()) return absl::InvalidArgumentError(ctx + ": not an object");
   ShardInfo s;
+  if (!j.contains("shard")) {
+    s.whole = true;
+    s.index = 0;
+    s.count = 1;
+    s.selected = static_cast<int>(part.contents->takes.size());
+    for (int t = 0; t < s.selected; ++t) s.positions.push_back(t);
+    j.erase("merged_from");
+    s.params_without_shard = j.dump(2);
+    return s;
+  }
   try {
     const nlohmann::json& sh = j.at("shard");
     s.index = sh.at("index").get<int>();
@@ -185,8 +195,9 @@ absl::Status AppendTake(const DatabaseContents& from, int t, int take_index,
 absl::StatusOr<DatabaseContents> MergeShards(const std::vector<MergePart>& parts,
                                              const std::string& generator) {
   if (parts.size() < 2) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("merge needs the shards of one build (at least 2), got ", parts.size()));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "merge needs at least 2 parts (the shards of a build, or databases to join), got ",
+        parts.size()));
   }
   std::vector<ShardInfo> info;
   for (const MergePart& p : parts) {
@@ -194,54 +205,93 @@ absl::StatusOr<DatabaseContents> MergeShards(const std::vector<MergePart>& parts
     FS_ASSIGN_OR_RETURN(ShardInfo s, ReadShard(p));
     info.push_back(std::move(s));
   }
+  // Every part must be built with the first's parameters (they decide every table's values).
   const DatabaseContents& first = *parts[0].contents;
   const ShardInfo& f = info[0];
-  std::set<int> seen;
-  std::set<std::string> found(f.excluded_found.begin(), f.excluded_found.end());
-  for (size_t i = 0; i < parts.size(); ++i) {
+  for (size_t i = 1; i < parts.size(); ++i) {
     const DatabaseContents& c = *parts[i].contents;
-    const ShardInfo& s = info[i];
     auto differ = [&](const char* what) {
-      return absl::InvalidArgumentError(absl::StrCat(parts[i].name, ": ", what, " differs from ",
-                                                     parts[0].name,
-                                                     "'s (not a shard of the same build)"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(parts[i].name, ": ", what, " differs from ", parts[0].name,
+                       "'s (parts must be built with the same parameters and catalog)"));
     };
-    if (s.count != f.count || s.selected != f.selected) return differ("the shard count");
-    if (c.manifest_hash != first.manifest_hash) return differ("the manifest");
-    if (s.params_without_shard != f.params_without_shard) return differ("the build parameters");
+    if (info[i].params_without_shard != f.params_without_shard) {
+      return differ("the build parameters");
+    }
     if (c.hand_model_json != first.hand_model_json) return differ("the hand model");
     if (c.features.ToJson() != first.features.ToJson()) return differ("the feature spec");
     if (KnnParamsToJson(c.knn) != KnnParamsToJson(first.knn)) return differ("the kNN parameters");
     if (ClassesKey(c) != ClassesKey(first)) return differ("the class catalog");
-    if (s.exclude_takes != f.exclude_takes || s.exclude_classes != f.exclude_classes)
-      return differ("the exclusions");
-    if (!seen.insert(s.index).second) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(parts[i].name, ": shard ", s.index, "/", s.count, " given twice"));
-    }
-    found.insert(s.excluded_found.begin(), s.excluded_found.end());
+    if (info[i].exclude_classes != f.exclude_classes) return differ("the excluded classes");
   }
-  if (static_cast<int>(seen.size()) != f.count) {
-    std::string missing;
-    for (int k = 0; k < f.count; ++k)
-      if (!seen.count(k)) absl::StrAppend(&missing, missing.empty() ? "" : ", ", k);
-    return absl::InvalidArgumentError(
-        absl::StrCat("merge: shards ", missing, " of ", f.count, " are missing"));
-  }
-  for (const std::string& x : f.exclude_takes) {
-    if (!found.count(x)) {
-      return absl::InvalidArgumentError("--exclude: no shard has a take named \"" + x + "\"");
-    }
-  }
-  // Every take, in manifest order.
-  std::vector<std::tuple<int, size_t, int>> order;  // (position, part, take)
-  std::set<std::string> names;
+  // Group the parts into builds (one manifest each), in order of first appearance.
+  struct Group {
+    std::vector<size_t> parts;
+  };
+  std::vector<Group> groups;
+  std::map<std::string, size_t> group_of;  // manifest hash → group
   for (size_t i = 0; i < parts.size(); ++i) {
-    for (size_t t = 0; t < info[i].positions.size(); ++t) {
-      order.emplace_back(info[i].positions[t], i, static_cast<int>(t));
-      if (!names.insert(parts[i].contents->takes[t].name).second) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            parts[i].name, ": take name \"", parts[i].contents->takes[t].name, "\" is used twice"));
+    auto [it, added] = group_of.emplace(parts[i].contents->manifest_hash, groups.size());
+    if (added) groups.emplace_back();
+    groups[it->second].parts.push_back(i);
+  }
+  for (const Group& g : groups) {
+    const size_t g0 = g.parts[0];
+    const ShardInfo& gf = info[g0];
+    std::set<int> seen;
+    std::set<std::string> found;
+    for (size_t i : g.parts) {
+      const ShardInfo& s = info[i];
+      if (s.whole != gf.whole) {
+        const size_t w = s.whole ? i : g0, other = s.whole ? g0 : i;
+        return absl::InvalidArgumentError(
+            absl::StrCat(parts[w].name, ": not a shard, but ", parts[other].name,
+                         " is a shard of the same manifest's build (merge its shards instead)"));
+      }
+      if (s.count != gf.count || s.selected != gf.selected) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(parts[i].name, ": the shard count differs from ", parts[g0].name,
+                         "'s (not a shard of the same build)"));
+      }
+      if (s.exclude_takes != gf.exclude_takes) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(parts[i].name, ": the exclusions differ from ", parts[g0].name,
+                         "'s (not a shard of the same build)"));
+      }
+      if (!seen.insert(s.index).second) {
+        return absl::InvalidArgumentError(
+            s.whole
+                ? absl::StrCat(parts[i].name, ": the same database given twice")
+                : absl::StrCat(parts[i].name, ": shard ", s.index, "/", s.count, " given twice"));
+      }
+      found.insert(s.excluded_found.begin(), s.excluded_found.end());
+    }
+    if (static_cast<int>(seen.size()) != gf.count) {
+      std::string missing;
+      for (int k = 0; k < gf.count; ++k)
+        if (!seen.count(k)) absl::StrAppend(&missing, missing.empty() ? "" : ", ", k);
+      return absl::InvalidArgumentError(absl::StrCat("merge: shards ", missing, " of ", gf.count,
+                                                     " are missing (the build of ", parts[g0].name,
+                                                     ")"));
+    }
+    for (const std::string& x : gf.exclude_takes) {
+      if (!found.count(x)) {
+        return absl::InvalidArgumentError("--exclude: no shard has a take named \"" + x + "\"");
+      }
+    }
+  }
+  // Every take: builds in order of first appearance, each in its manifest order.
+  std::vector<std::tuple<size_t, int, size_t, int>> order;  // (group, position, part, take)
+  std::set<std::string> names;
+  for (size_t gi = 0; gi < groups.size(); ++gi) {
+    for (size_t i : groups[gi].parts) {
+      for (size_t t = 0; t < info[i].positions.size(); ++t) {
+        order.emplace_back(gi, info[i].positions[t], i, static_cast<int>(t));
+        if (!names.insert(parts[i].contents->takes[t].name).second) {
+          return absl::InvalidArgumentError(absl::StrCat(parts[i].name, ": take name \"",
+                                                         parts[i].contents->takes[t].name,
+                                                         "\" is used twice"));
+        }
       }
     }
   }
@@ -250,15 +300,48 @@ absl::StatusOr<DatabaseContents> MergeShards(const std::vector<MergePart>& parts
   DatabaseContents m;
   m.generator = generator;
   m.build_time = UtcNow();
-  m.manifest_json = first.manifest_json;
-  m.manifest_hash = first.manifest_hash;
   m.build_params_json = f.params_without_shard;
   m.hand_model_json = first.hand_model_json;
   m.features = first.features;
   m.knn = first.knn;
   m.classes = first.classes;
+  if (groups.size() == 1) {
+    m.manifest_json = first.manifest_json;
+  } else {
+    // Databases of several manifests (an existing database plus new takes): the first manifest
+    // with every build's takes, in the merged order (their files as their manifests name them),
+    // and the builds joined under "merged_from" in the build parameters.
+    FS_ASSIGN_OR_RETURN(nlohmann::json joined,
+                        ParseJson(first.manifest_json, parts[0].name + ": /build/manifest_json"));
+    nlohmann::json takes = nlohmann::json::array();
+    nlohmann::json from = nlohmann::json::array();
+    for (const Group& g : groups) {
+      const DatabaseContents& c = *parts[g.parts[0]].contents;
+      FS_ASSIGN_OR_RETURN(
+          nlohmann::json mj,
+          ParseJson(c.manifest_json, parts[g.parts[0]].name + ": /build/manifest_json"));
+      int count = 0;
+      for (size_t i : g.parts) count += static_cast<int>(parts[i].contents->takes.size());
+      if (mj.is_object() && mj.contains("takes") && mj["takes"].is_array()) {
+        for (const auto& t : mj["takes"]) takes.push_back(t);
+      }
+      std::vector<std::string> ids;
+      for (size_t i : g.parts) ids.push_back(parts[i].contents->build_id);
+      from.push_back({{"manifest_hash", c.manifest_hash}, {"build_ids", ids}, {"takes", count}});
+    }
+    if (!joined.is_object()) {
+      return absl::InvalidArgumentError(parts[0].name + ": /build/manifest_json: not an object");
+    }
+    joined["takes"] = takes;
+    m.manifest_json = joined.dump(2);
+    nlohmann::json params = nlohmann::json::parse(m.build_params_json);
+    params["merged_from"] = from;
+    m.build_params_json = params.dump(2);
+  }
+  m.manifest_hash = HexHash(Fnv1a(m.manifest_json.data(), m.manifest_json.size()));
   m.build_id = NewBuildId(m.build_time, m.manifest_hash);
-  for (const auto& [position, part, t] : order) {
+  for (const auto& [group, position, part, t] : order) {
+    (void)group;
     (void)position;
     FS_RETURN_IF_ERROR(AppendTake(*parts[part].contents, t, static_cast<int>(m.takes.size()),
                                   parts[part].name, &m));

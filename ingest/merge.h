@@ -1,16 +1,22 @@
-// Joining the partial databases of a sharded build (`fingersynth-ingest build --shard I/N`, then
-// `fingersynth-ingest merge`): the shards' takes are interleaved back into manifest order, every
-// table is re-based (take, segment, frame and variant row numbers), and only the per-partition
-// projection and kNN index are rebuilt. The tables equal those of a single build of the same takes
-// bit for bit (the kNN blob too when the backend's build is deterministic: exact, exact_kdtree,
-// hnsw; FLANN's is not), because each take's rows are computed by the same code whichever process
-// builds it and the single build also assembles takes in manifest order.
+// Joining partial databases into one: the shards of a sharded build (`fingersynth-ingest build
+// --shard I/N`, then `fingersynth-ingest merge`), and databases of different manifests built with
+// the same parameters (an existing database plus new takes: an incremental build). The parts'
+// takes are put in order — builds in the order their first part is given, each build's takes in
+// its manifest order (shards interleaved back) — every table is re-based (take, segment, frame and
+// variant row numbers), and only the per-partition projection and kNN index are rebuilt. The
+// tables equal those of a single build of the same takes in that order bit for bit (the kNN blob
+// too when the backend's build is deterministic: exact, exact_kdtree, hnsw; FLANN's is not),
+// because each take's rows are computed by the same code whichever process builds it and the
+// single build also assembles takes in manifest order.
 //
-// The parts must be the N shards of one build: the same manifest (hash), build parameters, hand
-// model, features, kNN parameters, class catalog and exclusions, each shard index 0 … N−1 exactly
-// once; every --exclude must have been found by some shard, take names must be unique across
-// shards, and each side's hand layout (joints, chain lengths, contact sensors) must agree. Any
-// violation is InvalidArgument naming the part.
+// Every part must have the first's build parameters, hand model, features, kNN parameters, class
+// catalog and class exclusions. Parts of one manifest are one build: either one whole database or
+// its N shards, each shard index 0 … N−1 exactly once with the same exclusions, every --exclude
+// found by some shard. Take names must be unique across all parts, and each side's hand layout
+// (joints, chain lengths, contact sensors) must agree. Any violation is InvalidArgument naming the
+// part. A merge of several manifests records them (hash, build ids, take counts) under
+// "merged_from" in its build parameters, and its manifest text is the first manifest with every
+// build's take entries (as their manifests name them).
 #pragma once
 
 #include <string>

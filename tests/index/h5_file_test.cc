@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
@@ -112,6 +113,77 @@ TEST_F(H5FileTest, LargeDatasetIsChunkedBelowOneMiBAndRoundTrips) {
   auto a = r->ReadDataset<double>("/big", ExpectedShape{-1, {4096, 96}});
   ASSERT_TRUE(a.ok()) << a.status();
   EXPECT_EQ(a->data, v);
+}
+
+// Appendable datasets grown in uneven batches read back equal to one array written whole, whole
+// and by row ranges; chunks stay near kAppendChunkBytes; misuse is an error naming the dataset.
+template <typename T>
+void AppendRoundTrip(const std::string& path, uint32_t seed) {
+  const std::vector<uint64_t> row_dims = {15, 4};
+  const uint64_t row = 60;
+  const std::vector<uint64_t> batches = {0, 1, 7, 1200, 3, 0, 2500};  // spans many chunks
+  uint64_t total = 0;
+  for (uint64_t b : batches) total += b;
+  const auto v = RandomValues<T>(total * row, seed);
+  const auto flat = RandomValues<T>(999, seed + 1);
+  {
+    auto w = H5Writer::Create(path);
+    ASSERT_TRUE(w.ok()) << w.status();
+    ASSERT_TRUE(w->CreateAppendable<T>("/rows", row_dims).ok());
+    ASSERT_TRUE(w->CreateAppendable<T>("/flat", {}).ok());
+    ASSERT_TRUE(w->CreateAppendable<T>("/empty", {3}).ok());
+    uint64_t at = 0;
+    for (uint64_t b : batches) {
+      ASSERT_TRUE(w->AppendRows<T>("/rows", v.data() + at * row, b).ok());
+      at += b;
+    }
+    ASSERT_TRUE(w->AppendRows<T>("/flat", flat.data(), 500).ok());
+    ASSERT_TRUE(w->AppendRows<T>("/flat", flat.data() + 500, 499).ok());
+    // Misuse: another dtype, a dataset that is not appendable, twice created.
+    const std::vector<double> d(60, 1.0);
+    if constexpr (!std::is_same_v<T, double>) {
+      const absl::Status s = w->AppendRows<double>("/rows", d.data(), 1);
+      EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+      EXPECT_NE(s.message().find("/rows"), std::string::npos) << s;
+    }
+    EXPECT_EQ(w->AppendRows<T>("/nope", v.data(), 1).code(), absl::StatusCode::kNotFound);
+    EXPECT_FALSE(w->CreateAppendable<T>("/rows", row_dims).ok());
+    EXPECT_FALSE(w->CreateAppendable<T>("/zero", {0}).ok());
+    ASSERT_TRUE(w->Close().ok());
+  }
+  auto r = H5Reader::Open(path);
+  ASSERT_TRUE(r.ok()) << r.status();
+  auto a = r->ReadDataset<T>("/rows", ExpectedShape{-1, {static_cast<int64_t>(total), 15, 4}});
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ(a->data, v);
+  auto f = r->ReadDataset<T>("/flat", ExpectedShape{-1, {999}});
+  ASSERT_TRUE(f.ok()) << f.status();
+  EXPECT_EQ(f->data, flat);
+  auto e = r->ReadDataset<T>("/empty");
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_EQ(e->dims, (std::vector<uint64_t>{0, 3}));
+  for (const auto& [r0, n] : std::vector<std::pair<uint64_t, uint64_t>>{
+           {0, 1}, {5, 1300}, {total - 1, 1}, {17, 0}, {0, total}}) {
+    auto part = r->ReadRows<T>("/rows", r0, n);
+    ASSERT_TRUE(part.ok()) << part.status();
+    EXPECT_EQ(part->dims, (std::vector<uint64_t>{n, 15, 4}));
+    EXPECT_TRUE(std::equal(part->data.begin(), part->data.end(), v.begin() + r0 * row));
+    EXPECT_EQ(part->data.size(), n * row);
+  }
+  EXPECT_EQ(r->ReadRows<T>("/rows", total, 1).status().code(), absl::StatusCode::kOutOfRange);
+  EXPECT_EQ(r->ReadRows<T>("/rows", 2, total).status().code(), absl::StatusCode::kOutOfRange);
+  EXPECT_EQ(r->ReadRows<T>("/missing", 0, 1).status().code(), absl::StatusCode::kNotFound);
+}
+
+TEST_F(H5FileTest, AppendableDatasetsRoundTripWholeAndByRows) {
+  AppendRoundTrip<float>(Path("f32.h5"), 21);
+  AppendRoundTrip<int32_t>(Path("i32.h5"), 22);
+  AppendRoundTrip<uint8_t>(Path("u8.h5"), 23);
+  // The wrong dtype for rows that exist.
+  auto r = H5Reader::Open(Path("f32.h5"));
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->ReadRows<int32_t>("/rows", 0, 1).status().code(),
+            absl::StatusCode::kInvalidArgument);
 }
 
 TEST_F(H5FileTest, AttributesGroupsAndListing) {

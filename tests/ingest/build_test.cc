@@ -10,10 +10,12 @@
 
 #include <chrono>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "core/file_io.h"
 #include "democap/generator.h"
+#include "tests/db_compare.h"
 #include "tests/test_data.h"
 
 extern char** environ;
@@ -105,6 +107,62 @@ TEST(Build, SameContentsWhateverTheNumberOfJobs) {
     }
     EXPECT_EQ(row, a->hands[h].num_frames());
     EXPECT_EQ(vrow, a->hands[h].num_variant_rows);
+  }
+}
+
+// The file build streams takes through a bounded window and their rows to the file: whatever the
+// window and jobs, the file reads back equal to the in-memory build, table for table.
+TEST(Build, StreamedFileEqualsTheInMemoryBuildWhateverTheWindow) {
+  const Manifest m = DemoManifest();
+  BuildOptions o;
+  o.progress = false;
+  o.jobs = 2;
+  auto mem = BuildContents(m, o, nullptr);
+  ASSERT_TRUE(mem.ok()) << mem.status();
+  const std::string dir = TempDir("streamed");
+  for (const auto& [jobs, window] : std::vector<std::pair<int, int>>{{1, 1}, {2, 1}, {2, 3}}) {
+    SCOPED_TRACE(::testing::Message() << jobs << " jobs, window " << window);
+    o.jobs = jobs;
+    o.max_takes_in_flight = window;
+    const std::string out = dir + "/db_" + std::to_string(jobs) + "_" + std::to_string(window);
+    BuildReport report;
+    ASSERT_TRUE(BuildDatabase(m, out, o, &report).ok());
+    EXPECT_EQ(report.takes.size(), mem->takes.size());
+    auto db = Database::Open(out);
+    ASSERT_TRUE(db.ok()) << db.status();
+    // The in-memory build's manifest and parameters are the same: the whole of it compares.
+    testing::ExpectSameTables(*mem, (*db)->contents());
+  }
+}
+
+// The first failing take in manifest order is reported whatever the jobs and window: a later
+// broken take does not mask an earlier one.
+TEST(Build, FirstErrorInManifestOrderWhateverTheWindow) {
+  const std::string dir = TempDir("errors");
+  auto text = ReadTextFile(DemoSession() + "/manifest.json", 1 << 24);
+  ASSERT_TRUE(text.ok());
+  nlohmann::json j = nlohmann::json::parse(*text);
+  ASSERT_GE(j["takes"].size(), 6u);
+  auto resolve = [&](const std::string& f) { return ResolvePath(DemoSession(), f); };
+  for (auto& t : j["takes"]) t["file"] = resolve(t["file"].get<std::string>());
+  for (auto& [name, c] : j["classes"].items()) c["mesh"] = resolve(c["mesh"].get<std::string>());
+  const std::string broken = dir + "/broken.take.json";
+  ASSERT_TRUE(WriteFileAtomically(broken, "{\"name\": ").ok());  // truncated JSON
+  j["takes"][2]["file"] = dir + "/missing.take.json";
+  j["takes"][5]["file"] = broken;
+  const std::string path = dir + "/m.json";
+  ASSERT_TRUE(WriteFileAtomically(path, j.dump(2)).ok());
+  auto m = LoadManifest(path);
+  ASSERT_TRUE(m.ok()) << m.status();
+  for (const auto& [jobs, window] : std::vector<std::pair<int, int>>{{1, 1}, {2, 2}, {2, 8}}) {
+    BuildOptions o;
+    o.progress = false;
+    o.jobs = jobs;
+    o.max_takes_in_flight = window;
+    const absl::Status s = BuildDatabase(*m, dir + "/db.h5", o, nullptr);
+    ASSERT_FALSE(s.ok());
+    EXPECT_NE(s.message().find("missing.take.json"), std::string::npos) << s;
+    EXPECT_FALSE(fs::exists(dir + "/db.h5"));
   }
 }
 

@@ -13,6 +13,7 @@
 #include "core/file_io.h"
 #include "democap/generator.h"
 #include "ingest/build.h"
+#include "tests/db_compare.h"
 
 namespace fingersynth::ingest {
 namespace {
@@ -51,7 +52,8 @@ Manifest DemoManifest() {
 const DatabaseContents& Build(const Manifest& m, int shard, int count,
                               std::vector<std::string> exclude = {}) {
   static std::map<std::string, DatabaseContents> cache;
-  std::string key = m.build.knn.backend + "/" + std::to_string(shard) + "/" + std::to_string(count);
+  std::string key = m.path + "/" + m.build.knn.backend + "/" + std::to_string(shard) + "/" +
+                    std::to_string(count);
   for (const std::string& x : exclude) key += "/-" + x;
   auto it = cache.find(key);
   if (it != cache.end()) return it->second;
@@ -66,57 +68,6 @@ const DatabaseContents& Build(const Manifest& m, int shard, int count,
   return cache[key] = c.ok() ? *std::move(c) : DatabaseContents();
 }
 
-void ExpectSameTables(const DatabaseContents& a, const DatabaseContents& b) {
-  ASSERT_EQ(a.takes.size(), b.takes.size());
-  for (size_t t = 0; t < a.takes.size(); ++t) {
-    EXPECT_EQ(a.takes[t].name, b.takes[t].name);
-    EXPECT_EQ(a.takes[t].source, b.takes[t].source);
-    EXPECT_EQ(a.takes[t].frames, b.takes[t].frames);
-    EXPECT_EQ(a.takes[t].frame_time, b.takes[t].frame_time);
-  }
-  EXPECT_EQ(a.manifest_hash, b.manifest_hash);
-  EXPECT_EQ(a.build_params_json, b.build_params_json);
-  EXPECT_EQ(a.hand_model_json, b.hand_model_json);
-  ASSERT_EQ(a.num_segments(), b.num_segments());
-  for (int i = 0; i < a.num_segments(); ++i) {
-    const DbSegment &x = a.segments[i], &y = b.segments[i];
-    EXPECT_EQ(std::tie(x.hand, x.take, x.frame_begin, x.frame_end, x.row_begin, x.kind, x.class_id,
-                       x.variant_row, x.previous, x.next),
-              std::tie(y.hand, y.take, y.frame_begin, y.frame_end, y.row_begin, y.kind, y.class_id,
-                       y.variant_row, y.previous, y.next))
-        << "segment " << i;
-  }
-  EXPECT_EQ(a.raw_features, b.raw_features);
-  for (int h = 0; h < 2; ++h) {
-    const DbHand &x = a.hands[h], &y = b.hands[h];
-    EXPECT_EQ(x.present, y.present);
-    EXPECT_EQ(x.joints, y.joints);
-    EXPECT_EQ(x.rest_offsets, y.rest_offsets);
-    EXPECT_EQ(x.frame_take, y.frame_take);
-    EXPECT_EQ(x.frame_index, y.frame_index);
-    EXPECT_EQ(x.frame_segment, y.frame_segment);
-    EXPECT_EQ(x.rotations, y.rotations);
-    EXPECT_EQ(x.wrist_position, y.wrist_position);
-    EXPECT_EQ(x.wrist_rotation, y.wrist_rotation);
-    EXPECT_EQ(x.tip_clearance, y.tip_clearance);
-    EXPECT_EQ(x.contact_sensors, y.contact_sensors);
-    EXPECT_EQ(x.num_variant_rows, y.num_variant_rows);
-    ASSERT_EQ(x.variants.size(), y.variants.size());
-    for (size_t k = 0; k < x.variants.size(); ++k) {
-      EXPECT_EQ(x.variants[k].rotations, y.variants[k].rotations);
-      EXPECT_EQ(x.variants[k].change, y.variants[k].change);
-      EXPECT_EQ(x.variants[k].depth_before, y.variants[k].depth_before);
-      EXPECT_EQ(x.variants[k].depth_after, y.variants[k].depth_after);
-    }
-  }
-  ASSERT_EQ(a.partitions.size(), b.partitions.size());
-  for (size_t p = 0; p < a.partitions.size(); ++p) {
-    EXPECT_EQ(a.partitions[p].segments, b.partitions[p].segments);
-    EXPECT_EQ(a.partitions[p].features, b.partitions[p].features);
-    EXPECT_TRUE(a.partitions[p].knn_blob == b.partitions[p].knn_blob) << a.partitions[p].name();
-  }
-}
-
 TEST(Merge, ShardsMergeToTheSingleBuildBitForBit) {
   const Manifest m = DemoManifest();
   const DatabaseContents& single = Build(m, 0, 1);
@@ -128,7 +79,7 @@ TEST(Merge, ShardsMergeToTheSingleBuildBitForBit) {
       parts.push_back({&Build(m, i, n), "shard" + std::to_string(i)});
     auto merged = MergeShards(parts, "test");
     ASSERT_TRUE(merged.ok()) << merged.status();
-    ExpectSameTables(single, *merged);
+    testing::ExpectSameTables(single, *merged);
   }
 }
 
@@ -150,12 +101,12 @@ TEST(Merge, ExclusionsAndAFileRoundTrip) {
   auto merged =
       MergeShards({{&opened[0]->contents(), "s0.h5"}, {&opened[1]->contents(), "s1.h5"}}, "test");
   ASSERT_TRUE(merged.ok()) << merged.status();
-  ExpectSameTables(single, *merged);
+  testing::ExpectSameTables(single, *merged);
   const std::string out = (dir / "merged.h5").string();
   ASSERT_TRUE(WriteDatabase(*merged, out).ok());
   auto back = Database::Open(out);
   ASSERT_TRUE(back.ok()) << back.status();
-  ExpectSameTables(single, (*back)->contents());
+  testing::ExpectSameTables(single, (*back)->contents());
 }
 
 TEST(Merge, PartsThatAreNotTheShardsOfOneBuildAreRefused) {
@@ -175,6 +126,8 @@ TEST(Merge, PartsThatAreNotTheShardsOfOneBuildAreRefused) {
   EXPECT_NE(message({{&s0, "a"}, {&t1, "b"}}).find("b: the shard count differs"),
             std::string::npos);
   EXPECT_NE(message({{&whole, "w"}, {&s1, "b"}}).find("w: not a shard"), std::string::npos);
+  EXPECT_NE(message({{&whole, "w"}, {&whole, "v"}}).find("v: the same database given twice"),
+            std::string::npos);
   EXPECT_NE(message({{&s0, "a"}}).find("at least 2"), std::string::npos);
   // Another kNN backend: not the same build.
   Manifest other = m;
@@ -197,6 +150,65 @@ TEST(Merge, PartsThatAreNotTheShardsOfOneBuildAreRefused) {
   EXPECT_NE(empty.status().message().find("shard 8/9 has no takes"), std::string::npos);
   o.shard_index = 9;
   EXPECT_FALSE(BuildContents(m, o, nullptr).ok());
+}
+
+// A manifest of the session's takes [begin, end) (the shared build block), written beside it.
+Manifest SliceManifest(const std::string& name, size_t begin, size_t end,
+                       const std::string& backend) {
+  auto text = ReadTextFile(Session() + "/manifest.json", 1 << 24);
+  EXPECT_TRUE(text.ok()) << text.status();
+  nlohmann::json j = nlohmann::json::parse(*text);
+  nlohmann::json takes = nlohmann::json::array();
+  for (size_t t = begin; t < end; ++t) takes.push_back(j["takes"][t]);
+  j["takes"] = takes;
+  j["build"]["index"]["backend"] = backend;
+  const std::string path = Session() + "/" + name;
+  EXPECT_TRUE(WriteFileAtomically(path, j.dump(2)).ok());
+  auto m = LoadManifest(path);
+  EXPECT_TRUE(m.ok()) << m.status();
+  return *m;
+}
+
+TEST(Merge, AnExistingDatabasePlusNewTakesEqualsASingleBuildOfAllOfThem) {
+  const Manifest all = DemoManifest();
+  const DatabaseContents& single = Build(all, 0, 1);
+  ASSERT_EQ(single.takes.size(), 7u);
+  const Manifest old_takes = SliceManifest("old.json", 0, 4, "hnsw");
+  const Manifest new_takes = SliceManifest("new.json", 4, 7, "hnsw");
+  const DatabaseContents& existing = Build(old_takes, 0, 1);
+  // The new takes as a whole database, and as two shards given out of order.
+  for (bool sharded : {false, true}) {
+    SCOPED_TRACE(sharded);
+    std::vector<MergePart> parts = {{&existing, "existing.h5"}};
+    if (sharded) {
+      parts.push_back({&Build(new_takes, 1, 2), "new1.h5"});
+      parts.push_back({&Build(new_takes, 0, 2), "new0.h5"});
+    } else {
+      parts.push_back({&Build(new_takes, 0, 1), "new.h5"});
+    }
+    auto merged = MergeShards(parts, "test");
+    ASSERT_TRUE(merged.ok()) << merged.status();
+    testing::ExpectSameTables(single, *merged, /*same_build=*/false);
+    // Provenance: both builds, and a manifest listing all seven takes.
+    const nlohmann::json params = nlohmann::json::parse(merged->build_params_json);
+    ASSERT_TRUE(params.contains("merged_from"));
+    EXPECT_EQ(params["merged_from"].size(), 2u);
+    EXPECT_EQ(params["merged_from"][1]["takes"], 3);
+    EXPECT_EQ(nlohmann::json::parse(merged->manifest_json)["takes"].size(), 7u);
+    EXPECT_FALSE(params.contains("shard"));
+    // And that merged database plus nothing new is refused; the merge of it with the new takes
+    // again names the duplicate take.
+    auto again = MergeShards({{&*merged, "merged.h5"}, {&Build(new_takes, 0, 1), "new.h5"}}, "t");
+    ASSERT_FALSE(again.ok());
+    EXPECT_NE(again.status().message().find("is used twice"), std::string::npos) << again.status();
+  }
+  // New takes built with other parameters cannot join.
+  const Manifest other = SliceManifest("new_exact.json", 4, 7, "exact");
+  auto refused = MergeShards({{&existing, "existing.h5"}, {&Build(other, 0, 1), "new.h5"}}, "t");
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("new.h5: the build parameters differ"),
+            std::string::npos)
+      << refused.status();
 }
 
 }  // namespace
