@@ -1,7 +1,7 @@
 // RPC benchmark (docs/performance.md): a real fingersynth-server on a loopback port, started here.
 //
-//   fingersynth-rpc-bench --db DB --take TAKE.json [--clients 1,2,4,8] [--queries 2000]
-//                         [--repeats 5]
+//   fingersynth-rpc-bench --db DB --take TAKE.json [--clients 1,4,16] [--queries 2000]
+//                         [--repeats 5] [--concurrency 1,2,4,8] [--calls 4]
 //
 // 1. QueryNearestSegments: for each client count N, N threads (one channel each) issue --queries
 //    calls in all (one trajectory of a segment of the take each); latency p50 / p99 and QPS, beside
@@ -9,6 +9,10 @@
 // 2. Synthesize: the take in process (Synthesizer::Run, meshes loaded once as the server caches
 //    them) and over RPC (unary Synthesize, warm server; the client's conversions included), median
 //    of --repeats each, alternating; the RPC overhead is their ratio − 1.
+// 3. Concurrent Synthesize: for each level C of --concurrency, C clients (one channel each) issue
+//    --calls unary calls each at once; calls/s, real-time seconds synthesized per wall second,
+//    latency p50 / max, and the server's resident memory (VmRSS of /proc/PID/status sampled every
+//    10 ms): idle before the level, peak during it, and (peak − idle) / C per call in flight.
 // Every loop is bounded by its counts; the server is stopped with SIGTERM at the end. --server-arg
 // passes flags to the server (e.g. its allocator settings, to compare them with glibc's defaults).
 #include <fcntl.h>
@@ -51,6 +55,19 @@ double Percentile(std::vector<double> v, double p) {
 
 double Median(std::vector<double> v) { return Percentile(std::move(v), 0.5); }
 
+// Resident set of a process (kB, VmRSS of /proc/PID/status); 0 when unreadable.
+long RssKb(pid_t pid) {
+  FILE* f = std::fopen(("/proc/" + std::to_string(pid) + "/status").c_str(), "r");
+  if (f == nullptr) return 0;
+  char line[256];
+  long kb = 0;
+  while (std::fgets(line, sizeof line, f) != nullptr) {
+    if (std::sscanf(line, "VmRSS: %ld kB", &kb) == 1) break;
+  }
+  std::fclose(f);
+  return kb;
+}
+
 // Starts the server; returns its pid and port (0 on failure).
 pid_t StartServer(const std::string& bin, const std::string& db,
                   const std::vector<std::string>& extra, int* port) {
@@ -90,8 +107,9 @@ pid_t StartServer(const std::string& bin, const std::string& db,
 int main(int argc, char** argv) {
   CLI::App app{"fingersynth RPC benchmark (loopback)"};
   std::string db_path, take_path, json_out, server_bin = FINGERSYNTH_SERVER_BIN;
-  std::vector<int> clients = {1, 2, 4, 8};
-  int queries = 2000, repeats = 9;
+  std::vector<int> clients = {1, 4, 16};
+  std::vector<int> concurrency = {1, 2, 4, 8};
+  int queries = 2000, repeats = 9, calls = 4;
   app.add_option("--db", db_path, "Database")->required();
   app.add_option("--take", take_path, "Take JSON (synthesized; its segments give the queries)")
       ->required();
@@ -100,6 +118,10 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(10, 1000000));
   app.add_option("--repeats", repeats, "Synthesis runs each way (median)")
       ->check(CLI::Range(1, 50));
+  app.add_option("--concurrency", concurrency, "Concurrent Synthesize call counts (empty: skip)")
+      ->delimiter(',');
+  app.add_option("--calls", calls, "Synthesize calls per client at each concurrency level")
+      ->check(CLI::Range(1, 100));
   app.add_option("--server-bin", server_bin, "fingersynth-server binary");
   std::vector<std::string> server_args;
   app.add_option("--server-arg", server_args,
@@ -271,6 +293,67 @@ int main(int argc, char** argv) {
       {"runs", repeats},
       {"per_run",
        {{"in_process_s", local}, {"rpc_s", remote}, {"server_engine_s", server_engine}}}};
+
+  // 3. Concurrent synthesis: C clients at once, --calls each; the server's memory sampled.
+  out["synthesize_concurrent"] = nlohmann::json::array();
+  for (int c : concurrency) {
+    if (c < 1 || c > 64) return fail("--concurrency levels must be in [1, 64]");
+    pb::SynthesizeRequest req;
+    fs::proto::TakeToProto(*plain, req.mutable_take());
+    req.set_skip_tracks(true);
+    const long idle_kb = RssKb(pid);
+    std::atomic<bool> running{true};
+    std::atomic<long> peak_kb{idle_kb};
+    std::thread sampler([&] {
+      while (running.load()) {
+        const long kb = RssKb(pid);
+        if (kb > peak_kb.load()) peak_kb.store(kb);
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    });
+    std::vector<std::vector<double>> lat(c);
+    std::atomic<int> errors{0};
+    const auto t0 = Clock::now();
+    std::vector<std::thread> threads;
+    for (int k = 0; k < c; ++k) {
+      threads.emplace_back([&, k] {
+        fs::client::Client cl(addr);
+        for (int i = 0; i < calls; ++i) {
+          pb::SynthesizeResponse resp;
+          const auto s0 = Clock::now();
+          if (!cl.Synthesize(req, &resp).ok()) ++errors;
+          lat[k].push_back(Seconds(s0));
+        }
+      });
+    }
+    for (std::thread& t : threads) t.join();
+    const double wall = Seconds(t0);
+    running.store(false);
+    sampler.join();
+    std::vector<double> all;
+    for (auto& v : lat) all.insert(all.end(), v.begin(), v.end());
+    const int n = c * calls;
+    const double per_call_mb = (peak_kb.load() - idle_kb) / 1024.0 / c;
+    std::printf(
+        "synthesize ×%d concurrent: %.2f calls/s (%.1f× real time in all), latency p50 %.3f s "
+        "max %.3f s, server RSS idle %.0f MB peak %.0f MB: %.1f MB per call in flight "
+        "(%d errors)\n",
+        c, n / wall, n * clip / wall, Percentile(all, 0.5),
+        *std::max_element(all.begin(), all.end()), idle_kb / 1024.0, peak_kb.load() / 1024.0,
+        per_call_mb, errors.load());
+    out["synthesize_concurrent"].push_back({{"concurrency", c},
+                                            {"calls", n},
+                                            {"wall_s", wall},
+                                            {"calls_per_s", n / wall},
+                                            {"real_time_factor", n * clip / wall},
+                                            {"p50_s", Percentile(all, 0.5)},
+                                            {"max_s", *std::max_element(all.begin(), all.end())},
+                                            {"rss_idle_mb", idle_kb / 1024.0},
+                                            {"rss_peak_mb", peak_kb.load() / 1024.0},
+                                            {"mb_per_call_in_flight", per_call_mb},
+                                            {"errors", errors.load()}});
+  }
+  out["database_segments"] = (*db)->contents().num_segments();
   kill(pid, SIGTERM);
   int status = 0;
   waitpid(pid, &status, 0);

@@ -134,6 +134,8 @@ absl::Status FingerSynthesisService::Load(const std::string& db_path) {
   FS_RETURN_IF_ERROR(options_.Validate());
   FS_ASSIGN_OR_RETURN(db_, Database::Open(db_path));
   FS_ASSIGN_OR_RETURN(engine_, synth::Synthesizer::Create(db_));
+  // Per-database indexes built now, not by the first calls (synth/frame_stage.h).
+  FS_RETURN_IF_ERROR(engine_->Prewarm());
   ready_.store(true);
   return absl::OkStatus();
 }
@@ -269,7 +271,7 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
   const synth::Synthesizer* engine = engine_.get();
   std::shared_ptr<const synth::Synthesizer> custom;
   if (OptionsJson(options) != OptionsJson(synth::SynthesisOptions{})) {
-    auto e = synth::Synthesizer::Create(db_, options);
+    auto e = synth::Synthesizer::Create(db_, options, engine_.get());
     if (!e.ok())
       return ToGrpc(absl::InvalidArgumentError(absl::StrCat("options: ", e.status().message())));
     custom = *e;

@@ -26,57 +26,48 @@ namespace {
 
 constexpr int kDim = kFramePoseFeatureDim;
 
-// The database's frames of one kind as an exact kNN index over their pose features (the kd-tree
+}  // namespace
+
+// The database frames of one group as an exact kNN index over their pose features (the kd-tree
 // with the scan's results: index/knn_nanoflann.h).
 struct FrameIndex {
   std::vector<int> frames;  // index row → database frame
   std::optional<KnnIndex> index;
 };
 
-// The database frames of each kind, and the interaction frames of each collider class.
-struct FrameIndexes {
-  std::array<FrameIndex, 2> kinds;  // [free, interaction]
-  std::vector<FrameIndex> classes;  // DatabaseContents::classes order
-};
+namespace {
 
-absl::StatusOr<FrameIndexes> BuildFrameIndexes(const HandContext& ctx) {
-  const DbHand& dh = ctx.db_hand;
-  const DatabaseContents& db = ctx.database.contents();
+// Frame groups: every free frame, every interaction frame, or (c ≥ 0) the interaction frames of
+// collider class c.
+constexpr int kFreeFrames = -1;
+constexpr int kInteractionFrames = -2;
+
+absl::StatusOr<FrameIndex> BuildFrameIndex(const Database& database, const DbHand& dh, int group) {
+  const DatabaseContents& db = database.contents();
   const double w_p = db.features.position_weight, w_r = db.features.rotation_weight;
-  const bool by_class = !ctx.options.nearest_frame_any_class;
-  FrameIndexes out;
-  out.classes.resize(by_class ? db.classes.size() : 0);
-  std::array<std::vector<float>, 2> data;
-  std::vector<std::vector<float>> class_data(out.classes.size());
+  FrameIndex out;
+  std::vector<float> data;
   float feature[kDim];
   for (int f = 0; f < dh.num_frames(); ++f) {
     const int seg = dh.frame_segment[f];
     FS_DCHECK(seg >= 0 && seg < db.num_segments());
-    const int kind = db.segments[seg].interaction() ? 1 : 0;
+    const DbSegment& s = db.segments[seg];
+    const bool in = group == kFreeFrames          ? !s.interaction()
+                    : group == kInteractionFrames ? s.interaction()
+                                                  : s.interaction() && s.class_id == group;
+    if (!in) continue;
     const float* p = &dh.wrist_position[static_cast<size_t>(f) * 3];
     const float* q = &dh.wrist_rotation[static_cast<size_t>(f) * 4];
     FramePoseFeature(Vec3(p[0], p[1], p[2]), Quat(q[0], q[1], q[2], q[3]), w_p, w_r, feature);
-    out.kinds[kind].frames.push_back(f);
-    data[kind].insert(data[kind].end(), feature, feature + kDim);
-    const int c = db.segments[seg].class_id;
-    if (kind == 1 && c >= 0 && c < static_cast<int>(out.classes.size())) {
-      out.classes[c].frames.push_back(f);
-      class_data[c].insert(class_data[c].end(), feature, feature + kDim);
-    }
+    out.frames.push_back(f);
+    data.insert(data.end(), feature, feature + kDim);
   }
+  const int n = static_cast<int>(out.frames.size());
+  if (n == 0) return out;
   KnnParams exact;
   exact.backend = KnnParams::kExactKdTree;
-  auto build = [&](std::vector<float> values, FrameIndex* fi) -> absl::Status {
-    const int n = static_cast<int>(fi->frames.size());
-    if (n == 0) return absl::OkStatus();
-    FS_ASSIGN_OR_RETURN(KnnIndex index, KnnIndex::Build(std::move(values), n, kDim, exact));
-    fi->index = std::move(index);
-    return absl::OkStatus();
-  };
-  for (int kind = 0; kind < 2; ++kind)
-    FS_RETURN_IF_ERROR(build(std::move(data[kind]), &out.kinds[kind]));
-  for (size_t c = 0; c < out.classes.size(); ++c)
-    FS_RETURN_IF_ERROR(build(std::move(class_data[c]), &out.classes[c]));
+  FS_ASSIGN_OR_RETURN(KnnIndex index, KnnIndex::Build(std::move(data), n, kDim, exact));
+  out.index = std::move(index);
   return out;
 }
 
@@ -93,6 +84,32 @@ int SegmentClass(const HandContext& ctx, const Segment& seg) {
 
 }  // namespace
 
+FrameIndexCache::FrameIndexCache() = default;
+FrameIndexCache::~FrameIndexCache() = default;
+
+absl::StatusOr<const FrameIndex*> FrameIndexCache::Get(const Database& db, const DbHand& hand,
+                                                       int group) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  const auto key = std::make_pair(&hand, group);
+  auto it = built_.find(key);
+  if (it != built_.end()) return it->second.get();
+  FS_ASSIGN_OR_RETURN(FrameIndex built, BuildFrameIndex(db, hand, group));
+  auto& slot = built_[key];
+  slot = std::make_unique<FrameIndex>(std::move(built));
+  return slot.get();
+}
+
+absl::Status FrameIndexCache::BuildAll(const Database& db) const {
+  for (const DbHand& hand : db.contents().hands) {
+    if (!hand.present) continue;
+    for (int group = kInteractionFrames; group < static_cast<int>(db.contents().classes.size());
+         ++group) {
+      FS_RETURN_IF_ERROR(Get(db, hand, group).status());
+    }
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const InputSegments& segments,
                                              Workspace* ws) {
   const DbHand& dh = ctx.db_hand;
@@ -104,7 +121,9 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
   out.track.frames = ctx.input.num_frames();
   out.track.joints = J;
   out.track.q.resize(static_cast<size_t>(out.track.frames) * J);
-  FS_ASSIGN_OR_RETURN(const auto indexes, BuildFrameIndexes(ctx));
+  const bool by_class = !ctx.options.nearest_frame_any_class;
+  FrameIndexCache local;  // a context made by hand has no cache: indexes for this call only
+  const FrameIndexCache& cache = ctx.frame_indexes != nullptr ? *ctx.frame_indexes : local;
   std::vector<float>& queries = ws->frame_queries;
   std::vector<int64_t>& ids = ws->frame_ids;
   std::vector<float>& dists = ws->frame_dists;
@@ -116,17 +135,24 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
     FS_RETURN_IF_ERROR(ctx.Stop("nearest frames"));
     // The segment's kind, else the other one when the database has no frames of it.
     int kind = seg.interaction() ? 1 : 0;
-    if (!indexes.kinds[kind].index) kind = 1 - kind;
+    FS_ASSIGN_OR_RETURN(
+        const FrameIndex* fi,
+        cache.Get(ctx.database, ctx.db_hand, kind == 1 ? kInteractionFrames : kFreeFrames));
+    if (!fi->index) {
+      kind = 1 - kind;
+      FS_ASSIGN_OR_RETURN(
+          fi, cache.Get(ctx.database, ctx.db_hand, kind == 1 ? kInteractionFrames : kFreeFrames));
+    }
     const int collider = kind == 1 ? seg.collider : -1;
     const int n = seg.length();
     // An interaction segment searches the frames of its own collider class when the database
     // holds some, else every interaction frame.
-    const int cls = kind == 1 ? SegmentClass(ctx, seg) : -1;
-    const FrameIndex& fi =
-        cls >= 0 && cls < static_cast<int>(indexes.classes.size()) && indexes.classes[cls].index
-            ? indexes.classes[cls]
-            : indexes.kinds[kind];
-    if (!fi.index) {  // an empty database hand: the mean pose
+    const int cls = kind == 1 && by_class ? SegmentClass(ctx, seg) : -1;
+    if (cls >= 0) {
+      FS_ASSIGN_OR_RETURN(const FrameIndex* of_class, cache.Get(ctx.database, ctx.db_hand, cls));
+      if (of_class->index) fi = of_class;
+    }
+    if (!fi->index) {  // an empty database hand: the mean pose
       for (int t = seg.begin; t < seg.end; ++t)
         std::copy(ctx.mean_pose.begin(), ctx.mean_pose.end(), out.track.Frame(t));
       continue;
@@ -144,16 +170,16 @@ absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const Input
       const int i = searched[s];
       FramePoseFeature(traj.positions[i], traj.rotations[i], w_p, w_r, &queries[s * kDim]);
     }
-    const int k = std::min<int>(ctx.options.nearest_frame_k, static_cast<int>(fi.frames.size()));
-    FS_RETURN_IF_ERROR(fi.index->Search(queries.data(), m, kDim, k, &ids, &dists));
+    const int k = std::min<int>(ctx.options.nearest_frame_k, static_cast<int>(fi->frames.size()));
+    FS_RETURN_IF_ERROR(fi->index->Search(queries.data(), m, kDim, k, &ids, &dists));
     sum.resize(J);
     for (int s = 0; s < m; ++s) {
       Quat* q = out.track.Frame(seg.begin + searched[s]);
       for (int j = 0; j < J; ++j) sum[j].setZero();
       for (int r = 0; r < k; ++r) {
         const int64_t row = ids[static_cast<size_t>(s) * k + r];
-        FS_DCHECK(row >= 0 && row < static_cast<int64_t>(fi.frames.size()));
-        const int frame = fi.frames[row];
+        FS_DCHECK(row >= 0 && row < static_cast<int64_t>(fi->frames.size()));
+        const int frame = fi->frames[row];
         const float* rot = &dh.rotations[static_cast<size_t>(frame) * J * 4];
         for (int j = 0; j < J; ++j) {
           Eigen::Vector4d v(rot[4 * j + 1], rot[4 * j + 2], rot[4 * j + 3], rot[4 * j]);  // x y z w

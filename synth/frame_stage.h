@@ -15,7 +15,17 @@
 // pose (Rw, pw) in the reference frame, as the 12-vector [w_p p, w_r vec(R)] with the database's
 // feature weights (FeatureSpec::position_weight, rotation_weight): squared distance
 // w_p² ‖Δp‖² + w_r² ‖ΔR‖_F², the per-pose term of the segment features.
+//
+// The frame indexes (exact kd-trees over the database frames' pose features, per kind and per
+// collider class) cost O(database frames) to build — 0.6 s per hand and group at 3e6 frames — so
+// each is built when first needed and kept by the Synthesizer (FrameIndexCache): a server pays
+// it once, a one-shot command for the groups its take uses.
 #pragma once
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <utility>
 
 #include "absl/status/statusor.h"
 #include "synth/stage_types.h"
@@ -27,6 +37,26 @@ inline constexpr int kFramePoseFeatureDim = 12;
 // The 12 floats of a wrist pose (position, rotation) given in its reference frame.
 void FramePoseFeature(const Vec3& wrist_position, const Quat& wrist_rotation, double w_p,
                       double w_r, float* out);
+
+struct FrameIndex;  // frame_stage.cc
+
+// The frame indexes of a database, per hand and frame group (free frames, interaction frames, the
+// interaction frames of one collider class), each built when a call first needs it and then shared
+// by every call (thread-safe: a second caller waits for the first one's build).
+class FrameIndexCache {
+ public:
+  FrameIndexCache();
+  ~FrameIndexCache();
+  // Group −1: free frames; −2: interaction frames; c ≥ 0: interaction frames of class c; of
+  // `hand` of `db` (the cache is for one database).
+  absl::StatusOr<const FrameIndex*> Get(const Database& db, const DbHand& hand, int group) const;
+  // Builds every group of every present hand (a server does this before it reports SERVING).
+  absl::Status BuildAll(const Database& db) const;
+
+ private:
+  mutable std::mutex mu_;
+  mutable std::map<std::pair<const DbHand*, int>, std::unique_ptr<FrameIndex>> built_;
+};
 
 absl::StatusOr<CombinedMotion> NearestFrames(const HandContext& ctx, const InputSegments& segments,
                                              Workspace* ws);

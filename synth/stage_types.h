@@ -29,6 +29,7 @@
 namespace fingersynth::synth {
 
 struct Workspace;
+class FrameIndexCache;  // synth/frame_stage.h
 
 struct SynthesisTimes {  // seconds
   double prepare = 0;    // rig checks, input fingers replaced by the mean pose
@@ -81,6 +82,8 @@ struct HandContext {
   const std::vector<std::vector<float>>* self_nn = nullptr;
   // The hand's side's contact frames (null: the database has no contact sensors).
   const ContactFrames* contact_frames = nullptr;
+  // The database's frame indexes, built once (synth/frame_stage.h; null: built per call).
+  const FrameIndexCache* frame_indexes = nullptr;
 
   Side side() const { return input.hands[hand].side; }
   std::string Who() const;  // "take.json: left hand" for messages

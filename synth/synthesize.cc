@@ -133,12 +133,14 @@ absl::StatusOr<std::vector<std::vector<float>>> SelfNearestDistances(const Datab
 }  // namespace
 
 absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
-    std::shared_ptr<const Database> db, const SynthesisOptions& options) {
+    std::shared_ptr<const Database> db, const SynthesisOptions& options, const Synthesizer* share) {
   if (db == nullptr) return absl::InvalidArgumentError("Synthesizer: no database");
   FS_RETURN_IF_ERROR(options.Validate());
   std::shared_ptr<Synthesizer> s(new Synthesizer());
   s->db_ = db;
   s->options_ = options;
+  s->frame_indexes_ = share != nullptr && share->db_ == db ? share->frame_indexes_
+                                                           : std::make_shared<FrameIndexCache>();
   const DatabaseContents& c = db->contents();
   // The database's own parameters for whatever the caller left unset.
   FS_ASSIGN_OR_RETURN(nlohmann::json params,
@@ -205,6 +207,12 @@ absl::StatusOr<std::shared_ptr<const Synthesizer>> Synthesizer::Create(
     if (c.hands[side].present) s->rigs_[side] = RigOf(c.hands[side]);
   }
   return std::shared_ptr<const Synthesizer>(std::move(s));
+}
+
+absl::Status Synthesizer::Prewarm() const {
+  const bool frames = options_.frame_ensemble > 0 || options_.confidence_frames > 0 ||
+                      method_->stages.retrieval == RetrievalChoice::kNearestFrames;
+  return frames ? frame_indexes_->BuildAll(*db_) : absl::OkStatus();
 }
 
 absl::Status Synthesizer::CheckRig(const Take& take, int hand) const {
@@ -406,7 +414,8 @@ HandContext Synthesizer::Context(const PreparedInput& input, int h, const StageC
                      &self_nn_,
                      contact_frames_[SideIndex(th.side)].sensors.count() == dh.num_contact_sensors
                          ? &contact_frames_[SideIndex(th.side)]
-                         : nullptr};
+                         : nullptr,
+                     frame_indexes_.get()};
 }
 
 namespace {

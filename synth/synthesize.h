@@ -119,8 +119,12 @@ struct PreparedInput {
 
 class Synthesizer {
  public:
+  // `share`: an engine of the same database whose lazily built per-database indexes (the frame
+  // indexes, synth/frame_stage.h) this one reuses instead of building its own (the service's
+  // per-request engines for non-default options share its default engine's).
   static absl::StatusOr<std::shared_ptr<const Synthesizer>> Create(
-      std::shared_ptr<const Database> db, const SynthesisOptions& options = {});
+      std::shared_ptr<const Database> db, const SynthesisOptions& options = {},
+      const Synthesizer* share = nullptr);
 
   // Synthesizes every hand of the take with the options' method. Once control.cancelled returns
   // true, Run returns CANCELLED (the service maps deadlines and client cancellation to it). `ws`:
@@ -132,6 +136,11 @@ class Synthesizer {
                                       const std::function<bool()>& cancelled = {}) const {
     return Run(take, RunControl{progress, cancelled});
   }
+
+  // Builds now what calls would otherwise build on first use (the frame indexes, when the options
+  // use frame retrieval: frame_ensemble, confidence_frames, the nearest_frame method), so that no
+  // call pays for it (the server calls this before it reports SERVING).
+  absl::Status Prewarm() const;
 
   // Baseline: the database's mean hand pose held still (the "mean_pose" method).
   absl::StatusOr<SynthesisResult> HoldMeanPose(const Take& take) const;
@@ -175,6 +184,7 @@ class Synthesizer {
   std::vector<std::vector<float>> self_nn_;
   std::array<ContactFrames, 2> contact_frames_;  // per side (synth/contact_stage.h)
   std::array<HandRig, 2> rigs_;                  // per side: the database's rig (index RigOf)
+  std::shared_ptr<const FrameIndexCache> frame_indexes_;  // built on first use, shareable
 };
 
 // One-shot convenience: Create + Run.
