@@ -12,7 +12,7 @@ namespace fingersynth::testing {
 // Tables equal; with same_build also the manifest and build parameters (a merge of several
 // manifests' databases has its own).
 inline void ExpectSameTables(const DatabaseContents& a, const DatabaseContents& b,
-                      bool same_build = true) {
+                             bool same_build = true) {
   ASSERT_EQ(a.takes.size(), b.takes.size());
   for (size_t t = 0; t < a.takes.size(); ++t) {
     EXPECT_EQ(a.takes[t].name, b.takes[t].name);
