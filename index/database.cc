@@ -479,7 +479,23 @@ absl::StatusOr<std::vector<T>> Read(const h5::H5Reader& r, const std::string& pa
   return std::move(a.data);
 }
 
-absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
+// The dims of a dataset, checked against `expected` (kAnyDim: any), without reading it.
+absl::StatusOr<std::vector<uint64_t>> Shape(const h5::H5Reader& r, const std::string& path,
+                                            const std::string& dataset,
+                                            const std::vector<int64_t>& expected) {
+  FS_ASSIGN_OR_RETURN(h5::ObjectInfo info, r.Describe(dataset));
+  bool ok = !info.is_group && info.dtype == "float32" && info.dims.size() == expected.size();
+  for (size_t i = 0; ok && i < expected.size(); ++i) {
+    ok = expected[i] == kAnyDim || static_cast<int64_t>(info.dims[i]) == expected[i];
+  }
+  if (!ok) return absl::DataLossError(path + ": " + dataset + ": not the float32 shape expected");
+  return info.dims;
+}
+
+// bulk = false: the hands' per-frame float arrays and variant arrays are not read (only their
+// shapes checked); *in_file gets their row counts.
+absl::StatusOr<DatabaseContents> ReadContents(const std::string& path, bool bulk = true,
+                                              StreamedRows* in_file = nullptr) {
   FS_ASSIGN_OR_RETURN(h5::H5Reader r, h5::H5Reader::Open(path));
   DatabaseContents c;
   // Format first: an unknown major version must be reported as such, not as a missing dataset.
@@ -585,32 +601,47 @@ absl::StatusOr<DatabaseContents> ReadContents(const std::string& path) {
     const int64_t f = static_cast<int64_t>(h.frame_take.size());
     FS_ASSIGN_OR_RETURN(h.frame_index, Read<int32_t>(r, g + "/frame_index", {f}));
     FS_ASSIGN_OR_RETURN(h.frame_segment, Read<int32_t>(r, g + "/frame_segment", {f}));
-    FS_ASSIGN_OR_RETURN(h.rotations, Read<float>(r, g + "/rotations", {f, j, 4}));
-    FS_ASSIGN_OR_RETURN(h.wrist_position, Read<float>(r, g + "/wrist_position", {f, 3}));
-    FS_ASSIGN_OR_RETURN(h.wrist_rotation, Read<float>(r, g + "/wrist_rotation", {f, 4}));
+    // The float arrays: read, or (bulk = false) their shapes checked.
+    auto floats = [&](const std::string& name, std::vector<int64_t> dims,
+                      std::vector<float>* into) -> absl::StatusOr<std::vector<uint64_t>> {
+      if (bulk) {
+        FS_ASSIGN_OR_RETURN(auto a, r.ReadDataset<float>(name, ExpectedShape{-1, dims}));
+        *into = std::move(a.data);
+        return a.dims;
+      }
+      return Shape(r, path, name, dims);
+    };
+    FS_RETURN_IF_ERROR(floats(g + "/rotations", {f, j, 4}, &h.rotations).status());
+    FS_RETURN_IF_ERROR(floats(g + "/wrist_position", {f, 3}, &h.wrist_position).status());
+    FS_RETURN_IF_ERROR(floats(g + "/wrist_rotation", {f, 4}, &h.wrist_rotation).status());
     // 1.1 added the tip clearances and contact sensors (optional: 1.0 files and hands written
     // without them have none).
     if (minor >= 1 && r.Exists(g + "/tip_clearance")) {
-      FS_ASSIGN_OR_RETURN(h.tip_clearance, Read<float>(r, g + "/tip_clearance", {f, kNumFingers}));
+      FS_RETURN_IF_ERROR(floats(g + "/tip_clearance", {f, kNumFingers}, &h.tip_clearance).status());
     }
     if (minor >= 1 && r.Exists(g + "/contact_sensors")) {
-      FS_ASSIGN_OR_RETURN(h.contact_sensors, Read<float>(r, g + "/contact_sensors", {f, kAnyDim}));
-      h.num_contact_sensors = f > 0 ? static_cast<int>(h.contact_sensors.size() / f) : 0;
+      FS_ASSIGN_OR_RETURN(auto dims,
+                          floats(g + "/contact_sensors", {f, kAnyDim}, &h.contact_sensors));
+      h.num_contact_sensors = static_cast<int>(dims[1]);
     }
     h.variants.resize(c.classes.size());
     for (size_t k = 0; k < c.classes.size(); ++k) {
       const std::string vg = g + "/variants/" + c.classes[k].name;
       DbVariant& var = h.variants[k];
-      FS_ASSIGN_OR_RETURN(var.change, Read<float>(r, vg + "/change", {kAnyDim}));
-      const int64_t v = static_cast<int64_t>(var.change.size());
+      FS_ASSIGN_OR_RETURN(auto change_dims, floats(vg + "/change", {kAnyDim}, &var.change));
+      const int64_t v = static_cast<int64_t>(change_dims[0]);
       if (k == 0) h.num_variant_rows = static_cast<int>(v);
       if (v != h.num_variant_rows) {
         return absl::DataLossError(path + ": " + vg +
                                    ": variant row counts differ between classes");
       }
-      FS_ASSIGN_OR_RETURN(var.rotations, Read<float>(r, vg + "/rotations", {v, j, 4}));
-      FS_ASSIGN_OR_RETURN(var.depth_before, Read<float>(r, vg + "/depth_before", {v}));
-      FS_ASSIGN_OR_RETURN(var.depth_after, Read<float>(r, vg + "/depth_after", {v}));
+      FS_RETURN_IF_ERROR(floats(vg + "/rotations", {v, j, 4}, &var.rotations).status());
+      FS_RETURN_IF_ERROR(floats(vg + "/depth_before", {v}, &var.depth_before).status());
+      FS_RETURN_IF_ERROR(floats(vg + "/depth_after", {v}, &var.depth_after).status());
+    }
+    if (in_file != nullptr) {
+      in_file->frames[hi] = bulk ? 0 : f;
+      in_file->variant_rows[hi] = bulk ? 0 : h.num_variant_rows;
     }
   }
 
@@ -850,6 +881,71 @@ absl::StatusOr<std::shared_ptr<const Database>> Database::Open(const std::string
   db->path_ = path;
   db->contents_ = std::move(c);
   return std::shared_ptr<const Database>(std::move(db));
+}
+
+absl::StatusOr<DatabaseContents> ReadDatabaseTables(const std::string& path,
+                                                    StreamedRows* in_file) {
+  StreamedRows rows;
+  FS_ASSIGN_OR_RETURN(DatabaseContents c, ReadContents(path, /*bulk=*/false, &rows));
+  FS_RETURN_IF_ERROR(WithContext(c.Validate(&rows), path));
+  if (in_file != nullptr) *in_file = rows;
+  return c;
+}
+
+struct DatabaseRowReader::Impl {
+  std::string path;
+  h5::H5Reader r;
+  std::vector<std::string> classes;
+};
+
+DatabaseRowReader::DatabaseRowReader(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+DatabaseRowReader::~DatabaseRowReader() = default;
+
+absl::StatusOr<std::unique_ptr<DatabaseRowReader>> DatabaseRowReader::Open(
+    const std::string& path, const DatabaseContents& tables) {
+  FS_ASSIGN_OR_RETURN(h5::H5Reader r, h5::H5Reader::Open(path));
+  auto impl = std::make_unique<Impl>(Impl{path, std::move(r), {}});
+  for (const DbClass& k : tables.classes) impl->classes.push_back(k.name);
+  return std::unique_ptr<DatabaseRowReader>(new DatabaseRowReader(std::move(impl)));
+}
+
+absl::Status DatabaseRowReader::Append(int side, int64_t row0, int64_t rows, int64_t variant0,
+                                       int64_t variant_rows, DbHand* into) const {
+  const h5::H5Reader& r = impl_->r;
+  const std::string g = kHandGroups[side];
+  auto append = [&](const std::string& name, int64_t first, int64_t n,
+                    std::vector<float>* to) -> absl::Status {
+    if (n == 0) return absl::OkStatus();
+    FS_ASSIGN_OR_RETURN(
+        auto a, r.ReadRows<float>(name, static_cast<uint64_t>(first), static_cast<uint64_t>(n)));
+    if (!AllFinite(a.data)) {
+      return absl::DataLossError(impl_->path + ": " + name + ": non-finite values");
+    }
+    to->insert(to->end(), a.data.begin(), a.data.end());
+    return absl::OkStatus();
+  };
+  FS_RETURN_IF_ERROR(append(g + "/rotations", row0, rows, &into->rotations));
+  FS_RETURN_IF_ERROR(append(g + "/wrist_position", row0, rows, &into->wrist_position));
+  FS_RETURN_IF_ERROR(append(g + "/wrist_rotation", row0, rows, &into->wrist_rotation));
+  if (r.Exists(g + "/tip_clearance")) {
+    FS_RETURN_IF_ERROR(append(g + "/tip_clearance", row0, rows, &into->tip_clearance));
+  }
+  if (r.Exists(g + "/contact_sensors")) {
+    FS_RETURN_IF_ERROR(append(g + "/contact_sensors", row0, rows, &into->contact_sensors));
+  }
+  if (into->variants.size() != impl_->classes.size()) {
+    return absl::InvalidArgumentError(impl_->path + ": " + g +
+                                      ": the hand's variant sets do not match the catalog");
+  }
+  for (size_t k = 0; k < impl_->classes.size(); ++k) {
+    const std::string vg = g + "/variants/" + impl_->classes[k];
+    DbVariant& v = into->variants[k];
+    FS_RETURN_IF_ERROR(append(vg + "/rotations", variant0, variant_rows, &v.rotations));
+    FS_RETURN_IF_ERROR(append(vg + "/change", variant0, variant_rows, &v.change));
+    FS_RETURN_IF_ERROR(append(vg + "/depth_before", variant0, variant_rows, &v.depth_before));
+    FS_RETURN_IF_ERROR(append(vg + "/depth_after", variant0, variant_rows, &v.depth_after));
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::shared_ptr<const Database>> Database::FromContents(DatabaseContents contents,

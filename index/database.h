@@ -206,6 +206,31 @@ class DatabaseStreamWriter {
   std::unique_ptr<Impl> impl_;
 };
 
+// A database file's tables without its bulk rows: everything Database::Open reads but the hands'
+// per-frame float arrays and variant arrays, whose shapes are checked and whose row counts go to
+// *in_file (the contents validate as streamed with those counts). A merge reads its parts this way
+// and their rows take by take (DatabaseRowReader), so it holds the tables, not the files.
+absl::StatusOr<DatabaseContents> ReadDatabaseTables(const std::string& path,
+                                                    StreamedRows* in_file = nullptr);
+
+// Reads rows of a database file's bulk arrays (the ones ReadDatabaseTables leaves out).
+class DatabaseRowReader {
+ public:
+  // `tables`: the file's ReadDatabaseTables result (for its class catalog).
+  static absl::StatusOr<std::unique_ptr<DatabaseRowReader>> Open(const std::string& path,
+                                                                 const DatabaseContents& tables);
+  ~DatabaseRowReader();
+  // Appends hand `side`'s per-frame rows [row0, row0 + rows) and variant rows
+  // [variant0, variant0 + variant_rows) of every class to `into`'s arrays (checked finite).
+  absl::Status Append(int side, int64_t row0, int64_t rows, int64_t variant0, int64_t variant_rows,
+                      DbHand* into) const;
+
+ private:
+  struct Impl;
+  explicit DatabaseRowReader(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
 struct DatabaseSearchResult {
   std::vector<int64_t> segments;  // n × k segment ids (-1: fewer than k found)
   std::vector<float> sq_dists;    // n × k squared feature distances (+inf for missing)

@@ -110,29 +110,15 @@ std::string Describe(const Database& db) {
 }
 
 int RunMerge(const std::vector<std::string>& inputs, const std::string& out, bool quiet) {
-  std::vector<std::shared_ptr<const Database>> dbs;
-  std::vector<MergePart> parts;
-  for (const std::string& path : inputs) {
-    auto db = Database::Open(path);
-    if (!db.ok()) {
-      std::fprintf(stderr, "fingersynth-ingest: %s\n", db.status().ToString().c_str());
-      return 1;
-    }
-    dbs.push_back(*db);
-  }
-  for (size_t i = 0; i < dbs.size(); ++i) parts.push_back({&dbs[i]->contents(), inputs[i]});
-  auto merged = MergeShards(parts, "fingersynth-ingest merge");
-  if (!merged.ok()) {
-    std::fprintf(stderr, "fingersynth-ingest: %s\n", merged.status().ToString().c_str());
-    return 1;
-  }
-  if (const absl::Status s = WriteDatabase(*merged, out); !s.ok()) {
+  MergeReport report;
+  const absl::Status s = MergeDatabaseFiles(inputs, out, "fingersynth-ingest merge", &report);
+  if (!s.ok()) {
     std::fprintf(stderr, "fingersynth-ingest: %s\n", s.ToString().c_str());
     return 1;
   }
   if (!quiet) {
-    std::printf("wrote %s: %zu takes, %d segments from %zu parts\n", out.c_str(),
-                merged->takes.size(), merged->num_segments(), parts.size());
+    std::printf("wrote %s: %d takes, %d segments from %d parts\n", out.c_str(), report.takes,
+                report.segments, report.parts);
   }
   return 0;
 }

@@ -9,6 +9,7 @@
 #include <tuple>
 
 #include "absl/strings/str_cat.h"
+#include "core/file_io.h"
 #include "core/hash.h"
 #include "core/json_util.h"
 #include "ingest/build.h"
@@ -91,8 +92,9 @@ void AppendRows(const std::vector<T>& from, size_t row0, size_t rows, size_t wid
 // Appends take `t` of `from` to `into` as take `take_index`, re-basing every row number. The
 // single build's Append (ingest/build.cc) adds a take's left hand, then its right hand: the same
 // order here.
-absl::Status AppendTake(const DatabaseContents& from, int t, int take_index,
-                        const std::string& part, DatabaseContents* into) {
+absl::Status AppendTake(const MergePart& source, int t, int take_index, DatabaseContents* into) {
+  const DatabaseContents& from = *source.contents;
+  const std::string& part = source.name;
   into->takes.push_back(from.takes[t]);
   const int raw_dim = from.features.raw_dim();
   for (int side = 0; side < 2; ++side) {
@@ -166,6 +168,12 @@ absl::Status AppendTake(const DatabaseContents& from, int t, int take_index,
       h.frame_index.push_back(fh.frame_index[r]);
       h.frame_segment.push_back(new_id(fh.frame_segment[r]));
     }
+    if (source.rows != nullptr) {  // the part's bulk rows are in its file
+      FS_RETURN_IF_ERROR(source.rows->Append(side, r0, r1 - r0, variant_rows > 0 ? variant_from : 0,
+                                             variant_rows, &h));
+      h.num_variant_rows += variant_rows;
+      continue;
+    }
     AppendRows(fh.rotations, row0, rows, joints4, &h.rotations);
     AppendRows(fh.wrist_position, row0, rows, 3, &h.wrist_position);
     AppendRows(fh.wrist_rotation, row0, rows, 4, &h.wrist_rotation);
@@ -193,7 +201,8 @@ absl::Status AppendTake(const DatabaseContents& from, int t, int take_index,
 }  // namespace
 
 absl::StatusOr<DatabaseContents> MergeShards(const std::vector<MergePart>& parts,
-                                             const std::string& generator) {
+                                             const std::string& generator,
+                                             const TakeSink& after_take) {
   if (parts.size() < 2) {
     return absl::InvalidArgumentError(absl::StrCat(
         "merge needs at least 2 parts (the shards of a build, or databases to join), got ",
@@ -343,12 +352,41 @@ absl::StatusOr<DatabaseContents> MergeShards(const std::vector<MergePart>& parts
   for (const auto& [group, position, part, t] : order) {
     (void)group;
     (void)position;
-    FS_RETURN_IF_ERROR(AppendTake(*parts[part].contents, t, static_cast<int>(m.takes.size()),
-                                  parts[part].name, &m));
+    FS_RETURN_IF_ERROR(AppendTake(parts[part], t, static_cast<int>(m.takes.size()), &m));
+    if (after_take) FS_RETURN_IF_ERROR(after_take(&m));
   }
   FS_RETURN_IF_ERROR(BuildPartitions(&m));
-  FS_RETURN_IF_ERROR(WithContext(m.Validate(), "merge"));
+  // A streamed merge is validated by its writer (DatabaseStreamWriter::Finish).
+  if (!after_take) FS_RETURN_IF_ERROR(WithContext(m.Validate(), "merge"));
   return m;
+}
+
+absl::Status MergeDatabaseFiles(const std::vector<std::string>& inputs, const std::string& out,
+                                const std::string& generator, MergeReport* report) {
+  std::vector<DatabaseContents> tables(inputs.size());
+  std::vector<std::unique_ptr<DatabaseRowReader>> readers;
+  std::vector<MergePart> parts;
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    FS_ASSIGN_OR_RETURN(tables[i], ReadDatabaseTables(inputs[i]));
+    FS_ASSIGN_OR_RETURN(auto reader, DatabaseRowReader::Open(inputs[i], tables[i]));
+    readers.push_back(std::move(reader));
+  }
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    parts.push_back({&tables[i], inputs[i], readers[i].get()});
+  }
+  return CommitFileAtomically(out, [&](const std::string& tmp) -> absl::Status {
+    FS_ASSIGN_OR_RETURN(auto writer, DatabaseStreamWriter::Create(tmp));
+    FS_ASSIGN_OR_RETURN(
+        DatabaseContents merged,
+        MergeShards(parts, generator, [&](DatabaseContents* c) { return writer->Flush(c); }));
+    FS_RETURN_IF_ERROR(writer->Finish(merged));
+    if (report != nullptr) {
+      report->takes = static_cast<int>(merged.takes.size());
+      report->segments = merged.num_segments();
+      report->parts = static_cast<int>(parts.size());
+    }
+    return absl::OkStatus();
+  });
 }
 
 }  // namespace fingersynth::ingest

@@ -19,6 +19,7 @@
 // build's take entries (as their manifests name them).
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -29,10 +30,28 @@ namespace fingersynth::ingest {
 struct MergePart {
   const DatabaseContents* contents = nullptr;
   std::string name;  // for messages (the file)
+  // Where the part's bulk rows are when `contents` holds its tables only (ReadDatabaseTables);
+  // null: in `contents`.
+  const DatabaseRowReader* rows = nullptr;
 };
 
-// The merged contents, partitions built (ready for WriteDatabase).
+// Called after each take is appended to the merged contents (MergeDatabaseFiles streams it).
+using TakeSink = std::function<absl::Status(DatabaseContents*)>;
+
+// The merged contents, partitions built (ready for WriteDatabase; with `after_take`, what the sink
+// left in memory, for DatabaseStreamWriter::Finish).
 absl::StatusOr<DatabaseContents> MergeShards(const std::vector<MergePart>& parts,
-                                             const std::string& generator);
+                                             const std::string& generator,
+                                             const TakeSink& after_take = {});
+
+struct MergeReport {
+  int takes = 0, segments = 0, parts = 0;
+};
+
+// `fingersynth-ingest merge`: the files' tables read (ReadDatabaseTables), their rows streamed take
+// by take into `out` (DatabaseStreamWriter inside CommitFileAtomically): memory is the parts'
+// tables and the merged one's (some 6 % of each file), not the files.
+absl::Status MergeDatabaseFiles(const std::vector<std::string>& inputs, const std::string& out,
+                                const std::string& generator, MergeReport* report = nullptr);
 
 }  // namespace fingersynth::ingest

@@ -107,6 +107,22 @@ TEST(Merge, ExclusionsAndAFileRoundTrip) {
   auto back = Database::Open(out);
   ASSERT_TRUE(back.ok()) << back.status();
   testing::ExpectSameTables(single, (*back)->contents());
+  // The command's merge: the parts' tables read, their rows streamed take by take to the file.
+  const std::string streamed = (dir / "streamed.h5").string();
+  MergeReport report;
+  ASSERT_TRUE(MergeDatabaseFiles({(dir / "s1.h5").string(), (dir / "s0.h5").string()}, streamed,
+                                 "test", &report)
+                  .ok());
+  EXPECT_EQ(report.takes, static_cast<int>(single.takes.size()));
+  auto streamed_back = Database::Open(streamed);
+  ASSERT_TRUE(streamed_back.ok()) << streamed_back.status();
+  testing::ExpectSameTables(single, (*streamed_back)->contents());
+  // A part that is not there, or not a database: an error naming it, no output.
+  const std::string none = (dir / "none.h5").string();
+  const absl::Status missing =
+      MergeDatabaseFiles({(dir / "s0.h5").string(), (dir / "nope.h5").string()}, none, "test");
+  EXPECT_NE(missing.message().find("nope.h5"), std::string::npos) << missing;
+  EXPECT_FALSE(fs::exists(none));
 }
 
 TEST(Merge, PartsThatAreNotTheShardsOfOneBuildAreRefused) {
