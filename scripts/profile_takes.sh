@@ -3,7 +3,7 @@
 #   1. every shared ManipNet take in both modes of the unseen-capture protocol (known class;
 #      --unseen-class), each synthesized from a database built in memory without it;
 #   2. the demo evaluation split: every eval take of out/democap against a database of the train
-#      takes (out/bench/profile/demo_train.h5, built here once);
+#      takes (out/bench/profile/train.h5, built here once);
 #   3. the demo eval takes that hold an object, with that object's mesh replaced by a YCB mesh
 #      (../shared/data/ycb: real scans, ~15.7k triangles) of the nearest size, set on the demo
 #      object's base and centre (the class stays, so the database's variants still apply).
@@ -46,7 +46,7 @@ evals = [t for t in m["takes"] if t.get("split") == "eval"]
 for t in m["takes"]:
     t["file"] = str((src.parent / t["file"]).resolve())
 m["takes"] = [t for t in m["takes"] if t.get("split") != "eval"]
-(out / "demo_train.json").write_text(json.dumps(m, indent=2))
+(out / "train_manifest.json").write_text(json.dumps(m, indent=2))
 (out / "demo_eval.txt").write_text("".join(str((src.parent / t["file"]).resolve()) + "\n" for t in evals))
 # Demo class -> the YCB object nearest in size (bounding boxes, metres).
 swap = {"bottle": "YcbMustardBottle", "can": "YcbTomatoSoupCan", "cup": "YcbMasterChefCan",
@@ -95,16 +95,16 @@ for t in evals:
         listed.append(str(dst.resolve()))
 (out / "ycb_eval.txt").write_text("".join(p + "\n" for p in listed))
 PY
-  if [ ! -f "$out/demo_train.h5" ]; then
+  if [ ! -f "$out/train.h5" ]; then
     echo "building the demo train database" >&2
-    "$ingest" build --manifest "$out/demo_train.json" --out "$out/demo_train.h5" --quiet
+    "$ingest" build --manifest "$out/train_manifest.json" --out "$out/train.h5" --quiet
   fi
   for set in demo ycb; do
     [[ " $sets " == *" $set "* ]] || continue
     while read -r take_file; do
       name=$(basename "$take_file" .take.json)
       echo "profiling $name ($set)" >&2
-      "$bench" --db "$out/demo_train.h5" --take-file "$take_file" --grid-only \
+      "$bench" --db "$out/train.h5" --take-file "$take_file" --grid-only \
         --repeats "$repeats" --json "$out/${set}_${name}.json" > /dev/null
     done < "$out/${set}_eval.txt"
   done
@@ -115,7 +115,9 @@ rows = []
 for s in sys.argv[2:]:
     for f in sorted(glob.glob(os.path.join(sys.argv[1], s + "*_*.json"))):
         group, take = os.path.basename(f)[:-5].split("_", 1)
-        g = json.load(open(f))["grid"]
+        g = json.load(open(f)).get("grid")
+        if g is None:
+            continue
         rows.append((g["realtime_factor"], take, group, g))
 stages = ["prepare", "segment", "search", "cost", "graph", "combine", "contact", "correct", "smooth", "write"]
 print("| take | set | frames | load + grids (s) | synthesis (s) | × real time | " +
