@@ -15,6 +15,7 @@
 
 #include "core/file_io.h"
 #include "index/h5_file.h"
+#include "tests/db_compare.h"
 
 namespace fingersynth {
 namespace {
@@ -321,6 +322,119 @@ TEST(Database, SearchFindsEachSegmentAndChecksItsInput) {
   EXPECT_NE(s.message().find("query 0 value 5"), std::string::npos) << s;
   EXPECT_TRUE(db.Search(0, nullptr, 0, raw, 3, &res).ok());
   EXPECT_TRUE(res.segments.empty());
+}
+
+// Moves rows [from, to) of each hand of `all` into `part` (which holds the integer tables whole).
+void StageRows(const DatabaseContents& all, int from_row, int to_row, int from_v, int to_v,
+               DatabaseContents* part) {
+  for (int h = 0; h < 2; ++h) {
+    const DbHand& a = all.hands[h];
+    DbHand& p = part->hands[h];
+    const size_t j4 = static_cast<size_t>(a.num_joints()) * 4, s = a.num_contact_sensors;
+    auto rows = [](const std::vector<float>& v, size_t w, int r0, int r1) {
+      return std::vector<float>(v.begin() + r0 * w, v.begin() + r1 * w);
+    };
+    p.rotations = rows(a.rotations, j4, from_row, to_row);
+    p.wrist_position = rows(a.wrist_position, 3, from_row, to_row);
+    p.wrist_rotation = rows(a.wrist_rotation, 4, from_row, to_row);
+    p.tip_clearance = rows(a.tip_clearance, kNumFingers, from_row, to_row);
+    p.contact_sensors = rows(a.contact_sensors, s, from_row, to_row);
+    for (size_t k = 0; k < a.variants.size(); ++k) {
+      p.variants[k].rotations = rows(a.variants[k].rotations, j4, from_v, to_v);
+      p.variants[k].change = rows(a.variants[k].change, 1, from_v, to_v);
+      p.variants[k].depth_before = rows(a.variants[k].depth_before, 1, from_v, to_v);
+      p.variants[k].depth_after = rows(a.variants[k].depth_after, 1, from_v, to_v);
+    }
+  }
+}
+
+// Rows streamed in pieces (Flush, then Finish with the rest) read back equal to one WriteDatabase;
+// the tables without the bulk rows (ReadDatabaseTables) and the rows read back by range
+// (DatabaseRowReader) agree with it; misuse is an error naming the file.
+TEST(Database, StreamedRowsReadBackEqualToAWholeWrite) {
+  const DatabaseContents all = MakeContents(11);
+  const std::string dir = TempDir();
+  const std::string whole = dir + "/whole.h5", streamed = dir + "/streamed.h5";
+  ASSERT_TRUE(WriteDatabase(all, whole).ok());
+  {
+    auto w = DatabaseStreamWriter::Create(streamed);
+    ASSERT_TRUE(w.ok()) << w.status();
+    DatabaseContents part = all;  // every hand: 50 rows, 40 variant rows
+    StageRows(all, 0, 7, 0, 3, &part);
+    ASSERT_TRUE((*w)->Flush(&part).ok());
+    EXPECT_TRUE(part.hands[0].rotations.empty());
+    EXPECT_EQ((*w)->streamed().frames[1], 7);
+    StageRows(all, 7, 7, 3, 3, &part);  // an empty flush
+    ASSERT_TRUE((*w)->Flush(&part).ok());
+    StageRows(all, 7, 31, 3, 22, &part);
+    ASSERT_TRUE((*w)->Flush(&part).ok());
+    // Finish validates what is left against the streamed counts: one row short is refused.
+    DatabaseContents short_part = part;
+    StageRows(all, 31, 49, 22, 40, &short_part);
+    EXPECT_FALSE((*w)->Finish(short_part).ok());
+  }
+  {
+    auto w = DatabaseStreamWriter::Create(streamed);
+    ASSERT_TRUE(w.ok());
+    DatabaseContents part = all;
+    StageRows(all, 0, 31, 0, 22, &part);
+    ASSERT_TRUE((*w)->Flush(&part).ok());
+    StageRows(all, 31, 50, 22, 40, &part);
+    ASSERT_TRUE((*w)->Finish(part).ok());
+    EXPECT_EQ((*w)->Finish(part).code(), absl::StatusCode::kFailedPrecondition);
+  }
+  auto a = Database::Open(whole);
+  auto b = Database::Open(streamed);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  testing::ExpectSameTables((*a)->contents(), (*b)->contents());
+  StreamedRows in_file;
+  auto tables = ReadDatabaseTables(streamed, &in_file);
+  ASSERT_TRUE(tables.ok()) << tables.status();
+  EXPECT_EQ(in_file.frames[0], 50);
+  EXPECT_EQ(in_file.variant_rows[1], 40);
+  EXPECT_TRUE(tables->hands[0].rotations.empty());
+  EXPECT_EQ(tables->hands[0].frame_segment, all.hands[0].frame_segment);
+  EXPECT_EQ(tables->hands[1].num_contact_sensors, 25);
+  EXPECT_EQ(tables->raw_features, all.raw_features);
+  auto reader = DatabaseRowReader::Open(streamed, *tables);
+  ASSERT_TRUE(reader.ok()) << reader.status();
+  DbHand got = tables->hands[1];
+  ASSERT_TRUE((*reader)->Append(1, 10, 20, 5, 15, &got).ok());
+  DatabaseContents expect = all;
+  StageRows(all, 10, 30, 5, 20, &expect);
+  EXPECT_EQ(got.rotations, expect.hands[1].rotations);
+  EXPECT_EQ(got.contact_sensors, expect.hands[1].contact_sensors);
+  EXPECT_EQ(got.variants[1].depth_after, expect.hands[1].variants[1].depth_after);
+  EXPECT_EQ((*reader)->Append(1, 45, 10, 0, 0, &got).code(), absl::StatusCode::kOutOfRange);
+}
+
+TEST(Database, StreamWriterRefusesNonFiniteRowsAndLayoutChanges) {
+  const DatabaseContents all = MakeContents(12);
+  const std::string dir = TempDir();
+  {
+    auto w = DatabaseStreamWriter::Create(dir + "/nan.h5");
+    ASSERT_TRUE(w.ok());
+    DatabaseContents part = all;
+    StageRows(all, 0, 5, 0, 0, &part);
+    part.hands[1].wrist_position[4] = std::numeric_limits<float>::quiet_NaN();
+    const absl::Status s = (*w)->Flush(&part);
+    EXPECT_FALSE(s.ok());
+    EXPECT_NE(s.message().find("/hands/right/wrist_position"), std::string::npos) << s;
+  }
+  {
+    auto w = DatabaseStreamWriter::Create(dir + "/layout.h5");
+    ASSERT_TRUE(w.ok());
+    DatabaseContents part = all;
+    StageRows(all, 0, 5, 0, 0, &part);
+    ASSERT_TRUE((*w)->Flush(&part).ok());
+    StageRows(all, 5, 9, 0, 0, &part);
+    part.hands[0].num_contact_sensors = 24;
+    part.hands[0].contact_sensors.resize(4 * 24);
+    const absl::Status s = (*w)->Flush(&part);
+    EXPECT_FALSE(s.ok());
+    EXPECT_NE(s.message().find("layout changed"), std::string::npos) << s;
+  }
 }
 
 TEST(Database, RejectsInconsistentContentsBeforeWriting) {
