@@ -1,7 +1,6 @@
 #include "ingest/build.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <ctime>
