@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core/correction.h"
 #include "core/ik.h"
@@ -176,29 +177,44 @@ struct CurlPath {
       if (lim.kind != JointLimit::Kind::kFree) pose[j] = CurlJoint(lim, angles[j], u);
     }
   }
-  // Poses the finger at u (u = 0: the original rotations) and measures it.
+  // Poses the finger at u (u = 0: the original rotations) and measures its tip clearance; the
+  // capsules' depth (the costly part) is measured when a question needs it (Touches, Depth).
   struct Measure {
-    double clearance = 0, depth = 0;
+    double u = 0, clearance = 0, depth = 0;
+    bool has_depth = false;
   };
-  Measure At(double u) {
+  double posed_u = std::numeric_limits<double>::quiet_NaN();  // what pose and points hold
+  void PoseAt(double u) {
+    if (u == posed_u) return;
     if (u == 0) {
       pose = rotations;
     } else {
       Pose(u);
     }
     ChainPositions(chain(), base, pose, &points);
+    posed_u = u;
+  }
+  Measure At(double u) {
+    PoseAt(u);
     Measure m;
+    m.u = u;
     m.clearance = TipClearance(points.back(), radius, colliders, options.reach_m,
                                options.capsule.approximate);
-    // Out of reach, or already touching: nothing moves (and the depth is not needed).
-    if (u == 0 && !(m.clearance < options.reach_m && m.clearance > options.target_m)) return m;
-    capsules.clear();  // FingerCapsules appends
-    model.FingerCapsules(finger, points, &capsules);
-    m.depth = CapsulesDepth(capsules, colliders, options);
     return m;
   }
-  bool Touches(const Measure& m) const {
-    return m.clearance <= options.target_m || m.depth > options.max_depth_m;
+  double Depth(Measure& m) {
+    if (!m.has_depth) {
+      PoseAt(m.u);
+      capsules.clear();  // FingerCapsules appends
+      model.FingerCapsules(finger, points, &capsules);
+      m.depth = CapsulesDepth(capsules, colliders, options);
+      m.has_depth = true;
+    }
+    return m.depth;
+  }
+  // A tip within the target touches whatever the depth; else the capsules decide.
+  bool Touches(Measure& m) {
+    return m.clearance <= options.target_m || Depth(m) > options.max_depth_m;
   }
 };
 
@@ -242,13 +258,17 @@ ContactCloseResult CloseToContact(const HandModel& model, int finger, const Iso3
       path.angles[j] = DecomposeForLimit(chain.limits[j], rotations[j]);
     }
   }
-  const CurlPath::Measure m0 = path.At(0);
+  CurlPath::Measure m0 = path.At(0);
   r.clearance_before = r.clearance_after = m0.clearance;
-  r.depth_after = m0.depth;
+  // Out of reach, or already touching: nothing moves (and the depth is not measured).
   if (!(m0.clearance < options.reach_m)) return r;
   r.in_reach = true;
-  if (m0.clearance <= options.target_m) r.touching = true;
-  if (path.Touches(m0)) return r;  // already touching, or penetrating: left alone
+  if (m0.clearance <= options.target_m) {
+    r.touching = true;
+    return r;
+  }
+  r.depth_after = path.Depth(m0);
+  if (path.Touches(m0)) return r;  // penetrating: left alone
   const double step = options.max_curl_rad / options.scan_steps;
   for (int k = 1; k <= options.scan_steps; ++k) {
     for (const double sign : {1.0, -1.0}) {
@@ -257,10 +277,10 @@ ContactCloseResult CloseToContact(const HandModel& model, int finger, const Iso3
       if (!path.Touches(mo)) continue;
       // Bisect (u − sign·step, u]: the outer end touches, the inner one does not.
       double inner = u - sign * step, outer = u;
-      CurlPath::Measure mi = inner == 0 ? m0 : path.At(inner);
+      CurlPath::Measure mi = inner == 0 ? m0 : path.At(inner);  // does not touch
       for (int b = 0; b < options.bisect_steps; ++b) {
         const double mid = 0.5 * (inner + outer);
-        const CurlPath::Measure mm = path.At(mid);
+        CurlPath::Measure mm = path.At(mid);
         if (path.Touches(mm)) {
           outer = mid;
           mo = mm;
@@ -271,16 +291,16 @@ ContactCloseResult CloseToContact(const HandModel& model, int finger, const Iso3
       }
       // The outer end when it does not penetrate too deep, else the inner one (at rest against the
       // surface some other capsule met).
-      const bool too_deep = mo.depth > options.max_depth_m;
+      const bool too_deep = path.Depth(mo) > options.max_depth_m;
       const double chosen = too_deep ? inner : outer;
-      const CurlPath::Measure& mc = too_deep ? mi : mo;
+      CurlPath::Measure& mc = too_deep ? mi : mo;
       r.resting = too_deep;
       r.touching = mc.clearance <= options.target_m;
       r.clearance_after = mc.clearance;
-      r.depth_after = mc.depth;
+      r.depth_after = path.Depth(mc);
       r.curl_rad = chosen;
       if (chosen != 0) {
-        path.Pose(chosen);
+        path.PoseAt(chosen);
         *out = path.pose;
       }
       return r;

@@ -60,9 +60,12 @@ struct FingerDeepest {
   int bone = -1;
 };
 
+// With a finite `stop_above`, the search ends at the first capsule deeper than it (the answer is
+// then only known to exceed it: for the yes/no questions of a bisection).
 FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<Vec3>& points,
                           std::span<const PlacedCollider> colliders,
-                          const CorrectionOptions& options, std::vector<Capsule>* scratch) {
+                          const CorrectionOptions& options, std::vector<Capsule>* scratch,
+                          double stop_above = std::numeric_limits<double>::infinity()) {
   scratch->clear();
   model.FingerCapsules(finger, points, scratch);
   FingerDeepest d;
@@ -74,6 +77,7 @@ FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<
     if (p.depth > d.pen.depth) {
       d.pen = p;
       d.bone = c.bone;
+      if (d.pen.depth > stop_above) break;
     }
   }
   return d;
@@ -83,11 +87,12 @@ FingerDeepest FindDeepest(const HandModel& model, int finger, const std::vector<
 // every finger of every frame of a correction, and the clear case must not allocate for them.
 FingerDeepest FindDeepestAt(const HandModel& model, int finger, const Iso3& base,
                             const std::vector<Quat>& q, std::span<const PlacedCollider> colliders,
-                            const CorrectionOptions& options) {
+                            const CorrectionOptions& options,
+                            double stop_above = std::numeric_limits<double>::infinity()) {
   thread_local std::vector<Vec3> points;
   thread_local std::vector<Capsule> capsules;
   ChainPositions(model.chain(finger), base, q, &points);
-  return FindDeepest(model, finger, points, colliders, options, &capsules);
+  return FindDeepest(model, finger, points, colliders, options, &capsules, stop_above);
 }
 
 // The greedy push-outs of CorrectFinger from out->rotations, whose deepest capsule is `deepest`;
@@ -204,15 +209,16 @@ void OpenFinger(const HandModel& model, int finger, const Iso3& base,
       }
       return q;
     };
-    auto depth_of = [&](const std::vector<Quat>& q) {
-      return FindDeepestAt(model, finger, base, q, colliders, options).pen.depth;
+    auto depth_of = [&](const std::vector<Quat>& q, double stop_above) {
+      return FindDeepestAt(model, finger, base, q, colliders, options, stop_above).pen.depth;
     };
-    const double open_depth = depth_of(opened(1.0));
+    const double open_depth = depth_of(opened(1.0), std::numeric_limits<double>::infinity());
     if (open_depth < best_depth) {
       double lo = 0, hi = 1, hi_depth = open_depth;
       for (int i = 0; i < options.opening_steps && hi_depth <= options.tolerance_m; ++i) {
         const double mid = 0.5 * (lo + hi);
-        const double d = depth_of(opened(mid));
+        // Only whether it clears matters unless it does (then the depth is the full answer).
+        const double d = depth_of(opened(mid), options.tolerance_m);
         if (d <= options.tolerance_m) {
           hi = mid, hi_depth = d;
         } else {
@@ -244,22 +250,27 @@ void CorrectFinger(const HandModel& model, int finger, const Iso3& base,
   out.rotations.assign(rotations.begin(), rotations.end());
   out.passes = 0;
   out.ik_iterations = 0;
-  FingerDeepest deepest = FindDeepestAt(model, finger, base, out.rotations, colliders, options);
-  out.depth_before = deepest.pen.depth;
-  if (!(deepest.pen.depth > options.tolerance_m)) {  // nothing to do (the common case)
-    out.depth_after = deepest.pen.depth;
+  auto clear = [&](double depth) {  // nothing to do (the common case)
+    out.depth_before = out.depth_after = depth;
     out.change.assign(rotations.size(), 0.0);
-    return;
-  }
+  };
   if (options.solver == CorrectionSolver::kLeastChange) {
+    // The solve's first evaluation is the original pose's check (the same capsule queries and the
+    // same maximum as FindDeepest), so it is not asked twice.
     thread_local LeastChangeResult lc;
     SolveLeastChange(model, finger, base, rotations, colliders, options.tolerance_m,
                      options.contact_margin_m, options.palm_fraction_of_first_bone, options.capsule,
                      options.least_change, &lc);
+    if (!(lc.initial_depth > options.tolerance_m)) return clear(lc.initial_depth);
+    out.depth_before = lc.initial_depth;
     out.passes = std::max(1, lc.iterations);
     out.rotations = lc.rotations;
     out.depth_after = lc.depth;
   } else {
+    const FingerDeepest deepest =
+        FindDeepestAt(model, finger, base, out.rotations, colliders, options);
+    if (!(deepest.pen.depth > options.tolerance_m)) return clear(deepest.pen.depth);
+    out.depth_before = deepest.pen.depth;
     PushOut(model, finger, base, colliders, options, deepest, &out);
   }
   if (out.depth_after > options.tolerance_m && options.opening_steps > 0)

@@ -351,7 +351,63 @@ SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh, 
   return out;
 }
 
-SurfacePoint MeshGeometry::Query(const Vec3& p) const { return impl_->Query(p, mesh_, -1); }
+namespace {
+
+// The closest faces that recent exact queries found on this thread, by mesh and by the query
+// point's cell (kHintCellM cubes, direct-mapped): a capsule's first exact query starts from the
+// face that a query near the same place found (the same bone a solver iteration or a frame
+// earlier), so that the tree's pruning starts tight. Only a starting bound: TriangleBvh::Closest's
+// answer does not depend on it.
+constexpr double kHintCellM = 0.004;
+constexpr int kHintSlots = 512;
+struct HintSlot {
+  const void* mesh = nullptr;
+  std::int64_t cell = 0;
+  int face = -1;
+};
+thread_local std::array<HintSlot, kHintSlots> t_hints;
+
+inline std::int64_t HintCell(const Vec3& p) {
+  const auto q = [](double x) {
+    // Clamped so that any finite coordinate converts (far points only share slots).
+    const double c = std::clamp(std::floor(x * (1.0 / kHintCellM)), -1e15, 1e15);
+    return static_cast<std::int64_t>(c) & 0x1fffff;
+  };
+  return q(p.x()) | (q(p.y()) << 21) | (q(p.z()) << 42);
+}
+
+inline HintSlot& HintSlotFor(const void* mesh, std::int64_t cell) {
+  const std::uint64_t h =
+      (static_cast<std::uint64_t>(cell) ^ (reinterpret_cast<std::uintptr_t>(mesh) >> 4)) *
+      0x9e3779b97f4a7c15ull;
+  return t_hints[h >> (64 - 9)];
+}
+static_assert(kHintSlots == 1 << 9);
+
+// The remembered face near p on `mesh` (-1 when none), and its slot to update.
+inline int RememberedFace(const void* mesh, const Vec3& p, HintSlot** slot, std::int64_t* cell) {
+  *cell = HintCell(p);
+  *slot = &HintSlotFor(mesh, *cell);
+  return (*slot)->mesh == mesh && (*slot)->cell == *cell ? (*slot)->face : -1;
+}
+
+}  // namespace
+
+SurfacePoint MeshGeometry::Query(const Vec3& p) const {
+  // On a closed mesh (1-Lipschitz signed distance), a grid value farther from zero than the grid's
+  // error bound settles the sign, so the exact inside test is skipped there.
+  Side side = Side::kUnknown;
+  double v = 0;
+  if (impl_->closed && grid_ != nullptr && grid_->Lookup(p, &v) &&
+      std::abs(v) > grid_->error_bound())
+    side = v < 0 ? Side::kInside : Side::kOutside;
+  HintSlot* slot = nullptr;
+  std::int64_t cell = 0;
+  const int hint = p.allFinite() ? RememberedFace(this, p, &slot, &cell) : -1;
+  const SurfacePoint out = impl_->Query(p, mesh_, hint, side);
+  if (slot != nullptr && out.face >= 0) *slot = {this, cell, out.face};
+  return out;
+}
 
 bool MeshGeometry::Inside(const Vec3& p) const {
   if (!p.allFinite()) return false;
@@ -388,8 +444,15 @@ CapsulePenetration MeshGeometry::CapsuleNear(const Vec3& a, const Vec3& b, doubl
       sp->face = -1;
       return;
     }
+    HintSlot* slot = nullptr;
+    std::int64_t cell = 0;
+    const int remembered = RememberedFace(this, p, &slot, &cell);
+    if (hint < 0) hint = remembered;
     *sp = impl_->Query(p, mesh_, hint, known(looked_up, v));
-    if (sp->face >= 0) hint = sp->face;
+    if (sp->face >= 0) {
+      hint = sp->face;
+      *slot = {this, cell, sp->face};
+    }
   };
   SurfacePoint best, trial;
   double best_s = 0, best_sd = kInf;

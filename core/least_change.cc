@@ -318,8 +318,8 @@ void SolveLeastChange(const HandModel& model, int finger, const Iso3& base,
   Point& trial = ws.trial;
   cur.delta.assign(nv, 0.0);
   sv.Evaluate(colliders, capsule, tolerance_m, options.active_band_m, w, &ws, &cur);
-  out->depth = cur.depth;
-  if (cur.depth <= tolerance_m || nv == 0) return;
+  out->depth = out->initial_depth = cur.depth;
+  if (!(cur.depth > tolerance_m) || nv == 0) return;
   double radius = options.max_step_rad;  // trust region
   int rejected = 0;                      // trials rejected in a row
   for (int it = 0; it < options.max_iterations; ++it) {

@@ -88,6 +88,7 @@ struct LeastChangeOptions {
 struct LeastChangeResult {
   std::vector<Quat> rotations;  // the least-penetrating pose seen (joints base → last)
   double depth = 0;             // its deepest penetration (metres)
+  double initial_depth = 0;     // the original pose's deepest penetration (metres)
   int iterations = 0;           // iterations run (trial points tried)
   int planes = 0;               // contact planes linearized in all
 };

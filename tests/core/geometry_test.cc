@@ -589,6 +589,45 @@ TEST(GeometryTest, ConcurrentQueriesMatchSingleThreaded) {
   for (int t = 0; t < 4; ++t) EXPECT_EQ(results[t], reference) << "thread " << t;
 }
 
+// Exact queries start from the face a recent query near the same place found (a per-thread table
+// by mesh and place): only a starting bound, so every answer is the brute-force one whatever was
+// asked before, on this mesh or on another (also one built where a destroyed one was).
+TEST(GeometryTest, AnswersDoNotDependOnEarlierQueries) {
+  GeometryOptions with_grid;
+  with_grid.distance_grid = true;
+  with_grid.grid.cell_m = 0.004;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-0.07, 0.07);
+  std::vector<Vec3> points(600);
+  for (Vec3& p : points) p = Vec3(u(rng), u(rng), u(rng));
+  for (int round = 0; round < 3; ++round) {
+    // Two meshes over the same region, rebuilt each round (so possibly at a freed address).
+    absl::StatusOr<std::shared_ptr<const MeshGeometry>> a =
+        MeshGeometry::Build(Icosphere(0.05, 3), with_grid);
+    absl::StatusOr<std::shared_ptr<const MeshGeometry>> b =
+        MeshGeometry::Build(Icosphere(0.03 + 0.005 * round, 2, Vec3(0.01, 0, 0)));
+    ASSERT_TRUE(a.ok() && b.ok());
+    for (size_t k = 0; k < points.size(); ++k) {
+      // Forward, then backward, alternating meshes.
+      const size_t i = round == 1 ? points.size() - 1 - k : k;
+      const MeshGeometry& g = (i + round) % 2 == 0 ? **a : **b;
+      const double expected = BruteForceDistance(g.mesh(), points[i]);
+      const SurfacePoint sp = g.Query(points[i]);
+      ASSERT_NEAR(std::abs(sp.signed_distance), expected, 1e-12)
+          << "round " << round << " point " << i;
+      ASSERT_EQ(sp.signed_distance < 0, g.Inside(points[i]));
+      // A capsule along a short axis through the point: its exact samples go through the table
+      // too, and must agree with a fresh thread's answer (an empty table).
+      const Vec3 q = points[i] + Vec3(0.01, 0.004, -0.006);
+      const CapsulePenetration here = g.Capsule(points[i], q, 0.008);
+      CapsulePenetration fresh;
+      std::thread([&] { fresh = g.Capsule(points[i], q, 0.008); }).join();
+      ASSERT_EQ(here.depth, fresh.depth) << "round " << round << " point " << i;
+      ASSERT_EQ(here.clearance, fresh.clearance);
+    }
+  }
+}
+
 TEST(GeometryTest, QueriesDoNotAllocate) {
   auto g = MustBuild(Icosphere(0.05, 4));
   ASSERT_TRUE(g);
