@@ -54,6 +54,14 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
+# The source the build comes from (core/version.h, the Python client's version): git describe of
+# the checkout at configure time (scripts/build.sh configures on every build).
+execute_process(COMMAND git describe --always --dirty --abbrev=12
+  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE FINGERSYNTH_SOURCE_ID
+  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT FINGERSYNTH_SOURCE_ID)
+  set(FINGERSYNTH_SOURCE_ID unknown)
+endif()
 add_subdirectory(core)
 add_subdirectory(democap)
 add_subdirectory(index)

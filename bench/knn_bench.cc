@@ -32,8 +32,10 @@
 #include <string>
 #include <vector>
 
+#include "core/exit_codes.h"
 #include "core/file_io.h"
 #include "core/hash.h"
+#include "core/version.h"
 #include "index/h5_file.h"
 #include "index/knn_index.h"
 
@@ -131,6 +133,7 @@ void Print(const Result& r) {
 
 int Run(int argc, char** argv) {
   CLI::App app{"kNN backends against their peers at 1e4-1e6 rows (issue 16)"};
+  app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-knn-bench"));
   std::string db, partition = "right_free", json_out;
   std::vector<long> sizes = {10000, 100000, 1000000};
   int queries = 1000, k = 10;
@@ -145,7 +148,11 @@ int Run(int argc, char** argv) {
   app.add_flag("--skip-autotune", skip_autotune,
                "Leave out FLANN's autotuned index (slow to build)");
   app.add_option("--json", json_out, "Also write the table as JSON (atomically)");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return fingersynth::UsageExit(app.exit(e));
+  }
 
   auto reader = h5::H5Reader::Open(db);
   if (!reader.ok()) {

@@ -31,7 +31,9 @@
 #include <vector>
 
 #include "clients/cpp/client.h"
+#include "core/exit_codes.h"
 #include "core/file_io.h"
+#include "core/version.h"
 #include "index/database.h"
 #include "index/features.h"
 #include "proto/convert.h"
@@ -106,6 +108,7 @@ pid_t StartServer(const std::string& bin, const std::string& db,
 
 int main(int argc, char** argv) {
   CLI::App app{"fingersynth RPC benchmark (loopback)"};
+  app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-rpc-bench"));
   std::string db_path, take_path, json_out, server_bin = FINGERSYNTH_SERVER_BIN;
   std::vector<int> clients = {1, 4, 16};
   std::vector<int> concurrency = {1, 2, 4, 8};
@@ -128,7 +131,11 @@ int main(int argc, char** argv) {
                  "Extra server flag (repeat), e.g. --server-arg=--malloc-arenas=0")
       ->allow_extra_args(false);
   app.add_option("--json", json_out, "Also write the figures here");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return fingersynth::UsageExit(app.exit(e));
+  }
   auto fail = [](const std::string& what) {
     std::fprintf(stderr, "fingersynth-rpc-bench: %s\n", what.c_str());
     return 1;

@@ -23,7 +23,9 @@
 #include <new>
 #include <nlohmann/json.hpp>
 
+#include "core/exit_codes.h"
 #include "core/file_io.h"
+#include "core/version.h"
 #include "ingest/build.h"
 #include "ingest/manifest.h"
 #include "synth/synthesize.h"
@@ -93,6 +95,7 @@ int Fail(const absl::Status& s) {
 
 int main(int argc, char** argv) {
   CLI::App app{"fingersynth synthesis benchmark (one core)"};
+  app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-synth-bench"));
   std::string manifest_path, take_name, db_path, take_file, json_out;
   int repeats = 5;
   double grid_cell_mm = 2.0;
@@ -115,7 +118,11 @@ int main(int argc, char** argv) {
   app.add_flag("--unseen-class", unseen_class,
                "With --manifest: also leave the take's collider classes out of the catalog (the "
                "unseen-class protocol: they take the query-time path)");
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return fingersynth::UsageExit(app.exit(e));
+  }
 
   std::shared_ptr<const fs::Database> db;
   std::string take_json_path;

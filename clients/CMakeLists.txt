@@ -13,10 +13,30 @@ add_custom_command(
   OUTPUT ${FS_PY_STUBS} ${FS_PY_OUT}/fingersynth_client/__init__.py
   COMMAND ${CMAKE_COMMAND} -E make_directory ${FS_PY_OUT}/fingersynth_client
   COMMAND protobuf::protoc --proto_path=${PROJECT_SOURCE_DIR}/proto --python_out=${FS_PY_OUT}
-          --grpc_python_out=${FS_PY_OUT} --plugin=protoc-gen-grpc_python=${FS_GRPC_PYTHON_PLUGIN}
+          --pyi_out=${FS_PY_OUT} --grpc_python_out=${FS_PY_OUT}
+          --plugin=protoc-gen-grpc_python=${FS_GRPC_PYTHON_PLUGIN}
           ${PROJECT_SOURCE_DIR}/proto/fingersynth/v1/fingersynth.proto
   COMMAND ${CMAKE_COMMAND} -E touch ${FS_PY_OUT}/fingersynth/__init__.py ${FS_PY_OUT}/fingersynth/v1/__init__.py
+          ${FS_PY_OUT}/fingersynth/v1/py.typed ${FS_PY_OUT}/fingersynth_client/py.typed
   COMMAND ${CMAKE_COMMAND} -E copy ${FS_PY_SOURCES} ${FS_PY_OUT}/fingersynth_client/
+  COMMAND ${CMAKE_COMMAND} -E copy ${FS_PY_OUT}/_version.py ${FS_PY_OUT}/fingersynth_client/_version.py
   DEPENDS ${PROJECT_SOURCE_DIR}/proto/fingersynth/v1/fingersynth.proto ${FS_PY_SOURCES}
   COMMENT "Python client: stubs (protoc, grpc_python_plugin) and package")
 add_custom_target(fingersynth_python_client ALL DEPENDS ${FS_PY_STUBS} ${FS_PY_OUT}/fingersynth_client/__init__.py)
+# The version (one place: CMake's project version and the source id of core/version.h), the
+# package metadata, and a wheel of the whole (stubs, typing stubs, the client): dist/*.whl, for
+# `pip install` into a virtualenv or a --target folder (Debian's system Python is externally
+# managed). Built offline with Debian's setuptools and wheel (--no-build-isolation --no-index).
+configure_file(python/_version.py.in ${FS_PY_OUT}/_version.py @ONLY)
+configure_file(python/pyproject.toml.in ${FS_PY_OUT}/pyproject.toml @ONLY)
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/README.md ${FS_PY_OUT}/README.md COPYONLY)
+set(FS_PY_WHEEL ${PROJECT_BINARY_DIR}/dist/fingersynth_client-${PROJECT_VERSION}-py3-none-any.whl)
+add_custom_command(
+  OUTPUT ${FS_PY_WHEEL}
+  COMMAND ${CMAKE_COMMAND} -E rm -rf ${FS_PY_OUT}/build ${FS_PY_OUT}/fingersynth_client.egg-info
+  COMMAND /usr/bin/python3 -m pip wheel --quiet --no-deps --no-build-isolation --no-index
+          ${FS_PY_OUT} -w ${PROJECT_BINARY_DIR}/dist
+  DEPENDS fingersynth_python_client ${FS_PY_OUT}/pyproject.toml ${FS_PY_OUT}/_version.py
+          ${FS_PY_STUBS} ${FS_PY_SOURCES}
+  COMMENT "Python client: wheel")
+add_custom_target(fingersynth_python_wheel ALL DEPENDS ${FS_PY_WHEEL})

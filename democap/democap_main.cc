@@ -6,10 +6,13 @@
 #include <chrono>
 #include <cstdio>
 
+#include "core/exit_codes.h"
+#include "core/version.h"
 #include "democap/generator.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"fingersynth-democap: generate the procedural demo capture session"};
+  app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-democap"));
   std::string out;
   fingersynth::democap::SessionOptions o;
   app.add_option("--out", out, "Output folder")->required();
@@ -22,7 +25,11 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 256));
   app.add_option("--eval-fraction", o.eval_fraction, "Fraction of takes held out for evaluation")
       ->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return fingersynth::UsageExit(app.exit(e));
+  }
   const bool tty = ::isatty(STDERR_FILENO) == 1;
   const auto t0 = std::chrono::steady_clock::now();
   auto summary = fingersynth::democap::GenerateSession(out, o, [&](int done, int total) {

@@ -4,14 +4,17 @@
 //                            [--exclude-class CLASS]... [--shard I/N] [--max-takes-in-flight N]
 //   fingersynth-ingest merge --out db.h5 PART.h5...   (the N shards of a build, and/or whole
 //                                                      databases to join: ingest/merge.h)
-//   fingersynth-ingest inspect db.h5
+//   fingersynth-ingest inspect db.h5 [--json]
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <map>
+#include <nlohmann/json.hpp>
 
 #include "absl/strings/str_format.h"
+#include "core/exit_codes.h"
 #include "core/hash.h"
 #include "core/stats.h"
+#include "core/version.h"
 #include "index/database.h"
 #include "ingest/build.h"
 #include "ingest/merge.h"
@@ -24,7 +27,7 @@ int RunBuild(const std::string& manifest_path, const std::string& out, BuildOpti
   absl::StatusOr<Manifest> manifest = LoadManifest(manifest_path);
   if (!manifest.ok()) {
     std::fprintf(stderr, "fingersynth-ingest: %s\n", manifest.status().ToString().c_str());
-    return 2;
+    return kExitFailure;
   }
   options.progress = !quiet;
   if (!shard.empty()) {
@@ -33,7 +36,7 @@ int RunBuild(const std::string& manifest_path, const std::string& out, BuildOpti
     if (std::sscanf(shard.c_str(), "%d/%d%c", &i, &n, &tail) != 2 || n < 1 || i < 0 || i >= n) {
       std::fprintf(stderr, "fingersynth-ingest: --shard \"%s\": expected I/N with 0 <= I < N\n",
                    shard.c_str());
-      return 2;
+      return kExitUsage;
     }
     options.shard_index = i;
     options.shard_count = n;
@@ -109,6 +112,84 @@ std::string Describe(const Database& db) {
   return s;
 }
 
+// The same as Describe, as JSON for scripts (`inspect --json`); lengths in frames, depths in
+// metres.
+nlohmann::json DescribeJson(const Database& db) {
+  const DatabaseContents& c = db.contents();
+  nlohmann::json j;
+  j["path"] = db.path();
+  j["format"] = kDatabaseFormat;
+  j["format_major"] = kDatabaseVersionMajor;
+  j["build_id"] = c.build_id;
+  j["build_time"] = c.build_time;
+  j["generator"] = c.generator;
+  j["manifest_hash"] = c.manifest_hash;
+  j["feature_hash"] =
+      HexHash(HashFloatMatrix(c.raw_features, c.num_segments(), c.features.raw_dim()));
+  long frames = 0;
+  nlohmann::json takes = nlohmann::json::array();
+  for (const DbTake& t : c.takes) {
+    frames += t.frames;
+    takes.push_back({{"name", t.name}, {"frames", t.frames}});
+  }
+  j["takes"] = takes;
+  j["frames"] = frames;
+  j["segments"] = c.num_segments();
+  nlohmann::json classes = nlohmann::json::array();
+  for (const DbClass& k : c.classes) classes.push_back(k.name);
+  j["classes"] = classes;
+  nlohmann::json hands = nlohmann::json::array();
+  for (const DbHand& h : c.hands) {
+    if (!h.present) continue;
+    const int hand = h.side == Side::kLeft ? 0 : 1;
+    std::map<std::string, int> count;
+    std::vector<double> lengths;
+    for (const DbSegment& seg : c.segments) {
+      if (seg.hand != hand) continue;
+      ++count[seg.interaction() ? c.classes[seg.class_id].name : std::string("(free)")];
+      lengths.push_back(seg.length());
+    }
+    const Summary l = Summarize(lengths);
+    nlohmann::json variants = nlohmann::json::object();
+    for (size_t k = 0; k < c.classes.size(); ++k) {
+      const DbVariant& v = h.variants[k];
+      if (v.change.empty()) continue;
+      std::vector<double> change(v.change.begin(), v.change.end());
+      std::vector<double> before(v.depth_before.begin(), v.depth_before.end());
+      std::vector<double> after(v.depth_after.begin(), v.depth_after.end());
+      variants[c.classes[k].name] = {{"change_mean", Summarize(change).mean},
+                                     {"depth_p95_before_m", Percentile(before, 95)},
+                                     {"depth_p95_after_m", Percentile(after, 95)}};
+    }
+    hands.push_back(
+        {{"side", SideName(h.side)},
+         {"wrist", h.wrist},
+         {"finger_joints", h.num_joints()},
+         {"frames", h.num_frames()},
+         {"variant_rows", h.num_variant_rows},
+         {"segments_by_class", count},
+         {"segment_length_frames", {{"mean", l.mean}, {"median", l.p50}, {"max", l.max}}},
+         {"variants", variants}});
+  }
+  j["hands"] = hands;
+  j["features"] = nlohmann::json::parse(c.features.ToJson());
+  nlohmann::json partitions = nlohmann::json::array();
+  for (const DbPartition& p : c.partitions) {
+    partitions.push_back(
+        {{"name", p.name()},
+         {"segments", p.segments.size()},
+         {"dims", p.projection.dim},
+         {"kept_variance", p.projection.kept_variance},
+         {"hash", HexHash(HashFloatMatrix(p.features, static_cast<int64_t>(p.segments.size()),
+                                          p.projection.dim))}});
+  }
+  j["index"] = {{"backend", c.knn.backend},
+                {"trees", c.knn.trees},
+                {"checks", c.knn.checks},
+                {"partitions", partitions}};
+  return j;
+}
+
 int RunMerge(const std::vector<std::string>& inputs, const std::string& out, bool quiet) {
   MergeReport report;
   const absl::Status s = MergeDatabaseFiles(inputs, out, "fingersynth-ingest merge", &report);
@@ -123,13 +204,17 @@ int RunMerge(const std::vector<std::string>& inputs, const std::string& out, boo
   return 0;
 }
 
-int RunInspect(const std::string& path) {
+int RunInspect(const std::string& path, bool json) {
   auto db = Database::Open(path);
   if (!db.ok()) {
     std::fprintf(stderr, "fingersynth-ingest: %s\n", db.status().ToString().c_str());
-    return 1;
+    return kExitFailure;
   }
-  std::printf("%s", Describe(**db).c_str());
+  if (json) {
+    std::printf("%s\n", DescribeJson(**db).dump(2).c_str());
+  } else {
+    std::printf("%s", Describe(**db).c_str());
+  }
   return 0;
 }
 
@@ -138,6 +223,7 @@ int RunInspect(const std::string& path) {
 
 int main(int argc, char** argv) {
   CLI::App app{"fingersynth-ingest: build the finger-motion database from a capture manifest"};
+  app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-ingest"));
   app.require_subcommand(1);
   std::string manifest, out, inspect_path;
   fingersynth::ingest::BuildOptions options;
@@ -174,14 +260,16 @@ int main(int argc, char** argv) {
   merge->add_flag("--quiet", quiet, "no summary");
   CLI::App* inspect = app.add_subcommand("inspect", "describe a database file");
   inspect->add_option("database", inspect_path, "db.h5")->required();
+  bool inspect_json = false;
+  inspect->add_flag("--json", inspect_json, "print the description as JSON");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    return fingersynth::UsageExit(app.exit(e));
   }
   if (*build) {
     return fingersynth::ingest::RunBuild(manifest, out, options, shard, quiet);
   }
   if (*merge) return fingersynth::ingest::RunMerge(merge_inputs, merge_out, quiet);
-  return fingersynth::ingest::RunInspect(inspect_path);
+  return fingersynth::ingest::RunInspect(inspect_path, inspect_json);
 }

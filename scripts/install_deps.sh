@@ -9,7 +9,7 @@ PACKAGES=(
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy python3-matplotlib python3-grpcio python3-protobuf python3-jsonschema
-  python3-distributed
+  python3-distributed python3-pip python3-setuptools python3-wheel
 )
 
 missing=()

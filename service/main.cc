@@ -20,7 +20,9 @@
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "core/exit_codes.h"
 #include "core/file_io.h"
+#include "core/version.h"
 #include "service/allocator.h"
 #include "service/service.h"
 
@@ -28,6 +30,7 @@ namespace fs = fingersynth;
 
 int main(int argc, char** argv) {
   CLI::App app{"fingersynth-server: finger motion synthesis over gRPC"};
+  app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-server"));
   std::string db_path, listen = "127.0.0.1:50051", port_file;
   int threads = 0;
   double grace_s = 10.0;
@@ -76,7 +79,11 @@ int main(int argc, char** argv) {
   app.add_option("--mmap-threshold-mib", memory.mmap_threshold_mib,
                  "Allocations above this are fresh mmaps (MiB, at most 32; 0 = glibc default)")
       ->capture_default_str();
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return fingersynth::UsageExit(app.exit(e));
+  }
   for (const absl::Status& s : {o.Validate(), fs::service::ConfigureAllocator(memory)}) {
     if (!s.ok()) {
       std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());

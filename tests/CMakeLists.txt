@@ -72,3 +72,17 @@ target_compile_definitions(service_server_test PRIVATE
   FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
   FINGERSYNTH_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
 add_dependencies(service_server_test fingersynth-server fingersynth fingersynth-ingest fingersynth_python_client)
+
+# The command-line contract (docs/cli.md): --version, exit codes, --json, on the real binaries.
+set(FINGERSYNTH_CLI_BINARIES $<TARGET_FILE:fingersynth-democap>)
+if(FINGERSYNTH_BUILD_BENCHMARKS)
+  list(APPEND FINGERSYNTH_CLI_BINARIES $<TARGET_FILE:fingersynth-synth-bench>
+       $<TARGET_FILE:fingersynth-knn-bench> $<TARGET_FILE:fingersynth-rpc-bench>)
+endif()
+add_test(NAME tools_cli_contract
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/cli_contract_test.sh ${PROJECT_VERSION}
+                 ${FINGERSYNTH_DEMO_DB} ${FINGERSYNTH_DEMO_DIR}
+                 $<TARGET_FILE:fingersynth> $<TARGET_FILE:fingersynth-ingest>
+                 $<TARGET_FILE:fingersynth-server> ${FINGERSYNTH_CLI_BINARIES})
+set_tests_properties(tools_cli_contract PROPERTIES FIXTURES_REQUIRED demo_db TIMEOUT 600
+  ENVIRONMENT "FINGERSYNTH_WHEEL=${PROJECT_BINARY_DIR}/dist/fingersynth_client-${PROJECT_VERSION}-py3-none-any.whl")

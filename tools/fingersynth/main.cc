@@ -2,10 +2,13 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 
+#include "core/exit_codes.h"
+#include "core/version.h"
 #include "tools/fingersynth/commands.h"
 
 int main(int argc, char** argv) {
   CLI::App app{"fingersynth: data-driven finger motion synthesis with interactions"};
+  app.set_version_flag("--version", fingersynth::VersionLine("fingersynth"));
   app.require_subcommand(1);
   fingersynth::cli::RegisterCoreCommands(app);
   fingersynth::cli::RegisterSynthCommands(app);
@@ -14,7 +17,7 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    return fingersynth::UsageExit(app.exit(e));
   }
   return 0;
 }

@@ -1,11 +1,15 @@
 // Remote commands: `fingersynth health|info|query --server ADDR` and `synthesize --server ADDR`
 // (clients/cpp/client.h; ADDR may list several replicas, comma-separated, or be a dns: target).
+#include <google/protobuf/util/json_util.h>
+
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 #include "clients/cpp/client.h"
 #include "core/bvh.h"
+#include "core/exit_codes.h"
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "index/features.h"
@@ -22,9 +26,17 @@ int Fail(const std::string& what) {
   return 1;
 }
 
+// A server that cannot be reached or did not answer in time exits with kExitUnreachable (a
+// pipeline may retry), any other refusal with 1 (docs/cli.md).
 int FailRpc(const grpc::Status& s) {
-  return Fail(absl::StrCat("server: ", s.error_code(), " ", s.error_message()));
+  Fail(absl::StrCat("server: ", s.error_code(), " ", s.error_message()));
+  return s.error_code() == grpc::StatusCode::UNAVAILABLE ||
+                 s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED
+             ? kExitUnreachable
+             : 1;
 }
+
+void PrintJson(const nlohmann::json& j) { std::printf("%s\n", j.dump(2).c_str()); }
 
 }  // namespace
 
@@ -104,20 +116,33 @@ void RegisterRemoteCommands(CLI::App& app) {
   {
     auto* cmd = app.add_subcommand("health", "Ask a server (grpc.health.v1) whether it is SERVING");
     cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
+    static bool json = false;
+    cmd->add_flag("--json", json, "Print {server, status, serving, error} as JSON");
     cmd->callback([&]() {
       // Unchecked: a loading or draining server's own NOT_SERVING, not the channel's refusal.
       client::Client c(server, {.health_checked = false});
       std::string status = "UNREACHABLE";
       const grpc::Status s = c.Health(&status);
-      std::printf("%s: %s\n", server.c_str(),
-                  s.ok() ? "SERVING"
-                         : (status == "UNREACHABLE" ? s.error_message().c_str() : status.c_str()));
-      std::exit(s.ok() ? 0 : 1);
+      if (s.ok()) status = "SERVING";
+      if (json) {
+        PrintJson({{"server", server},
+                   {"status", status},
+                   {"serving", s.ok()},
+                   {"error", s.ok() ? "" : s.error_message()}});
+      } else {
+        std::printf("%s: %s\n", server.c_str(),
+                    s.ok() || status != "UNREACHABLE" ? status.c_str() : s.error_message().c_str());
+      }
+      // Not serving (loading, draining): 1; not reachable at all: kExitUnreachable.
+      std::exit(s.ok() ? 0 : (status == "UNREACHABLE" ? kExitUnreachable : 1));
     });
   }
   {
     auto* cmd = app.add_subcommand("info", "What a server serves (database, rig, classes, limits)");
     cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
+    static bool json = false;
+    cmd->add_flag("--json", json,
+                  "Print the DatabaseInfo message as JSON (proto3 mapping, proto field names)");
     cmd->callback([&]() {
       client::Client c(server);
       pb::DatabaseInfo info;
@@ -126,7 +151,18 @@ void RegisterRemoteCommands(CLI::App& app) {
       if (auto checked = proto::DatabaseInfoFromProto(info); !checked.ok()) {
         std::exit(Fail(absl::StrCat("server response: ", checked.status().message())));
       }
-      std::printf("%s", info.DebugString().c_str());
+      if (json) {
+        google::protobuf::util::JsonPrintOptions o;
+        o.add_whitespace = true;
+        o.preserve_proto_field_names = true;
+        o.always_print_primitive_fields = true;
+        std::string text;
+        if (!google::protobuf::util::MessageToJsonString(info, &text, o).ok())
+          std::exit(Fail("server response: not convertible to JSON"));
+        std::printf("%s", text.c_str());
+      } else {
+        std::printf("%s", info.DebugString().c_str());
+      }
       std::exit(0);
     });
   }
@@ -144,6 +180,9 @@ void RegisterRemoteCommands(CLI::App& app) {
     cmd->add_option("--collider", collider,
                     "Collider name: an interaction query in its frame (default: free)");
     cmd->add_option("--k", k, "Matches")->capture_default_str();
+    static bool json = false;
+    cmd->add_flag("--json", json,
+                  "Print {matches: [{segment, distance, take, frame_begin, frame_end}]} as JSON");
     cmd->callback([&]() {
       auto take = LoadTake(take_path);
       if (!take.ok()) std::exit(Fail(std::string(take.status().message())));
@@ -178,10 +217,20 @@ void RegisterRemoteCommands(CLI::App& app) {
       auto matches = proto::SearchResultFromProto(resp, 1, k);
       if (!matches.ok())
         std::exit(Fail(absl::StrCat("server response: ", matches.status().message())));
+      nlohmann::json list = nlohmann::json::array();
       for (const proto::SegmentMatch& m : matches->front()) {
-        std::printf("segment %6d  distance %.6f  %s [%d, %d)\n", m.segment_id, m.distance,
-                    m.take.c_str(), m.frame_begin, m.frame_end);
+        if (json) {
+          list.push_back({{"segment", m.segment_id},
+                          {"distance", m.distance},
+                          {"take", m.take},
+                          {"frame_begin", m.frame_begin},
+                          {"frame_end", m.frame_end}});
+        } else {
+          std::printf("segment %6d  distance %.6f  %s [%d, %d)\n", m.segment_id, m.distance,
+                      m.take.c_str(), m.frame_begin, m.frame_end);
+        }
       }
+      if (json) PrintJson({{"server", server}, {"take", take_path}, {"matches", list}});
       std::exit(0);
     });
   }

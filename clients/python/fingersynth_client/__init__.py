@@ -1,6 +1,12 @@
 """Python client of fingersynth-server (Debian's python3-grpcio and python3-protobuf).
 
-The gRPC stubs are generated at build time (clients/CMakeLists.txt) next to a copy of this package in
-build/clients/python; run with PYTHONPATH=build/clients/python /usr/bin/python3 -m fingersynth_client.
+The gRPC stubs (with typing stubs, .pyi) are generated at build time (clients/CMakeLists.txt) next to
+a copy of this package in build/clients/python, and packed into a wheel (build/dist/*.whl):
+    /usr/bin/python3 -m pip install --target DIR build/dist/fingersynth_client-*.whl   (or a venv)
+    PYTHONPATH=DIR /usr/bin/python3 -m fingersynth_client health --server HOST:PORT
+or, without installing, PYTHONPATH=build/clients/python /usr/bin/python3 -m fingersynth_client.
+Every RPC of fingersynth.v1 and the standard health check: Client.health, info, query,
+synthesize (streamed, with progress) and synthesize_unary.
 """
+from ._version import __version__, source_id  # noqa: F401
 from .client import Client, bvh_take_request, read_bvh, write_bvh  # noqa: F401

@@ -1,4 +1,7 @@
-"""python3 -m fingersynth_client {info,synthesize} --server HOST:PORT ...
+"""python3 -m fingersynth_client {health,info,synthesize} --server HOST:PORT ...  (or --version)
+
+  health --server ADDR [--json]   SERVING? exit 0, 1 when it answers otherwise, 3 when nothing does
+  info --server ADDR [--json]     what the server serves
 
   synthesize --server ADDR --take TAKE.json --hand-map SIDE=MAP.json [...] --out DIR
       BVH in, BVH out: one BVH per motion that carries a hand, plus report.json.
@@ -10,14 +13,24 @@ import sys
 
 import grpc
 
+from . import __version__, source_id
 from .client import Client, bvh_take_request, write_bvh
+
+# The exit codes of every fingersynth binary (docs/cli.md).
+EXIT_FAILURE, EXIT_USAGE, EXIT_UNREACHABLE = 1, 2, 3
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="fingersynth_client")
+    ap.add_argument("--version", action="version",
+                    version=f"fingersynth_client {__version__} (source {source_id})")
     sub = ap.add_subparsers(dest="command", required=True)
+    health = sub.add_parser("health", help="is the server SERVING")
+    health.add_argument("--server", required=True)
+    health.add_argument("--json", action="store_true")
     info = sub.add_parser("info", help="what the server serves")
     info.add_argument("--server", required=True)
+    info.add_argument("--json", action="store_true")
     syn = sub.add_parser("synthesize", help="finger motion for a take (BVH in, BVH out)")
     syn.add_argument("--server", required=True)
     syn.add_argument("--take", required=True)
@@ -25,11 +38,29 @@ def main(argv=None):
                      help="SIDE=FILE.json: hand map JSON (wrist, thumb, index, middle, ring, pinky, tips)")
     syn.add_argument("--out", required=True)
     syn.add_argument("--timeout", type=float, default=600)
-    a = ap.parse_args(argv)
+    a = ap.parse_args(argv)  # exits 2 on a usage error
     client = Client(a.server)
     try:
+        if a.command == "health":
+            try:
+                status = client.health()
+            except grpc.RpcError as e:
+                status, error = "UNREACHABLE", e.details() or e.code().name
+            else:
+                error = ""
+            if a.json:
+                print(json.dumps({"server": a.server, "status": status,
+                                  "serving": status == "SERVING", "error": error}))
+            else:
+                print(f"{a.server}: {error or status}")
+            return 0 if status == "SERVING" else (EXIT_UNREACHABLE if error else EXIT_FAILURE)
         if a.command == "info":
-            print(client.info())
+            msg = client.info()
+            if a.json:
+                from google.protobuf import json_format
+                print(json_format.MessageToJson(msg, preserving_proto_field_name=True))
+            else:
+                print(msg)
             return 0
         maps = {}
         for spec in a.hand_map:
@@ -59,7 +90,8 @@ def main(argv=None):
         return 0
     except grpc.RpcError as e:
         print(f"fingersynth_client: {e.code().name}: {e.details()}", file=sys.stderr)
-        return 1
+        unreachable = e.code() in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.DEADLINE_EXCEEDED)
+        return EXIT_UNREACHABLE if unreachable else EXIT_FAILURE
     finally:
         client.close()
 

@@ -203,10 +203,40 @@ def bvh_take_request(take_path, hand_maps):
     return req, bvh
 
 
+# grpc.health.v1.HealthCheckResponse.ServingStatus
+_HEALTH = {0: "UNKNOWN", 1: "SERVING", 2: "NOT_SERVING", 3: "SERVICE_UNKNOWN"}
+
+
+def _health_status(raw: bytes) -> int:
+    """Field 1 (an enum, varint) of a serialized HealthCheckResponse; 0 when absent."""
+    pos, status = 0, 0
+    while pos < len(raw):
+        key, pos = _varint(raw, pos)
+        if key & 7 != 0:
+            raise ValueError("HealthCheckResponse: unexpected wire type")
+        value, pos = _varint(raw, pos)
+        if key >> 3 == 1:
+            status = value
+    return status
+
+
+def _varint(raw: bytes, pos: int):
+    value, shift = 0, 0
+    while True:
+        if pos >= len(raw) or shift > 63:
+            raise ValueError("HealthCheckResponse: truncated varint")
+        b = raw[pos]
+        pos += 1
+        value |= (b & 0x7F) << shift
+        shift += 7
+        if not b & 0x80:
+            return value, pos
+
+
 class Client:
     """One channel to a server, or to several replicas ("host:a,host:b" → round_robin)."""
 
-    def __init__(self, target, max_message_bytes=1 << 30):
+    def __init__(self, target: str, max_message_bytes: int = 1 << 30) -> None:
         if "," in target and not target.startswith(("ipv4:", "ipv6:")):
             target = "ipv4:" + target
         options = [("grpc.max_receive_message_length", max_message_bytes),
@@ -215,10 +245,30 @@ class Client:
         self.channel = grpc.insecure_channel(target, options=options)
         self.stub = pb_grpc.FingerSynthesisStub(self.channel)
 
-    def info(self, timeout=30):
+    def health(self, timeout: float = 10) -> str:
+        """The standard grpc.health.v1 check of the whole server: "SERVING", "NOT_SERVING" (loading
+        its database, draining) …; raises grpc.RpcError when nothing answers."""
+        check = self.channel.unary_unary("/grpc.health.v1.Health/Check",
+                                         request_serializer=lambda b: b,
+                                         response_deserializer=lambda b: b)
+        status = _health_status(check(b"", timeout=timeout))
+        return _HEALTH.get(status, f"UNKNOWN({status})")
+
+    def info(self, timeout: float = 30) -> pb.DatabaseInfo:
         return self.stub.GetDatabaseInfo(pb.GetDatabaseInfoRequest(), timeout=timeout)
 
-    def synthesize(self, request, timeout=600, progress=None):
+    def query(self, request: pb.QueryNearestSegmentsRequest,
+              timeout: float = 30) -> pb.QueryNearestSegmentsResponse:
+        """QueryNearestSegments: the k nearest database segments of each wrist trajectory."""
+        return self.stub.QueryNearestSegments(request, timeout=timeout)
+
+    def synthesize_unary(self, request: pb.SynthesizeRequest,
+                         timeout: float = 600) -> pb.SynthesizeResponse:
+        """Synthesize in one response (no progress; limited by the message size)."""
+        return self.stub.Synthesize(request, timeout=timeout)
+
+    def synthesize(self, request: pb.SynthesizeRequest, timeout: float = 600,
+                   progress=None) -> pb.SynthesizeResponse:
         """SynthesizeStream; returns the SynthesizeResponse (chunks reassembled)."""
         data, count = [], None
         for msg in self.stub.SynthesizeStream(request, timeout=timeout):
@@ -236,5 +286,5 @@ class Client:
         out.ParseFromString(b"".join(data))
         return out
 
-    def close(self):
+    def close(self) -> None:
         self.channel.close()
