@@ -134,8 +134,9 @@ struct MeshGeometry::Impl {
 
   // `hint_face` (if ≥ 0) is tested first: a nearby face (e.g. the previous query's along a capsule
   // axis) makes the traversal prune from the start. The result does not depend on it.
-  SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh, int hint_face) const {
-    const ClosestFace c = bvh.Closest(p, hint_face);
+  SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh, int hint_face,
+                       int bound_face = -1) const {
+    const ClosestFace c = bvh.Closest(p, hint_face, bound_face);
     SurfacePoint out;
     out.face = c.face;
     out.closest = c.point;
@@ -148,7 +149,7 @@ struct MeshGeometry::Impl {
   // `known_side` (kUnknown unless the caller knows it, e.g. from a distance-grid value farther from
   // zero than the grid's error bound) skips the exact inside test.
   SurfacePoint Query(const Vec3& p, const TriangleMesh& mesh, int hint_face,
-                     Side known_side = Side::kUnknown) const;
+                     Side known_side = Side::kUnknown, int bound_face = -1) const;
 
   // Exact inside test for a closed mesh: crossings of a segment to outside the box, counted as a
   // winding number (nonzero = inside) when the mesh is consistently oriented, else by parity.
@@ -331,14 +332,14 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
 }
 
 SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh, int hint_face,
-                                       Side known_side) const {
+                                       Side known_side, int bound_face) const {
   if (!p.allFinite()) {
     SurfacePoint out;
     out.signed_distance = kNaN;
     out.closest = Vec3::Constant(kNaN);
     return out;
   }
-  SurfacePoint out = Closest(p, mesh, hint_face);
+  SurfacePoint out = Closest(p, mesh, hint_face, bound_face);
   bool inside = false;
   Side side = known_side;
   if (closed && side == Side::kUnknown) side = Parity(p);
@@ -354,10 +355,10 @@ SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh, 
 namespace {
 
 // The closest faces that recent exact queries found on this thread, by mesh and by the query
-// point's cell (kHintCellM cubes, direct-mapped): a capsule's first exact query starts from the
-// face that a query near the same place found (the same bone a solver iteration or a frame
-// earlier), so that the tree's pruning starts tight. Only a starting bound: TriangleBvh::Closest's
-// answer does not depend on it.
+// point's cell (kHintCellM cubes, direct-mapped): an exact query skips the tree's nodes farther
+// than the face that a query near the same place found (the same bone a solver iteration or a frame
+// earlier). Only a bound: TriangleBvh::Closest's answer is exactly the unbounded one, ties between
+// equally near faces included, so no answer depends on what the thread asked before.
 constexpr double kHintCellM = 0.004;
 constexpr int kHintSlots = 512;
 struct HintSlot {
@@ -403,8 +404,8 @@ SurfacePoint MeshGeometry::Query(const Vec3& p) const {
     side = v < 0 ? Side::kInside : Side::kOutside;
   HintSlot* slot = nullptr;
   std::int64_t cell = 0;
-  const int hint = p.allFinite() ? RememberedFace(this, p, &slot, &cell) : -1;
-  const SurfacePoint out = impl_->Query(p, mesh_, hint, side);
+  const int bound = p.allFinite() ? RememberedFace(this, p, &slot, &cell) : -1;
+  const SurfacePoint out = impl_->Query(p, mesh_, -1, side, bound);
   if (slot != nullptr && out.face >= 0) *slot = {this, cell, out.face};
   return out;
 }
@@ -447,8 +448,7 @@ CapsulePenetration MeshGeometry::CapsuleNear(const Vec3& a, const Vec3& b, doubl
     HintSlot* slot = nullptr;
     std::int64_t cell = 0;
     const int remembered = RememberedFace(this, p, &slot, &cell);
-    if (hint < 0) hint = remembered;
-    *sp = impl_->Query(p, mesh_, hint, known(looked_up, v));
+    *sp = impl_->Query(p, mesh_, hint, known(looked_up, v), remembered);
     if (sp->face >= 0) {
       hint = sp->face;
       *slot = {this, cell, sp->face};

@@ -589,9 +589,10 @@ TEST(GeometryTest, ConcurrentQueriesMatchSingleThreaded) {
   for (int t = 0; t < 4; ++t) EXPECT_EQ(results[t], reference) << "thread " << t;
 }
 
-// Exact queries start from the face a recent query near the same place found (a per-thread table
-// by mesh and place): only a starting bound, so every answer is the brute-force one whatever was
-// asked before, on this mesh or on another (also one built where a destroyed one was).
+// Exact queries are bounded by the face a recent query near the same place found (a per-thread
+// table by mesh and place): only a bound, so every answer is the brute-force one and exactly a
+// fresh thread's — the same face among equally near ones too — whatever was asked before, on this
+// mesh or on another (also one built where a destroyed one was).
 TEST(GeometryTest, AnswersDoNotDependOnEarlierQueries) {
   GeometryOptions with_grid;
   with_grid.distance_grid = true;
@@ -621,9 +622,62 @@ TEST(GeometryTest, AnswersDoNotDependOnEarlierQueries) {
       const Vec3 q = points[i] + Vec3(0.01, 0.004, -0.006);
       const CapsulePenetration here = g.Capsule(points[i], q, 0.008);
       CapsulePenetration fresh;
-      std::thread([&] { fresh = g.Capsule(points[i], q, 0.008); }).join();
+      SurfacePoint fresh_sp;
+      std::thread([&] {
+        fresh = g.Capsule(points[i], q, 0.008);
+        fresh_sp = g.Query(points[i]);
+      }).join();
       ASSERT_EQ(here.depth, fresh.depth) << "round " << round << " point " << i;
       ASSERT_EQ(here.clearance, fresh.clearance);
+      ASSERT_EQ(here.surface.face, fresh.surface.face);
+      ASSERT_EQ(sp.face, fresh_sp.face);
+      ASSERT_EQ(sp.closest, fresh_sp.closest);
+    }
+  }
+}
+
+// The same on a box, whose faces' diagonals are edges shared by two triangles: a point over a
+// diagonal is equally near both (the same point, computed from either triangle to the last bit or
+// not), and the face found first must not depend on the table.
+TEST(GeometryTest, TiesResolveTheSameWhateverWasAskedBefore) {
+  const Vec3 lo(-0.03, -0.02, -0.01), hi(0.05, 0.02, 0.04);
+  absl::StatusOr<std::shared_ptr<const MeshGeometry>> built = MeshGeometry::Build(Box(lo, hi));
+  ASSERT_TRUE(built.ok());
+  const MeshGeometry& g = **built;
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<double> u(0, 1), h(-0.008, 0.012);
+  std::vector<Vec3> points;
+  for (int i = 0; i < 400; ++i) {
+    // On the top face's diagonal lo→hi (in x, y), pushed along z in or out.
+    const double t = u(rng);
+    points.emplace_back(lo.x() + t * (hi.x() - lo.x()), lo.y() + t * (hi.y() - lo.y()),
+                        hi.z() + h(rng));
+    points.emplace_back(lo.x() + u(rng) * (hi.x() - lo.x()), lo.y() + u(rng) * (hi.y() - lo.y()),
+                        lo.z() + u(rng) * (hi.z() - lo.z()));  // anywhere: moves the table
+  }
+  std::vector<SurfacePoint> fresh(points.size());
+  std::vector<CapsulePenetration> fresh_capsule(points.size());
+  const Vec3 step(0.004, -0.003, 0.002);
+  std::thread([&] {  // each answer from an empty table
+    for (size_t i = 0; i < points.size(); ++i) {
+      std::thread([&] {
+        fresh[i] = g.Query(points[i]);
+        fresh_capsule[i] = g.Capsule(points[i], points[i] + step, 0.006);
+      }).join();
+    }
+  })
+      .join();
+  for (int pass = 0; pass < 2; ++pass) {
+    for (size_t k = 0; k < points.size(); ++k) {
+      const size_t i = pass == 0 ? k : points.size() - 1 - k;
+      const SurfacePoint sp = g.Query(points[i]);
+      ASSERT_EQ(sp.face, fresh[i].face) << "point " << i;
+      ASSERT_EQ(sp.closest, fresh[i].closest) << "point " << i;
+      ASSERT_EQ(sp.signed_distance, fresh[i].signed_distance) << "point " << i;
+      const CapsulePenetration c = g.Capsule(points[i], points[i] + step, 0.006);
+      ASSERT_EQ(c.surface.face, fresh_capsule[i].surface.face) << "point " << i;
+      ASSERT_EQ(c.surface.closest, fresh_capsule[i].surface.closest) << "point " << i;
+      ASSERT_EQ(c.depth, fresh_capsule[i].depth) << "point " << i;
     }
   }
 }
