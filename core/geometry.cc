@@ -134,9 +134,8 @@ struct MeshGeometry::Impl {
 
   // `hint_face` (if ≥ 0) is tested first: a nearby face (e.g. the previous query's along a capsule
   // axis) makes the traversal prune from the start. The result does not depend on it.
-  SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh, int hint_face,
-                       int bound_face = -1) const {
-    const ClosestFace c = bvh.Closest(p, hint_face, bound_face);
+  SurfacePoint Closest(const Vec3& p, const TriangleMesh& mesh, int hint_face) const {
+    const ClosestFace c = bvh.Closest(p, hint_face);
     SurfacePoint out;
     out.face = c.face;
     out.closest = c.point;
@@ -149,7 +148,18 @@ struct MeshGeometry::Impl {
   // `known_side` (kUnknown unless the caller knows it, e.g. from a distance-grid value farther from
   // zero than the grid's error bound) skips the exact inside test.
   SurfacePoint Query(const Vec3& p, const TriangleMesh& mesh, int hint_face,
-                     Side known_side = Side::kUnknown, int bound_face = -1) const;
+                     Side known_side = Side::kUnknown) const;
+
+  // The side of p that a distance-grid value v settles (kUnknown when it does not): on a closed
+  // mesh the signed distance is 1-Lipschitz, so a value farther from zero than the grid's error
+  // bound has the exact value's sign. An open mesh's sign comes from the nearest face's normal and
+  // jumps across the shadow of its boundary (the grid refuses most cells across the jump, but the
+  // bound is not proved there), so the grid never settles it.
+  Side GridSettledSide(const DistanceGrid* grid, bool looked_up, double v) const {
+    if (!closed || grid == nullptr || !looked_up || std::abs(v) <= grid->error_bound())
+      return Side::kUnknown;
+    return v < 0 ? Side::kInside : Side::kOutside;
+  }
 
   // Exact inside test for a closed mesh: crossings of a segment to outside the box, counted as a
   // winding number (nonzero = inside) when the mesh is consistently oriented, else by parity.
@@ -332,14 +342,14 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
 }
 
 SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh, int hint_face,
-                                       Side known_side, int bound_face) const {
+                                       Side known_side) const {
   if (!p.allFinite()) {
     SurfacePoint out;
     out.signed_distance = kNaN;
     out.closest = Vec3::Constant(kNaN);
     return out;
   }
-  SurfacePoint out = Closest(p, mesh, hint_face, bound_face);
+  SurfacePoint out = Closest(p, mesh, hint_face);
   bool inside = false;
   Side side = known_side;
   if (closed && side == Side::kUnknown) side = Parity(p);
@@ -352,62 +362,11 @@ SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh, 
   return out;
 }
 
-namespace {
-
-// The closest faces that recent exact queries found on this thread, by mesh and by the query
-// point's cell (kHintCellM cubes, direct-mapped): an exact query skips the tree's nodes farther
-// than the face that a query near the same place found (the same bone a solver iteration or a frame
-// earlier). Only a bound: TriangleBvh::Closest's answer is exactly the unbounded one, ties between
-// equally near faces included, so no answer depends on what the thread asked before.
-constexpr double kHintCellM = 0.004;
-constexpr int kHintSlots = 512;
-struct HintSlot {
-  const void* mesh = nullptr;
-  std::int64_t cell = 0;
-  int face = -1;
-};
-thread_local std::array<HintSlot, kHintSlots> t_hints;
-
-inline std::int64_t HintCell(const Vec3& p) {
-  const auto q = [](double x) {
-    // Clamped so that any finite coordinate converts (far points only share slots).
-    const double c = std::clamp(std::floor(x * (1.0 / kHintCellM)), -1e15, 1e15);
-    return static_cast<std::int64_t>(c) & 0x1fffff;
-  };
-  return q(p.x()) | (q(p.y()) << 21) | (q(p.z()) << 42);
-}
-
-inline HintSlot& HintSlotFor(const void* mesh, std::int64_t cell) {
-  const std::uint64_t h =
-      (static_cast<std::uint64_t>(cell) ^ (reinterpret_cast<std::uintptr_t>(mesh) >> 4)) *
-      0x9e3779b97f4a7c15ull;
-  return t_hints[h >> (64 - 9)];
-}
-static_assert(kHintSlots == 1 << 9);
-
-// The remembered face near p on `mesh` (-1 when none), and its slot to update.
-inline int RememberedFace(const void* mesh, const Vec3& p, HintSlot** slot, std::int64_t* cell) {
-  *cell = HintCell(p);
-  *slot = &HintSlotFor(mesh, *cell);
-  return (*slot)->mesh == mesh && (*slot)->cell == *cell ? (*slot)->face : -1;
-}
-
-}  // namespace
-
 SurfacePoint MeshGeometry::Query(const Vec3& p) const {
-  // On a closed mesh (1-Lipschitz signed distance), a grid value farther from zero than the grid's
-  // error bound settles the sign, so the exact inside test is skipped there.
-  Side side = Side::kUnknown;
+  // Where the grid settles the sign, the exact inside test is skipped.
   double v = 0;
-  if (impl_->closed && grid_ != nullptr && grid_->Lookup(p, &v) &&
-      std::abs(v) > grid_->error_bound())
-    side = v < 0 ? Side::kInside : Side::kOutside;
-  HintSlot* slot = nullptr;
-  std::int64_t cell = 0;
-  const int bound = p.allFinite() ? RememberedFace(this, p, &slot, &cell) : -1;
-  const SurfacePoint out = impl_->Query(p, mesh_, -1, side, bound);
-  if (slot != nullptr && out.face >= 0) *slot = {this, cell, out.face};
-  return out;
+  const bool looked_up = grid_ != nullptr && grid_->Lookup(p, &v);
+  return impl_->Query(p, mesh_, -1, impl_->GridSettledSide(grid_.get(), looked_up, v));
 }
 
 bool MeshGeometry::Inside(const Vec3& p) const {
@@ -432,11 +391,6 @@ CapsulePenetration MeshGeometry::CapsuleNear(const Vec3& a, const Vec3& b, doubl
   const DistanceGrid* grid = grid_.get();
   const double band = grid != nullptr ? grid->error_bound() : 0.0;
   int hint = -1;
-  // The sign of a grid value farther from zero than the error bound is certain.
-  auto known = [&](bool looked_up, double v) {
-    if (!looked_up || std::abs(v) <= band) return Side::kUnknown;
-    return v < 0 ? Side::kInside : Side::kOutside;
-  };
   auto sample = [&](const Vec3& p, SurfacePoint* sp) {
     double v = 0;
     const bool looked_up = grid != nullptr && grid->Lookup(p, &v);
@@ -445,14 +399,8 @@ CapsulePenetration MeshGeometry::CapsuleNear(const Vec3& a, const Vec3& b, doubl
       sp->face = -1;
       return;
     }
-    HintSlot* slot = nullptr;
-    std::int64_t cell = 0;
-    const int remembered = RememberedFace(this, p, &slot, &cell);
-    *sp = impl_->Query(p, mesh_, hint, known(looked_up, v), remembered);
-    if (sp->face >= 0) {
-      hint = sp->face;
-      *slot = {this, cell, sp->face};
-    }
+    *sp = impl_->Query(p, mesh_, hint, impl_->GridSettledSide(grid, looked_up, v));
+    if (sp->face >= 0) hint = sp->face;
   };
   SurfacePoint best, trial;
   double best_s = 0, best_sd = kInf;
@@ -492,7 +440,7 @@ CapsulePenetration MeshGeometry::CapsuleNear(const Vec3& a, const Vec3& b, doubl
     // A penetration found on the grid: the depth, closest point and normal come from the tree.
     double v = 0;
     const bool looked_up = grid != nullptr && grid->Lookup(a + mid * axis, &v);
-    best = impl_->Query(a + mid * axis, mesh_, hint, known(looked_up, v));
+    best = impl_->Query(a + mid * axis, mesh_, hint, impl_->GridSettledSide(grid, looked_up, v));
     best_sd = best.signed_distance;
   } else if (best.face < 0) {
     // Answered from the grid: the normal is the interpolant's normalized gradient and the closest

@@ -175,7 +175,7 @@ inline void TriangleBvh::TestTriangle(int slot, const Vec3& p, ClosestFace* best
   }
 }
 
-ClosestFace TriangleBvh::Closest(const Vec3& p, int hint_face, int bound_face) const {
+ClosestFace TriangleBvh::Closest(const Vec3& p, int hint_face) const {
   ClosestFace best;
   best.squared_distance = std::numeric_limits<double>::infinity();
   if (nodes_.empty() || !p.allFinite()) {
@@ -187,13 +187,6 @@ ClosestFace TriangleBvh::Closest(const Vec3& p, int hint_face, int bound_face) c
   if (hint_face >= 0 && hint_face < num_faces()) {
     hint_slot = slot_[hint_face];
     TestTriangle(hint_slot, p, &best);
-  }
-  // Nodes farther than the bound face cannot hold the answer (nor a face tied with it).
-  double limit = kInfinity;
-  if (bound_face >= 0 && bound_face < num_faces()) {
-    const Tri& t = tris_[slot_[bound_face]];
-    int feature = kFace;
-    limit = (p - ClosestOnTriangle(p, t.a, t.b, t.c, &feature)).squaredNorm();
   }
   auto box_d2 = [&p](const Node& node, int i) {
     const double dx = Gap(p.x(), node.lo[i][0], node.hi[i][0]);
@@ -222,20 +215,15 @@ ClosestFace TriangleBvh::Closest(const Vec3& p, int hint_face, int bound_face) c
     const Node& node = nodes_[e.node];
     const double d0 = node.count[0] >= 0 ? box_d2(node, 0) : kInfinity;
     const double d1 = node.count[1] >= 0 ? box_d2(node, 1) : kInfinity;
-    // A child beyond the limit is skipped; the near/far order is the unbounded search's.
-    const bool skip0 = d0 > limit, skip1 = d1 > limit;
     const int near = d0 <= d1 ? 0 : 1, far = 1 - near;
     const double dn = near == 0 ? d0 : d1, df = near == 0 ? d1 : d0;
-    const bool skip_near = near == 0 ? skip0 : skip1, skip_far = near == 0 ? skip1 : skip0;
     // Leaves now, nearest first; inner children onto the stack, the nearer on top.
-    if (node.count[near] > 0 && !skip_near && dn < best.squared_distance)
+    if (node.count[near] > 0 && dn < best.squared_distance)
       test_leaf(node.child[near], node.count[near]);
-    if (node.count[far] > 0 && !skip_far && df < best.squared_distance)
+    if (node.count[far] > 0 && df < best.squared_distance)
       test_leaf(node.child[far], node.count[far]);
-    if (node.count[far] == 0 && !skip_far && df < best.squared_distance)
-      stack[top++] = {node.child[far], df};
-    if (node.count[near] == 0 && !skip_near && dn < best.squared_distance)
-      stack[top++] = {node.child[near], dn};
+    if (node.count[far] == 0 && df < best.squared_distance) stack[top++] = {node.child[far], df};
+    if (node.count[near] == 0 && dn < best.squared_distance) stack[top++] = {node.child[near], dn};
   }
   return best;
 }

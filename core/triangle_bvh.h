@@ -55,11 +55,8 @@ class TriangleBvh {
   TriangleBvh(const std::vector<Vec3>& vertices, const std::vector<Eigen::Vector3i>& faces);
 
   // Closest point of the triangles to p. `hint_face` (if in range) is tested first; the answer does
-  // not depend on it. `bound_face` (if in range), a face believed near p, only bounds the search:
-  // nodes farther than it are skipped, and the answer is exactly the one without it — ties
-  // included, since every face at the minimum distance lies in a node that is not skipped and the
-  // visiting order is unchanged.
-  ClosestFace Closest(const Vec3& p, int hint_face = -1, int bound_face = -1) const;
+  // not depend on it.
+  ClosestFace Closest(const Vec3& p, int hint_face = -1) const;
 
   int num_faces() const { return static_cast<int>(order_.size()); }
   int num_nodes() const { return static_cast<int>(nodes_.size()); }

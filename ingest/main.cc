@@ -51,69 +51,8 @@ int RunBuild(const std::string& manifest_path, const std::string& out, BuildOpti
   return 0;
 }
 
-std::string Describe(const Database& db) {
-  const DatabaseContents& c = db.contents();
-  std::string s;
-  absl::StrAppend(&s, db.path(), ": ", kDatabaseFormat, " ", kDatabaseVersionMajor, ".x\n");
-  absl::StrAppend(&s, "  build id ", c.build_id, ", built ", c.build_time, " by ", c.generator,
-                  "\n  manifest hash ", c.manifest_hash, ", feature hash ",
-                  HexHash(HashFloatMatrix(c.raw_features, c.num_segments(), c.features.raw_dim())),
-                  "\n");
-  long frames = 0;
-  for (const DbTake& t : c.takes) frames += t.frames;
-  absl::StrAppend(&s, "  takes ", c.takes.size(), ", frames ", frames, "\n");
-  absl::StrAppend(&s, "  classes:");
-  for (const DbClass& k : c.classes) absl::StrAppend(&s, " ", k.name);
-  absl::StrAppend(&s, "\n");
-  for (const DbHand& h : c.hands) {
-    if (!h.present) continue;
-    absl::StrAppend(&s, "  ", SideName(h.side), " hand: wrist ", h.wrist, ", ", h.num_joints(),
-                    " finger joints, ", h.num_frames(), " frames, ", h.num_variant_rows,
-                    " interaction frames with variants\n");
-    // Segments per kind / class, and segment lengths.
-    std::map<std::string, int> count;
-    std::vector<double> lengths;
-    const int hand = h.side == Side::kLeft ? 0 : 1;
-    for (const DbSegment& seg : c.segments) {
-      if (seg.hand != hand) continue;
-      ++count[seg.interaction() ? c.classes[seg.class_id].name : std::string("(free)")];
-      lengths.push_back(seg.length());
-    }
-    absl::StrAppend(&s, "    segments:");
-    for (const auto& [k, n] : count) absl::StrAppend(&s, " ", k, " ", n);
-    const Summary l = Summarize(lengths);
-    absl::StrAppend(
-        &s, absl::StrFormat("\n    segment length (frames): mean %.1f, median %.0f, max %.0f\n",
-                            l.mean, l.p50, l.max));
-    for (size_t k = 0; k < c.classes.size(); ++k) {
-      const DbVariant& v = h.variants[k];
-      std::vector<double> change(v.change.begin(), v.change.end());
-      std::vector<double> before(v.depth_before.begin(), v.depth_before.end());
-      std::vector<double> after(v.depth_after.begin(), v.depth_after.end());
-      if (change.empty()) continue;
-      absl::StrAppend(
-          &s, absl::StrFormat("    variant %-10s change mean %.3f; depth p95 before %.1f mm, "
-                              "after %.1f mm\n",
-                              c.classes[k].name, Summarize(change).mean,
-                              1000 * Percentile(before, 95), 1000 * Percentile(after, 95)));
-    }
-  }
-  absl::StrAppend(&s, "  features: ", c.features.ToJson(), "\n  index: ");
-  absl::StrAppend(&s, "backend ", c.knn.backend, ", trees ", c.knn.trees, ", checks ", c.knn.checks,
-                  "\n");
-  for (const DbPartition& p : c.partitions) {
-    absl::StrAppend(
-        &s, absl::StrFormat(
-                "    %-18s %6d segments, %2d dims (%.1f%% of variance), hash %s\n", p.name(),
-                p.segments.size(), p.projection.dim, 100 * p.projection.kept_variance,
-                HexHash(HashFloatMatrix(p.features, static_cast<int64_t>(p.segments.size()),
-                                        p.projection.dim))));
-  }
-  return s;
-}
-
-// The same as Describe, as JSON for scripts (`inspect --json`); lengths in frames, depths in
-// metres.
+// What `inspect` reports, as JSON for scripts (`inspect --json`) and rendered as text by Describe;
+// lengths in frames, depths in metres.
 nlohmann::json DescribeJson(const Database& db) {
   const DatabaseContents& c = db.contents();
   nlohmann::json j;
@@ -190,6 +129,55 @@ nlohmann::json DescribeJson(const Database& db) {
   return j;
 }
 
+// `inspect`'s text: DescribeJson's figures, one line per take summary, hand, variant and partition.
+std::string Describe(const nlohmann::json& j) {
+  std::string s;
+  absl::StrAppend(&s, j["path"].get<std::string>(), ": ", j["format"].get<std::string>(), " ",
+                  j["format_major"].get<int>(), ".x\n");
+  absl::StrAppend(&s, "  build id ", j["build_id"].get<std::string>(), ", built ",
+                  j["build_time"].get<std::string>(), " by ", j["generator"].get<std::string>(),
+                  "\n  manifest hash ", j["manifest_hash"].get<std::string>(), ", feature hash ",
+                  j["feature_hash"].get<std::string>(), "\n");
+  absl::StrAppend(&s, "  takes ", j["takes"].size(), ", frames ", j["frames"].get<long>(), "\n");
+  absl::StrAppend(&s, "  classes:");
+  for (const auto& k : j["classes"]) absl::StrAppend(&s, " ", k.get<std::string>());
+  absl::StrAppend(&s, "\n");
+  for (const auto& h : j["hands"]) {
+    absl::StrAppend(&s, "  ", h["side"].get<std::string>(), " hand: wrist ",
+                    h["wrist"].get<std::string>(), ", ", h["finger_joints"].get<int>(),
+                    " finger joints, ", h["frames"].get<long>(), " frames, ",
+                    h["variant_rows"].get<long>(), " interaction frames with variants\n");
+    absl::StrAppend(&s, "    segments:");
+    for (const auto& [k, n] : h["segments_by_class"].items())
+      absl::StrAppend(&s, " ", k, " ", n.get<int>());
+    const auto& l = h["segment_length_frames"];
+    absl::StrAppend(
+        &s, absl::StrFormat("\n    segment length (frames): mean %.1f, median %.0f, max %.0f\n",
+                            l["mean"].get<double>(), l["median"].get<double>(),
+                            l["max"].get<double>()));
+    for (const auto& [name, v] : h["variants"].items()) {
+      absl::StrAppend(
+          &s, absl::StrFormat("    variant %-10s change mean %.3f; depth p95 before %.1f mm, "
+                              "after %.1f mm\n",
+                              name, v["change_mean"].get<double>(),
+                              1000 * v["depth_p95_before_m"].get<double>(),
+                              1000 * v["depth_p95_after_m"].get<double>()));
+    }
+  }
+  const auto& index = j["index"];
+  absl::StrAppend(&s, "  features: ", j["features"].dump(), "\n  index: ");
+  absl::StrAppend(&s, "backend ", index["backend"].get<std::string>(), ", trees ",
+                  index["trees"].get<int>(), ", checks ", index["checks"].get<int>(), "\n");
+  for (const auto& p : index["partitions"]) {
+    absl::StrAppend(
+        &s, absl::StrFormat("    %-18s %6d segments, %2d dims (%.1f%% of variance), hash %s\n",
+                            p["name"].get<std::string>(), p["segments"].get<int>(),
+                            p["dims"].get<int>(), 100 * p["kept_variance"].get<double>(),
+                            p["hash"].get<std::string>()));
+  }
+  return s;
+}
+
 int RunMerge(const std::vector<std::string>& inputs, const std::string& out, bool quiet) {
   MergeReport report;
   const absl::Status s = MergeDatabaseFiles(inputs, out, "fingersynth-ingest merge", &report);
@@ -213,7 +201,7 @@ int RunInspect(const std::string& path, bool json) {
   if (json) {
     std::printf("%s\n", DescribeJson(**db).dump(2).c_str());
   } else {
-    std::printf("%s", Describe(**db).c_str());
+    std::printf("%s", Describe(DescribeJson(**db)).c_str());
   }
   return 0;
 }

@@ -589,10 +589,10 @@ TEST(GeometryTest, ConcurrentQueriesMatchSingleThreaded) {
   for (int t = 0; t < 4; ++t) EXPECT_EQ(results[t], reference) << "thread " << t;
 }
 
-// Exact queries are bounded by the face a recent query near the same place found (a per-thread
-// table by mesh and place): only a bound, so every answer is the brute-force one and exactly a
-// fresh thread's — the same face among equally near ones too — whatever was asked before, on this
-// mesh or on another (also one built where a destroyed one was).
+// No answer depends on what a thread asked before (a per-thread cache of recent faces was tried and
+// resolved ties by history): every answer is the brute-force one and exactly a fresh thread's —
+// the same face among equally near ones too —, on this mesh or on another (also one built where a
+// destroyed one was).
 TEST(GeometryTest, AnswersDoNotDependOnEarlierQueries) {
   GeometryOptions with_grid;
   with_grid.distance_grid = true;
@@ -617,8 +617,8 @@ TEST(GeometryTest, AnswersDoNotDependOnEarlierQueries) {
       ASSERT_NEAR(std::abs(sp.signed_distance), expected, 1e-12)
           << "round " << round << " point " << i;
       ASSERT_EQ(sp.signed_distance < 0, g.Inside(points[i]));
-      // A capsule along a short axis through the point: its exact samples go through the table
-      // too, and must agree with a fresh thread's answer (an empty table).
+      // A capsule along a short axis through the point: its exact samples must agree with a fresh
+      // thread's answer.
       const Vec3 q = points[i] + Vec3(0.01, 0.004, -0.006);
       const CapsulePenetration here = g.Capsule(points[i], q, 0.008);
       CapsulePenetration fresh;
@@ -638,7 +638,7 @@ TEST(GeometryTest, AnswersDoNotDependOnEarlierQueries) {
 
 // The same on a box, whose faces' diagonals are edges shared by two triangles: a point over a
 // diagonal is equally near both (the same point, computed from either triangle to the last bit or
-// not), and the face found first must not depend on the table.
+// not), and the face found first must not depend on earlier queries.
 TEST(GeometryTest, TiesResolveTheSameWhateverWasAskedBefore) {
   const Vec3 lo(-0.03, -0.02, -0.01), hi(0.05, 0.02, 0.04);
   absl::StatusOr<std::shared_ptr<const MeshGeometry>> built = MeshGeometry::Build(Box(lo, hi));
@@ -653,12 +653,12 @@ TEST(GeometryTest, TiesResolveTheSameWhateverWasAskedBefore) {
     points.emplace_back(lo.x() + t * (hi.x() - lo.x()), lo.y() + t * (hi.y() - lo.y()),
                         hi.z() + h(rng));
     points.emplace_back(lo.x() + u(rng) * (hi.x() - lo.x()), lo.y() + u(rng) * (hi.y() - lo.y()),
-                        lo.z() + u(rng) * (hi.z() - lo.z()));  // anywhere: moves the table
+                        lo.z() + u(rng) * (hi.z() - lo.z()));  // anywhere in between
   }
   std::vector<SurfacePoint> fresh(points.size());
   std::vector<CapsulePenetration> fresh_capsule(points.size());
   const Vec3 step(0.004, -0.003, 0.002);
-  std::thread([&] {  // each answer from an empty table
+  std::thread([&] {  // each answer from a fresh thread
     for (size_t i = 0; i < points.size(); ++i) {
       std::thread([&] {
         fresh[i] = g.Query(points[i]);
