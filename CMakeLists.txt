@@ -44,6 +44,8 @@ find_package(absl REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+# glTF reading and writing (core/gltf.cc only): Debian's libtinygltf-dev, a shared library.
+find_package(TinyGLTF REQUIRED)
 # The rest of the design card's stack: FLANN and HDF5 (the database, index/ and ingest/), protobuf and gRPC
 # (proto/, service/, clients/). Found here so that a machine missing any of them fails at configure time.
 find_package(flann CONFIG REQUIRED)
@@ -55,10 +57,15 @@ find_package(Protobuf REQUIRED)
 find_package(gRPC CONFIG REQUIRED)
 
 # The source the build comes from (core/version.h, the Python client's version): git describe of
-# the checkout at configure time (scripts/build.sh configures on every build).
-execute_process(COMMAND git describe --always --dirty --abbrev=12
-  WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE FINGERSYNTH_SOURCE_ID
-  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+# the checkout at configure time (scripts/build.sh configures on every build), or the environment's
+# FINGERSYNTH_SOURCE_ID where there is no checkout (the Dockerfile's build argument).
+if(DEFINED ENV{FINGERSYNTH_SOURCE_ID} AND NOT "$ENV{FINGERSYNTH_SOURCE_ID}" STREQUAL "")
+  set(FINGERSYNTH_SOURCE_ID "$ENV{FINGERSYNTH_SOURCE_ID}")
+else()
+  execute_process(COMMAND git describe --always --dirty --abbrev=12
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} OUTPUT_VARIABLE FINGERSYNTH_SOURCE_ID
+    OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+endif()
 if(NOT FINGERSYNTH_SOURCE_ID)
   set(FINGERSYNTH_SOURCE_ID unknown)
 endif()

@@ -40,3 +40,25 @@ add_custom_command(
           ${FS_PY_STUBS} ${FS_PY_SOURCES}
   COMMENT "Python client: wheel")
 add_custom_target(fingersynth_python_wheel ALL DEPENDS ${FS_PY_WHEEL})
+
+# The browser viewer's page template (clients/viewer: three.js from npm, bundled and inlined by
+# esbuild; `fingersynth view` fills in the scene). npm ci runs once into the build folder, from the
+# pinned package-lock.json. Without Node.js/npm (or with -DFINGERSYNTH_VIEWER=OFF) the rest builds
+# and `fingersynth view` says the template is missing.
+option(FINGERSYNTH_VIEWER "Build the browser viewer's page (needs node and npm)" ON)
+find_program(FS_NPM npm)
+if(FINGERSYNTH_VIEWER AND FS_NPM)
+  set(FS_VIEWER_OUT ${CMAKE_CURRENT_BINARY_DIR}/viewer)
+  file(GLOB FS_VIEWER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/viewer/src/*)
+  add_custom_command(
+    OUTPUT ${FS_VIEWER_OUT}/fingersynth-viewer.html
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/viewer/build.sh ${FS_VIEWER_OUT}
+    COMMAND ${CMAKE_COMMAND} -E touch ${FS_VIEWER_OUT}/fingersynth-viewer.html
+    DEPENDS ${FS_VIEWER_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/viewer/build.sh
+            ${CMAKE_CURRENT_SOURCE_DIR}/viewer/build.mjs ${CMAKE_CURRENT_SOURCE_DIR}/viewer/package.json
+            ${CMAKE_CURRENT_SOURCE_DIR}/viewer/package-lock.json
+    COMMENT "Viewer: page template (npm ci once, esbuild)")
+  add_custom_target(fingersynth_viewer ALL DEPENDS ${FS_VIEWER_OUT}/fingersynth-viewer.html)
+elseif(FINGERSYNTH_VIEWER)
+  message(WARNING "npm not found: the viewer's page (fingersynth view) is not built")
+endif()

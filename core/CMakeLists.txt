@@ -11,5 +11,6 @@ target_sources(fingersynth_core PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/version.cc)
 target_include_directories(fingersynth_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(fingersynth_core
   PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings absl::str_format
-  PRIVATE CGAL::CGAL nlohmann_json::nlohmann_json Threads::Threads fingersynth_warnings)
+  PRIVATE CGAL::CGAL nlohmann_json::nlohmann_json Threads::Threads TinyGLTF::TinyGLTF
+          fingersynth_warnings)
 target_compile_definitions(fingersynth_core PUBLIC EIGEN_MPL2_ONLY)

@@ -7,10 +7,14 @@ PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config git
   libeigen3-dev libcgal-dev libflann-dev libnanoflann-dev libhnswlib-dev libhdf5-dev liblz4-dev
   libgrpc++-dev protobuf-compiler-grpc libprotobuf-dev protobuf-compiler libabsl-dev
-  nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev
+  nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev libtinygltf-dev
   python3-numpy python3-matplotlib python3-grpcio python3-protobuf python3-jsonschema
   python3-distributed python3-pip python3-setuptools python3-wheel
+  chromium
 )
+# The viewer's page is built with Node.js and npm (clients/viewer): the machine's own when it has
+# them, else Debian's.
+if ! command -v npm >/dev/null 2>&1; then PACKAGES+=(nodejs npm); fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -31,6 +31,8 @@ echo "[quickstart] build the demo database (135 takes) -> out/democap.h5"
 "$INGEST" inspect out/democap.h5
 echo "[quickstart] synthesize the fingers of a demo take from out/democap.h5 -> $OUT/synth_029_grasp_ball"
 "$BIN" synthesize --db out/democap.h5 --take out/democap/takes/029_grasp_ball.take.json --out "$OUT/synth_029_grasp_ball"
+echo "[quickstart] the viewer's page of that synthesis (open it in a browser) -> $OUT/synth_029_grasp_ball/view.html"
+"$BIN" view "$OUT/synth_029_grasp_ball"
 echo "[quickstart] evaluate the demo eval split (database of the train split, 6 methods) -> out/eval/democap"
 "$BIN" eval --manifest out/democap/manifest.json --split eval --out out/eval/democap --jobs "${JOBS:-$(nproc)}"
 # The service: a server over the demo database on a free loopback port, the demo evaluation takes

@@ -86,3 +86,15 @@ add_test(NAME tools_cli_contract
                  $<TARGET_FILE:fingersynth-server> ${FINGERSYNTH_CLI_BINARIES})
 set_tests_properties(tools_cli_contract PROPERTIES FIXTURES_REQUIRED demo_db TIMEOUT 600
   ENVIRONMENT "FINGERSYNTH_WHEEL=${PROJECT_BINARY_DIR}/dist/fingersynth_client-${PROJECT_VERSION}-py3-none-any.whl")
+# The browser viewer in headless Chromium (Debian's chromium): its sample scene (tests/viewer), and
+# `fingersynth view` of a demo synthesis with the glTF output and `fingersynth convert` around it.
+if(TARGET fingersynth_viewer)
+  set(FS_VIEWER_TEMPLATE ${PROJECT_BINARY_DIR}/clients/viewer/fingersynth-viewer.html)
+  add_test(NAME viewer_sample_scene COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/viewer/viewer_test.sh)
+  set_tests_properties(viewer_sample_scene PROPERTIES TIMEOUT 300
+    ENVIRONMENT "FINGERSYNTH_VIEWER_HTML=${FS_VIEWER_TEMPLATE}")
+  add_test(NAME tools_view_gltf
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/view_gltf_test.sh $<TARGET_FILE:fingersynth>
+                   ${FINGERSYNTH_DEMO_DB} ${FINGERSYNTH_DEMO_DIR} ${FS_VIEWER_TEMPLATE} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(tools_view_gltf PROPERTIES FIXTURES_REQUIRED demo_db TIMEOUT 600)
+endif()

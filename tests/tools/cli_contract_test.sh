@@ -16,13 +16,8 @@ cleanup() {
   rm -rf "$work"
 }
 trap cleanup EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
-expect_code() {  # expect_code CODE COMMAND...
-  local want=$1 got=0
-  shift
-  "$@" > "$work/out" 2> "$work/err" || got=$?
-  [ "$got" = "$want" ] || fail "exit $got (want $want): $* -- $(head -c 400 "$work/err")"
-}
+# shellcheck source=tests/tools/expect.sh
+source "$(dirname "$0")/expect.sh"
 
 # --version: "NAME VERSION (source ID)", exit 0, on every binary.
 for bin in "$cli" "$ingest" "$server" "$@"; do

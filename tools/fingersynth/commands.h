@@ -2,13 +2,22 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <string>
 
+#include "core/exit_codes.h"
 #include "core/geometry.h"
 #include "core/graft.h"
 #include "synth/synthesize.h"
 
 namespace fingersynth::cli {
+
+// Prints "fingersynth: <message>" and returns the exit code (core/exit_codes.h): usage (2) for
+// invalid arguments, failure (1) otherwise.
+inline int Fail(const absl::Status& s) {
+  std::fprintf(stderr, "fingersynth: %s\n", std::string(s.message()).c_str());
+  return s.code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+}
 
 // `fingersynth inspect TAKE.json`: the take, its hands and colliders, segmentation and the
 // capture's own finger penetration. `fingersynth correct TAKE.json --out DIR`: collision correction
@@ -20,6 +29,12 @@ void RegisterSynthCommands(CLI::App& app);
 
 // `fingersynth eval --manifest M --leave-one-out --out DIR` and `--db DB --takes ...`.
 void RegisterEvalCommands(CLI::App& app);
+
+// `fingersynth convert IN OUT`: BVH ↔ glTF, a take to GLB.
+void RegisterConvertCommands(CLI::App& app);
+
+// `fingersynth view DIR`: a self-contained HTML page playing a synthesis output or a take.
+void RegisterViewCommands(CLI::App& app);
 
 // `fingersynth health|info|query --server ADDR`.
 void RegisterRemoteCommands(CLI::App& app);
@@ -35,6 +50,11 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* flags);
 
 // `synthesize --server ADDR`: the take over RPC (SynthesizeStream), outputs as in process.
 int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server, double deadline_s);
+
+// OUT/<take>.glb: the take's motions, the synthesized ones (motions[m], one per take motion) where
+// a hand was synthesized, and its colliders (core/gltf.h). Prints the path.
+absl::Status WriteSynthesisGlb(const Take& take, const std::vector<Motion>& motions,
+                               const std::string& out_dir);
 
 // Files `rig` under its geometric side (0 left, 1 right) for grafting (core/take_infer.h
 // InferTakeOptions::graft_rigs): a mirrored left hand is shaped as a right hand.

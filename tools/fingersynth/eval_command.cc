@@ -42,11 +42,6 @@ struct EvalFlags {
   int max_grid = 64;
 };
 
-int Fail(const absl::Status& s) {
-  std::fprintf(stderr, "fingersynth: %s\n", std::string(s.message()).c_str());
-  return s.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
-}
-
 nlohmann::json SummaryJson(const synth::MetricSummary& s) {
   return {{"frames", s.frames},
           {"angle_error_deg", s.angle_error_deg},

@@ -20,11 +20,6 @@ double Seconds(Clock::time_point a) {
   return std::chrono::duration<double>(Clock::now() - a).count();
 }
 
-int Fail(const absl::Status& s) {
-  std::fprintf(stderr, "fingersynth: %s\n", std::string(s.message()).c_str());
-  return s.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
-}
-
 struct LoadedTake {
   Take take;
   std::vector<HandModel> models;

@@ -14,6 +14,8 @@ int main(int argc, char** argv) {
   fingersynth::cli::RegisterSynthCommands(app);
   fingersynth::cli::RegisterEvalCommands(app);
   fingersynth::cli::RegisterRemoteCommands(app);
+  fingersynth::cli::RegisterConvertCommands(app);
+  fingersynth::cli::RegisterViewCommands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -101,6 +101,8 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
       return Fail(std::string(w.message()));
     std::printf("wrote %s\n", path.c_str());
   }
+  if (absl::Status w = WriteSynthesisGlb(*take, output->motions, flags.out); !w.ok())
+    return Fail(std::string(w.message()));
   const std::string report = (std::filesystem::path(flags.out) / "report.json").string();
   if (absl::Status w = WriteFileAtomically(report, output->report_json); !w.ok())
     return Fail(std::string(w.message()));

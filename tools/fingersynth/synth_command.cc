@@ -5,6 +5,7 @@
 
 #include "core/bvh.h"
 #include "core/file_io.h"
+#include "core/gltf.h"
 #include "core/progress.h"
 #include "core/stats.h"
 #include "core/take_infer.h"
@@ -14,11 +15,6 @@
 
 namespace fingersynth::cli {
 namespace {
-
-int Fail(const absl::Status& s) {
-  std::fprintf(stderr, "fingersynth: %s\n", std::string(s.message()).c_str());
-  return s.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
-}
 
 absl::Status RunSynthesize(const SynthesizeFlags& flags) {
   FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(flags.db));
@@ -49,6 +45,7 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
     FS_RETURN_IF_ERROR(WriteBvh(result->motions[m], path));
     std::printf("wrote %s\n", path.c_str());
   }
+  FS_RETURN_IF_ERROR(WriteSynthesisGlb(take, result->motions, flags.out));
   const std::string report = (std::filesystem::path(flags.out) / "report.json").string();
   FS_RETURN_IF_ERROR(WriteFileAtomically(report, result->ReportJson(take, *db)));
   std::printf("wrote %s\n", report.c_str());
@@ -145,6 +142,20 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
 
 }  // namespace
 
+absl::Status WriteSynthesisGlb(const Take& take, const std::vector<Motion>& motions,
+                               const std::string& out_dir) {
+  std::vector<const Motion*> outputs(take.motions.size(), nullptr);
+  for (size_t m = 0; m < take.motions.size() && m < motions.size(); ++m) {
+    for (const TakeHand& h : take.hands) {
+      if (h.motion == static_cast<int>(m)) outputs[m] = &motions[m];
+    }
+  }
+  const std::string path = (std::filesystem::path(out_dir) / (take.name + ".glb")).string();
+  FS_RETURN_IF_ERROR(WriteGlb(GltfClipOfTake(take, outputs), path));
+  std::printf("wrote %s\n", path.c_str());
+  return absl::OkStatus();
+}
+
 void RegisterSynthCommands(CLI::App& app) {
   auto* cmd = app.add_subcommand("synthesize", "Synthesize a take's finger motion from a database");
   static SynthesizeFlags flags;
@@ -188,7 +199,9 @@ void RegisterSynthCommands(CLI::App& app) {
   cmd->add_option("--object-class", bvh.classes, "With --bvh: the i-th object's collider class");
   cmd->add_option("--object-unit-scale", bvh.object_units,
                   "With --bvh: the i-th object's mesh unit, metres per unit (default: the clip's)");
-  cmd->add_option("--out", flags.out, "Output folder: one BVH per hand motion file + report.json")
+  cmd->add_option("--out", flags.out,
+                  "Output folder: one BVH per hand motion file, <take>.glb (glTF: every motion "
+                  "and the colliders) and report.json")
       ->required();
   AddSynthesisOptions(cmd, &flags);
   cmd->callback([&]() {
