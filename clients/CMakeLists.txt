@@ -62,3 +62,17 @@ if(FINGERSYNTH_VIEWER AND FS_NPM)
 elseif(FINGERSYNTH_VIEWER)
   message(WARNING "npm not found: the viewer's page (fingersynth view) is not built")
 endif()
+
+# The Blender add-on (clients/blender) as an installable zip, self-contained: the add-on, the Python
+# client and its generated stubs (grpc itself is Debian's python3-grpcio, which Blender's system
+# Python imports).
+set(FS_BLENDER_ZIP ${CMAKE_CURRENT_BINARY_DIR}/blender/fingersynth_blender.zip)
+file(GLOB FS_BLENDER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/blender/fingersynth_blender/*.py)
+add_custom_command(
+  OUTPUT ${FS_BLENDER_ZIP}
+  COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/blender/make_zip.py --build-python ${FS_PY_OUT}
+          --out ${FS_BLENDER_ZIP}
+  DEPENDS fingersynth_python_client ${FS_BLENDER_SOURCES} ${FS_PY_SOURCES} ${FS_PY_STUBS}
+          ${CMAKE_CURRENT_SOURCE_DIR}/blender/make_zip.py
+  COMMENT "Blender add-on: zip")
+add_custom_target(fingersynth_blender_addon ALL DEPENDS ${FS_BLENDER_ZIP})

@@ -454,7 +454,7 @@ struct Track {
 
 // The time of frame f as float32 key times hold it: a file written at this frame time has its key
 // exactly there (no blend with the next key from rounding).
-double KeyTime(int f, double dt) { return static_cast<float>(f * dt); }
+double KeyTime(double start, int f, double dt) { return static_cast<float>(start + f * dt); }
 
 const tg::Value* Extra(const tg::Node& n, const char* key) {
   if (!n.extras.IsObject() || !n.extras.Has(key)) return nullptr;
@@ -601,7 +601,9 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
 
   // Tracks per node from the first animation (the take's; others are ignored).
   std::map<std::pair<int, std::string>, Track> tracks;
-  double min_step = INFINITY, duration = 0;
+  // The clip runs from the earliest key (0 in our files; Blender's start at the scene's first
+  // frame, 1 / fps) to the latest.
+  double min_step = INFINITY, start = INFINITY, end = 0;
   if (!model.animations.empty()) {
     const tg::Animation& anim = model.animations.front();
     const std::string what = absl::StrCat(name, ": animation \"", anim.name, "\"");
@@ -609,10 +611,23 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
       if (ch.target_node < 0 || ch.target_node >= num_nodes) continue;
       if (ch.target_path != "rotation" && ch.target_path != "translation") {
         if (ch.target_path == "scale") {
-          return absl::InvalidArgumentError(
-              absl::StrCat(node_name(ch.target_node), ": animated scale is not supported"));
+          // Exporters key constant scales too (Blender's samples every channel): a scale that
+          // stays the node's static one is no animation; any other is refused.
+          if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
+            return absl::InvalidArgumentError(absl::StrCat(what, ": channel without sampler"));
+          FS_ASSIGN_OR_RETURN(const std::vector<float> scales,
+                              ReadFloats(model, anim.samplers[ch.sampler].output, what));
+          const tg::Node& n = model.nodes[ch.target_node];
+          for (size_t k = 0; k < scales.size(); ++k) {
+            const double s0 = n.scale.size() == 3 ? n.scale[k % 3] : 1.0;
+            if (std::abs(scales[k] - s0) > 1e-5 * std::max(1.0, std::abs(s0))) {
+              return absl::InvalidArgumentError(
+                  absl::StrCat(node_name(ch.target_node), ": animated scale is not supported (",
+                               scales[k], " against the node's ", s0, ")"));
+            }
+          }
         }
-        continue;  // morph weights
+        continue;  // constant scales, morph weights
       }
       if (ch.sampler < 0 || ch.sampler >= static_cast<int>(anim.samplers.size()))
         return absl::InvalidArgumentError(absl::StrCat(what, ": channel without sampler"));
@@ -637,7 +652,8 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
               absl::StrCat(what, ": sampler ", ch.sampler, ": key times must increase"));
         min_step = std::min(min_step, step);
       }
-      duration = std::max<double>(duration, t.times.back());
+      start = std::min<double>(start, t.times.front());
+      end = std::max<double>(end, t.times.back());
       tracks[{ch.target_node, ch.target_path}] = std::move(t);
     }
   }
@@ -646,7 +662,8 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
   for (const Group& g : groups) {
     double dt = g.frame_time > 0 ? g.frame_time : options.frame_time;
     if (!(dt > 0)) dt = std::isfinite(min_step) ? min_step : 1.0 / 30.0;
-    const double frames_d = std::floor(duration / dt + 0.5) + 1;
+    if (!std::isfinite(start)) start = end = 0;  // no animation: one frame of the rest pose
+    const double frames_d = std::floor((end - start) / dt + 0.5) + 1;
     if (frames_d > options.max_frames) {
       return absl::ResourceExhaustedError(absl::StrCat(name, ": \"", g.id, "\" would have ",
                                                        frames_d, " frames, more than ",
@@ -678,12 +695,15 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
       double s = 1;
       if (!n.scale.empty()) {
         if (n.scale.size() != 3 ||
-            std::abs(n.scale[0] - n.scale[1]) > 1e-9 * std::abs(n.scale[0]) ||
-            std::abs(n.scale[0] - n.scale[2]) > 1e-9 * std::abs(n.scale[0]) || !(n.scale[0] > 0)) {
-          return absl::InvalidArgumentError(
-              absl::StrCat(node_name(item.node), ": only uniform positive scales are supported"));
+            std::abs(n.scale[0] - n.scale[1]) > 1e-5 * std::abs(n.scale[0]) ||
+            std::abs(n.scale[0] - n.scale[2]) > 1e-5 * std::abs(n.scale[0]) || !(n.scale[0] > 0)) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              node_name(item.node), ": only uniform positive scales are supported (",
+              n.scale.size() == 3 ? absl::StrCat(n.scale[0], " ", n.scale[1], " ", n.scale[2])
+                                  : std::string("not 3 values"),
+              "; within float32 rounding)"));
         }
-        s = n.scale[0];
+        s = (n.scale[0] + n.scale[1] + n.scale[2]) / 3;
       }
       Vec3 t = Vec3::Zero();
       if (n.translation.size() == 3) t = Vec3(n.translation[0], n.translation[1], n.translation[2]);
@@ -740,7 +760,7 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
         Quat q = rest;
         if (rot != tracks.end()) {
           double v[4];
-          rot->second.Sample(KeyTime(f, dt), true, v);
+          rot->second.Sample(KeyTime(start, f, dt), true, v);
           q = Quat(v[3], v[0], v[1], v[2]);
           if (!(q.norm() > 0))
             return absl::InvalidArgumentError(
@@ -751,7 +771,7 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
         Vec3 t = rest_t;
         if (pos != tracks.end()) {
           double v[3];
-          pos->second.Sample(KeyTime(f, dt), false, v);
+          pos->second.Sample(KeyTime(start, f, dt), false, v);
           t = Vec3(v[0], v[1], v[2]);
         }
         t *= scale_of[j];

@@ -22,10 +22,12 @@
 // subtree, else the joints of each skin, else each scene root's subtree that holds no mesh. A
 // joint's channels come from its "bvh_channels" extras, else Xposition Yposition Zposition for
 // roots and joints whose translation is animated, and Zrotation Yrotation Xrotation for every
-// joint. The clip is sampled at the file's "frame_time" extras, else at the smallest step between
-// the animation's key times; LINEAR keys are interpolated (slerp), STEP held, CUBICSPLINE evaluated
-// as Hermite splines. Static uniform scales of ancestors are folded into offsets; other scales are
-// refused. Errors name the file and the node, accessor or animation.
+// joint. The clip is sampled from the earliest key time to the latest at the file's "frame_time"
+// extras, else at the smallest step between the animation's key times; LINEAR keys are interpolated
+// (slerp), STEP held, CUBICSPLINE evaluated as Hermite splines. Static uniform scales of ancestors
+// are folded into offsets; scale keys that stay the node's static scale are ignored (Blender keys
+// every channel); other scales are refused. Errors name the file and the node, accessor or
+// animation.
 #pragma once
 
 #include <span>

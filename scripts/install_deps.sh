@@ -10,7 +10,7 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev libtinygltf-dev
   python3-numpy python3-matplotlib python3-grpcio python3-protobuf python3-jsonschema
   python3-distributed python3-pip python3-setuptools python3-wheel
-  chromium
+  chromium fonts-dejavu-core blender
 )
 # The viewer's page is built with Node.js and npm (clients/viewer): the machine's own when it has
 # them, else Debian's.

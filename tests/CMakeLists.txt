@@ -98,3 +98,29 @@ if(TARGET fingersynth_viewer)
                    ${FINGERSYNTH_DEMO_DB} ${FINGERSYNTH_DEMO_DIR} ${FS_VIEWER_TEMPLATE} ${PROJECT_SOURCE_DIR})
   set_tests_properties(tools_view_gltf PROPERTIES FIXTURES_REQUIRED demo_db TIMEOUT 600)
 endif()
+# Blender 3.4 (Debian's, scripts/install_deps.sh): FBX and glTF through its importers and exporters.
+find_program(FS_BLENDER blender)
+if(FS_BLENDER)
+  add_test(NAME blender_convert_round_trip
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/blender/convert_round_trip_test.sh ${FS_BLENDER}
+                   $<TARGET_FILE:fingersynth> ${PROJECT_SOURCE_DIR} ${FINGERSYNTH_DEMO_DIR}
+                   ${FINGERSYNTH_DATA_DIR})
+  set_tests_properties(blender_convert_round_trip PROPERTIES FIXTURES_REQUIRED demo_db TIMEOUT 900)
+  # The add-on, headless, against a local server and in local mode (tests/blender/run_addon_test.py).
+  add_test(NAME blender_addon
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/blender/blender_addon_test.sh ${FS_BLENDER}
+                   $<TARGET_FILE:fingersynth> $<TARGET_FILE:fingersynth-server> ${FINGERSYNTH_DEMO_DB}
+                   ${FINGERSYNTH_DEMO_DIR} ${PROJECT_BINARY_DIR}/clients/python ${PROJECT_SOURCE_DIR}
+                   ${PROJECT_BINARY_DIR}/clients/blender/fingersynth_blender.zip)
+  set_tests_properties(blender_addon PROPERTIES FIXTURES_REQUIRED demo_db TIMEOUT 900)
+else()
+  foreach(t blender_convert_round_trip blender_addon)
+    add_test(NAME ${t} COMMAND sh -c "echo 'blender not found: apt-get install blender (scripts/install_deps.sh)'; exit 1")
+  endforeach()
+endif()
+# The Python client's hand detection by presets equals the C++ tools' on every demo and real clip.
+add_test(NAME clients_python_hands
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/clients/python_hands_test.py
+                 $<TARGET_FILE:fingersynth> ${FINGERSYNTH_DEMO_DIR} ${FINGERSYNTH_DATA_DIR})
+set_tests_properties(clients_python_hands PROPERTIES FIXTURES_REQUIRED demo_db TIMEOUT 600
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/clients/python")

@@ -3,8 +3,9 @@
   health --server ADDR [--json]   SERVING? exit 0, 1 when it answers otherwise, 3 when nothing does
   info --server ADDR [--json]     what the server serves
 
-  synthesize --server ADDR --take TAKE.json --hand-map SIDE=MAP.json [...] --out DIR
-      BVH in, BVH out: one BVH per motion that carries a hand, plus report.json.
+  synthesize --server ADDR --take TAKE.json [--hand-map SIDE=MAP.json ...] --out DIR
+      BVH in, BVH out: one BVH per motion that carries a hand, plus report.json. A hand without
+      --hand-map is detected from its motion's joint names (hands.py, the C++ naming presets).
 """
 import argparse
 import json
@@ -14,7 +15,8 @@ import sys
 import grpc
 
 from . import __version__, source_id
-from .client import Client, bvh_take_request, write_bvh
+from .client import Client, bvh_take_request, read_bvh, write_bvh
+from .hands import HandDetectionError, detect_hands
 
 # The exit codes of every fingersynth binary (docs/cli.md).
 EXIT_FAILURE, EXIT_USAGE, EXIT_UNREACHABLE = 1, 2, 3
@@ -67,6 +69,11 @@ def main(argv=None):
             side, path = spec.split("=", 1)
             with open(path, encoding="utf-8") as f:
                 maps[side] = json.load(f)
+        try:
+            _detect_missing_maps(a.take, maps)
+        except (HandDetectionError, KeyError, OSError, ValueError) as e:
+            print(f"fingersynth_client: {e}", file=sys.stderr)
+            return EXIT_FAILURE
         req, bvh = bvh_take_request(a.take, maps)
         resp = client.synthesize(req, timeout=a.timeout,
                                  progress=lambda s, f: print(f"\r{s} {f * 100:5.1f} %", end="", file=sys.stderr))
@@ -94,6 +101,38 @@ def main(argv=None):
         return EXIT_UNREACHABLE if unreachable else EXIT_FAILURE
     finally:
         client.close()
+
+
+def _detect_missing_maps(take_path, maps):
+    """Fills maps[side] for the take's hands that have no --hand-map, by detection."""
+    with open(take_path, encoding="utf-8") as f:
+        spec = json.load(f)
+    base = os.path.dirname(os.path.abspath(take_path))
+    motions = {m["id"]: m for m in spec["motions"]}
+    for h in spec.get("hands", []):
+        side = h["side"]
+        if side in maps:
+            continue
+        if "hand_map" in h:
+            hm = h["hand_map"]
+            if isinstance(hm, str):
+                with open(os.path.join(base, hm), encoding="utf-8") as f:
+                    hm = json.load(f)
+            fingers = hm.get("fingers", hm)
+            tips = hm.get("tips", {})
+            if isinstance(tips, dict):
+                tips = [tips.get(n, "") for n in ("thumb", "index", "middle", "ring", "pinky")]
+            maps[side] = {"wrist": hm["wrist"], **{n: fingers[n] for n in
+                          ("thumb", "index", "middle", "ring", "pinky")}, "tips": tips}
+            continue
+        m = motions[h.get("motion", spec["motions"][0]["id"])]
+        joints = read_bvh(os.path.join(base, m["file"]))[0]
+        single = side if any(j["name"] == "WRIST" for j in joints) else None
+        found = detect_hands(joints, single)
+        if side not in found:
+            raise HandDetectionError(f"{take_path}: no {side} hand found in {m['file']} by the "
+                                     f"naming presets; give --hand-map {side}=MAP.json")
+        maps[side] = found[side]
 
 
 if __name__ == "__main__":
