@@ -35,6 +35,8 @@ echo "[quickstart] the viewer's page of that synthesis (open it in a browser) ->
 "$BIN" view "$OUT/synth_029_grasp_ball"
 echo "[quickstart] evaluate the demo eval split (database of the train split, 6 methods) -> out/eval/democap"
 "$BIN" eval --manifest out/democap/manifest.json --split eval --out out/eval/democap --jobs "${JOBS:-$(nproc)}"
+echo "[quickstart] the viewer's pages of the evaluation (full method, per take) -> out/eval/democap/takes/index.html"
+"$BIN" view out/eval/democap
 # The service: a server over the demo database on a free loopback port, the demo evaluation takes
 # synthesized through it by the client (BVH in, BVH out), then SIGTERM: it drains and exits 0.
 SERVER=${BUILD_DIR:-build}/service/fingersynth-server

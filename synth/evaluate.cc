@@ -32,6 +32,7 @@ std::string ReportHash(const std::string& report_json) {
   j.erase("source");    // the take file's path (where the checkout is)
   j.erase("method");    // inputs echoed, not output
   j.erase("options");
+  j.erase("model");  // the hand model and counting options, inputs too
   const std::string text = j.dump();
   return HexHash(Fnv1a(text.data(), text.size()));
 }
@@ -85,6 +86,14 @@ absl::StatusOr<TakeEvaluation> EvaluateTake(
     std::vector<const HandMetrics*> ptrs;
     for (const HandMetrics& hm : mr.hands) ptrs.push_back(&hm);
     mr.summary = Summarize(ptrs, mo);
+    if (method.name == "full") {
+      for (size_t m = 0; m < take.motions.size(); ++m) {
+        bool has_hand = false;
+        for (const TakeHand& th : take.hands)
+          has_hand = has_hand || th.motion == static_cast<int>(m);
+        if (has_hand) mr.outputs.emplace_back(take.motions[m].id, std::move(result->motions[m]));
+      }
+    }
     ev.methods.push_back(std::move(mr));
   }
   if (progress) progress("done", 1.0);

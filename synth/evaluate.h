@@ -36,6 +36,9 @@ struct MethodResult {
   // tests/synth/golden_output_test.cc compares them with outputs recorded before engine changes.
   std::string output_hash;
   std::string report_hash;
+  // The output motions that hold a hand, with their Take::motions ids: kept for the "full" method
+  // only (`fingersynth eval` writes them as the take's synthesis output), empty otherwise.
+  std::vector<std::pair<std::string, Motion>> outputs;
 };
 
 // The fingerprints above, of a synthesis result.

@@ -591,6 +591,8 @@ absl::StatusOr<SynthesisResult> Synthesizer::RunStages(const Take& take, const M
   result.method = method.name;
   result.options = OptionsJson(options_);
   result.options["method"] = method.name;
+  result.model = {{"hand_model", HandModelOptionsToJson(*options_.hand_model)},
+                  {"correction", CorrectionOptionsToJson(*options_.correction)}};
   const int num_hands = static_cast<int>(take.hands.size());
   FS_ASSIGN_OR_RETURN(const PreparedInput input, Prepare(take));
   for (const TakeMotion& m : take.motions) result.motions.push_back(*m.motion);
@@ -663,6 +665,7 @@ std::string SynthesisResult::ReportJson(const Take& take, const Database& databa
   j["fps"] = 1.0 / take.frame_time();
   j["method"] = method;
   j["options"] = options;
+  j["model"] = model;
   nlohmann::json hands = nlohmann::json::array();
   for (const HandSynthesis& h : this->hands) {
     nlohmann::json hj;

@@ -94,6 +94,9 @@ struct SynthesisResult {
   SynthesisTimes times;
   std::string method;      // the method that ran
   nlohmann::json options;  // the effective options (synth/option_table.h's OptionsJson)
+  // The finger capsules' model and how penetration was counted ({"hand_model": …, "correction":
+  // …}, core/options_json.h): what a viewer needs to draw the same capsules and depths.
+  nlohmann::json model;
   // The JSON report: method and options, segments, chosen candidates (take, frames), costs,
   // penetration before/after, time per stage.
   std::string ReportJson(const Take& take, const Database& db) const;

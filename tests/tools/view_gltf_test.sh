@@ -4,7 +4,8 @@
 # the synthesized motions' joints, channels and frames; the viewer's page of the output plays in
 # headless Chromium and the screenshots of a free frame and a grasp show the hands and the collider
 # in both viewports (the colour contract of clients/viewer/README.md); the page of a take alone
-# too; convert's errors name the file with the documented exit codes. Every wait is bounded.
+# too, and an evaluation output's pages; convert's errors name the file with the documented exit
+# codes. Every wait is bounded.
 #   view_gltf_test.sh FINGERSYNTH DEMO_DB DEMO_DIR VIEWER_TEMPLATE SOURCE_DIR
 set -euo pipefail
 cli=$1 db=$2 demo=$3 template=$4 src=$5
@@ -65,6 +66,17 @@ expect_code 0 timeout 100 $py "$src/tests/viewer/screenshot.py" --html "$work/ta
   --frame 100 --out-dir "$work/take_shots"
 expect_code 0 timeout 60 $py "$src/tests/viewer/screenshot.py" check "$work/take_shots/frame_100.png"
 cat "$work/out"
+# An evaluation output: the full method's output per take as a synthesis output folder, and a page
+# per take with an index; capsules from the report's own hand model (no note about defaults).
+expect_code 0 timeout 600 "$cli" eval --db "$db" --takes "$demo/takes/$take.take.json" \
+  --methods full mean_pose --out "$work/eval"
+[ -s "$work/eval/takes/$take/report.json" ] || fail "eval wrote no takes/$take/report.json"
+ls "$work/eval/takes/$take/"*.bvh >/dev/null || fail "eval wrote no takes/$take/*.bvh"
+expect_code 0 timeout 300 "$cli" view "$work/eval" --template "$template"
+[ -s "$work/eval/takes/$take/view.html" ] || fail "view of the evaluation wrote no page for $take"
+grep -q "$take/view.html" "$work/eval/takes/index.html" || fail "the evaluation's index does not link $take"
+if grep -q "default one" "$work/out"; then fail "view did not use the report's hand model"; fi
+expect_code 2 timeout 60 "$cli" view "$work/eval" --template "$template" --out "$work/x.html"
 # Pages for the docs when asked: FINGERSYNTH_VIEW_SHOTS=DIR keeps the screenshots.
 if [ -n "${FINGERSYNTH_VIEW_SHOTS:-}" ]; then
   mkdir -p "$FINGERSYNTH_VIEW_SHOTS" && cp "$work/shots"/*.png "$FINGERSYNTH_VIEW_SHOTS/"

@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "absl/strings/str_join.h"
+#include "core/bvh.h"
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "ingest/build.h"
@@ -211,6 +212,14 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
       if (m.method == "full" && !m.report_json.empty()) {
         FS_RETURN_IF_ERROR(WriteFileAtomically(
             (fs::path(flags.out) / "plots" / (ev.take + ".report.json")).string(), m.report_json));
+        // The full method's output as a synthesis output folder (`fingersynth view` plays it).
+        const fs::path dir = fs::path(flags.out) / "takes" / ev.take;
+        fs::create_directories(dir, ec);
+        if (ec)
+          return absl::InternalError(absl::StrCat(dir.string(), ": cannot create: ", ec.message()));
+        for (const auto& [id, motion] : m.outputs)
+          FS_RETURN_IF_ERROR(WriteBvh(motion, (dir / (id + ".bvh")).string()));
+        FS_RETURN_IF_ERROR(WriteFileAtomically((dir / "report.json").string(), m.report_json));
       }
     }
     j["takes"].push_back(std::move(tj));

@@ -7,6 +7,7 @@
 // clients/viewer/README.md. Computed here, not in the browser: joint positions (forward
 // kinematics), fingertips, capsule depths as the correction counts them (the palm part of each
 // finger's first bone excluded), collider poses, and the metrics of synth/metrics.h.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -18,6 +19,7 @@
 #include "core/correction.h"
 #include "core/file_io.h"
 #include "core/hand_model.h"
+#include "core/options_json.h"
 #include "core/take.h"
 #include "synth/metrics.h"
 #include "synth/synthesize.h"
@@ -203,11 +205,13 @@ absl::Status RunView(const ViewFlags& flags) {
   // The take and the synthesized motions: DIR/report.json names the take; DIR/<motion>.bvh hold
   // the output. A take file alone is shown as captured.
   std::string take_path = flags.take, db_path = flags.db;
+  nlohmann::json model;  // the report's hand model and counting options, when it has them
+  std::string report_path;
   std::string dir;
   const bool is_dir = fs::is_directory(flags.in);
   if (is_dir) {
     dir = flags.in;
-    const std::string report_path = (fs::path(dir) / "report.json").string();
+    report_path = (fs::path(dir) / "report.json").string();
     FS_ASSIGN_OR_RETURN(const std::string text, ReadTextFile(report_path));
     const nlohmann::json report = nlohmann::json::parse(text, nullptr, false);
     if (report.is_discarded() || !report.is_object())
@@ -218,8 +222,9 @@ absl::Status RunView(const ViewFlags& flags) {
             absl::StrCat(report_path, ": no \"source\" (the take); pass --take"));
       take_path = report["source"].get<std::string>();
     }
-    if (db_path.empty() && report.contains("database") && report["database"].is_string() &&
-        fs::exists(report["database"].get<std::string>()))
+    if (report.contains("model") && report["model"].is_object()) model = report["model"];
+    if (db_path.empty() && model.is_null() && report.contains("database") &&
+        report["database"].is_string() && fs::exists(report["database"].get<std::string>()))
       db_path = report["database"].get<std::string>();
   } else {
     if (!take_path.empty())
@@ -275,11 +280,18 @@ absl::Status RunView(const ViewFlags& flags) {
                      ": show a range (--first/--last) or every k-th frame (--stride)"));
   }
 
-  // Capsules and their counting as the synthesis had them: the database's hand model and
-  // correction options (the engine's defaults), else the library's defaults.
+  // Capsules and their counting as the synthesis had them: from --db, else the report's "model",
+  // else the database the report names (the engine's defaults are the database's), else the
+  // library's defaults.
   synth::MetricOptions metric_options;
   HandModelOptions hand_model;
-  if (!db_path.empty()) {
+  if (flags.db.empty() && !model.is_null()) {
+    FS_RETURN_IF_ERROR(HandModelOptionsFromJson(model.value("hand_model", nlohmann::json::object()),
+                                                report_path + ": model.hand_model", &hand_model));
+    FS_RETURN_IF_ERROR(
+        CorrectionOptionsFromJson(model.value("correction", nlohmann::json::object()),
+                                  report_path + ": model.correction", &metric_options.counting));
+  } else if (!db_path.empty()) {
     FS_ASSIGN_OR_RETURN(std::shared_ptr<const Database> db, Database::Open(db_path));
     FS_ASSIGN_OR_RETURN(std::shared_ptr<const synth::Synthesizer> engine,
                         synth::Synthesizer::Create(db, synth::SynthesisOptions{}));
@@ -287,14 +299,14 @@ absl::Status RunView(const ViewFlags& flags) {
     metric_options.counting = *engine->options().correction;
   } else {
     std::printf(
-        "note: no database (--db), so finger capsules and their depths use the default hand "
-        "model, not necessarily the synthesis's\n");
+        "note: neither the report nor a database (--db) gives the hand model, so finger capsules "
+        "and their depths use the default one, not necessarily the synthesis's\n");
   }
   std::vector<HandModel> models;
   for (const TakeHand& h : take.hands) {
-    FS_ASSIGN_OR_RETURN(HandModel model,
+    FS_ASSIGN_OR_RETURN(HandModel built,
                         HandModel::Build(take.motion_of(h).skeleton(), h.resolved, hand_model));
-    models.push_back(std::move(model));
+    models.push_back(std::move(built));
   }
   const CorrectionOptions& counting = metric_options.counting;
   nlohmann::json skeletons = nlohmann::json::array();
@@ -430,6 +442,39 @@ absl::Status RunView(const ViewFlags& flags) {
   return absl::OkStatus();
 }
 
+// An evaluation output (`fingersynth eval --out DIR`: DIR/takes/<take>/ hold the full method's
+// output per take): a page per take, and DIR/takes/index.html linking them.
+absl::Status RunViewEvaluation(const ViewFlags& flags) {
+  const fs::path takes = fs::path(flags.in) / "takes";
+  std::vector<std::string> names;
+  for (const fs::directory_entry& e : fs::directory_iterator(takes)) {
+    if (e.is_directory() && fs::exists(e.path() / "report.json"))
+      names.push_back(e.path().filename().string());
+  }
+  std::sort(names.begin(), names.end());
+  if (names.empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(takes.string(), ": no take output folders (an evaluation output?)"));
+  }
+  std::string index =
+      "<!doctype html><meta charset=\"utf-8\"><title>fingersynth evaluation</title>"
+      "<body style=\"font-family:sans-serif;background:#2b2b2b;color:#e6e6e6\">"
+      "<h1>fingersynth evaluation: the full method's output per take</h1><ul>";
+  for (const std::string& name : names) {
+    ViewFlags one = flags;
+    one.in = (takes / name).string();
+    one.out.clear();
+    FS_RETURN_IF_ERROR(RunView(one));
+    absl::StrAppend(&index, "<li><a style=\"color:#f0a040\" href=\"", name, "/view.html\">", name,
+                    "</a></li>");
+  }
+  absl::StrAppend(&index, "</ul></body>\n");
+  const std::string index_path = (takes / "index.html").string();
+  FS_RETURN_IF_ERROR(WriteFileAtomically(index_path, index));
+  std::printf("wrote %s (%zu takes)\n", index_path.c_str(), names.size());
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 void RegisterViewCommands(CLI::App& app) {
@@ -437,13 +482,15 @@ void RegisterViewCommands(CLI::App& app) {
       "view", "Write a self-contained HTML page that plays a synthesis output (or a take)");
   static ViewFlags flags;
   cmd->add_option("in", flags.in,
-                  "A synthesis output folder (fingersynth synthesize --out), or a take .json")
+                  "A synthesis output folder (fingersynth synthesize --out), an evaluation output "
+                  "folder (fingersynth eval --out: a page per take), or a take .json")
       ->required();
   cmd->add_option("--take", flags.take,
                   "The take of the output folder (default: the one its report.json names)");
   cmd->add_option("--db", flags.db,
                   "The database whose hand model (capsule radii, fingertips) and penetration "
-                  "counting to use (default: the one report.json names, if it exists)");
+                  "counting to use (default: report.json's own record of them, else the database "
+                  "it names)");
   cmd->add_option("--out", flags.out,
                   "The page (default: DIR/view.html, or <take>.view.html beside a take)");
   cmd->add_option("--first", flags.first, "First frame shown")->capture_default_str();
@@ -464,7 +511,14 @@ void RegisterViewCommands(CLI::App& app) {
   cmd->add_option("--template", flags.template_path,
                   "The viewer template (default: the build's, or $FINGERSYNTH_VIEWER_TEMPLATE)");
   cmd->callback([]() {
-    const absl::Status s = RunView(flags);
+    const fs::path in(flags.in);
+    const bool evaluation =
+        fs::is_directory(in) && !fs::exists(in / "report.json") && fs::is_directory(in / "takes");
+    if (evaluation && !flags.out.empty()) {
+      std::exit(Fail(absl::InvalidArgumentError(
+          "--out is for one page; an evaluation's pages go to DIR/takes/<take>/view.html")));
+    }
+    const absl::Status s = evaluation ? RunViewEvaluation(flags) : RunView(flags);
     std::exit(s.ok() ? kExitOk : Fail(s));
   });
 }
