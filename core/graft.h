@@ -119,4 +119,11 @@ struct GraftResult {
 absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& wrist,
                                       const HandRig& rig, const GraftOptions& options = {});
 
+// Files `rig` under its geometric side (0 left, 1 right) for grafting (core/take_infer.h
+// InferTakeOptions::graft_rigs): a mirrored left hand is shaped as a right hand.
+inline void PutGraftRig(const HandRig& rig, std::array<std::optional<HandRig>, 2>* rigs) {
+  const Side shape = rig.mirrored ? OtherSide(rig.side) : rig.side;
+  (*rigs)[shape == Side::kLeft ? 0 : 1] = rig;
+}
+
 }  // namespace fingersynth

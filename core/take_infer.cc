@@ -40,44 +40,12 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
   if (out.name.empty()) out.name = "clip";
 
   // Hands: found, or wrists to graft.
-  const std::array<HandSearch, 2> found = FindHands(sk, options.hand_side);
+  FS_ASSIGN_OR_RETURN(const HandPlan plan,
+                      PlanHands(sk, options.hand_side, options.graft_rigs, options.bvh));
+  out.notes = plan.notes;
   std::vector<HandMap> hands;
-  std::vector<const HandSearch*> grafts;
-  std::string why;
-  for (const HandSearch& s : found) {
-    if (s.outcome == HandSearchOutcome::kFound) {
-      hands.push_back(s.map);
-      out.notes.push_back(absl::StrCat(SideName(s.side), " hand: wrist ", s.map.wrist, " by ",
-                                       s.rule, s.reason.empty() ? "" : " (" + s.reason + ")"));
-      continue;
-    }
-    if (s.outcome == HandSearchOutcome::kRefused) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          options.bvh, ": ", SideName(s.side), " hand refused: ", s.reason,
-          options.hand_side ? "" : " (a one-hand clip: --hand-side left|right gives its side)"));
-    }
-    if (s.outcome == HandSearchOutcome::kWristOnly) {
-      if (!options.graft_rigs[s.side == Side::kLeft ? 0 : 1]) {
-        return absl::UnimplementedError(absl::StrCat(
-            options.bvh, ": the ", SideName(s.side), " wrist ", s.wrist, " has ", s.finger_chains,
-            " finger chain(s), not five (", s.reason,
-            "), and no hand rig to graft was given (grafting needs the database: --db)"));
-      }
-      grafts.push_back(&s);
-      continue;
-    }
-    absl::StrAppend(&why, why.empty() ? "" : "; ", SideName(s.side), ": ", s.reason);
-  }
-  if (hands.empty() && grafts.empty()) {
-    if (!options.hand_side && sk.Find("WRIST") >= 0) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          options.bvh,
-          ": a one-hand file whose joint names carry no side (WRIST …): give --hand-side"));
-    }
-    return absl::NotFoundError(absl::StrCat(options.bvh, ": no hand in this skeleton (", why,
-                                            "): it has no wrist with five finger chains, e.g. an "
-                                            "object track or a non-human skeleton"));
-  }
+  for (const HandSearch& s : plan.found) hands.push_back(s.map);
+  const std::vector<HandSearch>& grafts = plan.grafts;
 
   // Unit.
   if (options.unit_scale) {
@@ -95,8 +63,8 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
       reference = kInferForearmLengthM;
       what = "the forearm is";
       along = "from the elbow to the wrist";
-      for (const HandSearch* g : grafts) {
-        const int w = sk.Find(g->wrist);
+      for (const HandSearch& g : grafts) {
+        const int w = sk.Find(g.wrist);
         if (w >= 0) length += sk.joint(w).offset.norm() / grafts.size();
       }
     }
@@ -125,20 +93,13 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
     }
     BvhReadOptions read;
     read.unit_scale = out.unit_scale;
-    FS_ASSIGN_OR_RETURN(Motion grafted, ReadBvh(options.bvh, read));
-    for (const HandSearch* g : grafts) {
-      const HandRig& rig = *options.graft_rigs[g->side == Side::kLeft ? 0 : 1];
-      GraftOptions graft = options.graft;
-      graft.side = g->side;  // named by its wrist, whatever the rig's side
-      if (const auto& n = options.palm_normals[g->side == Side::kLeft ? 0 : 1])
-        graft.palm_normal = n;
-      FS_ASSIGN_OR_RETURN(GraftResult r,
-                          WithContext(GraftHand(grafted, g->wrist, rig, graft),
-                                      absl::StrCat(options.bvh, ": ", SideName(g->side), " hand")));
-      grafted = std::move(r.motion);
-      hands.push_back(r.map);
-      out.notes.push_back(absl::StrCat(SideName(g->side), " hand: ", r.note));
-    }
+    FS_ASSIGN_OR_RETURN(Motion clip_m, ReadBvh(options.bvh, read));
+    FS_ASSIGN_OR_RETURN(GraftedHands g,
+                        GraftPlannedHands(std::move(clip_m), plan, options.graft_rigs,
+                                          options.graft, options.palm_normals, options.bvh));
+    const Motion& grafted = g.motion;
+    hands.insert(hands.end(), g.maps.begin(), g.maps.end());
+    out.notes.insert(out.notes.end(), g.notes.begin(), g.notes.end());
     FS_RETURN_IF_ERROR(WriteBvh(grafted, options.grafted_bvh));
     motion_file = Absolute(options.grafted_bvh);
     out.notes.push_back(absl::StrCat("wrote the grafted clip to ", options.grafted_bvh));
@@ -186,6 +147,72 @@ absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options) {
                                      o.track.empty() ? "static" : "tracked by " + o.track));
   }
   out.json = take.dump(2) + "\n";
+  return out;
+}
+
+absl::StatusOr<HandPlan> PlanHands(const Skeleton& sk, std::optional<Side> hand_side,
+                                   const std::array<std::optional<HandRig>, 2>& graft_rigs,
+                                   const std::string& source, const std::string& graft_hint) {
+  HandPlan plan;
+  std::string why;
+  for (const HandSearch& s : FindHands(sk, hand_side)) {
+    if (s.outcome == HandSearchOutcome::kFound) {
+      plan.found.push_back(s);
+      plan.notes.push_back(absl::StrCat(SideName(s.side), " hand: wrist ", s.map.wrist, " by ",
+                                        s.rule, s.reason.empty() ? "" : " (" + s.reason + ")"));
+      continue;
+    }
+    if (s.outcome == HandSearchOutcome::kRefused) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          source, ": ", SideName(s.side), " hand refused: ", s.reason,
+          hand_side ? "" : " (a one-hand clip: --hand-side left|right gives its side)"));
+    }
+    if (s.outcome == HandSearchOutcome::kWristOnly) {
+      if (!graft_rigs[s.side == Side::kLeft ? 0 : 1]) {
+        return absl::UnimplementedError(
+            absl::StrCat(source, ": the ", SideName(s.side), " wrist ", s.wrist, " has ",
+                         s.finger_chains, " finger chain(s), not five (", s.reason,
+                         "), and no hand rig to graft was given (", graft_hint, ")"));
+      }
+      plan.grafts.push_back(s);
+      continue;
+    }
+    absl::StrAppend(&why, why.empty() ? "" : "; ", SideName(s.side), ": ", s.reason);
+  }
+  if (plan.found.empty() && plan.grafts.empty()) {
+    if (!hand_side && sk.Find("WRIST") >= 0) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          source, ": a one-hand file whose joint names carry no side (WRIST …): give --hand-side"));
+    }
+    return absl::NotFoundError(absl::StrCat(source, ": no hand in this skeleton (", why,
+                                            "): it has no wrist with five finger chains, e.g. an "
+                                            "object track or a non-human skeleton"));
+  }
+  return plan;
+}
+
+absl::StatusOr<GraftedHands> GraftPlannedHands(
+    Motion motion, const HandPlan& plan, const std::array<std::optional<HandRig>, 2>& graft_rigs,
+    const GraftOptions& graft, const std::array<std::optional<Vec3>, 2>& palm_normals,
+    const std::string& source) {
+  GraftedHands out;
+  out.motion = std::move(motion);
+  for (const HandSearch& g : plan.grafts) {
+    const int s = g.side == Side::kLeft ? 0 : 1;
+    if (!graft_rigs[s]) {
+      return absl::FailedPreconditionError(
+          absl::StrCat(source, ": no ", SideName(g.side), " hand rig to graft"));
+    }
+    GraftOptions o = graft;
+    o.side = g.side;  // named by its wrist, whatever the rig's side
+    if (palm_normals[s]) o.palm_normal = palm_normals[s];
+    FS_ASSIGN_OR_RETURN(GraftResult r,
+                        WithContext(GraftHand(out.motion, g.wrist, *graft_rigs[s], o),
+                                    absl::StrCat(source, ": ", SideName(g.side), " hand")));
+    out.motion = std::move(r.motion);
+    out.maps.push_back(r.map);
+    out.notes.push_back(absl::StrCat(SideName(g.side), " hand: ", r.note));
+  }
   return out;
 }
 

@@ -74,4 +74,33 @@ struct InferredTake {
 
 absl::StatusOr<InferredTake> InferTake(const InferTakeOptions& options);
 
+// The two halves of InferTake's hand step, shared with the FindHands RPC (service/) and
+// `fingersynth hands`.
+//
+// The hands of a skeleton (FindHands with `hand_side` for a one-hand rig): the ones found, and the
+// wrists without five finger chains, to graft when `graft_rigs` has the rig of their side. A side
+// refused, a wrist without a rig (the error ends with `graft_hint`), or no hand and no wrist at all
+// is an error naming `source`.
+struct HandPlan {
+  std::vector<HandSearch> found;   // kFound, left first
+  std::vector<HandSearch> grafts;  // kWristOnly
+  std::vector<std::string> notes;  // one per hand: its wrist and the rule that found it
+};
+absl::StatusOr<HandPlan> PlanHands(
+    const Skeleton& skeleton, std::optional<Side> hand_side,
+    const std::array<std::optional<HandRig>, 2>& graft_rigs, const std::string& source,
+    const std::string& graft_hint = "grafting needs the database: --db");
+
+// Grafts `plan.grafts` onto `motion` (in metres), each wrist the rig of its side (GraftHand with
+// `graft`, the side's palm normal overriding graft.palm_normal). The maps are in plan order.
+struct GraftedHands {
+  Motion motion;
+  std::vector<HandMap> maps;
+  std::vector<std::string> notes;
+};
+absl::StatusOr<GraftedHands> GraftPlannedHands(
+    Motion motion, const HandPlan& plan, const std::array<std::optional<HandRig>, 2>& graft_rigs,
+    const GraftOptions& graft, const std::array<std::optional<Vec3>, 2>& palm_normals,
+    const std::string& source);
+
 }  // namespace fingersynth

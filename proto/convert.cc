@@ -13,6 +13,17 @@ absl::Status Invalid(const std::string& field, const std::string& what) {
   return absl::InvalidArgumentError(absl::StrCat(field, ": ", what));
 }
 
+absl::StatusOr<ChannelType> ChannelFromName(const std::string& name, const std::string& field) {
+  for (int c = 0; c < 6; ++c) {
+    const auto type = static_cast<ChannelType>(c);
+    if (name == ChannelName(type)) return type;
+  }
+  return Invalid(field, "unknown channel '" + name +
+                            "' (Xposition, Yposition, Zposition, Xrotation, Yrotation, Zrotation)");
+}
+
+}  // namespace
+
 void Vec3ToProto(const Vec3& v, pb::Vec3* out) {
   out->set_x(v.x());
   out->set_y(v.y());
@@ -24,17 +35,6 @@ absl::StatusOr<Vec3> Vec3FromProto(const pb::Vec3& v, const std::string& field) 
   if (!out.allFinite()) return Invalid(field, "not a finite vector");
   return out;
 }
-
-absl::StatusOr<ChannelType> ChannelFromName(const std::string& name, const std::string& field) {
-  for (int c = 0; c < 6; ++c) {
-    const auto type = static_cast<ChannelType>(c);
-    if (name == ChannelName(type)) return type;
-  }
-  return Invalid(field, "unknown channel '" + name +
-                            "' (Xposition, Yposition, Zposition, Xrotation, Yrotation, Zrotation)");
-}
-
-}  // namespace
 
 void TransformToProto(const Iso3& t, pb::Transform* out) {
   out->clear_m();
@@ -66,20 +66,24 @@ absl::StatusOr<Iso3> TransformFromProto(const pb::Transform& t, const std::strin
   return out;
 }
 
-void MotionToProto(const Motion& motion, const std::string& id, pb::Motion* out) {
+void SkeletonToProto(const Skeleton& skeleton, pb::Skeleton* out) {
   out->Clear();
-  out->set_id(id);
-  out->set_frame_time_s(motion.frame_time());
-  out->set_num_frames(motion.num_frames());
-  pb::Skeleton* sk = out->mutable_skeleton();
-  for (const Joint& j : motion.skeleton().joints()) {
-    pb::Joint* pj = sk->add_joints();
+  for (const Joint& j : skeleton.joints()) {
+    pb::Joint* pj = out->add_joints();
     pj->set_name(j.name);
     pj->set_parent(j.parent);
     Vec3ToProto(j.offset, pj->mutable_offset());
     for (ChannelType c : j.channels) pj->add_channels(ChannelName(c));
     if (j.end_site) Vec3ToProto(*j.end_site, pj->mutable_end_site());
   }
+}
+
+void MotionToProto(const Motion& motion, const std::string& id, pb::Motion* out) {
+  out->Clear();
+  out->set_id(id);
+  out->set_frame_time_s(motion.frame_time());
+  out->set_num_frames(motion.num_frames());
+  SkeletonToProto(motion.skeleton(), out->mutable_skeleton());
   const Motion::ChannelMatrix& ch = motion.channels();  // row-major, as the message
   out->mutable_channels()->Resize(static_cast<int>(ch.size()), 0.0);
   std::copy(ch.data(), ch.data() + ch.size(), out->mutable_channels()->mutable_data());
@@ -114,19 +118,18 @@ absl::Status ChannelsFromProto(const google::protobuf::RepeatedField<double>& va
   return absl::OkStatus();
 }
 
-absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& field,
-                                       const TakeLimits& limits) {
-  const pb::Skeleton& sk = m.skeleton();
-  if (sk.joints_size() == 0) return Invalid(field + ".skeleton", "has no joints");
+absl::StatusOr<Skeleton> SkeletonFromProto(const pb::Skeleton& sk, const std::string& field,
+                                           const TakeLimits& limits) {
+  if (sk.joints_size() == 0) return Invalid(field, "has no joints");
   if (sk.joints_size() > limits.max_joints) {
     return absl::ResourceExhaustedError(absl::StrCat(
-        field, ".skeleton: ", sk.joints_size(), " joints, above the limit of ", limits.max_joints));
+        field, ": ", sk.joints_size(), " joints, above the limit of ", limits.max_joints));
   }
   std::vector<Joint> joints;
   std::set<std::string> names;
   for (int i = 0; i < sk.joints_size(); ++i) {
     const pb::Joint& pj = sk.joints(i);
-    const std::string jf = absl::StrCat(field, ".skeleton.joints[", i, "]");
+    const std::string jf = absl::StrCat(field, ".joints[", i, "]");
     Joint j;
     j.name = pj.name();
     if (j.name.empty()) return Invalid(jf + ".name", "empty");
@@ -154,7 +157,13 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
     }
     joints.push_back(std::move(j));
   }
-  Skeleton skeleton(std::move(joints));
+  return Skeleton(std::move(joints));
+}
+
+absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& field,
+                                       const TakeLimits& limits) {
+  FS_ASSIGN_OR_RETURN(Skeleton skeleton,
+                      SkeletonFromProto(m.skeleton(), field + ".skeleton", limits));
   if (!(m.frame_time_s() > 0) || !std::isfinite(m.frame_time_s())) {
     return Invalid(field + ".frame_time_s", "must be a finite number > 0");
   }
@@ -217,27 +226,32 @@ absl::StatusOr<TriangleMesh> MeshFromProto(const pb::Mesh& m, const std::string&
   return mesh;
 }
 
+void HandMapToProto(const HandMap& map, Side side, const std::string& motion_id,
+                    pb::HandSpec* out) {
+  out->Clear();
+  out->set_side(SideName(side));
+  out->set_motion(motion_id);
+  out->set_wrist(map.wrist);
+  const std::array<google::protobuf::RepeatedPtrField<std::string>*, kNumFingers> chains = {
+      out->mutable_thumb(), out->mutable_index(), out->mutable_middle(), out->mutable_ring(),
+      out->mutable_pinky()};
+  bool any_tip = false;
+  for (int f = 0; f < kNumFingers; ++f) {
+    for (const std::string& j : map.fingers[f]) chains[f]->Add(std::string(j));
+    any_tip = any_tip || !map.tips[f].empty();
+  }
+  if (any_tip) {
+    for (int f = 0; f < kNumFingers; ++f) out->add_tips(map.tips[f]);
+  }
+  if (map.mirrored) out->set_mirrored(*map.mirrored);
+}
+
 void TakeToProto(const Take& take, pb::Take* out) {
   out->Clear();
   out->set_name(take.name);
   for (const TakeMotion& m : take.motions) MotionToProto(*m.motion, m.id, out->add_motions());
   for (const TakeHand& h : take.hands) {
-    pb::HandSpec* ph = out->add_hands();
-    ph->set_side(SideName(h.side));
-    ph->set_motion(take.motions[h.motion].id);
-    ph->set_wrist(h.map.wrist);
-    const std::array<google::protobuf::RepeatedPtrField<std::string>*, kNumFingers> chains = {
-        ph->mutable_thumb(), ph->mutable_index(), ph->mutable_middle(), ph->mutable_ring(),
-        ph->mutable_pinky()};
-    bool any_tip = false;
-    for (int f = 0; f < kNumFingers; ++f) {
-      for (const std::string& j : h.map.fingers[f]) chains[f]->Add(std::string(j));
-      any_tip = any_tip || !h.map.tips[f].empty();
-    }
-    if (any_tip) {
-      for (int f = 0; f < kNumFingers; ++f) ph->add_tips(h.map.tips[f]);
-    }
-    if (h.map.mirrored) ph->set_mirrored(*h.map.mirrored);
+    HandMapToProto(h.map, h.side, take.motions[h.motion].id, out->add_hands());
   }
   for (const Collider& c : take.colliders) {
     pb::ColliderSpec* pc = out->add_colliders();

@@ -26,7 +26,11 @@ namespace pb = ::fingersynth::v1;
 
 // --- core → message (clients) ---
 void TransformToProto(const Iso3& t, pb::Transform* out);
+void Vec3ToProto(const Vec3& v, pb::Vec3* out);
+absl::StatusOr<Vec3> Vec3FromProto(const pb::Vec3& v, const std::string& field);  // finite
+void SkeletonToProto(const Skeleton& skeleton, pb::Skeleton* out);
 void MotionToProto(const Motion& motion, const std::string& id, pb::Motion* out);
+void HandMapToProto(const HandMap& map, Side side, const std::string& motion_id, pb::HandSpec* out);
 void MeshToProto(const TriangleMesh& mesh, pb::Mesh* out);
 // Every motion, hand map and collider (meshes inline).
 void TakeToProto(const Take& take, pb::Take* out);
@@ -59,6 +63,10 @@ absl::StatusOr<Iso3> TransformFromProto(const pb::Transform& t, const std::strin
 absl::Status ChannelsFromProto(const google::protobuf::RepeatedField<double>& values, int frames,
                                const Skeleton& skeleton, const std::string& field,
                                Motion::ChannelMatrix* out);
+// Joints: unique non-empty names, parents before children, at most 6 distinct channels, finite
+// offsets; at most limits.max_joints.
+absl::StatusOr<Skeleton> SkeletonFromProto(const pb::Skeleton& sk, const std::string& field,
+                                           const TakeLimits& limits);
 absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& field,
                                        const TakeLimits& limits);
 absl::StatusOr<TriangleMesh> MeshFromProto(const pb::Mesh& m, const std::string& field,

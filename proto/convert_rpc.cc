@@ -660,4 +660,94 @@ absl::Status ResultAssembler::Finish(pb::SynthesizeResponse* out) const {
   return absl::OkStatus();
 }
 
+// ---- FindHands ----------------------------------------------------------------------------------
+
+void FindHandsQueryToProto(const FindHandsQuery& query, pb::FindHandsRequest* out) {
+  out->Clear();
+  SkeletonToProto(query.skeleton, out->mutable_skeleton());
+  if (query.hand_side) out->set_hand_side(SideName(*query.hand_side));
+  out->set_graft(query.graft);
+  if (query.graft_options.hand_length_m) {
+    out->set_hand_length_m(*query.graft_options.hand_length_m);
+  }
+  if (query.palm_normals[0]) Vec3ToProto(*query.palm_normals[0], out->mutable_left_palm_normal());
+  if (query.palm_normals[1]) Vec3ToProto(*query.palm_normals[1], out->mutable_right_palm_normal());
+}
+
+absl::StatusOr<FindHandsQuery> FindHandsQueryFromProto(const pb::FindHandsRequest& msg,
+                                                       const TakeLimits& limits) {
+  FindHandsQuery q;
+  FS_ASSIGN_OR_RETURN(q.skeleton, SkeletonFromProto(msg.skeleton(), "skeleton", limits));
+  if (!msg.hand_side().empty()) {
+    FS_ASSIGN_OR_RETURN(q.hand_side, SideFromProto(msg.hand_side(), "hand_side"));
+  }
+  q.graft = msg.graft();
+  if (msg.has_hand_length_m()) {
+    if (!(msg.hand_length_m() > 0) || !std::isfinite(msg.hand_length_m())) {
+      return absl::InvalidArgumentError("hand_length_m: must be a finite number > 0");
+    }
+    q.graft_options.hand_length_m = msg.hand_length_m();
+  }
+  const pb::Vec3* normals[2] = {msg.has_left_palm_normal() ? &msg.left_palm_normal() : nullptr,
+                                msg.has_right_palm_normal() ? &msg.right_palm_normal() : nullptr};
+  for (int s = 0; s < 2; ++s) {
+    if (normals[s] == nullptr) continue;
+    const std::string field = s == 0 ? "left_palm_normal" : "right_palm_normal";
+    FS_ASSIGN_OR_RETURN(const Vec3 n, Vec3FromProto(*normals[s], field));
+    if (!(n.norm() > 0)) return absl::InvalidArgumentError(field + ": must be non-zero");
+    q.palm_normals[s] = n.normalized();
+  }
+  return q;
+}
+
+absl::Status FindHandsToProto(const FindHandsQuery& query,
+                              const std::array<std::optional<HandRig>, 2>& rigs,
+                              const std::string& source, pb::FindHandsResponse* out) {
+  out->Clear();
+  // Without grafting, no rig: PlanHands then refuses wrists without fingers, naming them.
+  const std::array<std::optional<HandRig>, 2> none;
+  FS_ASSIGN_OR_RETURN(const HandPlan plan,
+                      PlanHands(query.skeleton, query.hand_side, query.graft ? rigs : none, source,
+                                query.graft ? "the database has no hand of that side"
+                                            : "FindHandsRequest.graft, `fingersynth hands "
+                                              "--graft`, grafts the database's hand"));
+  for (size_t i = 0; i < plan.found.size(); ++i) {
+    const HandSearch& h = plan.found[i];
+    pb::FoundHand* f = out->add_hands();
+    HandMapToProto(h.map, h.side, "", f->mutable_hand());
+    f->set_rule(h.rule);
+    f->set_note(plan.notes[i]);
+  }
+  // The rest pose: one frame of zeros (GraftHand reads offsets only and adds constant channels).
+  Motion rest(query.skeleton, 1.0, Motion::ChannelMatrix::Zero(1, query.skeleton.num_channels()));
+  FS_ASSIGN_OR_RETURN(const GraftedHands grafted,
+                      GraftPlannedHands(std::move(rest), plan, rigs, query.graft_options,
+                                        query.palm_normals, source));
+  const Skeleton& sk = grafted.motion.skeleton();
+  for (size_t i = 0; i < grafted.maps.size(); ++i) {
+    const HandMap& map = grafted.maps[i];
+    pb::FoundHand* f = out->add_hands();
+    HandMapToProto(map, map.side, "", f->mutable_hand());
+    f->set_rule("graft");
+    f->set_note(grafted.notes[i]);
+    const int frame = sk.Find(map.wrist);
+    if (frame < 0) return absl::InternalError("the grafted hand's frame joint is missing");
+    const Quat q = grafted.motion.LocalRotation(0, frame);
+    for (double c : {q.w(), q.x(), q.y(), q.z()}) f->add_frame_rotation(c);
+  }
+  // The joints each graft added: those after the original skeleton's, in order, by hand.
+  for (int j = query.skeleton.num_joints(); j < sk.num_joints(); ++j) {
+    for (int k = 0; k < out->hands_size(); ++k) {
+      pb::FoundHand* f = out->mutable_hands(k);
+      if (f->rule() != "graft") continue;
+      const int frame = sk.Find(f->hand().wrist());
+      int a = j;
+      while (a >= 0 && a != frame) a = sk.joint(a).parent;
+      if (a == frame) f->add_added(sk.joint(j).name);
+    }
+  }
+  SkeletonToProto(sk, out->mutable_skeleton());
+  return absl::OkStatus();
+}
+
 }  // namespace fingersynth::proto

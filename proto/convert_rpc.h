@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "core/take.h"
+#include "core/take_infer.h"
 #include "fingersynth/v1/fingersynth.pb.h"
 #include "index/database.h"
 #include "index/features.h"
@@ -252,6 +253,29 @@ struct StreamProgress {
 void ProgressToProto(std::string_view stage, double fraction, pb::SynthesizeStreamMessage* out);
 // A stage name; a finite fraction in [0, 1].
 absl::StatusOr<StreamProgress> ProgressFromProto(const pb::Progress& msg);
+
+// ---- FindHands ----------------------------------------------------------------------------------
+
+struct FindHandsQuery {
+  Skeleton skeleton;              // metres
+  std::optional<Side> hand_side;  // a one-hand rig whose names carry no side
+  bool graft = false;
+  GraftOptions graft_options;                       // hand_length_m only
+  std::array<std::optional<Vec3>, 2> palm_normals;  // [left, right], unit
+};
+void FindHandsQueryToProto(const FindHandsQuery& query, pb::FindHandsRequest* out);
+// The skeleton (SkeletonFromProto with `limits`), the side, a hand length finite and > 0, palm
+// normals finite and non-zero.
+absl::StatusOr<FindHandsQuery> FindHandsQueryFromProto(const pb::FindHandsRequest& msg,
+                                                       const TakeLimits& limits);
+// Answers the query (core/take_infer.h PlanHands, then GraftPlannedHands on the rest pose with
+// `rigs` by geometric side, core/graft.h PutGraftRig): no engine, so a client with a database
+// file answers it itself (`fingersynth hands --db`). Without `query.graft`, wrists without fingers
+// are an error (Unimplemented, naming the wrist); a wrist whose side has no rig is
+// FailedPrecondition. `source` names the skeleton in errors.
+absl::Status FindHandsToProto(const FindHandsQuery& query,
+                              const std::array<std::optional<HandRig>, 2>& rigs,
+                              const std::string& source, pb::FindHandsResponse* out);
 
 // The serialized response in chunks of `chunk_bytes` (≥ 1): ResultChunkCount chunks (≥ 1, an empty
 // response is one empty chunk); chunk `index` is bytes [index × chunk_bytes, +chunk_bytes).

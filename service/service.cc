@@ -136,6 +136,9 @@ absl::Status FingerSynthesisService::Load(const std::string& db_path) {
   FS_ASSIGN_OR_RETURN(engine_, synth::Synthesizer::Create(db_));
   // Per-database indexes built now, not by the first calls (synth/frame_stage.h).
   FS_RETURN_IF_ERROR(engine_->Prewarm());
+  for (const DbHand& h : db_->contents().hands) {
+    if (h.present) PutGraftRig(RigOf(h), &graft_rigs_);
+  }
   ready_.store(true);
   return absl::OkStatus();
 }
@@ -170,6 +173,22 @@ grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
   info.synthesis_in_flight = in_flight_.load();
   proto::DatabaseInfoToProto(info, out);
   return grpc::Status::OK;
+}
+
+grpc::Status FingerSynthesisService::FindHands(grpc::ServerContext*,
+                                               const pb::FindHandsRequest* req,
+                                               pb::FindHandsResponse* out) {
+  const Clock::time_point t0 = Clock::now();
+  grpc::Status s = Available();
+  if (s.ok()) {
+    proto::TakeLimits limits;
+    limits.max_frames = options_.max_frames;
+    auto query = proto::FindHandsQueryFromProto(*req, limits);
+    s = query.ok() ? ToGrpc(proto::FindHandsToProto(*query, graft_rigs_, "skeleton", out))
+                   : ToGrpc(query.status());
+  }
+  Log("FindHands", {}, s, t0);
+  return s;
 }
 
 grpc::Status FingerSynthesisService::QueryNearestSegments(

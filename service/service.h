@@ -94,6 +94,8 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
                           v1::SynthesizeResponse* response) override;
   grpc::Status SynthesizeStream(grpc::ServerContext* context, const v1::SynthesizeRequest* request,
                                 grpc::ServerWriter<v1::SynthesizeStreamMessage>* writer) override;
+  grpc::Status FindHands(grpc::ServerContext* context, const v1::FindHandsRequest* request,
+                         v1::FindHandsResponse* response) override;
 
  private:
   // What the log line of a synthesis call reports besides method, status and total time.
@@ -130,6 +132,7 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   std::unique_ptr<MeshCache> catalog_;
   synth::WorkspacePool workspaces_;  // engine scratch, one per call in flight
   std::string content_hash_;
+  std::array<std::optional<HandRig>, 2> graft_rigs_;  // the database's hands (FindHands)
 };
 
 // absl::Status → grpc::Status (same code and message).

@@ -86,6 +86,12 @@ grpc::Status Client::Query(const pb::QueryNearestSegmentsRequest& request,
   return stub_->QueryNearestSegments(&context, request, out);
 }
 
+grpc::Status Client::FindHands(const pb::FindHandsRequest& request, pb::FindHandsResponse* out) {
+  grpc::ClientContext context;
+  SetDeadline(&context, std::nullopt);
+  return stub_->FindHands(&context, request, out);
+}
+
 grpc::Status Client::Synthesize(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
                                 std::optional<double> deadline_s) {
   grpc::ClientContext context;

@@ -51,6 +51,7 @@ class Client {
   grpc::Status Info(pb::DatabaseInfo* out);
   grpc::Status Query(const pb::QueryNearestSegmentsRequest& request,
                      pb::QueryNearestSegmentsResponse* out);
+  grpc::Status FindHands(const pb::FindHandsRequest& request, pb::FindHandsResponse* out);
   grpc::Status Synthesize(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
                           std::optional<double> deadline_s = std::nullopt);
   // Streaming: progress(stage, fraction) per progress message; chunks reassembled into `out`

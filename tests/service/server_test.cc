@@ -11,9 +11,11 @@
 #include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -622,6 +624,113 @@ TEST_F(DemoServer, InfoDescribesTheDatabase) {
   EXPECT_EQ(segments, c.num_segments());
   EXPECT_GT(info.max_receive_bytes(), 4 << 20) << "above gRPC's default 4 MiB";
   EXPECT_FALSE(info.name().empty());
+}
+
+// FindHands: the server's rules over RPC. A body's own hands come back as the take's hand maps; a
+// body without fingers gets the database's rig grafted under each wrist, by core/graft.h's
+// contract checked here from the outside (original joints untouched, the rig's offsets scaled to
+// 0.64 × the forearm, a unit hand-frame rotation); refusals name the wrist or the field.
+TEST_F(DemoServer, FindHandsFindsAndGraftsByTheServersRules) {
+  auto take = LoadTake(DemoTakePath("000_grasp_cup"));
+  ASSERT_TRUE(take.ok()) << take.status();
+  client::Client cl(server_->address());
+  pb::DatabaseInfo info;
+  ASSERT_TRUE(cl.Info(&info).ok());
+  // The full body: its two hands, as the take's.
+  pb::FindHandsRequest req;
+  proto::SkeletonToProto(take->motions[0].motion->skeleton(), req.mutable_skeleton());
+  pb::FindHandsResponse resp;
+  ASSERT_TRUE(cl.FindHands(req, &resp).ok());
+  ASSERT_EQ(resp.hands_size(), 2);
+  for (const pb::FoundHand& h : resp.hands()) {
+    const TakeHand& th = take->hands[h.hand().side() == "left" ? 0 : 1];
+    EXPECT_EQ(h.hand().wrist(), th.map.wrist);
+    ASSERT_EQ(h.hand().index_size(), static_cast<int>(th.map.fingers[1].size()));
+    for (int k = 0; k < h.hand().index_size(); ++k)
+      EXPECT_EQ(h.hand().index(k), th.map.fingers[1][k]);
+    EXPECT_EQ(h.rule(), "mixamo");
+    EXPECT_TRUE(h.added().empty());
+  }
+  // Without fingers and without `graft`: refused, naming the wrist and the way out.
+  const Motion bare = WithoutFingers(*take);
+  pb::FindHandsRequest bare_req;
+  proto::SkeletonToProto(bare.skeleton(), bare_req.mutable_skeleton());
+  grpc::Status s = cl.FindHands(bare_req, &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNIMPLEMENTED) << s.error_message();
+  EXPECT_NE(s.error_message().find("mixamorig:LeftHand"), std::string::npos) << s.error_message();
+  EXPECT_NE(s.error_message().find("graft"), std::string::npos) << s.error_message();
+  // With it: each wrist gets the rig.
+  bare_req.set_graft(true);
+  ASSERT_TRUE(cl.FindHands(bare_req, &resp).ok());
+  ASSERT_EQ(resp.hands_size(), 2);
+  const Skeleton& sk = bare.skeleton();
+  ASSERT_GT(resp.skeleton().joints_size(), sk.num_joints());
+  for (int j = 0; j < sk.num_joints(); ++j) {
+    const pb::Joint& pj = resp.skeleton().joints(j);
+    EXPECT_EQ(pj.name(), sk.joint(j).name);
+    EXPECT_EQ(pj.parent(), sk.joint(j).parent);
+    EXPECT_EQ(Vec3(pj.offset().x(), pj.offset().y(), pj.offset().z()), sk.joint(j).offset);
+    EXPECT_EQ(pj.channels_size(), static_cast<int>(sk.joint(j).channels.size()));
+  }
+  std::map<std::string, int> index;
+  for (int j = 0; j < resp.skeleton().joints_size(); ++j)
+    index[resp.skeleton().joints(j).name()] = j;
+  auto offset = [&](const std::string& name) {
+    const pb::Vec3& o = resp.skeleton().joints(index.at(name)).offset();
+    return Vec3(o.x(), o.y(), o.z());
+  };
+  int added = 0;
+  for (const pb::FoundHand& h : resp.hands()) {
+    EXPECT_EQ(h.rule(), "graft");
+    added += h.added_size();
+    ASSERT_EQ(h.frame_rotation_size(), 4);
+    const double qn = std::hypot(std::hypot(h.frame_rotation(0), h.frame_rotation(1)),
+                                 std::hypot(h.frame_rotation(2), h.frame_rotation(3)));
+    EXPECT_NEAR(qn, 1.0, 1e-12);
+    const std::string wrist =
+        h.hand().side() == "left" ? "mixamorig:LeftHand" : "mixamorig:RightHand";
+    const pb::Joint& frame = resp.skeleton().joints(index.at(h.hand().wrist()));
+    EXPECT_EQ(resp.skeleton().joints(frame.parent()).name(), wrist);
+    // The middle finger's path from the hand frame: 0.64 × the forearm (the wrist's offset).
+    double length = 0;
+    for (const std::string& j : h.hand().middle()) length += offset(j).norm();
+    EXPECT_NEAR(length, kGraftHandToForearm * offset(wrist).norm(), 1e-9);
+    // Every grafted offset is the rig's (the database's hand of that side), scaled by one factor.
+    const pb::HandInfo* rig = nullptr;
+    for (const pb::HandInfo& hi : info.hands())
+      if (hi.side() == h.hand().side()) rig = &hi;
+    ASSERT_NE(rig, nullptr);
+    std::vector<std::string> grafted;
+    for (const auto* chain : {&h.hand().thumb(), &h.hand().index(), &h.hand().middle(),
+                              &h.hand().ring(), &h.hand().pinky()})
+      grafted.insert(grafted.end(), chain->begin(), chain->end());
+    ASSERT_EQ(static_cast<int>(grafted.size()), rig->num_joints());
+    auto rig_norm = [&](int k) {
+      return Vec3(rig->rest_offsets_m(3 * k), rig->rest_offsets_m(3 * k + 1),
+                  rig->rest_offsets_m(3 * k + 2))
+          .norm();
+    };
+    const double scale = offset(grafted[0]).norm() / rig_norm(0);
+    EXPECT_GT(scale, 0.5);
+    EXPECT_LT(scale, 2.0);
+    for (int k = 0; k < rig->num_joints(); ++k)
+      EXPECT_NEAR(offset(grafted[k]).norm(), scale * rig_norm(k), 1e-12) << grafted[k];
+  }
+  EXPECT_EQ(added, resp.skeleton().joints_size() - sk.num_joints());
+  // The grafted skeleton takes a synthesis request as is.
+  EXPECT_TRUE(proto::SkeletonFromProto(resp.skeleton(), "skeleton", {}).ok());
+  // Malformed: a NaN offset and a zero palm normal name their fields.
+  pb::FindHandsRequest nan_req = bare_req;
+  nan_req.mutable_skeleton()->mutable_joints(3)->mutable_offset()->set_y(NAN);
+  s = cl.FindHands(nan_req, &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("skeleton.joints[3].offset"), std::string::npos)
+      << s.error_message();
+  pb::FindHandsRequest zero_req = bare_req;
+  zero_req.mutable_left_palm_normal()->set_x(0);
+  s = cl.FindHands(zero_req, &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("left_palm_normal"), std::string::npos) << s.error_message();
 }
 
 TEST_F(DemoServer, QueryNearestSegmentsEqualsTheDatabase) {

@@ -56,13 +56,6 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
 absl::Status WriteSynthesisGlb(const Take& take, const std::vector<Motion>& motions,
                                const std::string& out_dir);
 
-// Files `rig` under its geometric side (0 left, 1 right) for grafting (core/take_infer.h
-// InferTakeOptions::graft_rigs): a mirrored left hand is shaped as a right hand.
-inline void PutGraftRig(const HandRig& rig, std::array<std::optional<HandRig>, 2>* rigs) {
-  const Side shape = rig.mirrored ? OtherSide(rig.side) : rig.side;
-  (*rigs)[shape == Side::kLeft ? 0 : 1] = rig;
-}
-
 // The hand rigs a server's database would graft onto finger-less wrists (its GetDatabaseInfo),
 // indexed by their geometric side (0 left, 1 right).
 absl::StatusOr<std::array<std::optional<HandRig>, 2>> RemoteGraftRigs(const std::string& server,

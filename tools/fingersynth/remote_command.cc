@@ -3,15 +3,19 @@
 #include <google/protobuf/util/json_util.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "absl/strings/str_join.h"
 #include "clients/cpp/client.h"
 #include "core/bvh.h"
 #include "core/exit_codes.h"
 #include "core/file_io.h"
+#include "core/graft.h"
 #include "core/progress.h"
+#include "index/database.h"
 #include "index/features.h"
 #include "proto/convert_rpc.h"
 #include "tools/fingersynth/commands.h"
@@ -37,6 +41,86 @@ int FailRpc(const grpc::Status& s) {
 }
 
 void PrintJson(const nlohmann::json& j) { std::printf("%s\n", j.dump(2).c_str()); }
+
+// A message as JSON (proto3 mapping, proto field names, defaults printed).
+bool PrintMessageJson(const google::protobuf::Message& msg) {
+  google::protobuf::util::JsonPrintOptions o;
+  o.add_whitespace = true;
+  o.preserve_proto_field_names = true;
+  o.always_print_primitive_fields = true;
+  std::string text;
+  if (!google::protobuf::util::MessageToJsonString(msg, &text, o).ok()) return false;
+  std::printf("%s", text.c_str());
+  return true;
+}
+
+// `fingersynth hands`: a BVH clip's hands found, and grafted with --graft, as the FindHands RPC
+// answers (proto/convert_rpc.h FindHandsToProto, here or on --server).
+struct HandsFlags {
+  std::string bvh, db, server, hand_side;
+  double unit_scale = 1;
+  bool graft = false, json = false;
+  double hand_length_m = 0;
+  std::vector<double> palm_normal[2];
+  double deadline_s = 60;
+};
+
+int RunHands(const HandsFlags& f) {
+  if (!(f.unit_scale > 0) || !std::isfinite(f.unit_scale))
+    return Fail("--unit-scale must be a finite number > 0");
+  BvhReadOptions read;
+  read.unit_scale = f.unit_scale;
+  auto clip = ReadBvh(f.bvh, read);
+  if (!clip.ok()) return Fail(std::string(clip.status().message()));
+  proto::FindHandsQuery query;
+  query.skeleton = clip->skeleton();
+  if (!f.hand_side.empty()) {
+    auto side = ParseSide(f.hand_side);
+    if (!side.ok()) return Fail(absl::StrCat("--hand-side: ", side.status().message()));
+    query.hand_side = *side;
+  }
+  query.graft = f.graft;
+  if (f.hand_length_m != 0) query.graft_options.hand_length_m = f.hand_length_m;
+  for (int s = 0; s < 2; ++s) {
+    if (!f.palm_normal[s].empty()) {
+      query.palm_normals[s] = Vec3(f.palm_normal[s][0], f.palm_normal[s][1], f.palm_normal[s][2]);
+    }
+  }
+  pb::FindHandsRequest request;
+  proto::FindHandsQueryToProto(query, &request);
+  pb::FindHandsResponse response;
+  if (!f.server.empty()) {
+    client::ClientOptions co;
+    co.deadline_s = f.deadline_s;
+    client::Client c(f.server, co);
+    if (grpc::Status s = c.FindHands(request, &response); !s.ok()) return FailRpc(s);
+  } else {
+    // The server's own path: the request's validation, then the database's rigs.
+    auto checked = proto::FindHandsQueryFromProto(request, proto::TakeLimits{});
+    if (!checked.ok()) return Fail(std::string(checked.status().message()));
+    std::array<std::optional<HandRig>, 2> rigs;
+    if (f.graft) {
+      auto db = Database::Open(f.db);
+      if (!db.ok()) return Fail(std::string(db.status().message()));
+      for (const DbHand& h : (*db)->contents().hands) {
+        if (h.present) PutGraftRig(RigOf(h), &rigs);
+      }
+    }
+    if (absl::Status s = proto::FindHandsToProto(*checked, rigs, f.bvh, &response); !s.ok())
+      return Fail(std::string(s.message()));
+  }
+  if (f.json) {
+    if (!PrintMessageJson(response)) return Fail("the response is not convertible to JSON");
+    return 0;
+  }
+  for (const pb::FoundHand& h : response.hands()) {
+    std::printf("%s\n", h.note().c_str());
+    if (!h.added().empty()) {
+      std::printf("  added %d joints: %s\n", h.added_size(), absl::StrJoin(h.added(), " ").c_str());
+    }
+  }
+  return 0;
+}
 
 }  // namespace
 
@@ -116,6 +200,39 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
 void RegisterRemoteCommands(CLI::App& app) {
   static std::string server;
   {
+    auto* cmd = app.add_subcommand(
+        "hands",
+        "A BVH clip's hands as the server's rules find them; --graft adds finger-less "
+        "wrists the database's hand (the FindHands RPC)");
+    static HandsFlags f;
+    cmd->add_option("--bvh", f.bvh, "The clip")->required();
+    auto* db = cmd->add_option("--db", f.db, "Database whose hand rig is grafted (in process)");
+    auto* srv = cmd->add_option("--server", f.server, "Or: ask a fingersynth-server (HOST:PORT)");
+    db->excludes(srv);
+    cmd->add_option("--unit-scale", f.unit_scale, "Metres per file unit")->capture_default_str();
+    cmd->add_option("--hand-side", f.hand_side,
+                    "left|right: the side of a one-hand rig whose names carry no side");
+    cmd->add_flag("--graft", f.graft,
+                  "Graft the database's hand onto wrists without five finger chains");
+    cmd->add_option("--hand-length-m", f.hand_length_m,
+                    "A grafted hand's length, wrist to the middle finger's last joint (default: "
+                    "from the forearm, core/graft.h)");
+    cmd->add_option("--left-palm-normal", f.palm_normal[0],
+                    "A grafted left hand's palm direction in the clip's rest pose (X Y Z)")
+        ->expected(3);
+    cmd->add_option("--right-palm-normal", f.palm_normal[1], "As --left-palm-normal")->expected(3);
+    cmd->add_option("--deadline-s", f.deadline_s, "With --server: the call's deadline (seconds)")
+        ->capture_default_str();
+    cmd->add_flag("--json", f.json,
+                  "Print the FindHandsResponse message as JSON (proto field names), as the RPC "
+                  "returns it");
+    cmd->callback([&]() {
+      if (f.graft && f.db.empty() && f.server.empty())
+        std::exit(Fail("--graft needs the database's rig: --db or --server"));
+      std::exit(RunHands(f));
+    });
+  }
+  {
     auto* cmd = app.add_subcommand("health", "Ask a server (grpc.health.v1) whether it is SERVING");
     cmd->add_option("--server", server, "HOST:PORT (or several, comma-separated)")->required();
     static bool json = false;
@@ -154,14 +271,7 @@ void RegisterRemoteCommands(CLI::App& app) {
         std::exit(Fail(absl::StrCat("server response: ", checked.status().message())));
       }
       if (json) {
-        google::protobuf::util::JsonPrintOptions o;
-        o.add_whitespace = true;
-        o.preserve_proto_field_names = true;
-        o.always_print_primitive_fields = true;
-        std::string text;
-        if (!google::protobuf::util::MessageToJsonString(info, &text, o).ok())
-          std::exit(Fail("server response: not convertible to JSON"));
-        std::printf("%s", text.c_str());
+        if (!PrintMessageJson(info)) std::exit(Fail("server response: not convertible to JSON"));
       } else {
         std::printf("%s", info.DebugString().c_str());
       }

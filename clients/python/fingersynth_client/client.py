@@ -262,6 +262,12 @@ class Client:
         """QueryNearestSegments: the k nearest database segments of each wrist trajectory."""
         return self.stub.QueryNearestSegments(request, timeout=timeout)
 
+    def find_hands(self, request: pb.FindHandsRequest,
+                   timeout: float = 60) -> pb.FindHandsResponse:
+        """FindHands: a skeleton's hands by the server's rules (presets, then the structural rule),
+        and with request.graft the database's hand grafted onto wrists without fingers."""
+        return self.stub.FindHands(request, timeout=timeout)
+
     def synthesize_unary(self, request: pb.SynthesizeRequest,
                          timeout: float = 600) -> pb.SynthesizeResponse:
         """Synthesize in one response (no progress; limited by the message size)."""
