@@ -118,6 +118,11 @@ else()
     add_test(NAME ${t} COMMAND sh -c "echo 'blender not found: apt-get install blender (scripts/install_deps.sh)'; exit 1")
   endforeach()
 endif()
+# The Python client's BVH writer and reader round trip for joint lists in any order.
+add_test(NAME clients_python_bvh
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/clients/python_bvh_test.py)
+set_tests_properties(clients_python_bvh PROPERTIES TIMEOUT 60
+  ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/clients/python")
 # The Python client's hand detection by presets equals the C++ tools' on every demo and real clip.
 add_test(NAME clients_python_hands
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/clients/python_hands_test.py

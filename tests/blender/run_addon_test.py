@@ -264,6 +264,16 @@ def basis_matrix(arm, name, frame):
     return m
 
 
+def synthesize_ok(arm_name, what):
+    """Runs the operator, which must finish; prints its status; the armature object afterwards."""
+    t = time.time()
+    r, err = run_op(bpy.ops.fingersynth.synthesize)
+    if r != {"FINISHED"}:
+        fail(f"{what}: the operator returned {r}: {err}")
+    print(f"{what}: {bpy.context.scene.fingersynth.status} ({time.time() - t:.1f} s)")
+    return bpy.data.objects[arm_name]
+
+
 def run_op(op):
     """(result, error text): an operator that reports an ERROR raises RuntimeError from bpy.ops."""
     try:
@@ -397,25 +407,180 @@ def main():
         s.mode = "LOCAL"
         s.cli = cli
         s.database = db
-        t = time.time()
-        r, err = run_op(bpy.ops.fingersynth.synthesize)
-        if r != {"FINISHED"}:
-            fail(f"local mode: the operator returned {r}: {err}")
-        print(f"local mode: {s.status} ({time.time() - t:.1f} s)")
-        arm = bpy.data.objects[arm.name]
+        arm = synthesize_ok(arm.name, "local mode")
         w3 = compare(keyed_rotations(arm, hands, nframes), ref2, "local mode vs the CLI on the "
                      "add-on's exported take")
+    w4 = graft_scenario(take_path, hands, server, cli, db, work)
+    w4.append(("a rig no preset names", structural_scenario(take_path, server, cli, work)))
     print(f"total {time.time() - t0:.1f} s in Blender")
     print(f"WORST ANGLE {w2[0]:.6f} deg (add-on vs the CLI on the same input; vs the CLI on the "
           f"take file: {w1[0]:.6f} deg)")
     for w, what in ((w2, "the CLI on the add-on's exported take"),
-                    (w3, "local mode")):
+                    (w3, "local mode")) + tuple((w, f"grafted, {m}") for m, w in w4):
         if w is not None and w[0] > TOLERANCE_DEG:
             fail(f"{what}: the keyed rotation of {w[1]} at frame {w[2]} differs by {w[0]:.6f}° "
                  f"(> {TOLERANCE_DEG}°)")
     print("PASS")
     sys.stdout.flush()
     os._exit(0)
+
+
+def strip_fingers(arm, hands):
+    """Deletes the hands' finger bones (and everything below them) and their fcurves: an armature
+    whose wrists have no fingers, as a body-only capture has."""
+    doomed = set()
+    for hm in hands.values():
+        for f_name in ("thumb", "index", "middle", "ring", "pinky"):
+            for name in hm[f_name]:
+                b = arm.data.bones[name]
+                doomed.add(b.name)
+                doomed.update(c.name for c in b.children_recursive)
+    bpy.context.view_layer.objects.active = arm
+    bpy.ops.object.mode_set(mode="EDIT")
+    for name in doomed:
+        eb = arm.data.edit_bones.get(name)
+        if eb is not None:
+            arm.data.edit_bones.remove(eb)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    act = arm.animation_data.action
+    for fc in list(act.fcurves):
+        if any(f'"{n}"' in fc.data_path for n in doomed):
+            act.fcurves.remove(fc)
+    return doomed
+
+
+def select(arm, colliders):
+    """The panel's settings with this armature and these colliders (and no others)."""
+    s = bpy.context.scene.fingersynth
+    s.armature = arm
+    s.colliders.clear()
+    for ob, cls in colliders:
+        item = s.colliders.add()
+        item.object, item.class_name = ob, cls
+    return s
+
+
+def graft_scenario(take_path, hands, server, cli, db, work):
+    """An armature without finger bones: refused without grafting (scene unchanged); with it, the
+    server's graft creates the bones and the keys, which must match the CLI on the take the add-on
+    sends (within 0.01°), the re-exported skeleton the grafted one, the hand frames their constant
+    rotation; a second run reuses the grafted hands; local mode grafts the same."""
+    from fingersynth_blender import export as fs_ex
+    from fingersynth_blender import graft as fs_gr
+    from fingersynth_blender import synth as fs_synth
+
+    results = []
+    reference = None
+    for mode in ("SERVER", "LOCAL") if db else ("SERVER",):
+        arm, colliders, nframes = build_scene(take_path)
+        removed = strip_fingers(arm, hands)
+        s = select(arm, colliders)
+        s.mode, s.server, s.cli, s.database, s.timeout_s = mode, server, cli, db, 240
+        heads = {b.name: tuple(b.head_local) for b in arm.data.bones}
+        print(f"graft ({mode.lower()}): removed {len(removed)} finger bones, {len(heads)} left")
+        s.graft = False
+        before = finger_state(arm)
+        r, err = run_op(bpy.ops.fingersynth.synthesize)
+        if r != {"CANCELLED"} or "Graft missing fingers" not in err:
+            fail(f"without grafting a finger-less armature gave {r}, {err!r}")
+        if len(arm.data.bones) != len(heads) or finger_state(arm) != before:
+            fail("the refused call changed the armature")
+        s.graft = True
+        if reference is None:
+            # The take the operator will send: the same functions, before the scene changes.
+            exported = fs_synth.scene_take(bpy.context, s)
+            if sorted(exported["to_graft"]) != sorted(hands):
+                fail(f"to graft: {exported['to_graft']}, expected {sorted(hands)}")
+            g = fs_synth._graft(s, exported)
+            ext = fs_gr.extend_take(exported, g)
+            take_dir = os.path.join(work, "graft_take")
+            os.makedirs(take_dir, exist_ok=True)
+            take_file = fs_synth.write_take_files(ext, take_dir)
+            out = os.path.join(work, "cli_on_graft_take")
+            p = subprocess.run([cli, "synthesize", "--server", server, "--take", take_file,
+                                "--out", out], capture_output=True, text=True, timeout=180)
+            if p.returncode != 0:
+                fail(f"the CLI on the grafted take: {p.stderr.strip() or p.stdout.strip()}")
+            reference = (g, cli_rotations(os.path.join(out, fs_synth.MOTION_ID + ".bvh"),
+                                          g["hands"], nframes))
+        g, ref = reference
+        arm = synthesize_ok(arm.name, f"graft ({mode.lower()})")
+        names = {b.name for b in arm.data.bones}
+        if names != set(heads) | set(g["added"]):
+            fail(f"graft: bones {sorted(names ^ (set(heads) | set(g['added'])))} differ from "
+                 "the original ones plus the grafted ones")
+        moved = [n for n, h in heads.items() if tuple(arm.data.bones[n].head_local) != h]
+        if moved:
+            fail(f"graft moved original bones: {moved[:5]}")
+        # The armature now exports the grafted skeleton (Blender keeps single precision).
+        frame = fs_ex.armature_frame(arm, s.y_up)
+        joints, _rests = fs_ex.skeleton_joints(arm, frame)
+        got = {j["name"]: j for j in joints}
+        worst_off = max(max(abs(a - b) for a, b in zip(j["offset"], got[j["name"]]["offset"]))
+                        for j in g["joints"])
+        if worst_off > 1e-5:
+            fail(f"the grafted bones export offsets {worst_off:.2e} m from the grafted skeleton")
+        # The hand frames hold their rotation; the fingers match the CLI on the same take.
+        worst_frame = 0.0
+        for side, (name, q) in g["frames"].items():
+            bone = arm.data.bones[name]
+            rest = [[float(bone.matrix_local[i][k]) for k in range(3)] for i in range(3)]
+            for f in (1, nframes // 2, nframes):
+                m = mul(mul(C_INV, mul(mul(rest, basis_matrix(arm, name, f)), inv3(rest))), C)
+                worst_frame = max(worst_frame, angle_deg(m, quat_matrix(*q)))
+        if worst_frame > 1e-3:
+            fail(f"a grafted hand frame's keyed rotation is {worst_frame:.2e}° off")
+        w = compare(keyed_rotations(arm, g["hands"], nframes), ref,
+                    f"the CLI on the grafted take ({mode.lower()} mode)")
+        results.append((f"{mode.lower()} mode", w))
+        print(f"graft ({mode.lower()}): {len(g['added'])} bones, offsets within {worst_off:.1e} m, "
+              f"hand frames within {worst_frame:.1e}°")
+        if mode == "SERVER":
+            # Again on the grafted armature: its recorded hands, no new bones.
+            r, err = run_op(bpy.ops.fingersynth.synthesize)
+            if r != {"FINISHED"}:
+                fail(f"graft: a second run returned {r}: {err}")
+            if {b.name for b in bpy.data.objects[arm.name].data.bones} != names:
+                fail("graft: a second run changed the bones")
+            print(f"graft: a second run uses the recorded hands: {s.status}")
+    return results
+
+
+def structural_scenario(take_path, server, cli, work):
+    """Every bone renamed b00, b01, …: no naming preset applies, so the add-on asks the server's
+    rules (FindHands: the structural rule, sides by position in the body), and the keys must match
+    the CLI on the take the add-on sends (within 0.01°)."""
+    from fingersynth_blender import graft as fs_gr
+    from fingersynth_blender import synth as fs_synth
+
+    arm, colliders, nframes = build_scene(take_path)
+    for i, b in enumerate(list(arm.data.bones)):
+        b.name = f"b{i:02d}"  # Blender renames the action's fcurve paths with the bone
+    s = select(arm, colliders)
+    s.mode, s.server, s.timeout_s, s.graft = "SERVER", server, 240, True
+    exported = fs_synth.scene_take(bpy.context, s)
+    if exported["hands"] or exported["to_graft"]:
+        fail(f"the presets found hands in a renamed rig: {sorted(exported['hands'])}")
+    g = fs_synth._graft(s, exported)
+    if sorted(g["hands"]) != ["left", "right"] or g["added"]:
+        fail(f"the server's rules found {sorted(g['hands'])}, grafted {g['added']}")
+    take_dir = os.path.join(work, "structural_take")
+    os.makedirs(take_dir, exist_ok=True)
+    take_file = fs_synth.write_take_files(fs_gr.extend_take(exported, g), take_dir)
+    out = os.path.join(work, "cli_on_structural_take")
+    p = subprocess.run([cli, "synthesize", "--server", server, "--take", take_file, "--out", out],
+                       capture_output=True, text=True, timeout=180)
+    if p.returncode != 0:
+        fail(f"the CLI on the renamed rig's take: {p.stderr.strip() or p.stdout.strip()}")
+    ref = cli_rotations(os.path.join(out, fs_synth.MOTION_ID + ".bvh"), g["hands"], nframes)
+    r, err = run_op(bpy.ops.fingersynth.synthesize)
+    if r != {"FINISHED"}:
+        fail(f"renamed rig: the operator returned {r}: {err}")
+    print(f"renamed rig: {s.status} (left wrist {g['hands']['left']['wrist']}, right wrist "
+          f"{g['hands']['right']['wrist']})")
+    arm = bpy.data.objects[arm.name]
+    return compare(keyed_rotations(arm, g["hands"], nframes), ref,
+                   "the CLI on the renamed rig's take")
 
 
 def keyed_rotations(arm, hands, nframes):

@@ -72,6 +72,9 @@ class FINGERSYNTH_PG_settings(bpy.types.PropertyGroup):
         ("left", "Left", "A one-hand rig whose names carry no side (ManipNet's WRIST ...)"),
         ("right", "Right", "A one-hand rig whose names carry no side (ManipNet's WRIST ...)"),
     ], default="NONE")
+    graft: BoolProperty(name="Graft missing fingers", default=True,
+                        description="Wrists without finger bones get the database's hand "
+                                    "(bones created under the wrist, scaled to the forearm)")
     status: StringProperty(name="Status", default="")
 
 
@@ -201,6 +204,7 @@ class FINGERSYNTH_PT_panel(bpy.types.Panel):
         col.separator()
         col.prop(s, "armature")
         col.prop(s, "one_hand_side")
+        col.prop(s, "graft")
         col.label(text="Colliders (object, class):")
         row = col.row()
         row.template_list("FINGERSYNTH_UL_colliders", "", s, "colliders", s, "collider_index",

@@ -55,6 +55,11 @@ class Frame:
     def rotation_back(self, r):
         return mx.mul(mx.mul(self.a_inv, r), self.a)
 
+    def point_back(self, p):
+        """The exported frame → armature space (the inverse of point)."""
+        q = mx.mulv(self.a_inv, p)
+        return [q[0] / self.scale[0], q[1] / self.scale[1], q[2] / self.scale[2]]
+
 
 def armature_frame(arm_ob, y_up, unit_scale=1.0):
     s = arm_ob.matrix_world.to_scale()

@@ -11,6 +11,7 @@ import time
 import bpy
 
 from . import export as ex
+from . import graft as gr
 from . import mathx as mx
 
 MOTION_ID = "body"
@@ -69,7 +70,10 @@ def _frames(scene, s):
     return list(range(start, end + 1))
 
 
-def _hands(joints, s):
+def _hands(joints, s, stored):
+    """{side: map} of the hands found (a previous graft's `stored` maps first, then the naming
+    presets), the sides whose wrists have no finger bones (to graft when s.graft), and why the
+    presets found nothing (when they found no hand)."""
     try:
         from fingersynth_client.hands import HandDetectionError, find_hands
     except ImportError as e:
@@ -77,29 +81,34 @@ def _hands(joints, s):
                          "zip (it bundles fingersynth_client)") from e
 
     single = None if s.one_hand_side == "NONE" else s.one_hand_side
-    if single is None and any(j["name"] == "WRIST" for j in joints):
+    if single is None and any(j["name"] == "WRIST" for j in joints) and not stored:
         raise SynthError("the armature has a ManipNet-style WRIST bone whose name carries no side: "
                          "choose the one-hand rig side in the panel")
+    maps, notes, to_graft = dict(stored), [], []
     try:
         searches = find_hands(joints, single)
     except HandDetectionError as e:
-        raise SynthError(str(e)) from e
-    maps, notes = {}, []
+        if not stored:
+            raise SynthError(str(e)) from e
+        searches = []
     for h in searches:
+        if h["side"] in maps:
+            continue
         if h["outcome"] == "found":
             maps[h["side"]] = h["map"]
         elif h["outcome"] == "wrist_only":
-            raise SynthError(f"the armature has no finger bones for the {h['side']} hand (wrist "
-                             f"{h['wrist']}); grafting is not supported in the add-on yet")
+            if not s.graft:
+                raise SynthError(f"the armature has no finger bones for the {h['side']} hand "
+                                 f"(wrist {h['wrist']}): tick \"Graft missing fingers\" to add "
+                                 "the database's hand")
+            to_graft.append(h["side"])
         elif h["outcome"] == "refused":
             raise SynthError(f"{h['side']} hand: {h['reason']}")
         else:
             notes.append(f"{h['side']}: {h['reason']}")
-    if not maps:
-        raise SynthError("no hand found in the armature by the naming presets (Mixamo/HumanIK, "
-                         "UE4/UE5, Unity, Rokoko, Biped, Daz, Rigify, SEG, ManipNet): " +
-                         "; ".join(notes))
-    return maps
+    # No hand by the presets: the server's rules (FindHands: presets, then the structural rule)
+    # decide, and say why not (`_graft` with every side, below).
+    return maps, to_graft, "; ".join(notes)
 
 
 def scene_take(context, s, progress=None):
@@ -115,7 +124,7 @@ def scene_take(context, s, progress=None):
     joints, rests = ex.skeleton_joints(arm, frame)
     if not joints:
         raise SynthError(f"armature {arm.name} has no bones")
-    maps = _hands(joints, s)
+    maps, to_graft, why = _hands(joints, s, gr.stored_hands(arm.data))
     objs, classes = [], []
     for i, c in enumerate(s.colliders):
         if c.object is None:
@@ -134,7 +143,7 @@ def scene_take(context, s, progress=None):
     colliders = [ex.collider_spec(ob, cl, m, frame, depsgraph) for ob, cl, m in zip(objs, classes, mats)]
     return {"name": arm.name, "frames": frames, "frame_time": 1.0 / fps, "joints": joints,
             "rests": {j["name"]: r for j, r in zip(joints, rests)}, "rows": rows, "hands": maps,
-            "colliders": colliders, "frame": frame}
+            "colliders": colliders, "frame": frame, "to_graft": to_graft, "presets_why": why}
 
 
 def _motion(pb, joints, frame_time, rows, motion_id):
@@ -272,16 +281,53 @@ def _run_server(s, take, progress):
     return tracks
 
 
+def _graft(s, take):
+    """The server's (or the local CLI's) FindHands for the take: the grafts of its finger-less
+    wrists, or, when the presets found no hand at all, every hand the server's rules find."""
+    single = None if s.one_hand_side == "NONE" else s.one_hand_side
+    every = not take["hands"] and not take["to_graft"]
+    try:
+        if s.mode == "LOCAL":
+            cli, db = _local_paths(s)
+            resp = gr.find_hands_local(cli, db, take["joints"], single, s.timeout_s, s.graft)
+        else:
+            _client()
+            resp = gr.find_hands_server(s.server, take["joints"], single, s.timeout_s, s.graft)
+        return gr.plan(resp, take["joints"], None if every else take["to_graft"])
+    except gr.GraftError as e:
+        if every:
+            raise SynthError("no hand found in the armature by the naming presets (Mixamo/"
+                             "HumanIK, UE4/UE5, Unity, Rokoko, Biped, Daz, Rigify, SEG, ManipNet: "
+                             f"{take['presets_why']}) nor by the server's rules: {e}") from e
+        raise SynthError(f"grafting the {' and '.join(take['to_graft'])} hand: {e}") from e
+
+
 def synthesize(context, s, progress):
     t0 = time.time()
     progress("export", 0.0)
     take = scene_take(context, s, lambda f: progress("export", 0.05 * f))
+    graft = None
+    if take["to_graft"] or not take["hands"]:
+        progress("graft", 0.05)
+        graft = _graft(s, take)
+        take = gr.extend_take(take, graft)
     t1 = time.time()
     tracks = (_run_local if s.mode == "LOCAL" else _run_server)(s, take, progress)
     t2 = time.time()
-    keyed = ex.key_tracks(s.armature, take["frame"], take["rests"], tracks, take["frames"])
+    # Only now does the scene change: the grafted bones, then every key.
+    rests = take["rests"]
+    added = []
+    if graft is not None:
+        added = gr.add_bones(context, s.armature, take["frame"], graft)
+        joints, rest_list = ex.skeleton_joints(s.armature, take["frame"])
+        rests = {j["name"]: r for j, r in zip(joints, rest_list)}
+        tracks = gr.frame_tracks(graft, len(take["frames"])) + tracks
+    keyed = ex.key_tracks(s.armature, take["frame"], rests, tracks, take["frames"])
     t3 = time.time()
-    sides = ", ".join(t[0] for t in tracks)
-    return (f"keyed {keyed} finger bones ({sides}) over frames {take['frames'][0]}–"
-            f"{take['frames'][-1]} (export {t1 - t0:.1f} s, synthesis {t2 - t1:.1f} s, keys "
-            f"{t3 - t2:.1f} s)")
+    frames = len(graft["frames"]) if graft else 0
+    sides = ", ".join(t[0] for t in tracks if len(t[1]) > 1)
+    grafted = (f"; grafted {len(added)} bones ({', '.join(graft['frames'])}), their hand "
+               f"frames keyed" if added else "")
+    return (f"keyed {keyed - frames} finger bones ({sides}) over frames {take['frames'][0]}–"
+            f"{take['frames'][-1]}{grafted} (export {t1 - t0:.1f} s, synthesis {t2 - t1:.1f} s, "
+            f"keys {t3 - t2:.1f} s)")

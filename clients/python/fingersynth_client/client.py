@@ -85,15 +85,24 @@ def read_bvh(path, unit_scale=1.0):
 
 
 def write_bvh(path, joints, frame_time, rows):
-    """Writes a BVH file (metres) atomically: a temporary file, then rename."""
+    """Writes a BVH file (metres) atomically: a temporary file, then rename. A row holds the
+    joints' channels in list order; the file lists joints depth first (the order a reader gives
+    them back), so the values are written in that order: a joint appended after others (a grafted
+    finger) keeps its values."""
     children = {i: [] for i in range(len(joints))}
     for i, j in enumerate(joints):
         if j["parent"] >= 0:
             children[j["parent"]].append(i)
+    first, col = [], 0
+    for j in joints:
+        first.append(col)
+        col += len(j["channels"])
     out = ["HIERARCHY"]
+    order = []  # value columns of the rows, in the file's joint order
 
     def emit(i, depth):
         j = joints[i]
+        order.extend(range(first[i], first[i] + len(j["channels"])))
         ind = "  " * depth
         out.append(f"{ind}{'ROOT' if j['parent'] < 0 else 'JOINT'} {j['name']}")
         out.append(ind + "{")
@@ -113,7 +122,7 @@ def write_bvh(path, joints, frame_time, rows):
         if j["parent"] < 0:
             emit(i, 0)
     out += ["MOTION", f"Frames: {len(rows)}", f"Frame Time: {frame_time!r}"]
-    out += [" ".join(repr(v) for v in r) for r in rows]
+    out += [" ".join(repr(r[c]) for c in order) for r in rows]
     tmp = f"{path}.tmp{os.getpid()}"
     with open(tmp, "w", encoding="utf-8") as f:
         f.write("\n".join(out) + "\n")
