@@ -7,7 +7,8 @@
 // when the port is bound (with port 0 the kernel picks one: tests read it from there or from
 // --port-file). SIGTERM / SIGINT: health NOT_SERVING, new calls UNAVAILABLE, in-flight calls drain
 // for up to --grace-s seconds (then --drain-linger-s for their answers to reach the clients), exit
-// 0.
+// 0. Network and security options (--tls-*, --token-file, --reflection, --expose-host-details):
+// service/security.h and docs/deployment.md.
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -17,6 +18,7 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <random>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
@@ -24,6 +26,7 @@
 #include "core/file_io.h"
 #include "core/version.h"
 #include "service/allocator.h"
+#include "service/security.h"
 #include "service/service.h"
 
 namespace fs = fingersynth;
@@ -68,6 +71,28 @@ int main(int argc, char** argv) {
                  "connections (within --grace-s), for clients to read the rest of its answer")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  fs::service::ServerTls tls;
+  app.add_option("--tls-cert", tls.cert_file, "TLS: the server's certificate chain (PEM)");
+  app.add_option("--tls-key", tls.key_file, "TLS: the server's private key (PEM)");
+  app.add_option("--tls-client-ca", tls.client_ca_file,
+                 "Mutual TLS: clients must present a certificate signed by this CA (PEM)");
+  std::string token_file;
+  app.add_option("--token-file", token_file,
+                 "Every call must carry this bearer token (default: the environment variable "
+                 "FINGERSYNTH_SERVER_TOKEN when set; health checks answer without it)");
+  bool reflection = false;
+  app.add_flag("--reflection", reflection,
+               "Serve gRPC reflection (the schema, for grpcurl; unauthenticated, so not with a "
+               "token)");
+  app.add_flag("--expose-host-details", o.expose_host_details,
+               "GetDatabaseInfo tells the database's full path and the server's PID (default: the "
+               "file name and a random instance id)");
+  std::string unknown_classes = "query-time";
+  app.add_option("--unknown-classes", unknown_classes,
+                 "A collider class without variants in the database: corrected at query time, or "
+                 "refused (FAILED_PRECONDITION)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"query-time", "refuse"}));
   fs::service::AllocatorOptions memory;
   app.add_option("--malloc-arenas", memory.arenas,
                  "malloc arenas for all threads (0 = glibc default)")
@@ -84,28 +109,46 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return fingersynth::UsageExit(app.exit(e));
   }
-  for (const absl::Status& s : {o.Validate(), fs::service::ConfigureAllocator(memory)}) {
-    if (!s.ok()) {
-      std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());
-      return 2;
-    }
-  }
-
-  // Signals are taken by a dedicated thread (sigwait): block them before gRPC starts its threads.
+  // Signals are taken by a dedicated thread (sigwait): block them before gRPC starts its threads
+  // (creating credentials already starts gRPC, and every thread inherits this mask).
   sigset_t signals;
   sigemptyset(&signals);
   sigaddset(&signals, SIGTERM);
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  o.refuse_unknown_classes = unknown_classes == "refuse";
+  auto usage_error = [](const absl::Status& s) {
+    std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());
+    return 2;
+  };
+  for (const absl::Status& s : {o.Validate(), fs::service::ConfigureAllocator(memory)}) {
+    if (!s.ok()) return usage_error(s);
+  }
+  auto address = fs::service::SingleListenAddress(listen);
+  if (!address.ok()) return usage_error(address.status());
+  auto credentials = fs::service::MakeServerCredentials(tls);
+  if (!credentials.ok()) return usage_error(credentials.status());
+  auto token = fs::service::LoadServerToken(token_file);
+  if (!token.ok()) return usage_error(token.status());
+  o.token = *token;
+  if (reflection && o.token) {
+    return usage_error(absl::InvalidArgumentError(
+        "--reflection cannot be combined with a token: gRPC's reflection service does not check "
+        "it"));
+  }
 
   grpc::EnableDefaultHealthCheckService(true);
-  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  if (reflection) grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   fs::service::FingerSynthesisService service(o);
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(listen, grpc::InsecureServerCredentials(), &port);
+  // One numeric address, so exactly one socket (service/security.h SingleListenAddress).
+  builder.AddListeningPort(*address, *credentials, &port);
   builder.RegisterService(&service);
   builder.SetMaxReceiveMessageSize(o.ReceiveLimitBytes());
+  // No SO_REUSEPORT: gRPC would clone the listening socket (one more per polling set, a second
+  // port when the port is 0), and another process could bind the same port.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.SetMaxSendMessageSize(INT_MAX);
   // Takes are megabytes: let HTTP/2 flow control open the window wide at once, not grow it.
   builder.AddChannelArgument("grpc.http2.lookahead_bytes", 16 << 20);
@@ -120,13 +163,20 @@ int main(int argc, char** argv) {
       grpc::ResourceQuota("fingersynth").SetMaxThreads(o.max_in_flight + 2 * n + 8));
   std::unique_ptr<grpc::Server> server = builder.BuildAndStart();
   if (!server || port == 0) {
-    std::fprintf(stderr, "fingersynth-server: cannot listen on %s\n", listen.c_str());
+    std::fprintf(stderr, "fingersynth-server: cannot listen on %s\n", address->c_str());
     return 1;
   }
   grpc::HealthCheckServiceInterface* health = server->GetHealthCheckService();
   health->SetServingStatus(false);
-  const std::string host = listen.substr(0, listen.rfind(':'));
-  service.instance = absl::StrCat(host, ":", port, " pid ", getpid());
+  const std::string host = address->substr(0, address->rfind(':'));
+  // Replicas tell themselves apart by this; the PID only when host details are exposed.
+  std::random_device entropy;
+  service.instance =
+      o.expose_host_details
+          ? absl::StrCat(host, ":", port, " pid ", getpid())
+          : absl::StrCat(
+                host, ":", port, " id ",
+                absl::Hex((static_cast<uint64_t>(entropy()) << 32) | entropy(), absl::kZeroPad16));
   std::printf("listening on %s:%d\n", host.c_str(), port);
   std::fflush(stdout);
   if (!port_file.empty()) {

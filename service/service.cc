@@ -9,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/hash.h"
 #include "index/features.h"
+#include "service/security.h"
 #include "synth/option_table.h"
 
 namespace fingersynth::service {
@@ -59,7 +60,20 @@ grpc::Status Stopped(grpc::ServerContext* context) {
 
 grpc::Status ToGrpc(const absl::Status& s) {
   if (s.ok()) return grpc::Status::OK;
-  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+  std::string message(s.message());
+  if (message.size() > kMaxStatusMessageBytes) {
+    const size_t more = message.size() - kMaxStatusMessageBytes;
+    size_t cut = kMaxStatusMessageBytes;
+    while (cut > 0 && (static_cast<unsigned char>(message[cut]) & 0xc0) == 0x80) --cut;  // UTF-8
+    message = absl::StrCat(message.substr(0, cut), "… (", more, " more bytes)");
+  }
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), message);
+}
+
+grpc::Status FingerSynthesisService::Authorize(const grpc::ServerContext& context) const {
+  if (!options_.token || BearerMatches(context, *options_.token)) return grpc::Status::OK;
+  return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
+                      "this server needs a bearer token (authorization: Bearer <token>)");
 }
 
 absl::Status ServiceOptions::Validate() const {
@@ -151,18 +165,22 @@ grpc::Status FingerSynthesisService::Available() const {
   return grpc::Status::OK;
 }
 
-grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext*,
+grpc::Status FingerSynthesisService::GetDatabaseInfo(grpc::ServerContext* context,
                                                      const pb::GetDatabaseInfoRequest*,
                                                      pb::DatabaseInfo* out) {
   const Clock::time_point t0 = Clock::now();
-  grpc::Status s = Info(out);
+  grpc::Status s = Authorize(*context);
+  if (s.ok()) s = Info(out);
   Log("GetDatabaseInfo", {}, s, t0);
   return s;
 }
 
 grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
   if (grpc::Status s = Available(); !s.ok()) return s;
-  proto::ServerInfo info = proto::DescribeDatabase(db_->contents(), db_->path());
+  proto::ServerInfo info = proto::DescribeDatabase(
+      db_->contents(), options_.expose_host_details
+                           ? db_->path()
+                           : std::filesystem::path(db_->path()).filename().string());
   if (!options_.catalog_root.empty()) info.catalog_classes = info.collider_classes;
   info.max_frames = options_.max_frames;
   info.max_work = options_.max_work;
@@ -175,11 +193,12 @@ grpc::Status FingerSynthesisService::Info(pb::DatabaseInfo* out) const {
   return grpc::Status::OK;
 }
 
-grpc::Status FingerSynthesisService::FindHands(grpc::ServerContext*,
+grpc::Status FingerSynthesisService::FindHands(grpc::ServerContext* context,
                                                const pb::FindHandsRequest* req,
                                                pb::FindHandsResponse* out) {
   const Clock::time_point t0 = Clock::now();
-  grpc::Status s = Available();
+  grpc::Status s = Authorize(*context);
+  if (s.ok()) s = Available();
   if (s.ok()) {
     proto::TakeLimits limits;
     limits.max_frames = options_.max_frames;
@@ -192,10 +211,11 @@ grpc::Status FingerSynthesisService::FindHands(grpc::ServerContext*,
 }
 
 grpc::Status FingerSynthesisService::QueryNearestSegments(
-    grpc::ServerContext*, const pb::QueryNearestSegmentsRequest* req,
+    grpc::ServerContext* context, const pb::QueryNearestSegmentsRequest* req,
     pb::QueryNearestSegmentsResponse* out) {
   const Clock::time_point t0 = Clock::now();
-  grpc::Status s = Query(*req, out);
+  grpc::Status s = Authorize(*context);
+  if (s.ok()) s = Query(*req, out);
   Log("QueryNearestSegments", {}, s, t0);
   return s;
 }
@@ -233,6 +253,7 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
                                          const pb::SynthesizeRequest& req, bool admitted,
                                          const std::function<void(const char*, double)>& progress,
                                          pb::SynthesizeResponse* out, CallStats* stats) {
+  if (grpc::Status s = Authorize(*context); !s.ok()) return s;
   if (grpc::Status s = Available(); !s.ok()) return s;
   if (!admitted) {
     return grpc::Status(
@@ -256,6 +277,22 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
     return ToGrpc(absl::ResourceExhaustedError(
         absl::StrCat("take: work frames × hands × colliders = ", work,
                      ", above the server's budget of ", options_.max_work)));
+  }
+  if (options_.refuse_unknown_classes) {
+    for (int i = 0; i < req.take().colliders_size(); ++i) {
+      const std::string& cls = req.take().colliders(i).class_name();
+      bool known = false;
+      for (const DbClass& k : db_->contents().classes) known = known || k.name == cls;
+      if (!known) {
+        std::string classes;
+        for (const DbClass& k : db_->contents().classes)
+          absl::StrAppend(&classes, classes.empty() ? "" : ", ", k.name);
+        return ToGrpc(absl::FailedPreconditionError(
+            absl::StrCat("take.colliders[", i, "].class_name: '", LogField(cls, 64),
+                         "' has no variants in the database (", classes,
+                         "), and this server refuses unknown classes (--unknown-classes refuse)")));
+      }
+    }
   }
   // The request's options (synth/option_table.h, every one of them), then the take with its
   // meshes built at the request's grid cell.
@@ -332,7 +369,8 @@ void FingerSynthesisService::Log(const char* method, const CallStats& st, const 
   std::fprintf(stderr, "fingersynth-server: method=%s frames=%d status=%s ms=%.1f%s%s%s\n", method,
                st.frames,
                absl::StatusCodeToString(static_cast<absl::StatusCode>(s.error_code())).c_str(), ms,
-               stages.c_str(), s.ok() ? "" : " error=", s.ok() ? "" : s.error_message().c_str());
+               stages.c_str(),
+               s.ok() ? "" : " error=", s.ok() ? "" : LogField(s.error_message()).c_str());
 }
 
 grpc::Status FingerSynthesisService::Synthesize(grpc::ServerContext* context,

@@ -17,6 +17,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "fingersynth/v1/fingersynth.grpc.pb.h"
@@ -42,6 +43,14 @@ struct ServiceOptions {
   int mesh_cache_entries = 32;  // meshes kept between requests (by content)
   size_t stream_chunk_bytes = 1 << 20;  // SynthesizeStream result chunk size
   std::string catalog_root;  // folder the database's class meshes are named relative to ("" = none)
+  // A collider class the database has no variants for: corrected at query time (what a user with
+  // a new object gets, synth/ unseen classes), or refused with FAILED_PRECONDITION.
+  bool refuse_unknown_classes = false;
+  // With a token, every FingerSynthesis call must carry "authorization: Bearer <token>"
+  // (service/security.h); else UNAUTHENTICATED.
+  std::optional<std::string> token;
+  // GetDatabaseInfo's path: the database file's name only unless true (then its full path).
+  bool expose_host_details = false;
   absl::Status Validate() const;
   // What the largest allowed request needs: max_frames × max_channels doubles (8 bytes + framing)
   // plus the largest inline meshes, plus 16 MiB; clamped to gRPC's int limit.
@@ -104,6 +113,8 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
     double convert_ms = 0, engine_ms = 0, response_ms = 0;
   };
   grpc::Status Available() const;
+  // UNAUTHENTICATED without the token (when the server has one).
+  grpc::Status Authorize(const grpc::ServerContext& context) const;
   grpc::Status Info(v1::DatabaseInfo* out) const;
   grpc::Status Query(const v1::QueryNearestSegmentsRequest& request,
                      v1::QueryNearestSegmentsResponse* out) const;
@@ -135,7 +146,9 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   std::array<std::optional<HandRig>, 2> graft_rigs_;  // the database's hands (FindHands)
 };
 
-// absl::Status → grpc::Status (same code and message).
+// absl::Status → grpc::Status (same code and message, the message cut to kMaxStatusMessageBytes:
+// gRPC refuses trailers over ~8 KiB, which the client would see as RESOURCE_EXHAUSTED).
+inline constexpr size_t kMaxStatusMessageBytes = 4096;
 grpc::Status ToGrpc(const absl::Status& s);
 
 }  // namespace fingersynth::service

@@ -1,7 +1,13 @@
 #include "clients/cpp/client.h"
 
+#include <cctype>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
+#include "absl/strings/str_cat.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace fingersynth::client {
@@ -13,7 +19,49 @@ grpc::Status ToGrpc(const absl::Status& s) {
   return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
 }
 
+absl::StatusOr<std::string> ReadSmallFile(const char* variable, const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec) ||
+      std::filesystem::file_size(path, ec) > (1 << 20)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(variable, "=", path, ": not a readable file of at most 1 MiB"));
+  }
+  std::ifstream f(path, std::ios::binary);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
 }  // namespace
+
+absl::StatusOr<ClientOptions> ClientOptionsFromEnvironment(ClientOptions base) {
+  auto env = [](const char* name) {
+    const char* v = std::getenv(name);
+    return std::string(v == nullptr ? "" : v);
+  };
+  const std::string ca = env("FINGERSYNTH_TLS_CA"), cert = env("FINGERSYNTH_TLS_CERT"),
+                    key = env("FINGERSYNTH_TLS_KEY"), name = env("FINGERSYNTH_TLS_SERVER_NAME");
+  if (!ca.empty() || !cert.empty() || !key.empty() || !name.empty()) base.tls = true;
+  if (cert.empty() != key.empty()) {
+    return absl::InvalidArgumentError(
+        "FINGERSYNTH_TLS_CERT and FINGERSYNTH_TLS_KEY go together (mutual TLS)");
+  }
+  if (!ca.empty()) {
+    FS_ASSIGN_OR_RETURN(base.tls_root_pem, ReadSmallFile("FINGERSYNTH_TLS_CA", ca));
+  }
+  if (!cert.empty()) {
+    FS_ASSIGN_OR_RETURN(base.tls_cert_pem, ReadSmallFile("FINGERSYNTH_TLS_CERT", cert));
+    FS_ASSIGN_OR_RETURN(base.tls_key_pem, ReadSmallFile("FINGERSYNTH_TLS_KEY", key));
+  }
+  if (!name.empty()) base.tls_server_name = name;
+  std::string token = env("FINGERSYNTH_TOKEN");
+  if (const std::string file = env("FINGERSYNTH_TOKEN_FILE"); token.empty() && !file.empty()) {
+    FS_ASSIGN_OR_RETURN(token, ReadSmallFile("FINGERSYNTH_TOKEN_FILE", file));
+  }
+  while (!token.empty() && std::isspace(static_cast<unsigned char>(token.back()))) token.pop_back();
+  if (!token.empty()) base.token = token;
+  return base;
+}
 
 std::string ChannelTarget(const std::string& target) {
   if (target.find(',') == std::string::npos) return target;
@@ -33,12 +81,23 @@ Client::Client(const std::string& target, ClientOptions options) : options_(opti
     args.SetServiceConfigJSON(
         R"({"loadBalancingConfig": [{"round_robin": {}}], "healthCheckConfig": {"serviceName": ""}})");
   }
-  channel_ =
-      grpc::CreateCustomChannel(ChannelTarget(target), grpc::InsecureChannelCredentials(), args);
+  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  if (options_.tls) {
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = options_.tls_root_pem;
+    ssl.pem_cert_chain = options_.tls_cert_pem;
+    ssl.pem_private_key = options_.tls_key_pem;
+    credentials = grpc::SslCredentials(ssl);
+    if (!options_.tls_server_name.empty()) {
+      args.SetSslTargetNameOverride(options_.tls_server_name);
+    }
+  }
+  channel_ = grpc::CreateCustomChannel(ChannelTarget(target), credentials, args);
   stub_ = pb::FingerSynthesis::NewStub(channel_);
 }
 
-void Client::SetDeadline(grpc::ClientContext* context, std::optional<double> deadline_s) const {
+void Client::Prepare(grpc::ClientContext* context, std::optional<double> deadline_s) const {
+  if (!options_.token.empty()) context->AddMetadata("authorization", "Bearer " + options_.token);
   const double d = deadline_s.value_or(options_.deadline_s);
   if (d > 0) {
     context->set_deadline(std::chrono::system_clock::now() +
@@ -49,7 +108,7 @@ void Client::SetDeadline(grpc::ClientContext* context, std::optional<double> dea
 grpc::Status Client::Health(std::string* status_name) {
   auto stub = grpc::health::v1::Health::NewStub(channel_);
   grpc::ClientContext context;
-  SetDeadline(&context, 10.0);
+  Prepare(&context, 10.0);
   grpc::health::v1::HealthCheckRequest request;
   grpc::health::v1::HealthCheckResponse response;
   grpc::Status s = stub->Check(&context, request, &response);
@@ -75,27 +134,27 @@ bool Client::WaitUntilServing(double timeout_s) {
 
 grpc::Status Client::Info(pb::DatabaseInfo* out) {
   grpc::ClientContext context;
-  SetDeadline(&context, 30.0);
+  Prepare(&context, 30.0);
   return stub_->GetDatabaseInfo(&context, pb::GetDatabaseInfoRequest(), out);
 }
 
 grpc::Status Client::Query(const pb::QueryNearestSegmentsRequest& request,
                            pb::QueryNearestSegmentsResponse* out) {
   grpc::ClientContext context;
-  SetDeadline(&context, std::nullopt);
+  Prepare(&context, std::nullopt);
   return stub_->QueryNearestSegments(&context, request, out);
 }
 
 grpc::Status Client::FindHands(const pb::FindHandsRequest& request, pb::FindHandsResponse* out) {
   grpc::ClientContext context;
-  SetDeadline(&context, std::nullopt);
+  Prepare(&context, std::nullopt);
   return stub_->FindHands(&context, request, out);
 }
 
 grpc::Status Client::Synthesize(const pb::SynthesizeRequest& request, pb::SynthesizeResponse* out,
                                 std::optional<double> deadline_s) {
   grpc::ClientContext context;
-  SetDeadline(&context, deadline_s);
+  Prepare(&context, deadline_s);
   return stub_->Synthesize(&context, request, out);
 }
 
@@ -104,7 +163,7 @@ grpc::Status Client::SynthesizeStream(
     const std::function<void(const std::string&, double)>& progress,
     std::optional<double> deadline_s) {
   grpc::ClientContext context;
-  SetDeadline(&context, deadline_s);
+  Prepare(&context, deadline_s);
   auto reader = stub_->SynthesizeStream(&context, request);
   pb::SynthesizeStreamMessage msg;
   proto::ResultAssembler result;

@@ -35,7 +35,21 @@ struct ClientOptions {
   // every call whatever the server's health says, to see what a loading or draining server answers
   // itself (`fingersynth health`, tests).
   bool health_checked = true;
+  // TLS (docs/deployment.md): with tls, the server's certificate must be signed by tls_root_pem
+  // (PEM text; empty: the system's roots); with a certificate chain and key the client presents
+  // them (mutual TLS). tls_server_name overrides the name checked in the server's certificate.
+  bool tls = false;
+  std::string tls_root_pem, tls_cert_pem, tls_key_pem, tls_server_name;
+  // Sent as "authorization: Bearer <token>" with every call (empty: none).
+  std::string token;
 };
+
+// `base` with the TLS files and the token the environment names, for command-line tools:
+// FINGERSYNTH_TLS_CA (the CA file; setting any FINGERSYNTH_TLS_* turns TLS on),
+// FINGERSYNTH_TLS_CERT and FINGERSYNTH_TLS_KEY (the client's certificate and key, mutual TLS),
+// FINGERSYNTH_TLS_SERVER_NAME, FINGERSYNTH_TOKEN or FINGERSYNTH_TOKEN_FILE. Errors name the
+// variable and the file.
+absl::StatusOr<ClientOptions> ClientOptionsFromEnvironment(ClientOptions base = {});
 
 // The channel target gRPC is given for `target` (see above): "ipv4:a,b" for an address list.
 std::string ChannelTarget(const std::string& target);
@@ -65,7 +79,8 @@ class Client {
   const std::shared_ptr<grpc::Channel>& channel() const { return channel_; }
 
  private:
-  void SetDeadline(grpc::ClientContext* context, std::optional<double> deadline_s) const;
+  // The call's deadline and its token.
+  void Prepare(grpc::ClientContext* context, std::optional<double> deadline_s) const;
   ClientOptions options_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<pb::FingerSynthesis::Stub> stub_;

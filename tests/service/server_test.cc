@@ -8,6 +8,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <chrono>
@@ -29,6 +30,7 @@
 #include "index/database.h"
 #include "index/features.h"
 #include "proto/convert.h"
+#include "service/service.h"
 #include "synth/option_table.h"
 #include "synth/synthesize.h"
 #include "tests/test_data.h"
@@ -65,8 +67,10 @@ class ServerProcess {
       const int err = open(log_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       dup2(err, 2);
       close(out[0]);
-      std::vector<std::string> args = {FINGERSYNTH_SERVER_BIN, "--db",      db, "--listen",
-                                       "127.0.0.1:0",          "--threads", "4"};
+      std::vector<std::string> args = {FINGERSYNTH_SERVER_BIN, "--db", db, "--threads", "4"};
+      if (std::find(extra.begin(), extra.end(), "--listen") == extra.end()) {
+        args.insert(args.end(), {"--listen", "127.0.0.1:0"});
+      }
       args.insert(args.end(), extra.begin(), extra.end());
       std::vector<char*> argv;
       for (std::string& a : args) argv.push_back(a.data());
@@ -899,6 +903,266 @@ TEST_F(DemoServer, MalformedRequestsGetTheirStatus) {
         << s.error_message();
   }
   EXPECT_TRUE(c.Health().ok());
+}
+
+// The listening sockets of a process: the ports of its TCP sockets in state LISTEN (from its file
+// descriptors' inodes and /proc/net/tcp{,6}).
+std::vector<int> ListeningPorts(pid_t pid) {
+  std::set<std::string> inodes;
+  const fsys::path fds = "/proc/" + std::to_string(pid) + "/fd";
+  std::error_code ec;
+  for (const auto& e : fsys::directory_iterator(fds, ec)) {
+    const std::string target = fsys::read_symlink(e.path(), ec).string();
+    if (target.rfind("socket:[", 0) == 0) inodes.insert(target.substr(8, target.size() - 9));
+  }
+  std::vector<int> ports;
+  for (const char* table : {"/proc/net/tcp", "/proc/net/tcp6"}) {
+    std::ifstream f(table);
+    std::string line;
+    std::getline(f, line);  // header
+    while (std::getline(f, line)) {
+      std::istringstream ss(line);
+      std::string sl, local, remote, state, queues, timer, retr, uid, timeout, inode;
+      ss >> sl >> local >> remote >> state >> queues >> timer >> retr >> uid >> timeout >> inode;
+      if (state != "0A" || inodes.count(inode) == 0) continue;
+      ports.push_back(std::stoi(local.substr(local.rfind(':') + 1), nullptr, 16));
+    }
+  }
+  return ports;
+}
+
+// Issue 18, item 3: `--listen localhost:0` used to bind 127.0.0.1 and ::1, two ports of which one
+// was reported. Now one socket, the reported one; and GetDatabaseInfo tells no path or PID unless
+// asked to.
+TEST(Server, ExactlyOneListeningSocketAndNoHostDetails) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  for (const char* listen : {"localhost:0", "127.0.0.1:0"}) {
+    ServerProcess server(DemoDb(), {"--listen", listen});
+    ASSERT_GT(server.port(), 0) << server.Log();
+    client::Client c(server.address());
+    ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
+    EXPECT_EQ(ListeningPorts(server.pid()), std::vector<int>{server.port()}) << listen;
+    pb::DatabaseInfo info;
+    ASSERT_TRUE(c.Info(&info).ok());
+    EXPECT_EQ(info.path(), fsys::path(DemoDb()).filename().string());
+    EXPECT_EQ(info.server_instance().find("pid"), std::string::npos) << info.server_instance();
+    EXPECT_NE(info.server_instance().find(" id "), std::string::npos) << info.server_instance();
+  }
+  ServerProcess exposed(DemoDb(), {"--expose-host-details"});
+  ASSERT_GT(exposed.port(), 0) << exposed.Log();
+  client::Client c(exposed.address());
+  ASSERT_TRUE(c.WaitUntilServing(60)) << exposed.Log();
+  pb::DatabaseInfo info;
+  ASSERT_TRUE(c.Info(&info).ok());
+  EXPECT_EQ(info.path(), DemoDb());
+  EXPECT_NE(info.server_instance().find("pid " + std::to_string(exposed.pid())), std::string::npos)
+      << info.server_instance();
+  // A name that does not resolve, and no host: usage errors naming the address.
+  for (const char* bad : {"no-such-host.invalid:0", ":50051"}) {
+    ServerProcess refused(DemoDb(), {"--listen", bad});
+    EXPECT_EQ(refused.Wait(30), 2) << bad;
+    EXPECT_NE(refused.Log().find("--listen"), std::string::npos) << refused.Log();
+  }
+}
+
+// Runs a shell command, its output into `log`; the exit status.
+int Shell(const std::string& command, const std::string& log) {
+  const int rc = std::system(("( " + command + " ) >" + log + " 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+// Issue 18, item 3: TLS, mutual TLS and the bearer token, with certificates made here by openssl
+// (a CA, the server's for IP 127.0.0.1, a client's, and a client's from another CA).
+TEST(Server, TlsMutualTlsAndTokens) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  const std::string dir = TempDir("tls");
+  const std::string make = R"(set -e; cd )" + dir + R"(
+openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=fs-ca -keyout ca.key -out ca.pem
+openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=rogue-ca -keyout rogue.key -out rogue.pem
+printf 'subjectAltName=IP:127.0.0.1\n' > san.ext
+openssl req -newkey rsa:2048 -nodes -subj /CN=server -keyout server.key -out server.csr
+openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial -days 2 -extfile san.ext -out server.pem
+openssl req -newkey rsa:2048 -nodes -subj /CN=client -keyout client.key -out client.csr
+openssl x509 -req -in client.csr -CA ca.pem -CAkey ca.key -CAcreateserial -days 2 -out client.pem
+openssl req -newkey rsa:2048 -nodes -subj /CN=intruder -keyout intruder.key -out intruder.csr
+openssl x509 -req -in intruder.csr -CA rogue.pem -CAkey rogue.key -CAcreateserial -days 2 -out intruder.pem
+printf 's3cret-token\n' > token)";
+  ASSERT_EQ(Shell(make, dir + "/openssl.log"), 0) << "openssl failed";
+  auto read = [](const std::string& path) {
+    std::ifstream f(path);
+    std::stringstream ss;
+    ss << f.rdbuf();
+    return ss.str();
+  };
+  ServerProcess server(DemoDb(),
+                       {"--tls-cert", dir + "/server.pem", "--tls-key", dir + "/server.key",
+                        "--tls-client-ca", dir + "/ca.pem", "--token-file", dir + "/token"});
+  ASSERT_GT(server.port(), 0) << server.Log();
+  auto client_with = [&](bool tls, const std::string& cert, const std::string& token) {
+    client::ClientOptions o;
+    o.health_checked = false;
+    o.deadline_s = 20;
+    o.tls = tls;
+    o.tls_root_pem = read(dir + "/ca.pem");
+    if (!cert.empty()) {
+      o.tls_cert_pem = read(dir + "/" + cert + ".pem");
+      o.tls_key_pem = read(dir + "/" + cert + ".key");
+    }
+    o.token = token;
+    return client::Client(server.address(), o);
+  };
+  // Serving, over mutual TLS (health answers without the token).
+  {
+    client::Client ok = client_with(true, "client", "");
+    bool serving = false;
+    for (int i = 0; i < 600 && !serving; ++i) {
+      serving = ok.Health().ok();
+      if (!serving) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    ASSERT_TRUE(serving) << server.Log();
+  }
+  pb::DatabaseInfo info;
+  // Plaintext, TLS without a client certificate, and a certificate of another CA: no connection.
+  for (auto [tls, cert] :
+       {std::pair{false, ""}, std::pair{true, ""}, std::pair{true, "intruder"}}) {
+    client::Client c = client_with(tls, cert, "s3cret-token");
+    const grpc::Status s = c.Info(&info);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE)
+        << "tls " << tls << " cert '" << cert << "': " << s.error_message();
+  }
+  // The right certificate: no token, a wrong one, a prefix of the right one → UNAUTHENTICATED;
+  // the token → served.
+  for (const char* token : {"", "wrong", "s3cret"}) {
+    client::Client c = client_with(true, "client", token);
+    grpc::Status s = c.Info(&info);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED)
+        << token << ": " << s.error_message();
+    pb::FindHandsResponse hands;
+    s = c.FindHands(pb::FindHandsRequest(), &hands);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED) << token;
+    pb::SynthesizeResponse r;
+    s = c.Synthesize(pb::SynthesizeRequest(), &r);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAUTHENTICATED) << token;
+  }
+  {
+    client::Client c = client_with(true, "client", "s3cret-token");
+    ASSERT_TRUE(c.Info(&info).ok());
+    auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+    ASSERT_TRUE(take.ok());
+    pb::SynthesizeResponse r;
+    const grpc::Status s = c.SynthesizeStream(RequestFor(Trim(*take, 30)), &r);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+  }
+  // The command-line tools and the Python client read the same settings from the environment.
+  const std::string env = "FINGERSYNTH_TLS_CA=" + dir + "/ca.pem FINGERSYNTH_TLS_CERT=" + dir +
+                          "/client.pem FINGERSYNTH_TLS_KEY=" + dir +
+                          "/client.key FINGERSYNTH_TOKEN_FILE=" + dir + "/token ";
+  EXPECT_EQ(Shell(env + FINGERSYNTH_CLI_BIN + " info --json --server " + server.address(),
+                  dir + "/cli.log"),
+            0)
+      << read(dir + "/cli.log");
+  EXPECT_NE(read(dir + "/cli.log").find(info.build_id()), std::string::npos);
+  EXPECT_EQ(Shell("FINGERSYNTH_TLS_CA=" + dir + "/ca.pem " + FINGERSYNTH_CLI_BIN +
+                      " info --server " + server.address(),
+                  dir + "/cli_nocert.log"),
+            3)
+      << read(dir + "/cli_nocert.log");
+  EXPECT_EQ(
+      Shell(env + "PYTHONPATH=" + FINGERSYNTH_PYTHON_DIR +
+                " /usr/bin/python3 -m fingersynth_client info --json --server " + server.address(),
+            dir + "/py.log"),
+      0)
+      << read(dir + "/py.log");
+  EXPECT_NE(read(dir + "/py.log").find(info.build_id()), std::string::npos);
+  EXPECT_EQ(Shell(env + "FINGERSYNTH_TOKEN=wrong PYTHONPATH=" + FINGERSYNTH_PYTHON_DIR +
+                      " /usr/bin/python3 -m fingersynth_client info --server " + server.address(),
+                  dir + "/py_wrong.log"),
+            1)
+      << read(dir + "/py_wrong.log");
+  EXPECT_NE(read(dir + "/py_wrong.log").find("UNAUTHENTICATED"), std::string::npos)
+      << read(dir + "/py_wrong.log");
+  // TLS without client certificates: a TLS client without one is served.
+  ServerProcess plain_tls(DemoDb(),
+                          {"--tls-cert", dir + "/server.pem", "--tls-key", dir + "/server.key"});
+  ASSERT_GT(plain_tls.port(), 0) << plain_tls.Log();
+  {
+    client::ClientOptions o;
+    o.tls = true;
+    o.tls_root_pem = read(dir + "/ca.pem");
+    client::Client c(plain_tls.address(), o);
+    ASSERT_TRUE(c.WaitUntilServing(60)) << plain_tls.Log();
+    EXPECT_TRUE(c.Info(&info).ok());
+  }
+  // Refused at start-up: reflection with a token, a key that is not PEM, a token that is empty.
+  {
+    ServerProcess refused(DemoDb(), {"--token-file", dir + "/token", "--reflection"});
+    EXPECT_EQ(refused.Wait(30), 2);
+    EXPECT_NE(refused.Log().find("--reflection"), std::string::npos) << refused.Log();
+  }
+  {
+    ServerProcess refused(DemoDb(),
+                          {"--tls-cert", dir + "/server.pem", "--tls-key", dir + "/san.ext"});
+    EXPECT_EQ(refused.Wait(30), 2);
+    EXPECT_NE(refused.Log().find("san.ext: not PEM"), std::string::npos) << refused.Log();
+  }
+  {
+    std::ofstream(dir + "/empty_token") << "\n";
+    ServerProcess refused(DemoDb(), {"--token-file", dir + "/empty_token"});
+    EXPECT_EQ(refused.Wait(30), 2);
+    EXPECT_NE(refused.Log().find("empty"), std::string::npos) << refused.Log();
+  }
+}
+
+// Issue 18, item 5: request text in errors cannot forge or flood the log, an error message over
+// gRPC's trailer limit still reaches the client with its own code, and --unknown-classes refuse
+// refuses a class without variants, naming the field.
+TEST(Server, LogFieldsAreEscapedAndErrorsFitTheirTrailer) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--unknown-classes", "refuse"});
+  ASSERT_GT(server.port(), 0) << server.Log();
+  client::Client c(server.address());
+  ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
+  // A joint name used twice ends up in the error message.
+  auto twice = [](const std::string& name) {
+    pb::FindHandsRequest req;
+    for (int i = 0; i < 2; ++i) {
+      pb::Joint* j = req.mutable_skeleton()->add_joints();
+      j->set_name(name);
+      j->set_parent(i - 1);
+    }
+    return req;
+  };
+  pb::FindHandsResponse r;
+  const std::string forged =
+      "x\nfingersynth-server: method=Synthesize frames=100 status=OK ms=1.0\n";
+  grpc::Status s = c.FindHands(twice(forged), &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message();
+  const std::string huge(5 << 20, 'n');
+  s = c.FindHands(twice(huge), &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << s.error_message().size();
+  EXPECT_LE(s.error_message().size(), service::kMaxStatusMessageBytes + 64);
+  EXPECT_NE(s.error_message().find("more bytes"), std::string::npos);
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(take.ok());
+  pb::SynthesizeRequest req = RequestFor(Trim(*take, 20));
+  req.mutable_take()->mutable_colliders(0)->set_class_name("teapot");
+  pb::SynthesizeResponse sr;
+  s = c.Synthesize(req, &sr);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << s.error_message();
+  EXPECT_NE(s.error_message().find("take.colliders[0].class_name: 'teapot'"), std::string::npos)
+      << s.error_message();
+  EXPECT_EQ(server.Terminate(), 0);
+  // One line per call; none starts with the forged text, none is longer than 2 KiB.
+  std::istringstream log(server.Log());
+  std::string line;
+  int calls = 0;
+  while (std::getline(log, line)) {
+    EXPECT_LE(line.size(), 2048u) << line.substr(0, 200);
+    EXPECT_NE(line.rfind("fingersynth-server: method=Synthesize frames=100 status=OK", 0), 0u)
+        << line;
+    calls += line.find("method=FindHands") != std::string::npos;
+  }
+  EXPECT_EQ(calls, 2);
 }
 
 TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {

@@ -42,6 +42,17 @@ int FailRpc(const grpc::Status& s) {
 
 void PrintJson(const nlohmann::json& j) { std::printf("%s\n", j.dump(2).c_str()); }
 
+// A client with the environment's TLS and token settings (clients/cpp/client.h
+// ClientOptionsFromEnvironment, docs/deployment.md); a bad setting is a usage error.
+client::Client MakeClient(const std::string& server, client::ClientOptions base = {}) {
+  auto o = client::ClientOptionsFromEnvironment(base);
+  if (!o.ok()) {
+    Fail(std::string(o.status().message()));
+    std::exit(kExitUsage);
+  }
+  return client::Client(server, *o);
+}
+
 // A message as JSON (proto3 mapping, proto field names, defaults printed).
 bool PrintMessageJson(const google::protobuf::Message& msg) {
   google::protobuf::util::JsonPrintOptions o;
@@ -92,7 +103,7 @@ int RunHands(const HandsFlags& f) {
   if (!f.server.empty()) {
     client::ClientOptions co;
     co.deadline_s = f.deadline_s;
-    client::Client c(f.server, co);
+    client::Client c = MakeClient(f.server, co);
     if (grpc::Status s = c.FindHands(request, &response); !s.ok()) return FailRpc(s);
   } else {
     // The server's own path: the request's validation, then the database's rigs.
@@ -128,7 +139,7 @@ absl::StatusOr<std::array<std::optional<HandRig>, 2>> RemoteGraftRigs(const std:
                                                                       double deadline_s) {
   client::ClientOptions co;
   co.deadline_s = deadline_s;
-  client::Client c(server, co);
+  client::Client c = MakeClient(server, co);
   pb::DatabaseInfo msg;
   const grpc::Status s = c.Info(&msg);
   if (!s.ok()) {
@@ -157,7 +168,7 @@ int RunRemoteSynthesize(const SynthesizeFlags& flags, const std::string& server,
   proto::SynthesizeRequestToProto(*take, flags.options, &defaults, parts, &request);
   client::ClientOptions co;
   co.deadline_s = deadline_s;
-  client::Client c(server, co);
+  client::Client c = MakeClient(server, co);
   pb::SynthesizeResponse response;
   const auto t0 = std::chrono::steady_clock::now();
   grpc::Status s;
@@ -239,7 +250,7 @@ void RegisterRemoteCommands(CLI::App& app) {
     cmd->add_flag("--json", json, "Print {server, status, serving, error} as JSON");
     cmd->callback([&]() {
       // Unchecked: a loading or draining server's own NOT_SERVING, not the channel's refusal.
-      client::Client c(server, {.health_checked = false});
+      client::Client c = MakeClient(server, {.health_checked = false});
       std::string status = "UNREACHABLE";
       const grpc::Status s = c.Health(&status);
       if (s.ok()) status = "SERVING";
@@ -263,7 +274,7 @@ void RegisterRemoteCommands(CLI::App& app) {
     cmd->add_flag("--json", json,
                   "Print the DatabaseInfo message as JSON (proto3 mapping, proto field names)");
     cmd->callback([&]() {
-      client::Client c(server);
+      client::Client c = MakeClient(server);
       pb::DatabaseInfo info;
       const grpc::Status s = c.Info(&info);
       if (!s.ok()) std::exit(FailRpc(s));
@@ -310,7 +321,7 @@ void RegisterRemoteCommands(CLI::App& app) {
         std::exit(Fail("no collider '" + collider + "' in " + take_path));
       const int e = end < 0 ? std::min(take->num_frames(), begin + 60) : end;
       if (begin < 0 || e <= begin || e > take->num_frames()) std::exit(Fail("frames out of range"));
-      client::Client c(server);
+      client::Client c = MakeClient(server);
       pb::DatabaseInfo info_msg;
       if (grpc::Status s = c.Info(&info_msg); !s.ok()) std::exit(FailRpc(s));
       auto info = proto::DatabaseInfoFromProto(info_msg);

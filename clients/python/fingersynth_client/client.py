@@ -242,16 +242,58 @@ def _varint(raw: bytes, pos: int):
             return value, pos
 
 
-class Client:
-    """One channel to a server, or to several replicas ("host:a,host:b" → round_robin)."""
+def _read_small(variable, path):
+    try:
+        if os.path.getsize(path) > (1 << 20):
+            raise ValueError(f"{variable}={path}: larger than 1 MiB")
+        with open(path, "rb") as f:
+            return f.read()
+    except OSError as e:
+        raise ValueError(f"{variable}={path}: {e.strerror}") from e
 
-    def __init__(self, target: str, max_message_bytes: int = 1 << 30) -> None:
+
+class Client:
+    """One channel to a server, or to several replicas ("host:a,host:b" → round_robin).
+
+    TLS and the bearer token (docs/deployment.md): `tls_ca` (the CA file that signed the server's
+    certificate; giving any tls_* argument turns TLS on), `tls_cert` and `tls_key` (the client's
+    certificate and key: mutual TLS), `tls_server_name` (the name checked in the server's
+    certificate), `token` (sent as "authorization: Bearer <token>" with every call). Each defaults
+    to the environment variable the C++ tools read: FINGERSYNTH_TLS_CA, FINGERSYNTH_TLS_CERT,
+    FINGERSYNTH_TLS_KEY, FINGERSYNTH_TLS_SERVER_NAME, FINGERSYNTH_TOKEN (or FINGERSYNTH_TOKEN_FILE).
+    """
+
+    def __init__(self, target: str, max_message_bytes: int = 1 << 30, tls_ca: str = None,
+                 tls_cert: str = None, tls_key: str = None, tls_server_name: str = None,
+                 token: str = None) -> None:
+        env = os.environ.get
+        tls_ca = tls_ca or env("FINGERSYNTH_TLS_CA") or None
+        tls_cert = tls_cert or env("FINGERSYNTH_TLS_CERT") or None
+        tls_key = tls_key or env("FINGERSYNTH_TLS_KEY") or None
+        tls_server_name = tls_server_name or env("FINGERSYNTH_TLS_SERVER_NAME") or None
+        if token is None:
+            token = env("FINGERSYNTH_TOKEN") or None
+            if token is None and env("FINGERSYNTH_TOKEN_FILE"):
+                token = _read_small("FINGERSYNTH_TOKEN_FILE",
+                                    env("FINGERSYNTH_TOKEN_FILE")).decode("ascii").strip()
+        if (tls_cert is None) != (tls_key is None):
+            raise ValueError("tls_cert and tls_key go together (mutual TLS)")
+        self._metadata = (("authorization", f"Bearer {token}"),) if token else None
         if "," in target and not target.startswith(("ipv4:", "ipv6:")):
             target = "ipv4:" + target
         options = [("grpc.max_receive_message_length", max_message_bytes),
                    ("grpc.max_send_message_length", max_message_bytes),
                    ("grpc.service_config", json.dumps({"loadBalancingConfig": [{"round_robin": {}}]}))]
-        self.channel = grpc.insecure_channel(target, options=options)
+        if tls_ca or tls_cert or tls_server_name:
+            if tls_server_name:
+                options.append(("grpc.ssl_target_name_override", tls_server_name))
+            creds = grpc.ssl_channel_credentials(
+                root_certificates=_read_small("FINGERSYNTH_TLS_CA", tls_ca) if tls_ca else None,
+                private_key=_read_small("FINGERSYNTH_TLS_KEY", tls_key) if tls_key else None,
+                certificate_chain=_read_small("FINGERSYNTH_TLS_CERT", tls_cert) if tls_cert else None)
+            self.channel = grpc.secure_channel(target, creds, options=options)
+        else:
+            self.channel = grpc.insecure_channel(target, options=options)
         self.stub = pb_grpc.FingerSynthesisStub(self.channel)
 
     def health(self, timeout: float = 10) -> str:
@@ -260,33 +302,34 @@ class Client:
         check = self.channel.unary_unary("/grpc.health.v1.Health/Check",
                                          request_serializer=lambda b: b,
                                          response_deserializer=lambda b: b)
-        status = _health_status(check(b"", timeout=timeout))
+        status = _health_status(check(b"", timeout=timeout, metadata=self._metadata))
         return _HEALTH.get(status, f"UNKNOWN({status})")
 
     def info(self, timeout: float = 30) -> pb.DatabaseInfo:
-        return self.stub.GetDatabaseInfo(pb.GetDatabaseInfoRequest(), timeout=timeout)
+        return self.stub.GetDatabaseInfo(pb.GetDatabaseInfoRequest(), timeout=timeout,
+                                         metadata=self._metadata)
 
     def query(self, request: pb.QueryNearestSegmentsRequest,
               timeout: float = 30) -> pb.QueryNearestSegmentsResponse:
         """QueryNearestSegments: the k nearest database segments of each wrist trajectory."""
-        return self.stub.QueryNearestSegments(request, timeout=timeout)
+        return self.stub.QueryNearestSegments(request, timeout=timeout, metadata=self._metadata)
 
     def find_hands(self, request: pb.FindHandsRequest,
                    timeout: float = 60) -> pb.FindHandsResponse:
         """FindHands: a skeleton's hands by the server's rules (presets, then the structural rule),
         and with request.graft the database's hand grafted onto wrists without fingers."""
-        return self.stub.FindHands(request, timeout=timeout)
+        return self.stub.FindHands(request, timeout=timeout, metadata=self._metadata)
 
     def synthesize_unary(self, request: pb.SynthesizeRequest,
                          timeout: float = 600) -> pb.SynthesizeResponse:
         """Synthesize in one response (no progress; limited by the message size)."""
-        return self.stub.Synthesize(request, timeout=timeout)
+        return self.stub.Synthesize(request, timeout=timeout, metadata=self._metadata)
 
     def synthesize(self, request: pb.SynthesizeRequest, timeout: float = 600,
                    progress=None) -> pb.SynthesizeResponse:
         """SynthesizeStream; returns the SynthesizeResponse (chunks reassembled)."""
         data, count = [], None
-        for msg in self.stub.SynthesizeStream(request, timeout=timeout):
+        for msg in self.stub.SynthesizeStream(request, timeout=timeout, metadata=self._metadata):
             if msg.HasField("progress"):
                 if progress:
                     progress(msg.progress.stage, msg.progress.fraction)
