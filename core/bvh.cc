@@ -675,29 +675,8 @@ absl::StatusOr<Motion> ParseBvh(std::string_view text, const std::string& name,
 
 absl::StatusOr<Motion> ReadBvh(const std::string& path, const BvhReadOptions& options) {
   FS_RETURN_IF_ERROR(WithContext(options.Validate(), path));
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) {
-    const int err = errno;
-    return absl::ErrnoToStatus(err, absl::StrCat(path, ": cannot open"));
-  }
-  std::string text;
-  struct stat st {};
-  if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && st.st_size > 0) {
-    text.reserve(static_cast<size_t>(st.st_size));
-  }
-  char buf[1 << 16];
-  while (true) {
-    const ssize_t n = ::read(fd, buf, sizeof(buf));
-    if (n == 0) break;
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const int err = errno;
-      ::close(fd);
-      return absl::ErrnoToStatus(err, absl::StrCat(path, ": cannot read"));
-    }
-    text.append(buf, static_cast<size_t>(n));
-  }
-  ::close(fd);
+  FS_ASSIGN_OR_RETURN(const std::string text,
+                      ReadTextFile(path, static_cast<size_t>(options.max_file_bytes)));
   return ParseBvh(text, path, options);
 }
 

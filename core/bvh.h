@@ -46,6 +46,9 @@ struct BvhReadOptions {
   // Largest accepted number of joints (ROOTs and JOINTs; End Sites are not joints); larger
   // hierarchies are refused with ResourceExhausted. Must be > 0.
   int max_joints = 10'000;
+  // Largest accepted file (bytes), checked before it is read; ResourceExhausted above. Only
+  // regular files are read (core/file_io.h ReadTextFile).
+  int64_t max_file_bytes = int64_t{4} << 30;
 
   // InvalidArgument naming the offending field, or OK.
   absl::Status Validate() const;

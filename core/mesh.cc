@@ -11,6 +11,7 @@
 #include <system_error>
 
 #include "absl/strings/ascii.h"
+#include "core/file_io.h"
 #include "core/mesh_io_cgal.h"
 
 namespace fingersynth {
@@ -358,31 +359,7 @@ absl::StatusOr<TriangleMesh> ParseObj(std::string_view text, const std::string& 
 namespace internal {
 
 absl::StatusOr<std::string> ReadMeshFile(const std::string& path, const MeshLoadOptions& options) {
-  std::error_code ec;
-  const auto status = std::filesystem::status(path, ec);
-  if (ec || !std::filesystem::exists(status)) {
-    return absl::NotFoundError(absl::StrCat(path, ": no such file"));
-  }
-  if (std::filesystem::is_directory(status)) {
-    return absl::InvalidArgumentError(absl::StrCat(path, ": is a directory"));
-  }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    return absl::PermissionDeniedError(absl::StrCat(path, ": cannot open: ", std::strerror(errno)));
-  }
-  in.seekg(0, std::ios::end);
-  const std::streamoff size = in.tellg();
-  if (size < 0) return absl::DataLossError(absl::StrCat(path, ": cannot determine the file size"));
-  if (size > options.max_file_bytes) {
-    return absl::ResourceExhaustedError(absl::StrCat(
-        path, ": ", size, " bytes exceed max_file_bytes (", options.max_file_bytes, ")"));
-  }
-  in.seekg(0, std::ios::beg);
-  std::string text(static_cast<size_t>(size), '\0');
-  if (size > 0 && !in.read(text.data(), size)) {
-    return absl::DataLossError(absl::StrCat(path, ": read error"));
-  }
-  return text;
+  return ReadTextFile(path, static_cast<size_t>(options.max_file_bytes));
 }
 
 }  // namespace internal

@@ -7,10 +7,12 @@
 #include <cstdio>
 
 #include "core/exit_codes.h"
+#include "core/file_io.h"
 #include "core/version.h"
 #include "democap/generator.h"
 
 int main(int argc, char** argv) {
+  fingersynth::InstallTempFileCleanup();  // SIGTERM/SIGINT remove unfinished outputs
   CLI::App app{"fingersynth-democap: generate the procedural demo capture session"};
   app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-democap"));
   std::string out;

@@ -1,7 +1,9 @@
 #include "index/h5_file.h"
 
+#include <fcntl.h>
 #include <hdf5.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -641,15 +643,17 @@ H5Reader& H5Reader::operator=(H5Reader&&) noexcept = default;
 H5Reader::~H5Reader() = default;
 
 absl::StatusOr<H5Reader> H5Reader::Open(const std::string& path) {
-  // Opened first by hand (outside the HDF5 lock: opening a named pipe waits for its writer) to tell
-  // "missing" and "not a file HDF5 can seek in" from "not HDF5".
-  FILE* f = std::fopen(path.c_str(), "rb");
-  if (f == nullptr) {
+  // Opened first by hand (outside the HDF5 lock) to tell "missing" and "not a file HDF5 can seek
+  // in" from "not HDF5".
+  // Without blocking: a FIFO is refused at once instead of holding the caller until a writer
+  // comes.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
     return absl::NotFoundError(absl::StrCat(path, ": cannot open: ", std::strerror(errno)));
   }
   struct stat st {};
-  const bool regular = fstat(fileno(f), &st) == 0 && S_ISREG(st.st_mode);
-  std::fclose(f);
+  const bool regular = fstat(fd, &st) == 0 && S_ISREG(st.st_mode);
+  ::close(fd);
   if (!regular) {
     return absl::InvalidArgumentError(
         absl::StrCat(path, ": not a regular file (an HDF5 file must be seekable)"));

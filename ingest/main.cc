@@ -12,6 +12,7 @@
 
 #include "absl/strings/str_format.h"
 #include "core/exit_codes.h"
+#include "core/file_io.h"
 #include "core/hash.h"
 #include "core/stats.h"
 #include "core/version.h"
@@ -210,6 +211,7 @@ int RunInspect(const std::string& path, bool json) {
 }  // namespace fingersynth::ingest
 
 int main(int argc, char** argv) {
+  fingersynth::InstallTempFileCleanup();  // SIGTERM/SIGINT remove unfinished outputs
   CLI::App app{"fingersynth-ingest: build the finger-motion database from a capture manifest"};
   app.set_version_flag("--version", fingersynth::VersionLine("fingersynth-ingest"));
   app.require_subcommand(1);

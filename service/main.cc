@@ -18,6 +18,7 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <random>
 #include <thread>
 
@@ -93,6 +94,12 @@ int main(int argc, char** argv) {
                  "refused (FAILED_PRECONDITION)")
       ->capture_default_str()
       ->check(CLI::IsMember({"query-time", "refuse"}));
+  double wait_db_s = 0;
+  app.add_option("--wait-for-db-s", wait_db_s,
+                 "When the database file does not exist yet (staged by another process), wait up "
+                 "to this long for it (listening, NOT_SERVING) before loading it")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   fs::service::AllocatorOptions memory;
   app.add_option("--malloc-arenas", memory.arenas,
                  "malloc arenas for all threads (0 = glibc default)")
@@ -214,6 +221,20 @@ int main(int argc, char** argv) {
                      std::max(Clock::duration::zero(), end - Clock::now()));
   });
 
+  // A database staged by another process: wait for it to appear (a rename makes it whole).
+  const auto wait_until = std::chrono::steady_clock::now() +
+                          std::chrono::milliseconds(static_cast<int64_t>(wait_db_s * 1e3));
+  std::error_code exists_ec;
+  while (wait_db_s > 0 && !std::filesystem::exists(db_path, exists_ec) && !stop.load() &&
+         std::chrono::steady_clock::now() < wait_until) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  if (stop.load()) {  // SIGTERM while waiting
+    server->Wait();
+    waiter.join();
+    std::fprintf(stderr, "fingersynth-server: stopped before loading\n");
+    return 0;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   if (absl::Status s = service.Load(db_path); !s.ok()) {
     std::fprintf(stderr, "fingersynth-server: %s\n", std::string(s.message()).c_str());

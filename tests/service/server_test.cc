@@ -1169,12 +1169,11 @@ TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
   ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
   auto take = LoadTake(DemoTakePath("029_grasp_ball"));
   ASSERT_TRUE(take.ok());
-  // The database path is a FIFO: the server binds, then its loader blocks opening the file until
-  // this test writes to it — a server listening but not ready, for as long as the test needs.
-  const std::string fifo = TempDir("fifo") + "/db.h5";
-  fsys::remove(fifo);
-  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
-  ServerProcess server(fifo);
+  // The database is not there yet: with --wait-for-db-s the server binds and waits for it (a
+  // database staged by another process) — listening but not ready, for as long as the test needs.
+  const std::string staged = TempDir("staged") + "/db.h5";
+  fsys::remove(staged);
+  ServerProcess server(staged, {"--wait-for-db-s", "120"});
   ASSERT_GT(server.port(), 0) << server.Log();
   // An unchecked channel: the calls reach the server, which answers them itself.
   client::Client c(server.address(), {.health_checked = false});
@@ -1196,23 +1195,21 @@ TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
   EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE) << s.error_message();
   // A health-checked channel sends nothing to a server that is not SERVING.
   EXPECT_FALSE(client::Client(server.address()).WaitUntilServing(0.5));
-  // Release the loader with bytes that are not a database: the server exits 1 naming the file.
-  // The loader may close its end before the write lands (it reads a header and gives up): then the
-  // write fails with EPIPE, which must not kill the test (SIGPIPE ignored for this write).
+  // Stage bytes that are not a database (written, then renamed into place): the server exits 1
+  // naming the file.
   {
-    const int fd = open(fifo.c_str(), O_WRONLY);
-    ASSERT_GE(fd, 0);
-    const std::string junk = "not an HDF5 file\n";
-    void (*previous)(int) = signal(SIGPIPE, SIG_IGN);
-    const ssize_t n = write(fd, junk.data(), junk.size());
-    const int err = errno;
-    signal(SIGPIPE, previous);
-    EXPECT_TRUE(n == static_cast<ssize_t>(junk.size()) || (n < 0 && err == EPIPE))
-        << n << " " << err;
-    close(fd);
+    std::ofstream(staged + ".part") << "not an HDF5 file\n";
+    fsys::rename(staged + ".part", staged);
   }
   EXPECT_EQ(server.Wait(60), 1) << server.Log();
-  EXPECT_NE(server.Log().find(fifo), std::string::npos) << server.Log();
+  EXPECT_NE(server.Log().find(staged), std::string::npos) << server.Log();
+  // A FIFO as the database is refused at once (it used to hold the loader until a writer came).
+  const std::string fifo = TempDir("fifo") + "/db.h5";
+  fsys::remove(fifo);
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  ServerProcess fifo_server(fifo);
+  EXPECT_EQ(fifo_server.Wait(30), 1) << fifo_server.Log();
+  EXPECT_NE(fifo_server.Log().find("not a regular file"), std::string::npos) << fifo_server.Log();
 }
 
 TEST(Server, InvalidAllocatorSettingsAreRefusedAtStartUp) {

@@ -3,10 +3,12 @@
 #include <cstdio>
 
 #include "core/exit_codes.h"
+#include "core/file_io.h"
 #include "core/version.h"
 #include "tools/fingersynth/commands.h"
 
 int main(int argc, char** argv) {
+  fingersynth::InstallTempFileCleanup();  // SIGTERM/SIGINT remove unfinished outputs
   CLI::App app{"fingersynth: data-driven finger motion synthesis with interactions"};
   app.set_version_flag("--version", fingersynth::VersionLine("fingersynth"));
   app.require_subcommand(1);
