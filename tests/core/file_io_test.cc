@@ -46,6 +46,31 @@ int CountStartingWith(const std::string& dir, const std::string& prefix) {
   return n;
 }
 
+// A child process whose atomic write of `out` (in `dir`) has created its temporary file and then
+// waits forever; returned once the temporary file is there (-1 if it never came).
+pid_t StartStuckWriter(const std::string& dir, const std::string& out, bool cleanup) {
+  const pid_t child = fork();
+  if (child == 0) {
+    if (cleanup) InstallTempFileCleanup();
+    (void)CommitFileAtomically(out, [](const std::string& tmp) {
+      std::ofstream(tmp) << "partial";
+      pause();
+      return absl::OkStatus();
+    });
+    _exit(0);
+  }
+  const std::string prefix = "." + fsys::path(out).filename().string() + ".tmp-";
+  for (int i = 0; i < 500 && CountStartingWith(dir, prefix) == 0; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  if (child > 0 && CountStartingWith(dir, prefix) == 1) return child;
+  if (child > 0) {
+    kill(child, SIGKILL);
+    waitpid(child, nullptr, 0);
+  }
+  return -1;
+}
+
 TEST(FileIo, ReadsRefuseFifosDevicesAndDirectoriesByName) {
   const std::string dir = TempDir("read");
   const std::string fifo = dir + "/clip.bvh";
@@ -132,20 +157,8 @@ TEST(FileIo, TemporaryFilesOfDeadWritersAreRemovedByTheNextWrite) {
   const std::string dir = TempDir("stale");
   const std::string out = dir + "/db.h5";
   // A writer killed with SIGKILL mid-write: its temporary file stays, under its PID.
-  const pid_t child = fork();
-  ASSERT_GE(child, 0);
-  if (child == 0) {
-    (void)CommitFileAtomically(out, [](const std::string& tmp) {
-      std::ofstream(tmp) << "partial";
-      pause();
-      return absl::OkStatus();
-    });
-    _exit(0);
-  }
-  for (int i = 0; i < 500 && CountStartingWith(dir, ".db.h5.tmp-") == 0; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  ASSERT_EQ(CountStartingWith(dir, ".db.h5.tmp-"), 1);
+  const pid_t child = StartStuckWriter(dir, out, /*cleanup=*/false);
+  ASSERT_GT(child, 0);
   kill(child, SIGKILL);
   waitpid(child, nullptr, 0);
   EXPECT_EQ(CountStartingWith(dir, ".db.h5.tmp-"), 1);
@@ -162,21 +175,8 @@ TEST(FileIo, SigtermAndSigintRemoveTheTemporaryFileOfAWriteInProgress) {
   for (int sig : {SIGTERM, SIGINT}) {
     const std::string dir = TempDir("signal" + std::to_string(sig));
     const std::string out = dir + "/db.h5";
-    const pid_t child = fork();
-    ASSERT_GE(child, 0);
-    if (child == 0) {
-      InstallTempFileCleanup();
-      (void)CommitFileAtomically(out, [](const std::string& tmp) {
-        std::ofstream(tmp) << "partial";
-        pause();
-        return absl::OkStatus();
-      });
-      _exit(0);
-    }
-    for (int i = 0; i < 500 && CountStartingWith(dir, ".db.h5.tmp-") == 0; ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    ASSERT_EQ(CountStartingWith(dir, ".db.h5.tmp-"), 1);
+    const pid_t child = StartStuckWriter(dir, out, /*cleanup=*/true);
+    ASSERT_GT(child, 0);
     kill(child, sig);
     int status = 0;
     waitpid(child, &status, 0);
