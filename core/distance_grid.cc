@@ -1,6 +1,7 @@
 #include "core/distance_grid.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <thread>
 
@@ -26,7 +27,8 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
 
 std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
     const std::function<double(const Vec3&, GridSample*)>& signed_distance,
-    const Eigen::AlignedBox3d& bounds, const DistanceGridOptions& options) {
+    const Eigen::AlignedBox3d& bounds, const DistanceGridOptions& options,
+    const std::function<bool()>& cancelled) {
   std::unique_ptr<DistanceGrid> g(new DistanceGrid());
   const Vec3 lo = bounds.min() - Vec3::Constant(options.margin_m);
   const Vec3 extent = bounds.sizes() + Vec3::Constant(2 * options.margin_m);
@@ -54,9 +56,15 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
   // (with room for the float rounding of the stored value).
   const float sure = static_cast<float>(cell * (1 + 1e-6) + 1e-9);
   auto sign_from = [sure](float v) { return v > sure ? 1 : (v < -sure ? -1 : 0); };
+  std::atomic<bool> stop{false};
   auto fill = [&](int t) {
     for (int z = t; z < nz; z += threads) {
       for (int y = 0; y < ny; ++y) {
+        if (stop.load(std::memory_order_relaxed)) return;
+        if (cancelled && cancelled()) {
+          stop.store(true);
+          return;
+        }
         GridSample sample;
         float* row = &g->values_[(static_cast<size_t>(z) * ny + y) * nx];
         const float* below = y > 0 ? row - nx : nullptr;
@@ -73,6 +81,7 @@ std::unique_ptr<const DistanceGrid> DistanceGrid::Build(
   for (int t = 1; t < threads; ++t) pool.emplace_back(fill, t);
   fill(0);
   for (std::thread& t : pool) t.join();
+  if (stop.load()) return nullptr;
   // Reliability per cell: corners pairwise Lipschitz (within the cell diagonal of each other) and
   // finite.
   const int cx = nx - 1, cy = ny - 1, cz = nz - 1;

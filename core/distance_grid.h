@@ -53,9 +53,12 @@ class DistanceGrid {
       const std::function<double(const Vec3&)>& signed_distance, const Eigen::AlignedBox3d& bounds,
       const DistanceGridOptions& options);
   // The same, with what the neighbours found (GridSample); the corner values must not depend on it.
+  // `cancelled`, when given, is polled once per row of corners; the build then stops and returns
+  // null.
   static std::unique_ptr<const DistanceGrid> Build(
       const std::function<double(const Vec3&, GridSample*)>& signed_distance,
-      const Eigen::AlignedBox3d& bounds, const DistanceGridOptions& options);
+      const Eigen::AlignedBox3d& bounds, const DistanceGridOptions& options,
+      const std::function<bool()>& cancelled = {});
 
   // Trilinear signed distance at p; false outside the grid or in an unreliable cell.
   bool Lookup(const Vec3& p, double* value) const;

@@ -315,8 +315,14 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
   if (geometry_options.distance_grid) {
     FS_RETURN_IF_ERROR(WithContext(geometry_options.grid.Validate(), name));
   }
+  const std::function<bool()>& cancelled = geometry_options.cancelled;
+  auto stopped = [&] {
+    return absl::CancelledError(absl::StrCat(name, ": mesh preparation cancelled"));
+  };
+  if (cancelled && cancelled()) return stopped();
   try {
     std::unique_ptr<MeshGeometry> g(new MeshGeometry(std::move(mesh)));
+    if (cancelled && cancelled()) return stopped();
     if (geometry_options.distance_grid) {
       const MeshGeometry* raw = g.get();
       // Each corner starts from the previous corner's closest face, and a closed mesh's corner
@@ -330,7 +336,8 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
             sample->hint = sp.face;
             return sp.signed_distance;
           },
-          g->bounds(), geometry_options.grid);
+          g->bounds(), geometry_options.grid, cancelled);
+      if (g->grid_ == nullptr) return stopped();
     }
     return std::shared_ptr<const MeshGeometry>(std::move(g));
   } catch (const std::bad_alloc&) {

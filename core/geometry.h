@@ -25,6 +25,7 @@
 // reports the closest feature for the pseudo-normal); CGAL's AABB tree answers the inside test.
 #pragma once
 
+#include <functional>
 #include <memory>
 
 #include "core/collider_geometry.h"
@@ -43,6 +44,11 @@ struct GeometryOptions {
   // canonical meshes of ingest's corrected variants).
   bool distance_grid = false;
   DistanceGridOptions grid;
+  // Polled while building (before and after the trees, and once per row of grid corners, well
+  // under a millisecond of work apart): when it returns true, Build stops and returns Cancelled.
+  // A server passes its call's deadline and cancellation here (issue 18: an abandoned call frees
+  // its slot at once). Not part of what is built.
+  std::function<bool()> cancelled;
 };
 
 class MeshGeometry final : public ColliderGeometry {

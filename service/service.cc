@@ -302,6 +302,11 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
       !parsed.ok()) {
     return ToGrpc(parsed);
   }
+  // Mesh preparation (trees and distance grids) stops when the call is abandoned or its deadline
+  // passes, and so frees the call's slot at once.
+  request_geometry.cancelled = [context] {
+    return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now();
+  };
   proto::TakeFromProtoOptions conv;
   conv.limits.max_frames = options_.max_frames;
   conv.limits.max_mesh_vertices = options_.max_mesh_vertices;
@@ -322,7 +327,10 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
     };
   }
   auto take = proto::TakeFromProto(req.take(), conv);
-  if (!take.ok()) return ToGrpc(take.status());
+  if (!take.ok()) {
+    if (take.status().code() == absl::StatusCode::kCancelled) return Stopped(context);
+    return ToGrpc(take.status());
+  }
   stats->convert_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_convert).count();
   const synth::Synthesizer* engine = engine_.get();
   std::shared_ptr<const synth::Synthesizer> custom;

@@ -150,6 +150,46 @@ double BruteForceDistance(const TriangleMesh& mesh, const Vec3& p) {
 
 // -------------------------------------------------------------------------------------------------
 
+// Mesh preparation stops when asked (issue 18, item 1): cancelled from the start, before any
+// tree; cancelled during the distance grid, after a few rows, with a Cancelled status; polled
+// often enough (at least once per row of grid corners); never cancelled: the same grid as without
+// a poll.
+TEST(GeometryTest, BuildStopsWhenCancelled) {
+  GeometryOptions o;
+  o.distance_grid = true;
+  int polls = 0;
+  o.cancelled = [&polls] { return ++polls > 0; };
+  auto at_once = MeshGeometry::Build(Icosphere(0.1, 3), o);
+  EXPECT_EQ(at_once.status().code(), absl::StatusCode::kCancelled) << at_once.status();
+  EXPECT_EQ(polls, 1);
+  std::atomic<int> rows{0};
+  o.cancelled = [&rows] { return ++rows > 20; };
+  auto midway = MeshGeometry::Build(Icosphere(0.1, 3), o);
+  EXPECT_EQ(midway.status().code(), absl::StatusCode::kCancelled) << midway.status();
+  EXPECT_NE(midway.status().message().find("cancelled"), std::string::npos);
+  std::atomic<int> all{0};
+  o.cancelled = [&all] {
+    ++all;
+    return false;
+  };
+  auto whole = MeshGeometry::Build(Icosphere(0.1, 3), o);
+  ASSERT_TRUE(whole.ok()) << whole.status();
+  const DistanceGrid* grid = (*whole)->grid();
+  ASSERT_NE(grid, nullptr);
+  const double rows_of_corners = std::round(grid->box().sizes().y() / grid->cell() + 1) *
+                                 std::round(grid->box().sizes().z() / grid->cell() + 1);
+  EXPECT_GE(all.load(), rows_of_corners);
+  GeometryOptions plain;
+  plain.distance_grid = true;
+  auto reference = MeshGeometry::Build(Icosphere(0.1, 3), plain);
+  ASSERT_TRUE(reference.ok());
+  for (const Vec3& p : {Vec3(0.05, 0.01, 0.0), Vec3(0.12, -0.03, 0.02), Vec3(0, 0, 0.2)}) {
+    double a = 0, b = 0;
+    EXPECT_EQ(grid->Lookup(p, &a), (*reference)->grid()->Lookup(p, &b));
+    EXPECT_EQ(a, b);
+  }
+}
+
 TEST(GeometryTest, BuildRejectsInvalidMeshes) {
   TriangleMesh empty;
   EXPECT_FALSE(MeshGeometry::Build(empty).ok());

@@ -33,6 +33,7 @@
 #include "service/service.h"
 #include "synth/option_table.h"
 #include "synth/synthesize.h"
+#include "tests/core/test_skeletons.h"
 #include "tests/test_data.h"
 
 namespace fingersynth {
@@ -100,6 +101,10 @@ class ServerProcess {
     }
   }
   std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
+  // Bound and SERVING within the timeout.
+  bool WaitServing(double timeout_s) const {
+    return port_ > 0 && client::Client(address()).WaitUntilServing(timeout_s);
+  }
   int port() const { return port_; }
   pid_t pid() const { return pid_; }
   // SIGTERM, then the exit status (or -1 when it did not exit within the timeout).
@@ -180,6 +185,13 @@ Take Trim(Take take, int frames) {
     }
   }
   return take;
+}
+
+// The first 30 frames of the demo take 029_grasp_ball (an empty take when it does not load).
+Take ShortDemoTake() {
+  auto take = LoadTake(DemoTakePath("029_grasp_ball"));
+  EXPECT_TRUE(take.ok()) << take.status();
+  return take.ok() ? Trim(*take, 30) : Take{};
 }
 
 void ExpectSameMotions(const std::vector<Motion>& a, const std::vector<Motion>& b) {
@@ -1119,9 +1131,8 @@ printf 's3cret-token\n' > token)";
 TEST(Server, LogFieldsAreEscapedAndErrorsFitTheirTrailer) {
   ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
   ServerProcess server(DemoDb(), {"--unknown-classes", "refuse"});
-  ASSERT_GT(server.port(), 0) << server.Log();
+  ASSERT_TRUE(server.WaitServing(60)) << server.Log();
   client::Client c(server.address());
-  ASSERT_TRUE(c.WaitUntilServing(60)) << server.Log();
   // A joint name used twice ends up in the error message.
   auto twice = [](const std::string& name) {
     pb::FindHandsRequest req;
@@ -1163,6 +1174,122 @@ TEST(Server, LogFieldsAreEscapedAndErrorsFitTheirTrailer) {
     calls += line.find("method=FindHands") != std::string::npos;
   }
   EXPECT_EQ(calls, 2);
+}
+
+// Issue 18, item 1: abandoned calls used to keep preparing their meshes (24–27 s each for new
+// 10k-face meshes), holding their slots, so that a well-behaved client then met RESOURCE_EXHAUSTED.
+// Now mesh preparation polls the call's deadline: twelve calls with new meshes and a 200 ms
+// deadline, on a server that admits four at a time, all end DEADLINE_EXCEEDED (or, over the
+// limit, RESOURCE_EXHAUSTED), their slots come back, and the next call is served. The log's
+// per-call times are printed (the figures of docs/reliability.md).
+TEST(Server, AbandonedCallsFreeTheirSlotsAtOnce) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--max-in-flight", "4"});
+  ASSERT_TRUE(server.WaitServing(60)) << server.Log();
+  client::Client c(server.address());
+  const Take short_take = ShortDemoTake();
+  ASSERT_GT(short_take.num_frames(), 0);
+  auto with_new_mesh = [&](int i) {
+    pb::SynthesizeRequest req = RequestFor(short_take);
+    // A sphere of ~37k faces no earlier call sent (its radius differs), as the collider: seconds
+    // of preparation (tree and distance grid) when nothing stops it.
+    proto::MeshToProto(testing::MakeSphereMesh(0.3 + 1e-4 * i, Vec3(0.0, 1.0, 0.4), 96, 192),
+                       req.mutable_take()->mutable_colliders(0)->mutable_mesh());
+    return req;
+  };
+  std::vector<std::thread> callers;
+  std::vector<grpc::StatusCode> codes(12, grpc::StatusCode::OK);
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int i = 0; i < 12; ++i) {
+    callers.emplace_back([&, i] {
+      client::ClientOptions o;
+      o.deadline_s = 0.2;
+      client::Client ci(server.address(), o);
+      pb::SynthesizeResponse r;
+      codes[i] = ci.Synthesize(with_new_mesh(i), &r).error_code();
+    });
+  }
+  for (std::thread& t : callers) t.join();
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (int i = 0; i < 12; ++i) {
+    EXPECT_TRUE(codes[i] == grpc::StatusCode::DEADLINE_EXCEEDED ||
+                codes[i] == grpc::StatusCode::RESOURCE_EXHAUSTED)
+        << i << ": " << codes[i];
+  }
+  // Every slot comes back (the handlers have returned; within a second, where the preparation
+  // alone takes seconds), then a call is served.
+  int in_flight = -1;
+  for (int i = 0; i < 20 && in_flight != 0; ++i) {
+    pb::DatabaseInfo info;
+    ASSERT_TRUE(c.Info(&info).ok());
+    in_flight = info.synthesis_in_flight();
+    if (in_flight != 0) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  EXPECT_EQ(in_flight, 0) << server.Log();
+  pb::SynthesizeResponse r;
+  const grpc::Status s = c.Synthesize(RequestFor(short_take), &r);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  EXPECT_TRUE(c.Health().ok());
+  // The handlers' own times, from the log.
+  std::istringstream log(server.Log());
+  std::string line;
+  double worst_ms = 0;
+  int deadline_lines = 0;
+  while (std::getline(log, line)) {
+    if (line.find("status=DEADLINE_EXCEEDED") == std::string::npos) continue;
+    ++deadline_lines;
+    const size_t at = line.find(" ms=");
+    if (at != std::string::npos) worst_ms = std::max(worst_ms, std::stod(line.substr(at + 4)));
+  }
+  std::printf(
+      "12 abandoned calls with new meshes: %d ended DEADLINE_EXCEEDED in the server, the "
+      "slowest handler after %.0f ms; all answered within %.2f s\n",
+      deadline_lines, worst_ms, wall);
+  EXPECT_GT(deadline_lines, 0);
+}
+
+// Issue 18, item 1: SIGTERM's 10 s grace used to become 22 s with a large mesh in preparation.
+// Four calls preparing new 37k-face meshes (no deadline: seconds of work together), SIGTERM with a
+// 1 s grace: the server cancels them when the grace ends and exits 0 well before they would have
+// finished.
+TEST(Server, ShutdownKeepsItsGraceWhileMeshesArePrepared) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--grace-s", "1", "--drain-linger-s", "0"});
+  ASSERT_TRUE(server.WaitServing(60)) << server.Log();
+  client::Client c(server.address());
+  const Take short_take = ShortDemoTake();
+  ASSERT_GT(short_take.num_frames(), 0);
+  std::vector<std::thread> callers;
+  std::vector<grpc::StatusCode> codes(4, grpc::StatusCode::OK);
+  for (int i = 0; i < 4; ++i) {
+    callers.emplace_back([&, i] {
+      pb::SynthesizeRequest req = RequestFor(short_take);
+      proto::MeshToProto(testing::MakeSphereMesh(0.31 + 1e-4 * i, Vec3(0.0, 1.0, 0.4), 96, 192),
+                         req.mutable_take()->mutable_colliders(0)->mutable_mesh());
+      client::Client ci(server.address());
+      pb::SynthesizeResponse r;
+      codes[i] = ci.Synthesize(req, &r).error_code();
+    });
+  }
+  // Once all four are inside their handlers, SIGTERM.
+  int in_flight = 0;
+  for (int i = 0; i < 200 && in_flight < 4; ++i) {
+    pb::DatabaseInfo info;
+    if (c.Info(&info).ok()) in_flight = info.synthesis_in_flight();
+    if (in_flight < 4) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_EQ(in_flight, 4);
+  const auto t0 = std::chrono::steady_clock::now();
+  const int rc = server.Terminate(30);
+  const double stop_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (std::thread& t : callers) t.join();
+  EXPECT_EQ(rc, 0) << server.Log();
+  std::printf(
+      "SIGTERM with 4 mesh preparations in flight and a 1 s grace: exited %d after %.2f s\n", rc,
+      stop_s);
+  EXPECT_LT(stop_s, 3.0) << "the grace period (1 s) and the cancellation's poll";
+  for (grpc::StatusCode code : codes) EXPECT_NE(code, grpc::StatusCode::OK);
 }
 
 TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
