@@ -348,6 +348,14 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshGeometry::Build(
   }
 }
 
+size_t MeshGeometry::ApproxBytes() const {
+  size_t bytes = mesh_.vertices.size() * sizeof(Vec3) +
+                 mesh_.faces.size() * sizeof(Eigen::Vector3i) +
+                 mesh_.faces.size() * kTreeBytesPerFace;
+  if (grid_ != nullptr) bytes += static_cast<size_t>(grid_->num_points()) * 5;
+  return bytes;
+}
+
 SurfacePoint MeshGeometry::Impl::Query(const Vec3& p, const TriangleMesh& mesh, int hint_face,
                                        Side known_side) const {
   if (!p.allFinite()) {

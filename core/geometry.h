@@ -63,6 +63,11 @@ class MeshGeometry final : public ColliderGeometry {
   const DistanceGrid* grid() const override { return grid_.get(); }
   const TriangleMesh& mesh() const override { return mesh_; }
   bool closed() const override { return mesh_.closed(); }
+  // The memory this geometry holds, approximately: the mesh (vertices, faces), the distance grid
+  // (5 bytes per corner) and the two trees (kTreeBytesPerFace per face). For caches bounded in
+  // bytes (the server's mesh cache).
+  static constexpr size_t kTreeBytesPerFace = 192;
+  size_t ApproxBytes() const;
 
   // All positions in the mesh's own frame.
   SurfacePoint Query(const Vec3& p) const override;

@@ -58,6 +58,18 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-mesh-faces", o.max_mesh_faces, "Triangles per inline mesh")
       ->capture_default_str();
+  app.add_option("--mesh-cache-entries", o.mesh_cache_entries,
+                 "Request meshes kept built between calls (by content)")
+      ->capture_default_str();
+  app.add_option("--mesh-cache-mib", o.mesh_cache_mib,
+                 "…and the memory they may hold (MiB; a larger mesh is not kept)")
+      ->capture_default_str();
+  app.add_option("--max-queries-in-flight", o.max_queries_in_flight,
+                 "Concurrent QueryNearestSegments calls")
+      ->capture_default_str();
+  app.add_option("--max-query-matches", o.max_query_matches,
+                 "Matches one QueryNearestSegments call may ask for (queries × k)")
+      ->capture_default_str();
   app.add_option("--grid-cell-mm", o.grid_cell_m, "Distance-grid cell of request meshes (mm)")
       ->capture_default_str()
       ->transform([](std::string s) { return std::to_string(std::stod(s) * 1e-3); });

@@ -89,6 +89,10 @@ absl::Status ServiceOptions::Validate() const {
     return absl::InvalidArgumentError("mesh limits too small");
   if (!(grid_cell_m > 0)) return absl::InvalidArgumentError("grid_cell_m must be > 0");
   if (mesh_cache_entries < 0) return absl::InvalidArgumentError("mesh_cache_entries must be ≥ 0");
+  if (mesh_cache_mib < 0) return absl::InvalidArgumentError("mesh_cache_mib must be ≥ 0");
+  if (max_queries_in_flight < 1)
+    return absl::InvalidArgumentError("max_queries_in_flight must be ≥ 1");
+  if (max_query_matches < 1) return absl::InvalidArgumentError("max_query_matches must be ≥ 1");
   if (stream_chunk_bytes < 1024)
     return absl::InvalidArgumentError("stream_chunk_bytes must be ≥ 1024");
   return absl::OkStatus();
@@ -118,13 +122,17 @@ absl::StatusOr<std::shared_ptr<const MeshGeometry>> MeshContentCache::Get(
   const std::string source = mesh.source;
   FS_ASSIGN_OR_RETURN(std::shared_ptr<const MeshGeometry> g,
                       MeshGeometry::Build(std::move(mesh), geometry));
-  if (capacity_ == 0) return g;
+  const int64_t size = static_cast<int64_t>(g->ApproxBytes());
+  if (capacity_ == 0 || size > max_bytes_) return g;
   std::lock_guard<std::mutex> lock(mu_);
   if (meshes_.count(key) == 0) {
     order_.push_front(key);
     meshes_[key] = {g, order_.begin()};
-    while (static_cast<int>(meshes_.size()) > capacity_) {
-      meshes_.erase(order_.back());
+    bytes_ += size;
+    while (static_cast<int>(meshes_.size()) > capacity_ || bytes_ > max_bytes_) {
+      auto last = meshes_.find(order_.back());
+      bytes_ -= static_cast<int64_t>(last->second.first->ApproxBytes());
+      meshes_.erase(last);
       order_.pop_back();
     }
   }
@@ -136,11 +144,17 @@ size_t MeshContentCache::size() const {
   return meshes_.size();
 }
 
+int64_t MeshContentCache::bytes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return bytes_;
+}
+
 FingerSynthesisService::FingerSynthesisService(ServiceOptions options)
     : options_(std::move(options)) {
   geometry_.distance_grid = true;
   geometry_.grid.cell_m = options_.grid_cell_m;
-  meshes_ = std::make_unique<MeshContentCache>(options_.mesh_cache_entries);
+  meshes_ = std::make_unique<MeshContentCache>(options_.mesh_cache_entries,
+                                               options_.mesh_cache_mib << 20);
   catalog_ = std::make_unique<MeshCache>();
 }
 
@@ -215,7 +229,15 @@ grpc::Status FingerSynthesisService::QueryNearestSegments(
     pb::QueryNearestSegmentsResponse* out) {
   const Clock::time_point t0 = Clock::now();
   grpc::Status s = Authorize(*context);
-  if (s.ok()) s = Query(*req, out);
+  {
+    InFlight slot(&queries_in_flight_, options_.max_queries_in_flight, &last_query_end_);
+    if (s.ok() && !slot.admitted()) {
+      s = grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          absl::StrCat("more than ", options_.max_queries_in_flight, " queries in flight"));
+    }
+    if (s.ok()) s = Query(*req, out);
+  }
   Log("QueryNearestSegments", {}, s, t0);
   return s;
 }
@@ -228,6 +250,14 @@ grpc::Status FingerSynthesisService::Query(const pb::QueryNearestSegmentsRequest
                                          .max_frames = options_.max_frames};
   auto query = proto::SegmentQueryHeaderFromProto(request, limits);
   if (!query.ok()) return ToGrpc(query.status());
+  // The response's size, before any work: queries × k matches.
+  if (const int64_t matches = static_cast<int64_t>(request.queries_size()) * query->k;
+      matches > options_.max_query_matches) {
+    return ToGrpc(absl::ResourceExhaustedError(
+        absl::StrCat("queries × k = ", request.queries_size(), " × ", query->k, " = ", matches,
+                     " matches, above the server's limit of ", options_.max_query_matches,
+                     " per call (split the call)")));
+  }
   const int partition = db_->FindPartition(query->side, query->kind);
   if (partition < 0) {
     return ToGrpc(absl::FailedPreconditionError(absl::StrCat(

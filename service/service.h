@@ -41,6 +41,12 @@ struct ServiceOptions {
   int max_mesh_faces = 2000000;
   double grid_cell_m = 0.002;   // distance-grid cell of the colliders (as `fingersynth synthesize`)
   int mesh_cache_entries = 32;  // meshes kept between requests (by content)
+  // …and at most this much memory (MeshGeometry::ApproxBytes); a larger mesh is not kept.
+  int64_t mesh_cache_mib = 1024;
+  // Concurrent QueryNearestSegments calls (their own pool, apart from synthesis), and the
+  // matches one call may ask for (queries × k; each is ~40 bytes of response).
+  int max_queries_in_flight = 32;
+  int64_t max_query_matches = 262144;
   size_t stream_chunk_bytes = 1 << 20;  // SynthesizeStream result chunk size
   std::string catalog_root;  // folder the database's class meshes are named relative to ("" = none)
   // A collider class the database has no variants for: corrected at query time (what a user with
@@ -61,14 +67,17 @@ struct ServiceOptions {
 // studio's props are built (tree + distance grid) once for all requests.
 class MeshContentCache {
  public:
-  explicit MeshContentCache(int capacity) : capacity_(capacity) {}
+  MeshContentCache(int capacity, int64_t max_bytes) : capacity_(capacity), max_bytes_(max_bytes) {}
   absl::StatusOr<std::shared_ptr<const MeshGeometry>> Get(TriangleMesh mesh,
                                                           const GeometryOptions& geometry);
   size_t size() const;
+  int64_t bytes() const;
 
  private:
   mutable std::mutex mu_;
   int capacity_;
+  int64_t max_bytes_;
+  int64_t bytes_ = 0;
   std::list<std::string> order_;  // most recent first
   std::map<std::string,
            std::pair<std::shared_ptr<const MeshGeometry>, std::list<std::string>::iterator>>
@@ -136,6 +145,8 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   std::atomic<bool> ready_{false};
   std::atomic<bool> draining_{false};
   std::atomic<int> in_flight_{0};
+  std::atomic<int> queries_in_flight_{0};
+  std::atomic<Clock::rep> last_query_end_{0};
   std::atomic<Clock::rep> last_end_{0};  // last_synthesis_end()
   std::shared_ptr<const Database> db_;
   std::shared_ptr<const synth::Synthesizer> engine_;

@@ -72,6 +72,7 @@ target_compile_definitions(service_server_test PRIVATE
   FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
   FINGERSYNTH_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
 add_dependencies(service_server_test fingersynth-server fingersynth fingersynth-ingest fingersynth_python_client)
+target_link_libraries(service_server_test PRIVATE fingersynth::service)
 
 # The command-line contract (docs/cli.md): --version, exit codes, --json, on the real binaries.
 set(FINGERSYNTH_CLI_BINARIES $<TARGET_FILE:fingersynth-democap>)

@@ -1292,6 +1292,53 @@ TEST(Server, ShutdownKeepsItsGraceWhileMeshesArePrepared) {
   for (grpc::StatusCode code : codes) EXPECT_NE(code, grpc::StatusCode::OK);
 }
 
+// Issue 18, item 2: the mesh cache is bounded in bytes as well as entries (it was 32 entries of
+// ~280 MB for 1M-face meshes), and a query's response size is checked before any search.
+TEST(Server, MeshCacheIsBoundedInBytes) {
+  GeometryOptions g;
+  g.distance_grid = true;
+  auto one = MeshGeometry::Build(testing::MakeSphereMesh(0.1), g);
+  ASSERT_TRUE(one.ok());
+  const int64_t size = static_cast<int64_t>((*one)->ApproxBytes());
+  EXPECT_GT(size, (*one)->grid()->num_points() * 4);
+  service::MeshContentCache cache(32, size * 3 / 2);
+  for (int i = 0; i < 4; ++i) {
+    ASSERT_TRUE(cache.Get(testing::MakeSphereMesh(0.1 + 1e-4 * i), g).ok());
+    EXPECT_EQ(cache.size(), 1u) << "room for one in 1.5 × its size";
+    EXPECT_LE(cache.bytes(), size * 3 / 2);
+  }
+  service::MeshContentCache tiny(32, size / 2);
+  ASSERT_TRUE(tiny.Get(testing::MakeSphereMesh(0.1), g).ok());
+  EXPECT_EQ(tiny.size(), 0u) << "a mesh larger than the budget is built, not kept";
+  EXPECT_EQ(tiny.bytes(), 0);
+}
+
+TEST(Server, QueriesAskingForTooManyMatchesAreRefusedBeforeTheSearch) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--max-query-matches", "1000"});
+  ASSERT_TRUE(server.WaitServing(60)) << server.Log();
+  client::Client c(server.address());
+  pb::QueryNearestSegmentsRequest q;
+  q.set_side("right");
+  q.set_kind("free");
+  q.set_k(11);
+  for (int n = 0; n < 100; ++n) {
+    pb::WristTrajectory* t = q.add_queries();
+    for (int f = 0; f < 8; ++f) {
+      for (double v : {0.1, 1.0, 0.2 + 0.01 * f}) t->add_positions(v);
+      for (double v : {1.0, 0.0, 0.0, 0.0}) t->add_rotations(v);
+    }
+  }
+  pb::QueryNearestSegmentsResponse r;
+  grpc::Status s = c.Query(q, &r);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+  EXPECT_NE(s.error_message().find("100 × 11 = 1100 matches"), std::string::npos)
+      << s.error_message();
+  q.set_k(10);
+  s = c.Query(q, &r);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+}
+
 TEST(Server, BeforeTheDatabaseIsLoadedCallsAreUnavailable) {
   ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
   auto take = LoadTake(DemoTakePath("029_grasp_ball"));
