@@ -1482,11 +1482,16 @@ TEST(Server, RoundRobinSpreadsCallsOverTwoReplicas) {
   ASSERT_TRUE(client::Client(a.address()).WaitUntilServing(60));
   ASSERT_TRUE(client::Client(b.address()).WaitUntilServing(60));
   client::Client c(a.address() + "," + b.address());
+  // The channel picks among the subchannels whose health check has passed; under load the second
+  // one can become ready some calls after the first, so keep calling (bounded: 200 calls or 20 s)
+  // until both have answered. A balancer that never spreads still fails.
   std::set<std::string> seen;
-  for (int i = 0; i < 20; ++i) {
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+  for (int i = 0; i < 200 && seen.size() < 2 && std::chrono::steady_clock::now() < give_up; ++i) {
     pb::DatabaseInfo info;
     ASSERT_TRUE(c.Info(&info).ok());
     seen.insert(info.server_instance());
+    if (i >= 20) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   EXPECT_EQ(seen.size(), 2u);
   // Replicas of the same file report the same build.
