@@ -13,6 +13,9 @@
 #include <cstring>
 #include <filesystem>
 
+#include "absl/strings/escaping.h"
+#include "absl/strings/str_cat.h"
+
 namespace fingersynth {
 namespace {
 
@@ -47,6 +50,17 @@ std::string DirName(const std::string& path) {
   const std::filesystem::path p(path);
   const std::string d = p.parent_path().string();
   return d.empty() ? "." : d;
+}
+
+absl::StatusOr<std::string> FileInFolder(const std::string& folder, const std::string& name,
+                                         const std::string& suffix, const std::string& what) {
+  if (name.empty() || name == "." || name == ".." ||
+      name.find_first_of(std::string_view("/\0", 2)) != std::string::npos) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        what, " \"", absl::CHexEscape(name.substr(0, 200)),
+        "\" cannot name an output file: it must be one path component (no '/', not '.' or '..')"));
+  }
+  return (std::filesystem::path(folder) / (name + suffix)).string();
 }
 
 std::string ResolvePath(const std::string& base_dir, const std::string& path) {

@@ -49,4 +49,10 @@ absl::Status CommitFileAtomically(
 std::string DirName(const std::string& path);
 std::string ResolvePath(const std::string& base_dir, const std::string& path);
 
+// `folder`/`name``suffix` for an output file named after something the input names (a take, a
+// motion id): `name` must be one path component (not empty, ".", "..", and without '/' or NUL), so
+// that an input cannot make a tool write outside the folder it was given. Errors name `what`.
+absl::StatusOr<std::string> FileInFolder(const std::string& folder, const std::string& name,
+                                         const std::string& suffix, const std::string& what);
+
 }  // namespace fingersynth

@@ -334,10 +334,14 @@ absl::StatusOr<std::vector<float>> ReadFloats(const tg::Model& model, int index,
     return absl::InvalidArgumentError(absl::StrCat(name, ": unknown type"));
   const int stride = a.ByteStride(v);
   if (stride <= 0) return absl::InvalidArgumentError(absl::StrCat(name, ": bad byte stride"));
+  // Offsets and counts come from the file: compared without sums or products that could wrap.
+  const size_t element = static_cast<size_t>(components) * size;
+  if (v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset ||
+      a.byteOffset > v.byteLength)
+    return absl::InvalidArgumentError(absl::StrCat(name, ": runs past its buffer"));
   const size_t start = v.byteOffset + a.byteOffset;
-  const size_t need =
-      a.count == 0 ? 0 : start + (a.count - 1) * stride + static_cast<size_t>(components) * size;
-  if (need > data.size() || (a.count > 0 && need > v.byteOffset + v.byteLength))
+  const size_t room = v.byteLength - a.byteOffset;  // bytes of the view from the accessor's start
+  if (a.count > 0 && (room < element || (a.count - 1) > (room - element) / stride))
     return absl::InvalidArgumentError(absl::StrCat(name, ": runs past its buffer"));
   std::vector<float> out(a.count * components);
   for (size_t i = 0; i < a.count; ++i) {
@@ -738,6 +742,11 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
     if (joints.empty())
       return absl::InvalidArgumentError(absl::StrCat(name, ": \"", g.id, "\" has no joints"));
     Skeleton skeleton(std::move(joints));
+    if (static_cast<double>(frames) * skeleton.num_channels() > options.max_channel_values) {
+      return absl::ResourceExhaustedError(absl::StrCat(
+          name, ": \"", g.id, "\" would have ", frames, " frames of ", skeleton.num_channels(),
+          " channels, more than ", options.max_channel_values, " values"));
+    }
     Motion::ChannelMatrix channels = Motion::ChannelMatrix::Zero(frames, skeleton.num_channels());
     Motion motion(skeleton, dt, std::move(channels));
     motion.set_source_unit_scale(g.unit_scale > 0 && std::isfinite(g.unit_scale) ? g.unit_scale

@@ -30,6 +30,7 @@
 // animation.
 #pragma once
 
+#include <cstdint>
 #include <span>
 #include <string>
 #include <vector>
@@ -78,6 +79,9 @@ struct GltfReadOptions {
   // Largest accepted file (bytes) and sampled frame count; larger ones are refused.
   size_t max_bytes = size_t{1} << 31;
   int max_frames = 10'000'000;
+  // Largest sampled motion (frames × channels; 8 bytes each): the frame count comes from key
+  // times and the step, not from the file's size.
+  int64_t max_channel_values = int64_t{1} << 28;
   // Sampling step (seconds) when the file gives none; 0: the smallest key step. ≥ 0.
   double frame_time = 0;
 };

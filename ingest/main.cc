@@ -8,7 +8,9 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <map>
+#include <new>
 #include <nlohmann/json.hpp>
+#include <stdexcept>
 
 #include "absl/strings/str_format.h"
 #include "core/exit_codes.h"
@@ -257,9 +259,9 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return fingersynth::UsageExit(app.exit(e));
   }
-  if (*build) {
-    return fingersynth::ingest::RunBuild(manifest, out, options, shard, quiet);
-  }
-  if (*merge) return fingersynth::ingest::RunMerge(merge_inputs, merge_out, quiet);
-  return fingersynth::ingest::RunInspect(inspect_path, inspect_json);
+  return fingersynth::ExitCodeOf("fingersynth-ingest", [&] {
+    if (*build) return fingersynth::ingest::RunBuild(manifest, out, options, shard, quiet);
+    if (*merge) return fingersynth::ingest::RunMerge(merge_inputs, merge_out, quiet);
+    return fingersynth::ingest::RunInspect(inspect_path, inspect_json);
+  });
 }

@@ -10,7 +10,8 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev libgtest-dev libgmock-dev libbenchmark-dev libtinygltf-dev
   python3-numpy python3-matplotlib python3-grpcio python3-protobuf python3-jsonschema
   python3-distributed python3-pip python3-setuptools python3-wheel
-  chromium fonts-dejavu-core blender
+  chromium fonts-dejavu-core blender openssl
+  clang-14 libclang-rt-14-dev llvm-14 stress-ng  # the sanitizer and fuzz build, the CPU hog (scripts/test.sh)
 )
 # The viewer's page is built with Node.js and npm (clients/viewer): the machine's own when it has
 # them, else Debian's.

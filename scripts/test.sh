@@ -23,3 +23,17 @@ if [ "${FINGERSYNTH_TSAN:-1}" = 1 ]; then
     build-tsan/tests/service_server_test \
     --gtest_filter='DemoServer.EightConcurrentClientsGetTheSequentialResults:DemoServer.SynthesisOverRpcIsIdenticalToInProcess:Server.SigtermDuringACallDrainsItAndExitsZero:Server.RoundRobinSpreadsCallsOverTwoReplicas'
 fi
+# The service suite again with both cores kept busy by a CPU hog (stress-ng, stopping by itself): tests
+# that wait on the server wait on readiness signals, so a loaded machine slows them and fails none.
+# The two longest (replays of every flag and every clip, no waiting in them) are left out.
+# FINGERSYNTH_HOG=0 skips this.
+if [ "${FINGERSYNTH_HOG:-1}" = 1 ]; then
+  stress-ng --cpu "$(nproc)" --timeout 900s --quiet &
+  HOG=$!
+  trap 'kill $HOG 2>/dev/null || true' EXIT
+  ctest --test-dir "$BUILD_DIR" --output-on-failure -j "${JOBS:-$(nproc)}" --timeout 900 \
+    -R '^(Server|DemoServer)\.' -E 'EveryFlagGivesTheSameOutput|EveryBodyAndHandClip'
+  kill $HOG 2>/dev/null || true
+  wait $HOG 2>/dev/null || true
+  trap - EXIT
+fi

@@ -1,6 +1,9 @@
 #include "service/allocator.h"
 
 #include <malloc.h>
+#include <unistd.h>
+
+#include <cstdio>
 
 #include "absl/strings/str_cat.h"
 
@@ -24,6 +27,14 @@ absl::Status AllocatorOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat(
         "mmap threshold must be in [0, ", kMaxMmapThresholdMib, "] MiB, got ", mmap_threshold_mib));
   }
+  if (!(idle_release_s >= 0 && idle_release_s <= 86400)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("idle release must be in [0, 86400] s, got ", idle_release_s));
+  }
+  if (idle_release_growth_mib < 1 || idle_release_growth_mib > 1 << 20) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "idle release growth must be in [1, 1048576] MiB, got ", idle_release_growth_mib));
+  }
   return absl::OkStatus();
 }
 
@@ -32,7 +43,8 @@ std::string AllocatorOptions::Describe() const {
     return v == 0 ? std::string("glibc default") : absl::StrCat(v, unit);
   };
   return absl::StrCat("malloc arenas ", value(arenas, ""), ", retain ", value(retain_mib, " MiB"),
-                      ", mmap above ", value(mmap_threshold_mib, " MiB"));
+                      ", mmap above ", value(mmap_threshold_mib, " MiB"), ", release after ",
+                      idle_release_s > 0 ? absl::StrCat(idle_release_s, " s idle") : "never");
 }
 
 absl::Status ConfigureAllocator(const AllocatorOptions& options) {
@@ -50,6 +62,28 @@ absl::Status ConfigureAllocator(const AllocatorOptions& options) {
         absl::StrCat("mallopt(M_MMAP_THRESHOLD, ", options.mmap_threshold_mib, " MiB) refused"));
   }
   return absl::OkStatus();
+}
+
+int64_t ResidentBytes() {
+  std::FILE* f = std::fopen("/proc/self/statm", "r");
+  if (f == nullptr) return 0;
+  long long size = 0, resident = 0;
+  const bool ok = std::fscanf(f, "%lld %lld", &size, &resident) == 2;
+  std::fclose(f);
+  return ok ? static_cast<int64_t>(resident) * sysconf(_SC_PAGESIZE) : 0;
+}
+
+int64_t MallocFreeBytes() { return static_cast<int64_t>(mallinfo2().fordblks); }
+
+ReleasedMemory ReleaseFreeMemory() {
+  ReleasedMemory r;
+  r.rss_before = ResidentBytes();
+  malloc_trim(0);
+  r.rss_after = ResidentBytes();
+  const struct mallinfo2 info = mallinfo2();
+  r.malloc_in_use = static_cast<int64_t>(info.uordblks + info.hblkhd);
+  r.malloc_free = static_cast<int64_t>(info.fordblks);
+  return r;
 }
 
 }  // namespace fingersynth::service

@@ -9,6 +9,7 @@
 // it runs alike.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 #include "absl/status/status.h"
@@ -26,6 +27,14 @@ struct AllocatorOptions {
   // Allocations below this size come from the arenas, above it from fresh mmap()s (MiB,
   // M_MMAP_THRESHOLD; glibc's maximum is 32); 0 = glibc's default (dynamic, from 128 KiB).
   int mmap_threshold_mib = 32;
+  // Once no call has been in flight for this long after the last one ended, the memory the process
+  // keeps (retain_mib, and free pages inside the arenas) goes back to the kernel (malloc_trim), so
+  // that a burst of large requests does not leave the server holding its peak (seconds; 0 = never).
+  // Back-to-back calls keep their warm memory.
+  double idle_release_s = 2.0;
+  // While idle, released again when malloc's free memory has grown by this much since the last
+  // release (MiB): what connections closing after the calls free (checked every 100 ms).
+  int idle_release_growth_mib = 8;
 
   absl::Status Validate() const;
   std::string Describe() const;  // for the start-up log line
@@ -33,5 +42,22 @@ struct AllocatorOptions {
 
 // Applies the options (mallopt). Call before starting threads. Errors name the setting.
 absl::Status ConfigureAllocator(const AllocatorOptions& options);
+
+// Returns the free memory of every arena to the kernel (malloc_trim(0)); the resident set size
+// before and after (bytes, from /proc/self/statm; 0 when it cannot be read).
+struct ReleasedMemory {
+  int64_t rss_before = 0, rss_after = 0;
+  // After the release: bytes malloc has handed out and not got back, and bytes it holds free
+  // (mallinfo2: uordblks + hblkhd, fordblks).
+  int64_t malloc_in_use = 0, malloc_free = 0;
+};
+ReleasedMemory ReleaseFreeMemory();
+
+// Bytes malloc holds free (mallinfo2's fordblks; a release does not lower it: the pages of free
+// chunks go back to the kernel, the chunks stay malloc's).
+int64_t MallocFreeBytes();
+
+// Resident set size of this process (bytes; 0 when /proc/self/statm cannot be read).
+int64_t ResidentBytes();
 
 }  // namespace fingersynth::service

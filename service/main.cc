@@ -123,6 +123,13 @@ int main(int argc, char** argv) {
   app.add_option("--mmap-threshold-mib", memory.mmap_threshold_mib,
                  "Allocations above this are fresh mmaps (MiB, at most 32; 0 = glibc default)")
       ->capture_default_str();
+  app.add_option("--release-idle-s", memory.idle_release_s,
+                 "Return freed memory to the kernel once no call has run for this long (s; 0 = "
+                 "never)")
+      ->capture_default_str();
+  app.add_option("--release-growth-mib", memory.idle_release_growth_mib,
+                 "While idle, return it again when malloc's free memory grew by this much (MiB)")
+      ->capture_default_str();
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -263,8 +270,32 @@ int main(int argc, char** argv) {
                  std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
                  host.c_str(), port, memory.Describe().c_str());
   }
+  // Freed memory back to the kernel once the server has been idle for a while after calls (what a
+  // burst of large requests leaves in the arenas); checked every 100 ms until shutdown.
+  std::thread releaser([&] {
+    using Clock = fs::service::FingerSynthesisService::Clock;
+    const auto idle = std::chrono::milliseconds(static_cast<int64_t>(memory.idle_release_s * 1e3));
+    const int64_t growth = static_cast<int64_t>(memory.idle_release_growth_mib) << 20;
+    Clock::time_point released_for{};                     // the last call end a release followed
+    int64_t free_after = fs::service::MallocFreeBytes();  // at the last release
+    while (memory.idle_release_s > 0 && !stop.load()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      const Clock::time_point last = service.last_call_end();
+      if (service.calls_in_flight() > 0 || Clock::now() - last < idle) continue;
+      if (last == released_for && fs::service::MallocFreeBytes() < free_after + growth) continue;
+      released_for = last;
+      const fs::service::ReleasedMemory r = fs::service::ReleaseFreeMemory();
+      free_after = r.malloc_free;
+      std::fprintf(stderr,
+                   "fingersynth-server: idle: resident %.1f MiB -> %.1f MiB (malloc: %.1f MiB in "
+                   "use, %.1f MiB free)\n",
+                   r.rss_before / 1048576.0, r.rss_after / 1048576.0, r.malloc_in_use / 1048576.0,
+                   r.malloc_free / 1048576.0);
+    }
+  });
   server->Wait();
   waiter.join();
+  releaser.join();
   std::fprintf(stderr, "fingersynth-server: stopped\n");
   return 0;
 }

@@ -213,12 +213,21 @@ grpc::Status FingerSynthesisService::FindHands(grpc::ServerContext* context,
   const Clock::time_point t0 = Clock::now();
   grpc::Status s = Authorize(*context);
   if (s.ok()) s = Available();
-  if (s.ok()) {
-    proto::TakeLimits limits;
-    limits.max_frames = options_.max_frames;
-    auto query = proto::FindHandsQueryFromProto(*req, limits);
-    s = query.ok() ? ToGrpc(proto::FindHandsToProto(*query, graft_rigs_, "skeleton", out))
-                   : ToGrpc(query.status());
+  {
+    // A cheap call, in the queries' pool.
+    InFlight slot(&queries_in_flight_, options_.max_queries_in_flight, &last_query_end_);
+    if (s.ok() && !slot.admitted()) {
+      s = grpc::Status(
+          grpc::StatusCode::RESOURCE_EXHAUSTED,
+          absl::StrCat("more than ", options_.max_queries_in_flight, " queries in flight"));
+    }
+    if (s.ok()) {
+      proto::TakeLimits limits;
+      limits.max_frames = options_.max_frames;
+      auto query = proto::FindHandsQueryFromProto(*req, limits);
+      s = query.ok() ? ToGrpc(proto::FindHandsToProto(*query, graft_rigs_, "skeleton", out))
+                     : ToGrpc(query.status());
+    }
   }
   Log("FindHands", {}, s, t0);
   return s;
@@ -396,6 +405,7 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
 
 void FingerSynthesisService::Log(const char* method, const CallStats& st, const grpc::Status& s,
                                  Clock::time_point t0) const {
+  if (!options_.log_calls) return;
   const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   std::string stages;
   if (st.frames > 0) {

@@ -10,6 +10,7 @@
 // DEADLINE_EXCEEDED / CANCELLED (checked between stages and inside step 7's loops).
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdint>
@@ -57,6 +58,9 @@ struct ServiceOptions {
   std::optional<std::string> token;
   // GetDatabaseInfo's path: the database file's name only unless true (then its full path).
   bool expose_host_details = false;
+  // One line per call on stderr (method, frames, status, milliseconds); the fuzz target of the
+  // request path (fuzz/fuzz_request.cc) turns it off.
+  bool log_calls = true;
   absl::Status Validate() const;
   // What the largest allowed request needs: max_frames × max_channels doubles (8 bytes + framing)
   // plus the largest inline meshes, plus 16 MiB; clamped to gRPC's int limit.
@@ -99,6 +103,12 @@ class FingerSynthesisService final : public ::fingersynth::v1::FingerSynthesis::
   int synthesis_in_flight() const { return in_flight_.load(); }
   Clock::time_point last_synthesis_end() const {
     return Clock::time_point(Clock::duration(last_end_.load()));
+  }
+  // Calls of every kind inside their handler (synthesis, queries, FindHands), and when the last
+  // one left it: the server returns freed memory to the kernel once it has been idle a while.
+  int calls_in_flight() const { return in_flight_.load() + queries_in_flight_.load(); }
+  Clock::time_point last_call_end() const {
+    return Clock::time_point(Clock::duration(std::max(last_end_.load(), last_query_end_.load())));
   }
   std::string instance;  // reported in DatabaseInfo.server_instance (host:port, pid)
 

@@ -63,16 +63,21 @@ fingersynth_add_tests(proto fingersynth::proto_convert)
 
 # Integration tests against the real server binary (tests/service): the demo database fixture, the
 # ingest tool (ManipNet database), the Python client built in build/clients/python.
+# The soak test (tests/service/soak_test.cc) runs for FINGERSYNTH_SOAK_SECONDS (default 150).
 set(service_server_test_PROPERTIES FIXTURES_REQUIRED demo_db
     ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}" TIMEOUT 900)
+set(service_soak_test_PROPERTIES FIXTURES_REQUIRED demo_db
+    ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}" TIMEOUT 900)
 fingersynth_add_tests(service fingersynth::client fingersynth::synth nlohmann_json::nlohmann_json)
-target_compile_definitions(service_server_test PRIVATE
-  FINGERSYNTH_SERVER_BIN="$<TARGET_FILE:fingersynth-server>"
-  FINGERSYNTH_CLI_BIN="$<TARGET_FILE:fingersynth>"
-  FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
-  FINGERSYNTH_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
-add_dependencies(service_server_test fingersynth-server fingersynth fingersynth-ingest fingersynth_python_client)
-target_link_libraries(service_server_test PRIVATE fingersynth::service)
+foreach(target service_server_test service_soak_test)
+  target_compile_definitions(${target} PRIVATE
+    FINGERSYNTH_SERVER_BIN="$<TARGET_FILE:fingersynth-server>"
+    FINGERSYNTH_CLI_BIN="$<TARGET_FILE:fingersynth>"
+    FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
+    FINGERSYNTH_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
+  add_dependencies(${target} fingersynth-server fingersynth fingersynth-ingest fingersynth_python_client)
+  target_link_libraries(${target} PRIVATE fingersynth::service)
+endforeach()
 
 # The command-line contract (docs/cli.md): --version, exit codes, --json, on the real binaries.
 set(FINGERSYNTH_CLI_BINARIES $<TARGET_FILE:fingersynth-democap>)

@@ -186,5 +186,20 @@ TEST(FileIo, SigtermAndSigintRemoveTheTemporaryFileOfAWriteInProgress) {
   }
 }
 
+// Output files named after a take or a motion stay in the folder they were given (a take named
+// "../escaped" used to write beside it; found by scripts/probe_reliability.py).
+TEST(FileIo, OutputNamesAreOnePathComponent) {
+  auto ok = FileInFolder("out", "take_1", ".glb", "take name");
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ(*ok, "out/take_1.glb");
+  for (const std::string& bad :
+       {std::string("../escaped"), std::string("/etc/x"), std::string(".."), std::string("."),
+        std::string(""), std::string("a/b"), std::string("a\0b", 3)}) {
+    auto r = FileInFolder("out", bad, ".bvh", "motion id");
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_NE(r.status().message().find("motion id"), std::string::npos) << r.status();
+  }
+}
+
 }  // namespace
 }  // namespace fingersynth

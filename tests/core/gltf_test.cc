@@ -102,7 +102,8 @@ TEST(GltfTest, ATakeWithItsCollidersRoundTripsItsMotions) {
 
 // A glTF as another tool writes it: no extras, a uniform scale on the root, STEP and LINEAR keys at
 // uneven times, the default channels (positions on the root, Z Y X rotations).
-TEST(GltfTest, ForeignGltfUsesTheDocumentedDefaults) {
+// A two-joint glTF written by hand (not by our writer), its buffer inline as a data URI.
+std::string ForeignGltf() {
   // Buffer (float32 LE), base64: times [0, 0.5, 1.0] | root translation 3 × vec3 | child rotation
   // 3 × vec4 (about z: 0°, 90°, 180°).
   std::vector<float> data = {0.0f, 0.5f, 1.0f,                                        //
@@ -120,12 +121,12 @@ TEST(GltfTest, ForeignGltfUsesTheDocumentedDefaults) {
     b64 += i + 1 < bytes.size() ? kB64[(n >> 6) & 63] : '=';
     b64 += i + 2 < bytes.size() ? kB64[n & 63] : '=';
   }
-  const std::string gltf = R"({"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+  return R"({"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
     "nodes": [{"name": "root", "scale": [0.5, 0.5, 0.5], "children": [1]},
               {"name": "child", "translation": [0, 4, 0]}],
     "buffers": [{"byteLength": )" +
-                           std::to_string(bytes.size()) +
-                           R"(, "uri": "data:application/octet-stream;base64,)" + b64 + R"("}],
+         std::to_string(bytes.size()) + R"(, "uri": "data:application/octet-stream;base64,)" + b64 +
+         R"("}],
     "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 12},
                     {"buffer": 0, "byteOffset": 12, "byteLength": 36},
                     {"buffer": 0, "byteOffset": 48, "byteLength": 48}],
@@ -138,6 +139,10 @@ TEST(GltfTest, ForeignGltfUsesTheDocumentedDefaults) {
         {"sampler": 1, "target": {"node": 1, "path": "rotation"}}],
       "samplers": [{"input": 0, "output": 1, "interpolation": "STEP"},
                    {"input": 0, "output": 2, "interpolation": "LINEAR"}]}]})";
+}
+
+TEST(GltfTest, ForeignGltfUsesTheDocumentedDefaults) {
+  const std::string gltf = ForeignGltf();
   GltfReadOptions options;
   options.frame_time = 0.25;
   absl::StatusOr<std::vector<GltfMotion>> read = ParseGltf(gltf, "foreign.gltf", ".", options);
@@ -162,6 +167,44 @@ TEST(GltfTest, ForeignGltfUsesTheDocumentedDefaults) {
   const Quat z135(Eigen::AngleAxisd(3 * kPi / 4, Vec3::UnitZ()));
   EXPECT_LT(AngleDeg(m.LocalRotation(1, 1), z45), 1e-4);
   EXPECT_LT(AngleDeg(m.LocalRotation(3, 1), z135), 1e-4);
+}
+
+// Offsets and counts near 2^64 used to wrap the bounds check (a read before the buffer, a crash);
+// a tiny sampling step used to allocate frames × channels without bound (found by
+// scripts/probe_reliability.py).
+TEST(GltfTest, HugeOffsetsCountsAndFrameCountsAreRefused) {
+  const std::string gltf = ForeignGltf();
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string g = gltf;
+    const size_t at = g.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return at == std::string::npos ? g : g.replace(at, from.size(), to);
+  };
+  for (
+      const std::string& g :
+      {with(R"("byteOffset": 12, "byteLength": 36)",
+            R"("byteOffset": 18446744073709543616, "byteLength": 36)"),
+       with(R"("byteOffset": 12, "byteLength": 36)",
+            R"("byteOffset": 12, "byteLength": 18446744073709551600)"),
+       with(
+           R"("bufferView": 1, "componentType": 5126, "count": 3)",
+           R"("bufferView": 1, "byteOffset": 18446744073709551600, "componentType": 5126, "count": 3)"),
+       with(R"("bufferView": 1, "componentType": 5126, "count": 3)",
+            R"("bufferView": 1, "componentType": 5126, "count": 1152921504606846977)")}) {
+    absl::StatusOr<std::vector<GltfMotion>> r = ParseGltf(g, "huge.gltf", ".");
+    ASSERT_FALSE(r.ok());
+    EXPECT_NE(r.status().message().find("huge.gltf"), std::string::npos) << r.status();
+  }
+  GltfReadOptions options;
+  options.frame_time = 0.001;  // 1,001 frames × 9 channels
+  options.max_channel_values = 9000;
+  absl::StatusOr<std::vector<GltfMotion>> r = ParseGltf(gltf, "fine.gltf", ".", options);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(r.status().message().find("1001 frames of 9 channels"), std::string::npos)
+      << r.status();
+  options.max_channel_values = 9009;
+  EXPECT_TRUE(ParseGltf(gltf, "fine.gltf", ".", options).ok());
 }
 
 TEST(GltfTest, MalformedFilesAreRefusedWithTheirName) {

@@ -10,6 +10,7 @@
 #include <filesystem>
 
 #include "core/bvh.h"
+#include "core/file_io.h"
 #include "core/gltf.h"
 #include "core/take.h"
 #include "tools/fingersynth/commands.h"
@@ -86,7 +87,7 @@ absl::Status RunConvert(const ConvertFlags& f) {
   if (ec) return absl::InternalError(absl::StrCat(f.out, ": cannot create folder: ", ec.message()));
   for (const GltfMotion& m : motions) {
     if (!f.motion.empty() && m.id != f.motion) continue;
-    const std::string path = (fs::path(f.out) / (m.id + ".bvh")).string();
+    FS_ASSIGN_OR_RETURN(const std::string path, FileInFolder(f.out, m.id, ".bvh", "motion"));
     FS_RETURN_IF_ERROR(WriteBvh(m.motion, path));
     std::printf("wrote %s\n", path.c_str());
   }

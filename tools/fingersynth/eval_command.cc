@@ -199,6 +199,8 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
   };
   std::map<std::string, double> method_seconds;
   for (const synth::TakeEvaluation& ev : takes) {
+    // Take names and motion ids name files under --out.
+    FS_RETURN_IF_ERROR(FileInFolder(flags.out, ev.take, "", "take name").status());
     nlohmann::json tj{{"take", ev.take}, {"frames", ev.frames}, {"fps", 1.0 / ev.frame_time}};
     tj["methods"] = nlohmann::json::array();
     for (const synth::MethodResult& m : ev.methods) {
@@ -217,8 +219,11 @@ absl::Status WriteOutputs(const EvalFlags& flags, const std::string& mode,
         fs::create_directories(dir, ec);
         if (ec)
           return absl::InternalError(absl::StrCat(dir.string(), ": cannot create: ", ec.message()));
-        for (const auto& [id, motion] : m.outputs)
-          FS_RETURN_IF_ERROR(WriteBvh(motion, (dir / (id + ".bvh")).string()));
+        for (const auto& [id, motion] : m.outputs) {
+          FS_ASSIGN_OR_RETURN(const std::string path,
+                              FileInFolder(dir.string(), id, ".bvh", "motion id"));
+          FS_RETURN_IF_ERROR(WriteBvh(motion, path));
+        }
         FS_RETURN_IF_ERROR(WriteFileAtomically((dir / "report.json").string(), m.report_json));
       }
     }

@@ -18,10 +18,12 @@ int main(int argc, char** argv) {
   fingersynth::cli::RegisterRemoteCommands(app);
   fingersynth::cli::RegisterConvertCommands(app);
   fingersynth::cli::RegisterViewCommands(app);
-  try {
-    app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
-    return fingersynth::UsageExit(app.exit(e));
-  }
-  return 0;
+  return fingersynth::ExitCodeOf("fingersynth", [&] {
+    try {
+      app.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+      return fingersynth::UsageExit(app.exit(e));
+    }
+    return fingersynth::kExitOk;
+  });
 }

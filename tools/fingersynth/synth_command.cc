@@ -40,8 +40,8 @@ absl::Status RunSynthesize(const SynthesizeFlags& flags) {
     bool has_hand = false;
     for (const TakeHand& h : take.hands) has_hand = has_hand || h.motion == static_cast<int>(m);
     if (!has_hand) continue;
-    const std::string path =
-        (std::filesystem::path(flags.out) / (take.motions[m].id + ".bvh")).string();
+    FS_ASSIGN_OR_RETURN(const std::string path,
+                        FileInFolder(flags.out, take.motions[m].id, ".bvh", "motion id"));
     FS_RETURN_IF_ERROR(WriteBvh(result->motions[m], path));
     std::printf("wrote %s\n", path.c_str());
   }
@@ -150,7 +150,8 @@ absl::Status WriteSynthesisGlb(const Take& take, const std::vector<Motion>& moti
       if (h.motion == static_cast<int>(m)) outputs[m] = &motions[m];
     }
   }
-  const std::string path = (std::filesystem::path(out_dir) / (take.name + ".glb")).string();
+  FS_ASSIGN_OR_RETURN(const std::string path,
+                      FileInFolder(out_dir, take.name, ".glb", "take name"));
   FS_RETURN_IF_ERROR(WriteGlb(GltfClipOfTake(take, outputs), path));
   std::printf("wrote %s\n", path.c_str());
   return absl::OkStatus();

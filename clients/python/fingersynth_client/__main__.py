@@ -86,6 +86,9 @@ def main(argv=None):
             joints, frame_time, frames, _ = bvh[om.id]
             cols = sum(len(j["channels"]) for j in joints)
             rows = [list(om.channels[r * cols:(r + 1) * cols]) for r in range(frames)]
+            if not om.id or om.id in (".", "..") or "/" in om.id or "\0" in om.id:
+                sys.exit(f"fingersynth_client: motion id {om.id!r} cannot name an output file: "
+                         "it must be one path component (no '/', not '.' or '..')")
             path = os.path.join(a.out, om.id + ".bvh")
             write_bvh(path, joints, frame_time, rows)
             print("wrote", path)
