@@ -21,6 +21,9 @@ if(FINGERSYNTH_DCHECK)
   add_compile_definitions(FINGERSYNTH_ENABLE_DCHECK)
 endif()
 set(FINGERSYNTH_SANITIZE "" CACHE STRING "Sanitizer to build with: '', address, undefined, thread")
+# libFuzzer targets (fuzz/, fuzz/README.md): everything instrumented for the fuzzer's coverage and
+# built with ASan + UBSan. Clang only.
+option(FINGERSYNTH_FUZZ "Build the libFuzzer targets (fuzz/; Clang, ASan + UBSan)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -28,13 +31,34 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
 endif()
 
-# Warnings for our own targets only (third-party headers are SYSTEM includes).
+# Warnings for our own targets only (third-party headers are SYSTEM includes). -Wshadow=local is
+# GCC's (Clang, for the fuzz build, has no such option).
 add_library(fingersynth_warnings INTERFACE)
-target_compile_options(fingersynth_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=local -Wno-missing-field-initializers
+target_compile_options(fingersynth_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-missing-field-initializers
+                       $<$<CXX_COMPILER_ID:GNU>:-Wshadow=local>
                        $<$<BOOL:${FINGERSYNTH_WERROR}>:-Werror>)
 if(FINGERSYNTH_SANITIZE)
   add_compile_options(-fsanitize=${FINGERSYNTH_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${FINGERSYNTH_SANITIZE})
+endif()
+if(FINGERSYNTH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang" OR NOT CMAKE_C_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "FINGERSYNTH_FUZZ=ON needs Clang (libFuzzer), not ${CMAKE_CXX_COMPILER_ID}: "
+                        "configure a fresh build folder with CC=clang-14 CXX=clang++-14")
+  endif()
+  if(FINGERSYNTH_SANITIZE)
+    message(FATAL_ERROR "FINGERSYNTH_FUZZ=ON brings its own sanitizers (address, undefined): "
+                        "leave FINGERSYNTH_SANITIZE empty")
+  endif()
+  # Every target gets the fuzzer's coverage instrumentation (no libFuzzer main), but Eigen's
+  # internals (fuzz/coverage_ignorelist.txt); the fuzz targets link libFuzzer itself
+  # (fuzz/CMakeLists.txt). UBSan findings stop the run like ASan's.
+  # The ignorelist is named relative to the build folder (Ninja compiles from there): ccache hashes
+  # the flag's text, and an absolute path would miss the cache in every other checkout (CI's clone).
+  file(RELATIVE_PATH _fuzz_ignorelist ${CMAKE_BINARY_DIR} ${PROJECT_SOURCE_DIR}/fuzz/coverage_ignorelist.txt)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -fsanitize-coverage-ignorelist=${_fuzz_ignorelist})
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 # Dependencies: all from Debian's packages (scripts/install_deps.sh lists them).
@@ -87,4 +111,7 @@ endif()
 if(FINGERSYNTH_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)
+endif()
+if(FINGERSYNTH_FUZZ)
+  add_subdirectory(fuzz)
 endif()

@@ -13,7 +13,7 @@
 // latency (all queries in one call), per query. The exact scan's effective memory bandwidth (matrix
 // bytes ÷ scan time per query) is the physical reference.
 //
-//   build/bench/fingersynth-knn-bench --db build/test_out/democap.h5 --partition right_free \
+//   build/bench/fingersynth-knn-bench --db build/test_out/democap.h5 --partition right_free
 //       --sizes 10000,100000,1000000 --queries 1000 --json out/bench/knn.json
 
 #include <CLI/CLI.hpp>

@@ -135,6 +135,41 @@ std::string Quote(absl::string_view s) {
 
 bool Equals(absl::string_view a, absl::string_view b) { return absl::EqualsIgnoreCase(a, b); }
 
+// Offset of the first byte of `s` that does not start a well-formed UTF-8 sequence (RFC 3629: no
+// overlong forms, no surrogates, nothing above U+10FFFF, nothing cut short), or npos.
+size_t InvalidUtf8At(absl::string_view s) {
+  size_t i = 0;
+  while (i < s.size()) {
+    const unsigned char c = static_cast<unsigned char>(s[i]);
+    if (c < 0x80) {
+      ++i;
+      continue;
+    }
+    size_t n = 0;                        // continuation bytes
+    unsigned char lo = 0x80, hi = 0xBF;  // range of the first continuation byte
+    if (c >= 0xC2 && c <= 0xDF) {
+      n = 1;
+    } else if (c >= 0xE0 && c <= 0xEF) {
+      n = 2;
+      if (c == 0xE0) lo = 0xA0;  // overlong
+      if (c == 0xED) hi = 0x9F;  // surrogates
+    } else if (c >= 0xF0 && c <= 0xF4) {
+      n = 3;
+      if (c == 0xF0) lo = 0x90;  // overlong
+      if (c == 0xF4) hi = 0x8F;  // above U+10FFFF
+    } else {
+      return i;
+    }
+    if (s.size() - i <= n) return i;
+    for (size_t k = 1; k <= n; ++k) {
+      const unsigned char d = static_cast<unsigned char>(s[i + k]);
+      if (d < (k == 1 ? lo : 0x80) || d > (k == 1 ? hi : 0xBF)) return i;
+    }
+    i += n + 1;
+  }
+  return absl::string_view::npos;
+}
+
 // Parses a whole token as a double the way strtod would (leading '+', "inf"/"nan", hexadecimal
 // floats), but locale-independent and without allocation on the common path. Non-finite results are
 // returned as such; the caller decides.
@@ -235,6 +270,11 @@ class Parser {
     }
     if (name.empty()) {
       return Error(keyword.line, absl::StrCat(keyword.text, " without a joint name"));
+    }
+    // Names end up in JSON (reports, hand maps, the database), which holds UTF-8 only.
+    if (const size_t bad = InvalidUtf8At(name); bad != absl::string_view::npos) {
+      return Error(keyword.line, absl::StrCat("joint name ", Quote(name),
+                                              " is not valid UTF-8 (byte ", bad, ")"));
     }
     if (const auto it = names_.find(name); it != names_.end()) {
       return Error(keyword.line, absl::StrCat("duplicate joint name ", Quote(name),

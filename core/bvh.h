@@ -15,16 +15,17 @@
 // - Rotation channels stay in degrees, exactly as read.
 // - Frame Time is in seconds.
 //
-// Accepted input: any order and subset of channels per joint (each channel at most once,
-// `CHANNELS 0` included), position channels on any joint, one or several ROOT hierarchies, End
-// Sites, LF / CRLF / CR line endings, tabs and any whitespace, frame values wrapped over any number
-// of lines, numbers as strtod reads them (leading '+', scientific notation, hexadecimal floats),
-// keywords and channel names in any letter case, joint names with inner spaces (the rest of the
-// line), a UTF-8 byte order mark. Refused (InvalidArgument unless noted): truncation anywhere,
-// missing MOTION / Frames / Frame Time, `Frames: 0`, Frame Time ≤ 0, CHANNELS counts that do not
-// match the listed names, unknown channel names, repeated channels, duplicate joint names,
-// non-numeric tokens, NaN / Inf values, fewer or more frame values than Frames × channels, files
-// over the size limits (ResourceExhausted).
+// Accepted input: any order and subset of channels per joint (each channel at most once, `CHANNELS
+// 0` included), position channels on any joint, one or several ROOT hierarchies, End Sites, LF /
+// CRLF / CR line endings, tabs and any whitespace, frame values wrapped over any number of lines,
+// numbers as strtod reads them (leading '+', scientific notation, hexadecimal floats), keywords and
+// channel names in any letter case, joint names with inner spaces (the rest of the line), a UTF-8
+// byte order mark. Refused (InvalidArgument unless noted): truncation anywhere, missing MOTION /
+// Frames / Frame Time, `Frames: 0`, Frame Time ≤ 0, CHANNELS counts that do not match the listed
+// names, unknown channel names, repeated channels, duplicate joint names, joint names that are not
+// valid UTF-8 (names go into JSON: reports, hand maps, the database), non-numeric tokens, NaN / Inf
+// values, fewer or more frame values than Frames × channels, files over the size limits
+// (ResourceExhausted).
 #pragma once
 
 #include <string>

@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "core/file_io.h"
+#include "core/json_util.h"
 #include "core/take.h"
 
 namespace fingersynth {
@@ -497,6 +498,23 @@ absl::StatusOr<std::vector<GltfMotion>> ParseGltf(std::string_view bytes, const 
                         nullptr);
   std::string err, warn;
   const bool binary = bytes.size() >= 4 && bytes.substr(0, 4) == "glTF";
+  // tinygltf's JSON parser recurses once per level of nesting: the depth check of our own reader
+  // first (a 100 000-deep file overflowed the stack). In a GLB: its length (header bytes 8-11)
+  // must be the file's, and the JSON chunk (length at 12, data from 20) is what is checked.
+  std::string_view json_text = bytes;
+  if (binary && bytes.size() >= 20) {
+    auto u32 = [&](size_t at) {
+      uint32_t v;
+      std::memcpy(&v, bytes.data() + at, 4);
+      return v;  // GLB is little-endian, as every machine we build for
+    };
+    if (u32(8) != bytes.size()) {
+      return absl::InvalidArgumentError(absl::StrCat(name, ": the GLB header says ", u32(8),
+                                                     " bytes, the file has ", bytes.size()));
+    }
+    json_text = bytes.substr(20, std::min<size_t>(u32(12), bytes.size() - 20));
+  }
+  FS_RETURN_IF_ERROR(CheckJsonDepth(json_text, name));
   bool ok = false;
   if (binary) {
     ok = loader.LoadBinaryFromMemory(&model, &err, &warn,

@@ -202,9 +202,12 @@ absl::StatusOr<GraftResult> GraftHand(const Motion& motion, const std::string& w
     return absl::InvalidArgumentError("graft: long_axis must be finite");
   if (options.palm_normal && !options.palm_normal->allFinite())
     return absl::InvalidArgumentError("graft: palm_normal must be finite");
-  if (options.hand_length_m &&
-      !(*options.hand_length_m > 0 && std::isfinite(*options.hand_length_m)))
-    return absl::InvalidArgumentError("graft: hand_length_m must be finite and > 0");
+  if (options.hand_length_m && !(*options.hand_length_m >= kMinGraftHandLengthM &&
+                                 *options.hand_length_m <= kMaxGraftHandLengthM)) {
+    return absl::InvalidArgumentError(absl::StrCat("graft: hand_length_m must be in [",
+                                                   kMinGraftHandLengthM, ", ", kMaxGraftHandLengthM,
+                                                   "] m (", *options.hand_length_m, ")"));
+  }
   // The rig's canonical frame.
   const std::array<int, kNumFingers> first = FirstJoints(rig);
   auto knuckle = [&](int f) { return RigKnuckle(rig, first, f); };

@@ -88,10 +88,16 @@ HandRig RigOfRecords(Side side, const std::array<int, kNumFingers>& chain_length
                      const std::vector<float>& rest_offsets, const std::vector<float>& rotations,
                      int frames);
 
+// The hand lengths a graft accepts (metres): an adult's is ~0.19, and the range leaves room for
+// dolls and giants while refusing what no rig means (1e300 m made every offset infinite).
+inline constexpr double kMinGraftHandLengthM = 1e-3;
+inline constexpr double kMaxGraftHandLengthM = 100;
+
 struct GraftOptions {
-  std::optional<double> hand_length_m;  // the target hand length (see above); > 0
-  std::optional<Vec3> palm_normal;      // the take's palm normal in the wrist's rest frame
-  std::optional<Vec3> long_axis;        // the take's hand direction there; default the forearm's
+  // The target hand length (see above), in [kMinGraftHandLengthM, kMaxGraftHandLengthM].
+  std::optional<double> hand_length_m;
+  std::optional<Vec3> palm_normal;  // the take's palm normal in the wrist's rest frame
+  std::optional<Vec3> long_axis;    // the take's hand direction there; default the forearm's
   // The grafted hand's side (the wrist's); default the rig's. Its map is mirrored when the rig's
   // shape (geometric side) is not this side.
   std::optional<Side> side;

@@ -11,9 +11,21 @@
 
 namespace fingersynth {
 
+// Deepest nesting of arrays and objects ParseJson accepts. nlohmann::json parses any depth, but
+// its serializer and copies recurse once per level, so a file of a few hundred thousand '[' would
+// overflow the stack later (an inline take of a manifest is dumped). Real files nest < 10 deep.
+inline constexpr int kMaxJsonDepth = 256;
+
 // Parses JSON text; on failure: InvalidArgument "name:LINE:COLUMN: not valid JSON (<parser
-// message>)".
+// message>)", "name:LINE:COLUMN: JSON nested deeper than kMaxJsonDepth levels", or "name: /a/3/b:
+// the key "k" appears twice in one object" (RFC 8259 leaves duplicates to the reader; nlohmann
+// would keep the last silently, so a file edited by hand could mean something it does not say).
 absl::StatusOr<nlohmann::json> ParseJson(std::string_view text, const std::string& name);
+
+// The depth check of ParseJson alone, for JSON that another parser reads (tinygltf's, for glTF):
+// OK, or InvalidArgument "name:LINE:COLUMN: JSON nested deeper than kMaxJsonDepth levels".
+// Counts brackets outside strings only: text that is not JSON is left for the parser to name.
+absl::Status CheckJsonDepth(std::string_view text, const std::string& name);
 
 // Strict reader of an options object: each call reads one optional member (leaving the output
 // untouched when absent) and checks its type and range; Finish() rejects members nobody asked for.

@@ -268,6 +268,10 @@ absl::Status MeshLoadOptions::Validate() const {
     return absl::InvalidArgumentError(
         "MeshLoadOptions.max_vertices, max_faces and max_file_bytes must be >= 0");
   }
+  if (!(max_coordinate_m > 0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("MeshLoadOptions.max_coordinate_m must be > 0, got ", max_coordinate_m));
+  }
   return absl::OkStatus();
 }
 
@@ -293,6 +297,11 @@ absl::Status FinalizeMesh(TriangleMesh* mesh, const MeshLoadOptions& options) {
   for (std::int64_t i = 0; i < n; ++i) {
     if (!mesh->vertices[i].allFinite()) {
       return absl::InvalidArgumentError(absl::StrCat(name, ": vertex ", i, " is not finite"));
+    }
+    if (mesh->vertices[i].cwiseAbs().maxCoeff() > options.max_coordinate_m) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, ": vertex ", i, " has a coordinate beyond ±", options.max_coordinate_m,
+                       " m (MeshLoadOptions::max_coordinate_m)"));
     }
   }
   size_t kept = 0;

@@ -1,9 +1,9 @@
 // Triangle meshes read from OBJ, OFF, STL and PLY files.
 //
 // Loading is strict about what would corrupt geometry and tolerant of what real exports contain:
-// - rejected with an error naming file and line (OBJ/OFF) or element: NaN/Inf coordinates, face
-//   indices out of range, junk where numbers are expected, truncated files, a mesh with no faces
-//   left;
+// - rejected with an error naming file and line (OBJ/OFF) or element: NaN/Inf coordinates and
+//   coordinates beyond MeshLoadOptions::max_coordinate_m, face indices out of range, junk where
+//   numbers are expected, truncated files, a mesh with no faces left;
 // - tolerated: a missing or unreadable .mtl file (materials are ignored), negative (relative) OBJ
 //   indices, v/vt/vn face tokens, polygons (fan-triangulated), degenerate faces (dropped and
 //   counted).
@@ -34,6 +34,11 @@ struct MeshLoadOptions {
   // bound on vertices and faces alone does not stop a huge file of comments or normals from being
   // read into memory.
   std::int64_t max_file_bytes = std::int64_t{1} << 30;
+  // Largest accepted |coordinate| of a vertex after scaling (metres, > 0). Farther vertices are
+  // refused: finite but beyond ~1e154 m their squared distances overflow, and long before that a
+  // "mesh" is no object a hand touches (fuzz_request found 1e293 m, which made every distance
+  // query of the capsules infinite and one request take minutes).
+  double max_coordinate_m = 1e6;
 
   absl::Status Validate() const;
 };

@@ -16,7 +16,9 @@
 #include <limits>
 #include <new>
 #include <sstream>
+#include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/ascii.h"
@@ -196,10 +198,12 @@ absl::Status PreflightOff(std::string_view text, const std::string& path,
 }
 
 struct PlyProperty {
+  std::string name;
   bool list = false;
   int count_type = 0;  // byte size of the list count (lists only)
   bool count_signed = false;
-  int type = 0;  // byte size of the value
+  int type = 0;                // byte size of the value
+  std::string_view type_name;  // of the value, canonical ("uint8", "float32", …)
 };
 struct PlyElement {
   std::string name;
@@ -219,6 +223,87 @@ int PlyTypeSize(std::string_view t, bool* is_signed) {
   if (t == "ushort" || t == "uint16") return 2;
   if (t == "uint" || t == "uint32") return 4;
   return 0;
+}
+
+// The canonical name of a PLY scalar type ("" if unknown).
+std::string_view PlyTypeName(std::string_view t) {
+  for (const auto& [alias, name] : {std::pair<std::string_view, std::string_view>{"char", "int8"},
+                                    {"uchar", "uint8"},
+                                    {"short", "int16"},
+                                    {"ushort", "uint16"},
+                                    {"int", "int32"},
+                                    {"uint", "uint32"},
+                                    {"float", "float32"},
+                                    {"double", "float64"}}) {
+    if (t == alias || t == name) return name;
+  }
+  return "";
+}
+
+// CGAL's PLY reader (CGAL/IO/PLY.h) finds the properties it reads by name and then assumes their
+// type: a vertex coordinate that is not float or double, a colour channel it chose that is not
+// uchar, a halfedge source or target that is not uint, or a second property of the same name is a
+// null pointer dereference there (found by fuzz/fuzz_mesh.cc). Refuse those here, naming the
+// element and property.
+absl::Status CheckPlyTypesForCgal(const std::vector<PlyElement>& elements,
+                                  const std::string& path) {
+  for (const PlyElement& e : elements) {
+    auto find = [&](std::string_view name) -> const PlyProperty* {
+      for (const PlyProperty& p : e.properties) {
+        if (p.name == name) return &p;
+      }
+      return nullptr;
+    };
+    auto is = [](const PlyProperty* p, std::string_view type) {
+      return p != nullptr && !p->list && p->type_name == type;
+    };
+    auto refuse = [&](const PlyProperty& p, std::string_view needs) {
+      return absl::InvalidArgumentError(absl::StrCat(path, ": element '", e.name, "' property '",
+                                                     p.name, "' is ", p.list ? "a list of " : "",
+                                                     Sv(p.type_name), ": it must be ", Sv(needs)));
+    };
+    for (size_t i = 0; i < e.properties.size(); ++i) {
+      for (size_t j = 0; j < i; ++j) {
+        if (e.properties[i].name == e.properties[j].name) {
+          return absl::InvalidArgumentError(absl::StrCat(path, ": element '", e.name,
+                                                         "' has two properties named '",
+                                                         e.properties[i].name, "'"));
+        }
+      }
+    }
+    const bool vertices = e.name == "vertex" || e.name == "vertices";
+    if (vertices) {
+      for (const char* axis : {"x", "y", "z"}) {
+        const PlyProperty* p = find(axis);
+        if (p != nullptr && !is(p, "float32") && !is(p, "float64")) {
+          return refuse(*p, "float or double");
+        }
+      }
+    }
+    if (vertices || e.name == "face" || e.name == "faces") {
+      // CGAL's choice: colours when each channel is a uchar under its long or short name, then the
+      // long names if "red" is one.
+      const bool colours = (is(find("red"), "uint8") || is(find("r"), "uint8")) &&
+                           (is(find("green"), "uint8") || is(find("g"), "uint8")) &&
+                           (is(find("blue"), "uint8") || is(find("b"), "uint8"));
+      if (colours) {
+        static constexpr const char* kLong[] = {"red", "green", "blue"};
+        static constexpr const char* kShort[] = {"r", "g", "b"};
+        const char* const* channels = is(find("red"), "uint8") ? kLong : kShort;
+        for (int c = 0; c < 3; ++c) {
+          const PlyProperty* p = find(channels[c]);
+          if (p != nullptr && !is(p, "uint8")) return refuse(*p, "uchar (a colour channel)");
+        }
+      }
+    }
+    if (e.name == "halfedge") {
+      for (const char* end : {"source", "target"}) {
+        const PlyProperty* p = find(end);
+        if (p != nullptr && !is(p, "uint32")) return refuse(*p, "uint");
+      }
+    }
+  }
+  return absl::OkStatus();
 }
 
 // PLY: parses the header and walks every element of the body (ASCII or binary) so that a list count
@@ -269,15 +354,19 @@ absl::Status PreflightPly(std::string_view text, const std::string& path,
       PlyProperty p;
       bool ignored = false;
       if (t.size() == 5 && t[1] == "list") {
+        p.name = std::string(t[4]);
         p.list = true;
         p.count_type = PlyTypeSize(t[2], &p.count_signed);
         p.type = PlyTypeSize(t[3], &ignored);
+        p.type_name = PlyTypeName(t[3]);
         if (p.count_type == 0 || p.type == 0 || t[2] == "float" || t[2] == "double" ||
             t[2] == "float32" || t[2] == "float64") {
           return error(line_no, "malformed list property");
         }
       } else if (t.size() == 3) {
+        p.name = std::string(t[2]);
         p.type = PlyTypeSize(t[1], &ignored);
+        p.type_name = PlyTypeName(t[1]);
         if (p.type == 0)
           return error(line_no, absl::StrCat("unknown property type '", Sv(t[1]), "'"));
       } else {
@@ -290,6 +379,7 @@ absl::Status PreflightPly(std::string_view text, const std::string& path,
   }
   if (!header_done) return error(line_no, "truncated PLY header (no end_header)");
   if (format == kUnknown) return error(line_no, "PLY header has no format line");
+  FS_RETURN_IF_ERROR(CheckPlyTypesForCgal(elements, path));
   std::int64_t nv = 0, nf = 0;
   for (const PlyElement& e : elements) {
     if (e.name == "vertex" || e.name == "vertices") nv = e.count;

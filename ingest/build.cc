@@ -641,6 +641,7 @@ absl::Status RunBuild(const Manifest& manifest, const BuildOptions& options, Bui
 
   // Assembly, in manifest order.
   std::vector<std::string> names;
+  std::vector<const ManifestTake*> name_owner;  // the manifest entry of each of names
   std::vector<std::string> excluded_found;
   std::vector<int> kept;
   std::array<std::optional<std::array<int, kNumFingers>>, 2> layout;
@@ -667,13 +668,21 @@ absl::Status RunBuild(const Manifest& manifest, const BuildOptions& options, Bui
       if (sl.excluded) {
         excluded_found.push_back(take.name);
         names.push_back(take.name);
+        name_owner.push_back(selected[i]);
         return absl::OkStatus();
       }
-      if (std::find(names.begin(), names.end(), take.name) != names.end()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(selected[i]->name, ": take name \"", take.name, "\" is used twice"));
+      if (auto it = std::find(names.begin(), names.end(), take.name); it != names.end()) {
+        // Both entries by their place in the manifest (a file may be listed twice).
+        auto place = [&](const ManifestTake* t) {
+          const std::string index = absl::StrCat("takes[", t - manifest.takes.data(), "]");
+          return t->name == index ? index : absl::StrCat(index, " (", t->name, ")");
+        };
+        return absl::InvalidArgumentError(absl::StrCat(
+            manifest.path, ": ", place(selected[i]), ": take name \"", take.name,
+            "\" is used twice (first by ", place(name_owner[it - names.begin()]), ")"));
       }
       names.push_back(take.name);
+      name_owner.push_back(selected[i]);
       for (const Collider& col : take.colliders) {
         if (catalog.FindClass(col.class_name) < 0) {
           return absl::InvalidArgumentError(absl::StrCat(

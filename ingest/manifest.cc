@@ -129,7 +129,9 @@ absl::StatusOr<BuildParams> ParseBuildParams(const nlohmann::json& build,
       FS_RETURN_IF_ERROR(g.Bool("enabled", &geo.distance_grid));
       FS_RETURN_IF_ERROR(g.Number("cell_m", &geo.grid.cell_m, 1e-5, 1));
       FS_RETURN_IF_ERROR(g.Number("margin_m", &geo.grid.margin_m, 0, 1));
-      FS_RETURN_IF_ERROR(g.Integer("max_points", &geo.grid.max_points, 8, 1 << 28));
+      // At most 2^23 corners (16 times the default; 32 MiB of distances and ~2^23 exact distance
+      // queries per mesh): 2^28 was allowed and a grid that size ran for many minutes.
+      FS_RETURN_IF_ERROR(g.Integer("max_points", &geo.grid.max_points, 8, 1 << 23));
       FS_RETURN_IF_ERROR(g.Finish());
     }
   }

@@ -4,6 +4,7 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "core/mesh.h"
 #include "synth/option_table.h"
 
 namespace fingersynth::proto {
@@ -357,6 +358,14 @@ absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptio
       return Invalid(field + ".name", "'" + col.name + "' used twice");
     if (pc.has_mesh()) {
       FS_ASSIGN_OR_RETURN(TriangleMesh mesh, MeshFromProto(pc.mesh(), field + ".mesh", limits));
+      // As the mesh files are loaded (core/mesh.h): faces of no area dropped (a client's loader
+      // has dropped them already; a mesh built in memory, or a hostile one, may have them).
+      // Closed meshes of zero-area needles made every inside test fall back to exact arithmetic
+      // and the request take 340 times as long (found by fuzz/fuzz_request.cc).
+      MeshLoadOptions load;
+      load.max_vertices = limits.max_mesh_vertices;
+      load.max_faces = limits.max_mesh_faces;
+      FS_RETURN_IF_ERROR(FinalizeMesh(&mesh, load));
       auto geometry = options.build_mesh ? options.build_mesh(std::move(mesh))
                                          : MeshGeometry::Build(std::move(mesh), options.geometry);
       if (!geometry.ok()) {

@@ -71,6 +71,9 @@ absl::StatusOr<Motion> MotionFromProto(const pb::Motion& m, const std::string& f
                                        const TakeLimits& limits);
 absl::StatusOr<TriangleMesh> MeshFromProto(const pb::Mesh& m, const std::string& field,
                                            const TakeLimits& limits);
+// A collider's inline mesh is then finalized as a loaded mesh file is (core/mesh.h FinalizeMesh
+// with MeshLoadOptions' degenerate_area_m2: faces of no area dropped; none left is an error naming
+// "take.colliders[i].mesh") before its geometry is built.
 absl::StatusOr<Take> TakeFromProto(const pb::Take& msg, const TakeFromProtoOptions& options);
 
 // A wrist trajectory of QueryNearestSegments (positions 3 per frame, unit quaternions 4 per frame).

@@ -407,7 +407,13 @@ ResponseParts ResponsePartsFromProto(const pb::SynthesizeRequest& msg) {
 }
 
 int64_t TakeSize::work() const {
-  return static_cast<int64_t>(num_frames) * std::max(1, hands) * std::max(1, colliders);
+  // Saturates: a request of ~600 MB of empty hands and colliders would overflow the product.
+  const int64_t frames_hands = static_cast<int64_t>(std::max(0, num_frames)) * std::max(1, hands);
+  const int64_t c = std::max(1, colliders);
+  if (frames_hands > std::numeric_limits<int64_t>::max() / c) {
+    return std::numeric_limits<int64_t>::max();
+  }
+  return frames_hands * c;
 }
 
 TakeSize TakeSizeOfProto(const pb::Take& t) {

@@ -176,7 +176,8 @@ struct TakeSize {
   int64_t channels = 0;  // channel values per frame over the motions and the collider tracks
   int hands = 0;
   int colliders = 0;
-  // frames × hands × colliders, a take without hands or colliders counting 1 of each.
+  // frames × hands × colliders, a take without hands or colliders counting 1 of each; the largest
+  // int64 when the product does not fit.
   int64_t work() const;
 };
 TakeSize TakeSizeOfProto(const pb::Take& msg);

@@ -4,12 +4,20 @@ include(GoogleTest)
 # CI=true when it is missing and skip with a message elsewhere (tests/test_data.h).
 set(FINGERSYNTH_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Real test data")
 
+# The build's absolute paths live in one file (tests/test_paths.h says why).
+add_library(fingersynth_test_paths STATIC test_paths.cc)
+target_include_directories(fingersynth_test_paths PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(fingersynth_test_paths PRIVATE
+  FS_TEST_DATA_DIR="${FINGERSYNTH_DATA_DIR}"
+  FS_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  FS_TEST_SERVER_BIN="$<TARGET_FILE:fingersynth-server>"
+  FS_TEST_CLI_BIN="$<TARGET_FILE:fingersynth>"
+  FS_TEST_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
+  FS_TEST_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
 add_library(fingersynth_test_support INTERFACE)
 target_include_directories(fingersynth_test_support INTERFACE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(fingersynth_test_support INTERFACE
-  FINGERSYNTH_DATA_DIR="${FINGERSYNTH_DATA_DIR}"
-  FINGERSYNTH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-target_link_libraries(fingersynth_test_support INTERFACE GTest::gtest GTest::gtest_main fingersynth_warnings)
+target_link_libraries(fingersynth_test_support INTERFACE fingersynth_test_paths GTest::gtest
+                      GTest::gtest_main fingersynth_warnings)
 
 # One executable per test file: tests/<layer>/<name>_test.cc -> <layer>_<name>_test.
 function(fingersynth_add_tests layer)
@@ -44,8 +52,6 @@ set_tests_properties(ingest_demo_db_build PROPERTIES FIXTURES_SETUP demo_db TIME
 set(ingest_demo_db_test_PROPERTIES FIXTURES_REQUIRED demo_db
     ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}")
 fingersynth_add_tests(ingest fingersynth::ingest fingersynth::democap nlohmann_json::nlohmann_json)
-target_compile_definitions(ingest_build_test PRIVATE
-  FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>")
 add_dependencies(ingest_build_test fingersynth-ingest)
 # Sharded build on a local Dask cluster (scripts/dask_build.py, Debian's python3-distributed).
 add_test(NAME ingest_dask_sharded_build
@@ -70,11 +76,6 @@ set(service_soak_test_PROPERTIES FIXTURES_REQUIRED demo_db
     ENVIRONMENT "FINGERSYNTH_DEMO_DB=${FINGERSYNTH_DEMO_DB}" TIMEOUT 900)
 fingersynth_add_tests(service fingersynth::client fingersynth::synth nlohmann_json::nlohmann_json)
 foreach(target service_server_test service_soak_test)
-  target_compile_definitions(${target} PRIVATE
-    FINGERSYNTH_SERVER_BIN="$<TARGET_FILE:fingersynth-server>"
-    FINGERSYNTH_CLI_BIN="$<TARGET_FILE:fingersynth>"
-    FINGERSYNTH_INGEST_BIN="$<TARGET_FILE:fingersynth-ingest>"
-    FINGERSYNTH_PYTHON_DIR="${PROJECT_BINARY_DIR}/clients/python")
   add_dependencies(${target} fingersynth-server fingersynth fingersynth-ingest fingersynth_python_client)
   target_link_libraries(${target} PRIVATE fingersynth::service)
 endforeach()

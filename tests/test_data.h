@@ -10,11 +10,13 @@
 #include <filesystem>
 #include <string>
 
+#include "tests/test_paths.h"
+
 namespace fingersynth::testing {
 
 inline std::string DataDir() {
   if (const char* env = std::getenv("FINGERSYNTH_DATA_DIR"); env && *env) return env;
-  return FINGERSYNTH_DATA_DIR;
+  return DefaultDataDir();
 }
 inline std::string DataPath(const std::string& rel) { return DataDir() + "/" + rel; }
 inline std::string SourcePath(const std::string& rel) {

@@ -552,6 +552,33 @@ TEST(BvhErrorTest, HugeFrameCountInASmallFileDoesNotAllocate) {
   ExpectError(text, 26, "frame 3 of 10000000 has 0 of 12 values");
 }
 
+// Found by fuzz/fuzz_bvh.cc (fuzz/regressions/fuzz_bvh/joint_name_invalid_utf8): a joint name
+// that is not UTF-8 was read, and the JSON of the hand found in it (HandMapToJson, as `fingersynth
+// inspect --report` writes it) threw nlohmann::json's type_error 316: an abort. The reader refuses
+// such a name, naming the line and the byte.
+TEST(BvhErrorTest, FuzzJointNameThatIsNotUtf8IsRefused) {
+  const std::string arm(kArm);
+  ExpectError(ReplaceLine(arm, 10, "JOINT Elb\xffow"), 10,
+              "joint name 'Elb\\xffow' is not valid UTF-8 (byte 3)");
+  ExpectError(ReplaceLine(arm, 2, "ROOT Hips\xc3"), 2, "is not valid UTF-8 (byte 4)");  // cut short
+  ExpectError(ReplaceLine(arm, 6, "JOINT \xed\xa0\x80"), 6, "(byte 0)");      // a surrogate
+  ExpectError(ReplaceLine(arm, 6, "JOINT a\xc0\xaf"), 6, "(byte 1)");         // overlong '/'
+  ExpectError(ReplaceLine(arm, 6, "JOINT \xf4\x90\x80\x80"), 6, "(byte 0)");  // above U+10FFFF
+  // Well-formed multi-byte names still read.
+  const absl::StatusOr<Motion> m =
+      Parse(ReplaceLine(arm, 10, "JOINT Ellbogen_\xc3\xbc_\xe8\x82\x98"));
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->skeleton().joint(2).name, "Ellbogen_\xc3\xbc_\xe8\x82\x98");
+  // The fuzzer's input: the demo body clip with one finger joint renamed.
+  const std::string input = ReadText(
+      ::fingersynth::testing::SourcePath("fuzz/regressions/fuzz_bvh/joint_name_invalid_utf8"));
+  const absl::StatusOr<Motion> fuzzed = ParseBvh(input, "joint_name_invalid_utf8");
+  ASSERT_FALSE(fuzzed.ok());
+  EXPECT_EQ(fuzzed.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(fuzzed.status().message().find("is not valid UTF-8"), std::string::npos)
+      << fuzzed.status();
+}
+
 TEST(BvhErrorTest, TruncationAtEveryByteNeverCrashes) {
   const std::string arm(kArm);
   const size_t last_token = arm.find_last_not_of("\n");

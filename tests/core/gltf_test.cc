@@ -207,6 +207,39 @@ TEST(GltfTest, HugeOffsetsCountsAndFrameCountsAreRefused) {
   EXPECT_TRUE(ParseGltf(gltf, "fine.gltf", ".", options).ok());
 }
 
+// tinygltf's JSON parser recursed once per '[' and a 100 000-deep file overflowed the stack (found
+// by scripts/probe_reliability.py); a GLB followed by junk was read as if the junk were not there.
+TEST(GltfTest, DeepJsonAndGlbLengthMismatchAreRefused) {
+  const std::string deep =
+      "{\"asset\": {\"version\": \"2.0\"}, \"extras\": " + std::string(100000, '[') +
+      std::string(100000, ']') + "}";
+  absl::StatusOr<std::vector<GltfMotion>> r = ParseGltf(deep, "deep.gltf", ".");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("deep.gltf:1:"), std::string::npos) << r.status();
+  EXPECT_NE(r.status().message().find("nested deeper than"), std::string::npos) << r.status();
+  // The same JSON as a GLB's JSON chunk (padded to 4 bytes with spaces, as the format says).
+  std::string json = deep;
+  while (json.size() % 4) json += ' ';
+  auto u32 = [](uint32_t v) { return std::string(reinterpret_cast<const char*>(&v), 4); };
+  const std::string glb = "glTF" + u32(2) + u32(static_cast<uint32_t>(20 + json.size())) +
+                          u32(static_cast<uint32_t>(json.size())) + "JSON" + json;
+  r = ParseGltf(glb, "deep.glb", ".");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("nested deeper than"), std::string::npos) << r.status();
+  // A readable GLB, then the same with bytes after it.
+  Skeleton sk({Joint{"root", -1, Vec3::Zero(), {ChannelType::kZrotation}, 0, Vec3(0, 0.1, 0)}});
+  Motion m(sk, 1.0 / 30, Motion::ChannelMatrix::Zero(3, 1));
+  GltfClip clip;
+  clip.motions.push_back({"m", &m});
+  absl::StatusOr<std::string> good = FormatGlb(clip);
+  ASSERT_TRUE(good.ok()) << good.status();
+  ASSERT_TRUE(ParseGltf(*good, "good.glb", ".").ok());
+  r = ParseGltf(*good + std::string(1000, 'x'), "junk.glb", ".");
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("junk.glb: the GLB header says"), std::string::npos)
+      << r.status();
+}
+
 TEST(GltfTest, MalformedFilesAreRefusedWithTheirName) {
   Skeleton sk({Joint{"root",
                      -1,

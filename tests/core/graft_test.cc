@@ -8,6 +8,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 
 #include "core/bvh.h"
 #include "tests/test_data.h"
@@ -197,6 +198,16 @@ TEST(Graft, NamesTakenGetAPrefixAndBadInputIsRefused) {
   g = GraftHand(clip, "RightHand", Rig(Quat::Identity()), o);
   ASSERT_TRUE(g.ok());
   EXPECT_NEAR(g->scale, 0.2 / 0.155, 1e-12);
+  // Lengths no rig means are refused, naming the field (1e300 m made every offset infinite).
+  for (double length : {0.0, -0.2, 1e-4, 1e300, std::numeric_limits<double>::infinity()}) {
+    GraftOptions wrong;
+    wrong.hand_length_m = length;
+    auto r = GraftHand(clip, "RightHand", Rig(Quat::Identity()), wrong);
+    ASSERT_FALSE(r.ok()) << length;
+    EXPECT_NE(r.status().message().find("hand_length_m must be in [0.001, 100] m"),
+              std::string::npos)
+        << r.status();
+  }
   o.palm_normal = Vec3::UnitX();  // parallel to the forearm
   EXPECT_FALSE(GraftHand(clip, "RightHand", Rig(Quat::Identity()), o).ok());
 }

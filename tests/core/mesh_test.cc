@@ -11,7 +11,9 @@
 #include <fstream>
 #include <iostream>
 #include <random>
+#include <sstream>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -264,6 +266,30 @@ TEST(ObjTest, FinalizeMeshValidatesHandMadeMeshes) {
 }
 
 // Every prefix of a valid file parses or fails cleanly; so do random bytes and mutated files.
+// Found by fuzz/fuzz_request.cc (fuzz/regressions/fuzz_request/synthesize_head_mesh_1e293): a
+// collider mesh with coordinates of 1e293 m is finite, but every squared distance to it overflowed
+// to infinity and one 4-frame request took minutes. FinalizeMesh (every loader, inline meshes and
+// MeshGeometry::Build) refuses coordinates beyond MeshLoadOptions::max_coordinate_m (1e6 m).
+TEST(ObjTest, FuzzCoordinatesBeyondTheBoundAreRefused) {
+  absl::StatusOr<TriangleMesh> mesh =
+      ParseObj("v 0 0 0\nv 1 0 0\nv 0 -6.5e293 0\nf 1 2 3\n", "far.obj");
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_EQ(mesh.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(Msg(mesh.status()).find("far.obj: vertex 2 has a coordinate beyond ±1e+06 m"),
+            std::string::npos)
+      << mesh.status();
+  // The bound is on metres, after unit_scale; exactly at it is accepted.
+  MeshLoadOptions options;
+  options.unit_scale = 0.001;
+  EXPECT_TRUE(ParseObj("v 0 0 0\nv 1e9 0 0\nv 0 1e9 0\nf 1 2 3\n", "mm.obj", options).ok());
+  options.unit_scale = 1;
+  options.max_coordinate_m = 10;
+  EXPECT_FALSE(ParseObj("v 0 0 0\nv 10.5 0 0\nv 0 1 0\nf 1 2 3\n", "m.obj", options).ok());
+  EXPECT_TRUE(ParseObj("v 0 0 0\nv 10 0 0\nv 0 1 0\nf 1 2 3\n", "m.obj", options).ok());
+  options.max_coordinate_m = 0;
+  EXPECT_FALSE(options.Validate().ok());
+}
+
 TEST(ObjTest, NeverCrashesOnTruncatedOrGarbageInput) {
   const std::string cube = std::string(kCubeObj) + "f -1/2/3 -2//1 -3/4\nv 1e-3 2.5e+2 -7 1\n";
   int ok = 0;
@@ -524,6 +550,66 @@ TEST_F(MeshFileTest, MalformedOffAndPlyFailWithTheFileName) {
   options.max_faces = 5;
   mesh = LoadMesh(Write("cube.off", kCubeOff), options);
   EXPECT_EQ(mesh.status().code(), absl::StatusCode::kResourceExhausted) << mesh.status();
+}
+
+// Found by fuzz/fuzz_mesh.cc (fuzz/regressions/fuzz_mesh/ply_vertex_z_int32: a binary cube whose
+// "property float z" became "property int32 z"): CGAL's PLY reader looks properties up by name and
+// casts them to the type it expects, so a vertex coordinate that is not float or double was a null
+// pointer dereference (UBSan: member call on null pointer, PLY_reader.h:420), as were a colour
+// channel or halfedge end of another type and a repeated property name. The pre-flight check
+// refuses them, naming the element and property.
+TEST_F(MeshFileTest, FuzzPlyPropertiesOfTypesCgalDoesNotReadAreRefused) {
+  // A triangle; `extra_header` and `extra_rows` add an element after the face.
+  auto ply = [](const std::string& vertex_properties, const std::string& vertex_rows,
+                const std::string& extra_header = "", const std::string& extra_rows = "") {
+    return "ply\nformat ascii 1.0\nelement vertex 3\n" + vertex_properties +
+           "element face 1\nproperty list uchar int vertex_indices\n" + extra_header +
+           "end_header\n" + vertex_rows + "3 0 1 2\n" + extra_rows;
+  };
+  const std::string xyz = "property float x\nproperty float y\nproperty float z\n";
+  const std::string rows = "0 0 0\n1 0 0\n0 1 0\n";
+  const std::vector<std::tuple<std::string, std::string, std::string>> cases = {
+      {"z_int.ply", ply("property float x\nproperty float y\nproperty int z\n", rows),
+       "element 'vertex' property 'z' is int32: it must be float or double"},
+      {"x_list.ply",
+       ply("property list uchar float x\nproperty float y\nproperty float z\n",
+           "1 0 0 0\n1 1 0 0\n1 0 1 0\n"),
+       "element 'vertex' property 'x' is a list of float32: it must be float or double"},
+      {"twice.ply", ply(xyz + "property float y\n", "0 0 0 0\n1 0 0 0\n0 1 0 0\n"),
+       "element 'vertex' has two properties named 'y'"},
+      {"green_float.ply",
+       ply(xyz + "property uchar red\nproperty uchar g\nproperty float green\nproperty uchar b\n",
+           "0 0 0 1 2 3 4\n1 0 0 1 2 3 4\n0 1 0 1 2 3 4\n"),
+       "element 'vertex' property 'green' is float32: it must be uchar (a colour channel)"},
+      {"halfedge.ply", ply(xyz, rows, "element halfedge 1\nproperty float source\n", "0.5\n"),
+       "element 'halfedge' property 'source' is float32: it must be uint"},
+  };
+  for (const auto& [name, contents, message] : cases) {
+    const std::string path = Write(name, contents);
+    absl::StatusOr<TriangleMesh> mesh = LoadMesh(path);
+    ASSERT_FALSE(mesh.ok()) << name;
+    EXPECT_EQ(mesh.status().code(), absl::StatusCode::kInvalidArgument) << mesh.status();
+    EXPECT_NE(Msg(mesh.status()).find(path + ": " + message), std::string::npos) << mesh.status();
+  }
+  // What CGAL does read still loads: double coordinates, uchar colours, other properties of any
+  // type (ignored).
+  absl::StatusOr<TriangleMesh> mesh =
+      LoadMesh(Write("ok.ply", ply("property double x\nproperty double y\nproperty double z\n"
+                                   "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+                                   "property int16 confidence\n",
+                                   "0 0 0 1 2 3 7\n1 0 0 1 2 3 7\n0 1 0 1 2 3 7\n")));
+  ASSERT_TRUE(mesh.ok()) << mesh.status();
+  EXPECT_EQ(mesh->faces.size(), 1u);
+  // The fuzzer's input (its first byte picked PLY).
+  std::ifstream in(
+      ::fingersynth::testing::SourcePath("fuzz/regressions/fuzz_mesh/ply_vertex_z_int32"),
+      std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  ASSERT_GT(ss.str().size(), 1u);
+  mesh = LoadMesh(Write("fuzzed.ply", ss.str().substr(1)));
+  ASSERT_FALSE(mesh.ok());
+  EXPECT_NE(Msg(mesh.status()).find("property 'z' is int32"), std::string::npos) << mesh.status();
 }
 
 TEST_F(MeshFileTest, TruncatedOffAndPlyNeverCrash) {

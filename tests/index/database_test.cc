@@ -16,6 +16,7 @@
 #include "core/file_io.h"
 #include "index/h5_file.h"
 #include "tests/db_compare.h"
+#include "tests/test_data.h"
 
 namespace fingersynth {
 namespace {
@@ -549,6 +550,25 @@ TEST_F(DamagedDatabase, EverySampledFlipIsDetectedOrHarmless) {
   EXPECT_GT(detected, 0);
   RecordProperty("detected", detected);
   RecordProperty("harmless", harmless);
+}
+
+// Found by fuzz/fuzz_db.cc (fuzz/regressions/fuzz_db/golden_v1.0_object_header_checksum: the golden
+// 1.0 file with byte 1781 changed, inside the object header of /build/manifest_json). Both readers
+// refuse it with DATA_LOSS naming the dataset and HDF5's reason; LeakSanitizer showed that
+// libhdf5 1.10.8 itself loses the 424-byte cache entry on this path (H5C_load_entry after a failed
+// checksum), which fuzz/lsan.supp suppresses for that function only.
+TEST(Database, FuzzObjectHeaderChecksumFailureIsDataLoss) {
+  const std::string path = ::fingersynth::testing::SourcePath(
+      "fuzz/regressions/fuzz_db/golden_v1.0_object_header_checksum");
+  const absl::Status opened = Database::Open(path).status();
+  EXPECT_EQ(opened.code(), absl::StatusCode::kDataLoss) << opened;
+  EXPECT_NE(opened.message().find(path + ": /build/manifest_json: cannot open dataset"),
+            std::string::npos)
+      << opened;
+  EXPECT_NE(opened.message().find("incorrect metadata checksum"), std::string::npos) << opened;
+  const absl::Status tables = ReadDatabaseTables(path).status();
+  EXPECT_EQ(tables.code(), absl::StatusCode::kDataLoss) << tables;
+  EXPECT_NE(tables.message().find("/build/manifest_json"), std::string::npos) << tables;
 }
 
 TEST_F(DamagedDatabase, TruncationIsAnError) {

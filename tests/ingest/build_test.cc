@@ -267,6 +267,23 @@ TEST(Build, ExcludeLeavesATakeOut) {
   EXPECT_NE(bad.status().message().find("no-such-take"), std::string::npos);
 }
 
+// The same take listed twice: both entries named by their place in the manifest (found by
+// scripts/probe_reliability.py: only the take file was named, which is the same for both).
+TEST(Build, ATakeListedTwiceNamesBothEntries) {
+  Manifest m = DemoManifest();
+  ASSERT_GE(m.takes.size(), 3u);
+  m.takes.push_back(m.takes[1]);
+  BuildOptions o;
+  o.progress = false;
+  auto built = BuildContents(m, o, nullptr);
+  ASSERT_FALSE(built.ok());
+  const std::string want =
+      absl::StrCat("takes[", m.takes.size() - 1, "] (", m.takes[1].name, "): take name \"");
+  EXPECT_NE(built.status().message().find(want), std::string::npos) << built.status();
+  EXPECT_NE(built.status().message().find("is used twice (first by takes[1] ("), std::string::npos)
+      << built.status();
+}
+
 TEST(Build, UnknownClassAndMismatchedSkeletonsAreErrors) {
   FS_REQUIRE_DATA("manipnet/cup1/leftHand.bvh");
   const std::string dir = TempDir("mismatch");

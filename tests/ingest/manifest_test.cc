@@ -3,6 +3,12 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "tests/test_data.h"
+
 namespace fingersynth::ingest {
 namespace {
 
@@ -96,6 +102,58 @@ TEST(Manifest, ErrorsNameTheMember) {
   ExpectError(
       R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"features": {"samples": "8"}}})",
       "samples: must be an integer");
+}
+
+// Found by fuzzing the manifest reader (fuzz/regressions/fuzz_json/
+// manifest_inline_take_nested_100000_deep, fuzz_json's selector byte 2 and the manifest): an
+// inline take nested 100 000 arrays deep parsed, and dumping it for its take (nlohmann::json's
+// serializer recurses per level) overflowed the stack. ParseJson refuses nesting deeper than
+// kMaxJsonDepth, naming the line and column.
+TEST(Manifest, FuzzDeeplyNestedInlineTakeIsRefused) {
+  std::ifstream in(::fingersynth::testing::SourcePath(
+                       "fuzz/regressions/fuzz_json/manifest_inline_take_nested_100000_deep"),
+                   std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string input = ss.str();
+  ASSERT_GT(input.size(), 200000u);
+  auto m = ParseManifest(std::string_view(input).substr(1), "m.json");  // after the selector byte
+  ASSERT_FALSE(m.ok());
+  EXPECT_EQ(m.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(m.status().message().find("m.json:1:276: JSON nested deeper than 256 levels"),
+            std::string::npos)
+      << m.status();
+  // At the limit it still parses; one level more does not.
+  auto nested = [](int levels) {
+    return R"({"takes": [{"take": {"a": )" + std::string(levels, '[') + std::string(levels, ']') +
+           R"(}}], "classes": {"cup": {"mesh": "c"}}})";
+  };
+  EXPECT_TRUE(ParseManifest(nested(kMaxJsonDepth - 4), "m.json").ok());
+  ExpectError(nested(kMaxJsonDepth - 3), "JSON nested deeper than 256 levels");
+  // Brackets inside strings do not count.
+  const std::string text = R"({"takes": [{"file": ")" + std::string(1000, '[') +
+                           R"("}], "classes": {"cup": {"mesh": "c.obj"}}})";
+  EXPECT_TRUE(ParseManifest(text, "m.json").ok());
+}
+
+// A key twice in one object was read as its last value (found by scripts/probe_reliability.py): a
+// manifest edited by hand could mean something other than it says. Refused with a JSON pointer to
+// the object; the same key in different objects is fine.
+TEST(Manifest, DuplicateKeysAreRefusedWithWhereTheyAre) {
+  const std::string classes = R"("classes": {"cup": {"mesh": "c.obj"}})";
+  ExpectError(R"({"takes": [{"file": "a"}], )" + classes + R"(, "takes": []})",
+              "m.json: /: the key \"takes\" appears twice in one object");
+  ExpectError(
+      R"({"takes": [{"file": "a"}, {"file": "b", "split": "eval", "file": "c"}], )" + classes + "}",
+      "m.json: /takes/1: the key \"file\" appears twice in one object");
+  ExpectError(R"({"takes": [{"file": "a"}], "classes": {"cup": {"mesh": "c.obj"}, )"
+              R"("table": {"mesh": "t.obj", "unit_scale": 1, "unit_scale": 0.01}}})",
+              "m.json: /classes/table: the key \"unit_scale\" appears twice");
+  EXPECT_TRUE(ParseManifest(R"({"takes": [{"file": "a", "split": "train"}, {"file": "b", )"
+                            R"("split": "eval"}], )" +
+                                classes + "}",
+                            "m.json")
+                  .ok());
 }
 
 TEST(Manifest, MissingFileIsNamed) {

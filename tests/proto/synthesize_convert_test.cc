@@ -92,6 +92,24 @@ TEST(SynthesizeRequestConvert, TheRequestSizeIsReadFromTheWire) {
   EXPECT_EQ(TakeSizeOfProto(pb::Take()).work(), 0);
 }
 
+// Found while writing fuzz/fuzz_request.cc: frames × hands × colliders of a request near the
+// server's receive limit (~600 MB of empty hands and colliders, 100 000 frames claimed) overflowed
+// int64 (undefined behaviour; a wrapped, negative work passed the budget check). It saturates.
+TEST(SynthesizeRequestConvert, FuzzRequestWorkSaturatesInsteadOfOverflowing) {
+  TakeSize size;
+  size.num_frames = 100000;
+  size.hands = 150000000;
+  size.colliders = 150000000;
+  EXPECT_EQ(size.work(), std::numeric_limits<int64_t>::max());
+  size.num_frames = std::numeric_limits<int>::max();
+  size.hands = std::numeric_limits<int>::max();
+  size.colliders = std::numeric_limits<int>::max();
+  EXPECT_EQ(size.work(), std::numeric_limits<int64_t>::max());
+  size.colliders = 1;
+  EXPECT_EQ(size.work(),
+            int64_t{std::numeric_limits<int>::max()} * std::numeric_limits<int>::max());
+}
+
 TEST(SynthesizeRequestConvert, TheGridCellOptionSetsTheMeshGeometry) {
   GeometryOptions server;
   server.distance_grid = true;

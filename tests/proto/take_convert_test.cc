@@ -402,6 +402,55 @@ TEST(TakeConvert, MalformedTakesNameTheField) {
                       "take.colliders: 3 colliders, above the limit of 2"));
 }
 
+// Found by fuzz/fuzz_request.cc (fuzz/regressions/fuzz_request/synthesize_palm_of_needles): the
+// fuzzer moved most vertices of a closed palm mesh onto lines hundreds of metres long, so that a
+// quarter of its faces had no area and the mesh stayed closed. Every inside test then fell back to
+// exact arithmetic (CGAL's filtered predicates cannot decide a zero determinant) and retried: 32
+// frames took 14 s in a release server instead of 0.04 s (the kept input is cut to 4 frames). A
+// file loader drops faces of no area (MeshLoadOptions::degenerate_area_m2); inline meshes skipped
+// that. Now they do the same.
+TEST(TakeConvert, FuzzInlineMeshFacesOfNoAreaAreDroppedAsByTheLoaders) {
+  pb::Take good;
+  TakeToProto(MakeTestTake(6), &good);
+  pb::Take t = good;
+  pb::Mesh* cup = t.mutable_colliders(2)->mutable_mesh();
+  const int n = cup->vertices_size() / 3;
+  for (int k = 0; k < 3; ++k) {  // the midpoint of vertices 0 and 1
+    cup->add_vertices(0.5 * (cup->vertices(k) + cup->vertices(3 + k)));
+  }
+  for (int v : {0, 1, n}) cup->add_faces(v);  // no area
+  auto back = TakeFromProto(t, TakeFromProtoOptions{});
+  ASSERT_TRUE(back.ok()) << back.status();
+  const TriangleMesh& mesh = back->colliders[2].geometry->mesh();
+  EXPECT_EQ(mesh.faces.size(), 12u);
+  EXPECT_EQ(mesh.dropped_degenerate_faces, 1);
+  EXPECT_TRUE(mesh.closed());
+  // Only faces of no area: an error naming the collider.
+  cup->clear_faces();
+  for (int v : {0, 1, n}) cup->add_faces(v);
+  EXPECT_TRUE(IsError(TakeFromProto(t, TakeFromProtoOptions{}).status(), kInvalid,
+                      "take.colliders[2].mesh: no faces left after dropping 1 degenerate"));
+  // The same threshold as the loaders' (1e-14 m²): a sliver of 1e-15 m² goes too.
+  t = good;
+  cup = t.mutable_colliders(2)->mutable_mesh();
+  for (double x : {0.0, 0.0, 0.0, 1e-5, 0.0, 0.0, 0.0, 2e-10, 0.0}) cup->add_vertices(x);
+  for (int v : {n, n + 1, n + 2}) cup->add_faces(v);
+  back = TakeFromProto(t, TakeFromProtoOptions{});
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->colliders[2].geometry->mesh().dropped_degenerate_faces, 1);
+}
+
+// Found by fuzz/fuzz_request.cc (fuzz/regressions/fuzz_request/synthesize_head_mesh_1e293): an
+// inline mesh with a vertex at 1e293 m, finite, made every squared distance to it infinite; the
+// request ran for minutes. It is refused with the collider and vertex named.
+TEST(TakeConvert, FuzzInlineMeshBeyondTheCoordinateBoundIsRefused) {
+  pb::Take t;
+  TakeToProto(MakeTestTake(6), &t);
+  t.mutable_colliders(1)->mutable_mesh()->set_vertices(4, -1e293);  // vertex 1, y
+  EXPECT_TRUE(IsError(TakeFromProto(t, TakeFromProtoOptions{}).status(), kInvalid,
+                      "take.colliders[1].mesh: vertex 1 has a coordinate beyond ±1e+06 m"));
+}
+
 TEST(TakeConvert, CatalogClassesGoThroughTheCatalog) {
   pb::Take t;
   TakeToProto(MakeTestTake(4), &t);

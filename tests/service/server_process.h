@@ -26,6 +26,7 @@
 #include "index/database.h"
 #include "proto/convert.h"
 #include "synth/synthesize.h"
+#include "tests/test_paths.h"
 
 namespace fingersynth::testing_service {
 

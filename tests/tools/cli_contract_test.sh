@@ -32,6 +32,27 @@ expect_code 2 timeout 20 "$ingest" build --manifest "$demo/manifest.json"  # --o
 expect_code 1 timeout 20 "$ingest" inspect "$work/missing.h5"
 grep -q "missing.h5" "$work/err" || fail "inspect of a missing file does not name it"
 
+# fingersynth: a malformed input file is a failure of the work (1, naming the file), a wrong
+# command line is usage (2): a flag combination, a value out of range, a choice that is not there.
+takes=("$demo"/takes/*.take.json)
+take=${takes[0]}
+printf 'HIERARCHY\nROOT hips\n{\n  OFFSET 0 0\n' > "$work/cut.bvh"
+expect_code 1 timeout 60 "$cli" synthesize --db "$db" --bvh "$work/cut.bvh" --out "$work/o1"
+grep -q "cut.bvh" "$work/err" || fail "a truncated BVH is not named: $(cat "$work/err")"
+printf '{"name": "t", "motions": [' > "$work/cut.take.json"
+expect_code 1 timeout 60 "$cli" inspect "$work/cut.take.json"
+grep -q "cut.take.json" "$work/err" || fail "a truncated take is not named: $(cat "$work/err")"
+printf '{"name": "t", "name": "u"}' > "$work/dup.take.json"
+expect_code 1 timeout 60 "$cli" inspect "$work/dup.take.json"
+grep -q 'the key "name" appears twice' "$work/err" || fail "duplicate key: $(cat "$work/err")"
+expect_code 1 timeout 60 "$cli" convert "$work/cut.bvh" "$work/x.glb"
+expect_code 2 timeout 60 "$cli" synthesize --take "$take" --out "$work/o2"  # no --db/--server
+expect_code 2 timeout 60 "$cli" synthesize --db "$db" --take "$take" --out "$work/o3" --search-k 0
+grep -q "synthesis options" "$work/err" || fail "--search-k 0: $(cat "$work/err")"
+expect_code 2 timeout 60 "$cli" synthesize --db "$db" --take "$take" --out "$work/o4" --object x.obj
+expect_code 2 timeout 60 "$cli" convert "$take" "$work/x.bvh"
+[ ! -e "$work/o1" ] && [ ! -e "$work/o3" ] || fail "a refused synthesize left an output folder"
+
 # inspect --json agrees with the text output.
 expect_code 0 timeout 60 "$ingest" inspect "$db"
 cp "$work/out" "$work/inspect.txt"

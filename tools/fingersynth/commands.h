@@ -5,6 +5,9 @@
 #include <cstdio>
 #include <string>
 
+#include "absl/status/status.h"
+#include "absl/strings/cord.h"
+#include "absl/strings/str_cat.h"
 #include "core/exit_codes.h"
 #include "core/geometry.h"
 #include "core/graft.h"
@@ -12,11 +15,26 @@
 
 namespace fingersynth::cli {
 
-// Prints "fingersynth: <message>" and returns the exit code (core/exit_codes.h): usage (2) for
-// invalid arguments, failure (1) otherwise.
+// A mistake in the command line itself (a flag combination, a flag's value out of range): an
+// InvalidArgument status marked so that Fail exits with kExitUsage. Every other error, a malformed
+// input file included, is a failure of the work (kExitFailure), as docs/cli.md says.
+inline constexpr char kUsagePayload[] = "type.fingersynth/usage";
+inline absl::Status UsageError(const std::string& message) {
+  absl::Status s = absl::InvalidArgumentError(message);
+  s.SetPayload(kUsagePayload, absl::Cord("1"));
+  return s;
+}
+// `s` with its message prefixed by "context: " and its usage mark kept (WithContext drops
+// payloads).
+inline absl::Status AsUsage(const absl::Status& s, const std::string& context) {
+  return s.ok() ? s : UsageError(absl::StrCat(context, ": ", s.message()));
+}
+
+// Prints "fingersynth: <message>" and returns the exit code (core/exit_codes.h): usage (2) for a
+// UsageError, failure (1) otherwise.
 inline int Fail(const absl::Status& s) {
   std::fprintf(stderr, "fingersynth: %s\n", std::string(s.message()).c_str());
-  return s.code() == absl::StatusCode::kInvalidArgument ? kExitUsage : kExitFailure;
+  return s.GetPayload(kUsagePayload).has_value() ? kExitUsage : kExitFailure;
 }
 
 // `fingersynth inspect TAKE.json`: the take, its hands and colliders, segmentation and the

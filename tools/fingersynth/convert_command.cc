@@ -34,7 +34,7 @@ bool EndsWith(const std::string& s, const std::string& suffix) {
 absl::Status RunConvert(const ConvertFlags& f) {
   const bool to_glb = EndsWith(f.out, ".glb");
   if (EndsWith(f.in, ".bvh")) {
-    if (!to_glb) return absl::InvalidArgumentError(absl::StrCat(f.out, ": a BVH converts to .glb"));
+    if (!to_glb) return UsageError(absl::StrCat(f.out, ": a BVH converts to .glb"));
     BvhReadOptions o;
     o.unit_scale = f.unit_scale;
     FS_ASSIGN_OR_RETURN(const Motion m, ReadBvh(f.in, o));
@@ -47,8 +47,7 @@ absl::Status RunConvert(const ConvertFlags& f) {
     return absl::OkStatus();
   }
   if (EndsWith(f.in, ".json")) {
-    if (!to_glb)
-      return absl::InvalidArgumentError(absl::StrCat(f.out, ": a take converts to .glb"));
+    if (!to_glb) return UsageError(absl::StrCat(f.out, ": a take converts to .glb"));
     FS_ASSIGN_OR_RETURN(const Take take, LoadTake(f.in));
     FS_RETURN_IF_ERROR(WriteGlb(GltfClipOfTake(take), f.out));
     std::printf("wrote %s (%zu motions, %zu colliders, %d frames)\n", f.out.c_str(),
@@ -56,8 +55,7 @@ absl::Status RunConvert(const ConvertFlags& f) {
     return absl::OkStatus();
   }
   if (!EndsWith(f.in, ".glb") && !EndsWith(f.in, ".gltf")) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(f.in, ": expected a .bvh, .glb, .gltf or take .json file"));
+    return UsageError(absl::StrCat(f.in, ": expected a .bvh, .glb, .gltf or take .json file"));
   }
   GltfReadOptions o;
   o.frame_time = f.frame_time;
@@ -70,18 +68,18 @@ absl::Status RunConvert(const ConvertFlags& f) {
       if (f.motion.empty() ? motions.size() == 1 : m.id == f.motion) chosen = &m;
     }
     if (chosen == nullptr) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(f.in, ": ",
-                       f.motion.empty() ? "several motions, choose one with --motion: "
-                                        : absl::StrCat("no motion \"", f.motion, "\"; it has: "),
-                       ids));
+      return UsageError(absl::StrCat(f.in, ": ",
+                                     f.motion.empty()
+                                         ? "several motions, choose one with --motion: "
+                                         : absl::StrCat("no motion \"", f.motion, "\"; it has: "),
+                                     ids));
     }
     FS_RETURN_IF_ERROR(WriteBvh(chosen->motion, f.out));
     std::printf("wrote %s (motion %s, %d frames)\n", f.out.c_str(), chosen->id.c_str(),
                 chosen->motion.num_frames());
     return absl::OkStatus();
   }
-  if (to_glb) return absl::InvalidArgumentError(absl::StrCat(f.out, ": glTF to glTF is a copy"));
+  if (to_glb) return UsageError(absl::StrCat(f.out, ": glTF to glTF is a copy"));
   std::error_code ec;
   fs::create_directories(f.out, ec);
   if (ec) return absl::InternalError(absl::StrCat(f.out, ": cannot create folder: ", ec.message()));

@@ -423,8 +423,7 @@ absl::Status RunEval(EvalFlags flags) {
       takes.push_back(std::move(t));
     }
     if (test.empty()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(flags.manifest, ": no takes in split \"", flags.split, "\""));
+      return UsageError(absl::StrCat(flags.manifest, ": no takes in split \"", flags.split, "\""));
     }
     const std::vector<synth::ProtocolTake> ptakes = synth::ProtocolTakes(takes);
     std::vector<synth::Fold> folds;
@@ -527,16 +526,15 @@ void RegisterEvalCommands(CLI::App& app) {
     absl::Status s;
     const int modes = !flags.manifest.empty() + !flags.synth.db.empty();
     if (modes != 1) {
-      s = absl::InvalidArgumentError(
+      s = UsageError(
           "eval: give either --manifest (with --leave-one-out or --split) or --db with --takes");
     } else if (!flags.manifest.empty() && flags.leave_one_out == !flags.split.empty()) {
-      s = absl::InvalidArgumentError(
-          "eval --manifest: give exactly one of --leave-one-out and --split");
+      s = UsageError("eval --manifest: give exactly one of --leave-one-out and --split");
     } else if (!flags.synth.db.empty() && (flags.unseen_class || !flags.select.empty())) {
-      s = absl::InvalidArgumentError(
+      s = UsageError(
           "eval --db: --unseen-class and --select need --manifest (they build their databases)");
     } else if (!flags.synth.db.empty() && flags.takes.empty()) {
-      s = absl::InvalidArgumentError("eval --db: give the takes to evaluate with --takes");
+      s = UsageError("eval --db: give the takes to evaluate with --takes");
     } else {
       s = RunEval(flags);
     }

@@ -276,8 +276,8 @@ int RunFrames(const std::string& path, const std::vector<int>& frames, const std
   std::vector<Iso3> g;
   for (int t : frames) {
     if (t < 0 || t >= take.num_frames()) {
-      return Fail(absl::InvalidArgumentError(
-          absl::StrCat(path, ": frame ", t, " outside [0, ", take.num_frames(), ")")));
+      return Fail(
+          UsageError(absl::StrCat(path, ": frame ", t, " outside [0, ", take.num_frames(), ")")));
     }
     nlohmann::json fj = {{"frame", t}};
     for (const TakeMotion& m : take.motions) {

@@ -27,7 +27,12 @@ namespace pb = ::fingersynth::v1;
 
 int Fail(const std::string& what) {
   std::fprintf(stderr, "fingersynth: %s\n", what.c_str());
-  return 1;
+  return kExitFailure;
+}
+// The command line itself is wrong (docs/cli.md: exit 2).
+int Usage(const std::string& what) {
+  Fail(what);
+  return kExitUsage;
 }
 
 // A server that cannot be reached or did not answer in time exits with kExitUnreachable (a
@@ -78,7 +83,7 @@ struct HandsFlags {
 
 int RunHands(const HandsFlags& f) {
   if (!(f.unit_scale > 0) || !std::isfinite(f.unit_scale))
-    return Fail("--unit-scale must be a finite number > 0");
+    return Usage("--unit-scale must be a finite number > 0");
   BvhReadOptions read;
   read.unit_scale = f.unit_scale;
   auto clip = ReadBvh(f.bvh, read);
@@ -87,7 +92,7 @@ int RunHands(const HandsFlags& f) {
   query.skeleton = clip->skeleton();
   if (!f.hand_side.empty()) {
     auto side = ParseSide(f.hand_side);
-    if (!side.ok()) return Fail(absl::StrCat("--hand-side: ", side.status().message()));
+    if (!side.ok()) return Usage(absl::StrCat("--hand-side: ", side.status().message()));
     query.hand_side = *side;
   }
   query.graft = f.graft;
@@ -239,7 +244,7 @@ void RegisterRemoteCommands(CLI::App& app) {
                   "returns it");
     cmd->callback([&]() {
       if (f.graft && f.db.empty() && f.server.empty())
-        std::exit(Fail("--graft needs the database's rig: --db or --server"));
+        std::exit(Usage("--graft needs the database's rig: --db or --server"));
       std::exit(RunHands(f));
     });
   }
@@ -313,14 +318,15 @@ void RegisterRemoteCommands(CLI::App& app) {
       for (size_t h = 0; h < take->hands.size(); ++h) {
         if (side == SideName(take->hands[h].side)) hand = static_cast<int>(h);
       }
-      if (hand < 0) std::exit(Fail("no " + side + " hand in " + take_path));
+      if (hand < 0) std::exit(Usage("no " + side + " hand in " + take_path));
       for (size_t c = 0; c < take->colliders.size(); ++c) {
         if (take->colliders[c].name == collider) col = static_cast<int>(c);
       }
       if (!collider.empty() && col < 0)
-        std::exit(Fail("no collider '" + collider + "' in " + take_path));
+        std::exit(Usage("no collider '" + collider + "' in " + take_path));
       const int e = end < 0 ? std::min(take->num_frames(), begin + 60) : end;
-      if (begin < 0 || e <= begin || e > take->num_frames()) std::exit(Fail("frames out of range"));
+      if (begin < 0 || e <= begin || e > take->num_frames())
+        std::exit(Usage("frames out of range"));
       client::Client c = MakeClient(server);
       pb::DatabaseInfo info_msg;
       if (grpc::Status s = c.Info(&info_msg); !s.ok()) std::exit(FailRpc(s));

@@ -85,15 +85,16 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
   o.bvh = b.bvh;
   if (b.unit_scale != 0) o.unit_scale = b.unit_scale;
   if (!b.hand_side.empty()) {
-    FS_ASSIGN_OR_RETURN(const Side side, WithContext(ParseSide(b.hand_side), "--hand-side"));
-    o.hand_side = side;
+    absl::StatusOr<Side> side = ParseSide(b.hand_side);
+    if (!side.ok()) return AsUsage(side.status(), "--hand-side");
+    o.hand_side = *side;
   }
   if (b.classes.size() != b.objects.size() || b.tracks.size() > b.objects.size() ||
       b.object_units.size() > b.objects.size()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--bvh: every --object needs its --object-class (", b.objects.size(),
-                     " objects, ", b.classes.size(), " classes) and at most one --object-track (",
-                     b.tracks.size(), " tracks; \"static\" for an object that does not move)"));
+    return UsageError(absl::StrCat("--bvh: every --object needs its --object-class (",
+                                   b.objects.size(), " objects, ", b.classes.size(),
+                                   " classes) and at most one --object-track (", b.tracks.size(),
+                                   " tracks; \"static\" for an object that does not move)"));
   }
   for (size_t i = 0; i < b.objects.size(); ++i) {
     InferObject obj;
@@ -109,7 +110,7 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
     const std::string flag = s == 0 ? "--left-palm-normal" : "--right-palm-normal";
     const Vec3 n(b.palm_normal[s][0], b.palm_normal[s][1], b.palm_normal[s][2]);
     if (!n.allFinite() || !(n.norm() > 0)) {
-      return absl::InvalidArgumentError(
+      return UsageError(
           absl::StrCat(flag, ": the palm normal must be a finite, non-zero direction"));
     }
     o.palm_normals[s] = n.normalized();
@@ -127,15 +128,21 @@ absl::Status InferTakeFile(const BvhFlags& b, SynthesizeFlags* flags) {
   }
   const std::string stem = std::filesystem::path(b.bvh).stem().string();
   std::error_code ec;
+  const bool existed = std::filesystem::exists(flags->out, ec);
   std::filesystem::create_directories(flags->out, ec);
   if (ec) {
     return absl::InternalError(absl::StrCat(flags->out, ": cannot create folder: ", ec.message()));
   }
   o.grafted_bvh = (std::filesystem::path(flags->out) / (stem + ".grafted.bvh")).string();
-  FS_ASSIGN_OR_RETURN(const InferredTake inferred, InferTake(o));
-  flags->take = (std::filesystem::path(flags->out) / (inferred.name + ".take.json")).string();
-  FS_RETURN_IF_ERROR(WriteFileAtomically(flags->take, inferred.json));
-  for (const std::string& note : inferred.notes) std::printf("  %s\n", note.c_str());
+  absl::StatusOr<InferredTake> inferred = InferTake(o);
+  if (!inferred.ok()) {
+    // A refused clip leaves no folder behind that it made (remove() keeps one with files in it).
+    if (!existed) std::filesystem::remove(flags->out, ec);
+    return inferred.status();
+  }
+  flags->take = (std::filesystem::path(flags->out) / (inferred->name + ".take.json")).string();
+  FS_RETURN_IF_ERROR(WriteFileAtomically(flags->take, inferred->json));
+  for (const std::string& note : inferred->notes) std::printf("  %s\n", note.c_str());
   std::printf("wrote %s (the take inferred from %s)\n", flags->take.c_str(), b.bvh.c_str());
   return absl::OkStatus();
 }
@@ -207,7 +214,7 @@ void RegisterSynthCommands(CLI::App& app) {
   AddSynthesisOptions(cmd, &flags);
   cmd->callback([&]() {
     if (flags.take.empty() && bvh.bvh.empty())
-      std::exit(Fail(absl::InvalidArgumentError("synthesize needs --take or --bvh")));
+      std::exit(Fail(UsageError("synthesize needs --take or --bvh")));
     if (!bvh.bvh.empty()) {
       bvh.server = server;
       bvh.deadline_s = deadline_s;
@@ -217,13 +224,12 @@ void RegisterSynthCommands(CLI::App& app) {
                !bvh.object_units.empty() || bvh.unit_scale != 0 || !bvh.hand_side.empty() ||
                bvh.hand_length_m != 0 || !bvh.palm_normal[0].empty() ||
                !bvh.palm_normal[1].empty()) {
-      std::exit(Fail(absl::InvalidArgumentError(
-          "--object, --object-track, --object-class, --unit-scale, --hand-side, "
-          "--hand-length-m and --left/right-palm-normal need --bvh")));
+      std::exit(
+          Fail(UsageError("--object, --object-track, --object-class, --unit-scale, --hand-side, "
+                          "--hand-length-m and --left/right-palm-normal need --bvh")));
     }
     if (!server.empty()) std::exit(RunRemoteSynthesize(flags, server, deadline_s));
-    if (flags.db.empty())
-      std::exit(Fail(absl::InvalidArgumentError("synthesize needs --db or --server")));
+    if (flags.db.empty()) std::exit(Fail(UsageError("synthesize needs --db or --server")));
     const absl::Status s = RunSynthesize(flags);
     std::exit(s.ok() ? 0 : Fail(s));
   });
@@ -277,6 +283,10 @@ void AddSynthesisOptions(CLI::App* cmd, SynthesizeFlags* f) {
     const double cell = f->options.collider_grid_cell_m;
     f->geometry.distance_grid = cell > 0;
     if (cell > 0) f->geometry.grid.cell_m = cell;
+    // A value out of its range, or options that contradict each other, are usage errors (exit 2)
+    // found before any file is read.
+    if (const absl::Status v = f->options.Validate(); !v.ok())
+      throw CLI::ValidationError("synthesis options: " + std::string(v.message()));
   });
 }
 

@@ -71,8 +71,7 @@ absl::StatusOr<Vec3> UpAxis(const std::string& up, const Take& take) {
     if (up == name) return axis;
   }
   if (up != "auto") {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--up \"", up, "\": expected auto, x, y, z, -x, -y or -z"));
+    return UsageError(absl::StrCat("--up \"", up, "\": expected auto, x, y, z, -x, -y or -z"));
   }
   // A body's head above its root, averaged over the take, else +Y (BVH's usual convention).
   for (const TakeMotion& tm : take.motions) {
@@ -227,8 +226,7 @@ absl::Status RunView(const ViewFlags& flags) {
         report["database"].is_string() && fs::exists(report["database"].get<std::string>()))
       db_path = report["database"].get<std::string>();
   } else {
-    if (!take_path.empty())
-      return absl::InvalidArgumentError("--take is for a synthesis output folder");
+    if (!take_path.empty()) return UsageError("--take is for a synthesis output folder");
     take_path = flags.in;
   }
   TakeLoadOptions load;
@@ -268,9 +266,8 @@ absl::Status RunView(const ViewFlags& flags) {
   const int n = take.num_frames();
   const int last = flags.last < 0 ? n - 1 : std::min(flags.last, n - 1);
   if (flags.first < 0 || flags.first > last || flags.stride < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("--first ", flags.first, " --last ", flags.last,
-                                                   " --stride ", flags.stride, ": the take has ", n,
-                                                   " frames"));
+    return UsageError(absl::StrCat("--first ", flags.first, " --last ", flags.last, " --stride ",
+                                   flags.stride, ": the take has ", n, " frames"));
   }
   std::vector<int> frames;
   for (int f = flags.first; f <= last; f += flags.stride) frames.push_back(f);
@@ -515,7 +512,7 @@ void RegisterViewCommands(CLI::App& app) {
     const bool evaluation =
         fs::is_directory(in) && !fs::exists(in / "report.json") && fs::is_directory(in / "takes");
     if (evaluation && !flags.out.empty()) {
-      std::exit(Fail(absl::InvalidArgumentError(
+      std::exit(Fail(UsageError(
           "--out is for one page; an evaluation's pages go to DIR/takes/<take>/view.html")));
     }
     const absl::Status s = evaluation ? RunViewEvaluation(flags) : RunView(flags);
