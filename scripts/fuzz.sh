@@ -21,11 +21,12 @@ PY=/usr/bin/python3
 export CC=${CC:-clang-14} CXX=${CXX:-clang++-14}
 t_start=$(date +%s)
 
-# (a) The fuzz build: the targets, the seed writer and the demo capture generator.
+# (a) The fuzz build: the targets, the seed writer and the demo capture generator. Configured as
+# scripts/test.sh configures it for the sanitizer run of the test suite (the same folder serves
+# both), so that neither reconfigures the other.
 BUILD_DIR=$BUILD_DIR JOBS=${JOBS:-2} \
   BUILD_TARGETS="$TARGETS fuzz_request_seeds fingersynth-democap fingersynth-ingest" \
-  bash scripts/build.sh -DFINGERSYNTH_FUZZ=ON -DFINGERSYNTH_BUILD_TESTS=OFF \
-  -DFINGERSYNTH_BUILD_BENCHMARKS=OFF
+  bash scripts/build.sh -DFINGERSYNTH_FUZZ=ON -DFINGERSYNTH_BUILD_BENCHMARKS=OFF
 B=$ROOT/$BUILD_DIR
 echo "fuzz.sh: built in $(($(date +%s) - t_start)) s"
 

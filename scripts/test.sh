@@ -37,3 +37,27 @@ if [ "${FINGERSYNTH_HOG:-1}" = 1 ]; then
   wait $HOG 2>/dev/null || true
   trap - EXIT
 fi
+# The C++ test suite again under AddressSanitizer (leaks included) and UndefinedBehaviorSanitizer,
+# built with clang-14 in the fuzz build (build-fuzz: -DFINGERSYNTH_FUZZ=ON instruments every library
+# for libFuzzer's coverage as well, so one sanitizer build serves both), then the libFuzzer targets
+# for FUZZ_SECONDS each (scripts/fuzz.sh, which also replays fuzz/regressions). Everything the tests
+# start (the demo generator and ingest of the demo database, the server, the tools) is the
+# instrumented build. Left out, being slow under the sanitizers and their code run by shorter tests
+# here: the replays of every flag, clip and protocol (the ManipNet take over RPC among them), the
+# golden outputs, the merges, the database builds of Build.* and the generator's (the fuzz seeds run
+# both instrumented too); the soak (ASan's quarantine holds freed memory, so its resident-memory
+# bounds do not apply); and the tests of Blender, the viewer, Dask and the Python client, which add
+# no instrumented code. tests/lsan.supp says which leaks are not ours. FINGERSYNTH_ASAN=0 skips
+# this; FUZZ_SECONDS=0 fuzzes nothing (the kept regression inputs still replay).
+if [ "${FINGERSYNTH_ASAN:-1}" = 1 ]; then
+  ASAN_DIR=build-fuzz
+  CC=clang-14 CXX=clang++-14 BUILD_DIR=$ASAN_DIR \
+    bash scripts/build.sh -DFINGERSYNTH_FUZZ=ON -DFINGERSYNTH_BUILD_BENCHMARKS=OFF
+  ASAN_OPTIONS="halt_on_error=1:detect_leaks=1:allocator_may_return_null=1" \
+  UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1" \
+  LSAN_OPTIONS="suppressions=$PWD/tests/lsan.supp:print_suppressions=0" \
+  ASAN_SYMBOLIZER_PATH=/usr/lib/llvm-14/bin/llvm-symbolizer \
+    ctest --test-dir "$ASAN_DIR" --output-on-failure -j "${JOBS:-$(nproc)}" --timeout 900 \
+    -E '^(DemoServer\.EveryFlagGivesTheSameOutput|Server\.(EveryBodyAndHandClip|ManipNetTakeOverRpc|PythonClientRoundTrips)|ManipNetProtocol\.(NestedSelection|UnseenClass)|GoldenOutput\.|Merge\.|Soak\.|Build\.|GeneratorTest\.|blender_|viewer_|tools_view_gltf|ingest_dask|clients_python)'
+  FUZZ_SECONDS=${FUZZ_SECONDS:-20} BUILD_DIR=$ASAN_DIR bash scripts/fuzz.sh
+fi

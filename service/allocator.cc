@@ -10,6 +10,19 @@
 namespace fingersynth::service {
 
 namespace {
+// Under AddressSanitizer its allocator replaces glibc's and mallopt() only answers 0: the settings
+// are still validated, and otherwise have nothing to tune (the sanitizer build of the tests).
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kGlibcAllocator = false;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kGlibcAllocator = false;
+#else
+constexpr bool kGlibcAllocator = true;
+#endif
+#else
+constexpr bool kGlibcAllocator = true;
+#endif
 constexpr int kMaxRetainMib = 2047;       // mallopt takes an int number of bytes
 constexpr int kMaxMmapThresholdMib = 32;  // glibc's HEAP_MAX_SIZE / 2 on 64-bit machines
 }  // namespace
@@ -49,6 +62,7 @@ std::string AllocatorOptions::Describe() const {
 
 absl::Status ConfigureAllocator(const AllocatorOptions& options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
+  if (!kGlibcAllocator) return absl::OkStatus();
   if (options.arenas > 0 && mallopt(M_ARENA_MAX, options.arenas) != 1) {
     return absl::InternalError(absl::StrCat("mallopt(M_ARENA_MAX, ", options.arenas, ") refused"));
   }

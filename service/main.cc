@@ -54,6 +54,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-in-flight", o.max_in_flight, "Concurrent synthesis calls")
       ->capture_default_str();
+  app.add_option("--max-call-s", o.max_call_s,
+                 "Longest a synthesis call may run, whatever its deadline (s; 0: no limit)")
+      ->capture_default_str();
   app.add_option("--max-mesh-vertices", o.max_mesh_vertices, "Vertices per inline mesh")
       ->capture_default_str();
   app.add_option("--max-mesh-faces", o.max_mesh_faces, "Triangles per inline mesh")

@@ -5,31 +5,16 @@
 #include <sys/socket.h>
 
 #include <cstdlib>
-#include <filesystem>
-#include <fstream>
-#include <sstream>
 
 #include "absl/strings/str_cat.h"
+#include "core/file_io.h"
 #include "core/status.h"
 
 namespace fingersynth::service {
 namespace {
 
 absl::StatusOr<std::string> ReadPem(const std::string& path, const char* what) {
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) {
-    return absl::InvalidArgumentError(absl::StrCat(what, " ", path, ": not a readable file"));
-  }
-  if (std::filesystem::file_size(path, ec) > (1 << 20)) {
-    return absl::InvalidArgumentError(absl::StrCat(what, " ", path, ": larger than 1 MiB"));
-  }
-  std::ifstream f(path, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  if (!f.good() && !f.eof()) {
-    return absl::InvalidArgumentError(absl::StrCat(what, " ", path, ": cannot be read"));
-  }
-  const std::string text = ss.str();
+  FS_ASSIGN_OR_RETURN(std::string text, WithContext(ReadTextFile(path, size_t{1} << 20), what));
   if (text.find("-----BEGIN ") == std::string::npos) {
     return absl::InvalidArgumentError(absl::StrCat(what, " ", path, ": not PEM"));
   }
@@ -120,16 +105,7 @@ absl::StatusOr<std::optional<std::string>> LoadServerToken(const std::string& fi
   std::string token;
   std::string from;
   if (!file.empty()) {
-    std::error_code ec;
-    if (!std::filesystem::is_regular_file(file, ec) ||
-        std::filesystem::file_size(file, ec) > 4096) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("--token-file ", file, ": not a readable file of at most 4 KiB"));
-    }
-    std::ifstream f(file, std::ios::binary);
-    std::stringstream ss;
-    ss << f.rdbuf();
-    token = ss.str();
+    FS_ASSIGN_OR_RETURN(token, WithContext(ReadTextFile(file, 4096), "--token-file"));
     from = "--token-file " + file;
   } else if (const char* env = std::getenv(kServerTokenEnv); env != nullptr) {
     token = env;

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <climits>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -48,9 +49,19 @@ bool SameMesh(const TriangleMesh& a, const TriangleMesh& b) {
          std::memcmp(a.faces.data(), b.faces.data(), a.faces.size() * sizeof(Eigen::Vector3i)) == 0;
 }
 
-// Deadline passed → DEADLINE_EXCEEDED, client gone → CANCELLED.
-grpc::Status Stopped(grpc::ServerContext* context) {
-  if (context->deadline() <= std::chrono::system_clock::now()) {
+// Deadline passed → DEADLINE_EXCEEDED, client gone → CANCELLED. `server_cap` is when the server's
+// own limit per call (ServiceOptions::max_call_s) ends the call, if that is sooner.
+grpc::Status Stopped(
+    grpc::ServerContext* context,
+    std::chrono::system_clock::time_point server_cap = std::chrono::system_clock::time_point::max(),
+    double max_call_s = 0) {
+  const auto now = std::chrono::system_clock::now();
+  if (server_cap < context->deadline() && server_cap <= now) {
+    return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                        absl::StrCat("the server's limit of ", max_call_s,
+                                     " s per call (--max-call-s) passed during synthesis"));
+  }
+  if (context->deadline() <= now) {
     return grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, "deadline exceeded during synthesis");
   }
   return grpc::Status(grpc::StatusCode::CANCELLED, "cancelled by the client");
@@ -80,6 +91,8 @@ absl::Status ServiceOptions::Validate() const {
   if (max_frames < 1) return absl::InvalidArgumentError("max_frames must be ≥ 1");
   if (max_channels < 1) return absl::InvalidArgumentError("max_channels must be ≥ 1");
   if (max_work < 1) return absl::InvalidArgumentError("max_work must be ≥ 1");
+  if (!(max_call_s >= 0) || !std::isfinite(max_call_s))
+    return absl::InvalidArgumentError("max_call_s must be finite and ≥ 0 (0: no limit)");
   if (max_in_flight < 1) return absl::InvalidArgumentError("max_in_flight must be ≥ 1");
   if (max_queries < 1 || max_query_k < 1 || max_query_k > Database::kMaxK) {
     return absl::InvalidArgumentError(
@@ -341,11 +354,20 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
       !parsed.ok()) {
     return ToGrpc(parsed);
   }
-  // Mesh preparation (trees and distance grids) stops when the call is abandoned or its deadline
-  // passes, and so frees the call's slot at once.
-  request_geometry.cancelled = [context] {
-    return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now();
+  // Mesh preparation (trees and distance grids) and the engine stop when the call is abandoned, its
+  // deadline passes or the server's own limit per call does (--max-call-s: what no work budget
+  // foresees, such as a hand inside a collider making the correction try every fallback), and so
+  // free the call's slot at once.
+  const auto server_cap = options_.max_call_s > 0
+                              ? std::chrono::system_clock::now() +
+                                    std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                                        std::chrono::duration<double>(options_.max_call_s))
+                              : std::chrono::system_clock::time_point::max();
+  auto stop = [context, server_cap] {
+    const auto now = std::chrono::system_clock::now();
+    return context->IsCancelled() || context->deadline() <= now || server_cap <= now;
   };
+  request_geometry.cancelled = stop;
   proto::TakeFromProtoOptions conv;
   conv.limits.max_frames = options_.max_frames;
   conv.limits.max_mesh_vertices = options_.max_mesh_vertices;
@@ -367,7 +389,8 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
   }
   auto take = proto::TakeFromProto(req.take(), conv);
   if (!take.ok()) {
-    if (take.status().code() == absl::StatusCode::kCancelled) return Stopped(context);
+    if (take.status().code() == absl::StatusCode::kCancelled)
+      return Stopped(context, server_cap, options_.max_call_s);
     return ToGrpc(take.status());
   }
   stats->convert_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_convert).count();
@@ -380,17 +403,15 @@ grpc::Status FingerSynthesisService::Run(grpc::ServerContext* context,
     custom = *e;
     engine = custom.get();
   }
-  auto cancelled = [context]() {
-    return context->IsCancelled() || context->deadline() <= std::chrono::system_clock::now();
-  };
   const Clock::time_point t_engine = Clock::now();
   // A workspace of the pool (one per concurrent call, reused across calls: calls allocate little).
   const synth::WorkspacePool::Handle workspace = workspaces_.Acquire();
-  auto result = engine->Run(*take, synth::RunControl{progress, cancelled}, workspace.get());
+  auto result = engine->Run(*take, synth::RunControl{progress, stop}, workspace.get());
   stats->engine_ms = std::chrono::duration<double, std::milli>(Clock::now() - t_engine).count();
   const Clock::time_point t_response = Clock::now();
   if (!result.ok()) {
-    if (result.status().code() == absl::StatusCode::kCancelled) return Stopped(context);
+    if (result.status().code() == absl::StatusCode::kCancelled)
+      return Stopped(context, server_cap, options_.max_call_s);
     return ToGrpc(result.status());
   }
   std::vector<proto::SynthesizedHand> hands;

@@ -35,6 +35,12 @@ struct ServiceOptions {
   int max_channels = 600;
   // Per-request work budget: frames × hands × colliders (a take with no colliders counts 1).
   int64_t max_work = 2000000;
+  // Longest a synthesis call may run (seconds, from its admission; 0: no limit), whatever its own
+  // deadline: a bound the work budget cannot give, since the cost of a frame depends on the pose
+  // (a hand inside a collider costs ~50 times a free one in the correction). The longest take the
+  // other limits admit (max_frames, ~14 min at 120 fps) runs in under a minute at the 17 to 100
+  // times real time measured on the shared takes.
+  double max_call_s = 300;
   int max_in_flight = 16;  // concurrent Synthesize/SynthesizeStream calls
   int max_queries = 4096;  // trajectories per QueryNearestSegments call
   int max_query_k = 1024;

@@ -1,5 +1,5 @@
-// Absolute paths of this build (the checkout, the real data, the tools the tests run), compiled into
-// one translation unit only (tests/test_paths.cc, its definitions in tests/CMakeLists.txt). As
+// Absolute paths of this build (the checkout, the real data, the tools the tests run), compiled
+// into one translation unit only (tests/test_paths.cc, its definitions in tests/CMakeLists.txt). As
 // compiler flags of every test file they would differ between checkouts, and ccache (which hashes
 // the flags) would compile every test again in each fresh clone CI makes.
 #pragma once

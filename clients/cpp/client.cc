@@ -2,12 +2,10 @@
 
 #include <cctype>
 #include <cstdlib>
-#include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "core/file_io.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 
 namespace fingersynth::client {
@@ -19,17 +17,9 @@ grpc::Status ToGrpc(const absl::Status& s) {
   return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
 }
 
+// A certificate, key or token file of at most 1 MiB (core/file_io.h: regular files only).
 absl::StatusOr<std::string> ReadSmallFile(const char* variable, const std::string& path) {
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec) ||
-      std::filesystem::file_size(path, ec) > (1 << 20)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat(variable, "=", path, ": not a readable file of at most 1 MiB"));
-  }
-  std::ifstream f(path, std::ios::binary);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
+  return WithContext(ReadTextFile(path, size_t{1} << 20), variable);
 }
 
 }  // namespace

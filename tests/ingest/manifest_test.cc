@@ -102,6 +102,12 @@ TEST(Manifest, ErrorsNameTheMember) {
   ExpectError(
       R"({"takes": [{"file": "a"}], )" + classes + R"(, "build": {"features": {"samples": "8"}}})",
       "samples: must be an integer");
+  // The distance grid's largest size (2^23 corners; 2^28 was allowed and ran for many minutes).
+  const std::string base = R"({"takes": [{"file": "a"}], )" + classes;
+  EXPECT_TRUE(
+      ParseManifest(base + R"(, "build": {"distance_grid": {"max_points": 8388608}}})", "m.json")
+          .ok());
+  ExpectError(base + R"(, "build": {"distance_grid": {"max_points": 8388609}}})", "max_points");
 }
 
 // Found by fuzzing the manifest reader (fuzz/regressions/fuzz_json/

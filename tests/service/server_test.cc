@@ -1017,6 +1017,58 @@ TEST(Server, LogFieldsAreEscapedAndErrorsFitTheirTrailer) {
   EXPECT_EQ(calls, 2);
 }
 
+// The server's own limit per call (--max-call-s) ends a call that runs longer, whatever the
+// client's deadline (here none), with DEADLINE_EXCEEDED naming the flag: the bound on what the work
+// budget cannot see (fuzz/fuzz_request.cc found hands inside their collider costing ~50 times a
+// free frame in the instrumented build). Here a take ten times over with every finger inside a
+// sphere (~2 s in a release build) against a limit of 1 s; the slot comes back and the next call is
+// served.
+TEST(Server, TheServersLimitPerCallEndsACallTheBudgetCannotSee) {
+  ASSERT_FALSE(DemoDb().empty()) << "run through ctest (fixture demo_db)";
+  ServerProcess server(DemoDb(), {"--max-call-s", "1"});
+  ASSERT_TRUE(server.WaitServing(60)) << server.Log();
+  auto loaded = LoadTake(DemoTakePath("029_grasp_ball"));
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  // The take ten times over (every motion and track).
+  Take tiled = *loaded;
+  auto tile = [](const std::shared_ptr<const Motion>& m) {
+    const Motion::ChannelMatrix& c = m->channels();
+    Motion::ChannelMatrix out(c.rows() * 10, c.cols());
+    for (int i = 0; i < 10; ++i) out.middleRows(i * c.rows(), c.rows()) = c;
+    return std::make_shared<Motion>(m->skeleton(), m->frame_time(), out);
+  };
+  for (TakeMotion& m : tiled.motions) m.motion = tile(m.motion);
+  for (Collider& col : tiled.colliders) {
+    if (col.pose.track) col.pose.track = tile(col.pose.track);
+  }
+  const Take* take = &tiled;
+  pb::SynthesizeRequest req = RequestFor(tiled);
+  // The ball becomes a sphere of 0.6 m radius around its centre: every finger inside it.
+  proto::MeshToProto(testing::MakeSphereMesh(0.6, Vec3::Zero(), 16, 32),
+                     req.mutable_take()->mutable_colliders(0)->mutable_mesh());
+  client::Client c(server.address());  // no deadline of its own
+  pb::SynthesizeResponse r;
+  const auto t0 = std::chrono::steady_clock::now();
+  const grpc::Status s = c.Synthesize(req, &r);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::printf(
+      "%d frames with every finger inside a 0.6 m sphere, --max-call-s 1: %s after %.2f s\n",
+      take->num_frames(), s.error_message().c_str(), wall);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << s.error_message();
+  EXPECT_NE(s.error_message().find("--max-call-s"), std::string::npos) << s.error_message();
+  EXPECT_GE(wall, 1.0);
+  EXPECT_LT(wall, 5.0) << "1 s and the engine's cancellation poll";
+  pb::DatabaseInfo info;
+  ASSERT_TRUE(c.Info(&info).ok());
+  EXPECT_EQ(info.synthesis_in_flight(), 0);
+  // The next call is served (without colliders: no mesh to prepare, quick in every build).
+  pb::SynthesizeRequest quick = RequestFor(ShortDemoTake());
+  quick.mutable_take()->clear_colliders();
+  const grpc::Status next = c.Synthesize(quick, &r);
+  EXPECT_TRUE(next.ok()) << next.error_message();
+  EXPECT_TRUE(c.Health().ok());
+}
+
 // Issue 18, item 1: abandoned calls used to keep preparing their meshes (24–27 s each for new
 // 10k-face meshes), holding their slots, so that a well-behaved client then met RESOURCE_EXHAUSTED.
 // Now mesh preparation polls the call's deadline: twelve calls with new meshes and a 200 ms
