@@ -5,6 +5,8 @@
 # naming the input that did it. Safe to run again: corpora are kept, seeds re-copied.
 #   FUZZ_SECONDS   seconds of fuzzing per target (default 60; 0: build, seed and replay only)
 #   FUZZ_TARGETS   which targets (default: all five)
+#   FUZZ_SEED      libFuzzer's random seed (default 1, so that a run is repeatable up to timing;
+#                  0 lets libFuzzer pick one)
 #   BUILD_DIR      the fuzz build (default build-fuzz); corpora in $BUILD_DIR/corpus/<target>,
 #                  crash inputs in $BUILD_DIR/artifacts/<target>, logs in $BUILD_DIR/logs
 #   CC, CXX        default clang-14, clang++-14 (read by CMake on the first configure only)
@@ -15,6 +17,7 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 BUILD_DIR=${BUILD_DIR:-build-fuzz}
 FUZZ_SECONDS=${FUZZ_SECONDS:-60}
+FUZZ_SEED=${FUZZ_SEED:-1}
 TARGETS=${FUZZ_TARGETS:-fuzz_bvh fuzz_mesh fuzz_json fuzz_db fuzz_request}
 DATA=${FINGERSYNTH_DATA_DIR:-$ROOT/../shared/data}
 PY=/usr/bin/python3
@@ -192,7 +195,8 @@ for t in $TARGETS; do
   max_len=$((max_len + 4096 > 65536 ? max_len + 4096 : 65536))
   t0=$(date +%s)
   touch "$B/logs/$t.start"
-  if ASAN_OPTIONS=$asan run_target "$bin" -max_total_time="$FUZZ_SECONDS" -timeout=10 -rss_limit_mb=2048 \
+  if ASAN_OPTIONS=$asan run_target "$bin" -seed="$FUZZ_SEED" -max_total_time="$FUZZ_SECONDS" \
+      -timeout=10 -rss_limit_mb=2048 \
       -max_len="$max_len" -print_final_stats=1 -artifact_prefix="$artifacts/" "$corpus" \
       >"$B/logs/$t.log" 2>&1; then
     done_line=$(grep -E '^#[0-9]+[[:space:]]+DONE' "$B/logs/$t.log" | tail -1 | tr -s ' \t' ' ' || true)
