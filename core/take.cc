@@ -26,8 +26,12 @@ absl::StatusOr<double> GetScale(const Ctx& ctx, const json& obj, const std::stri
                                 double fallback) {
   if (!obj.contains("unit_scale")) return fallback;
   const json& v = obj["unit_scale"];
-  if (!v.is_number() || !std::isfinite(v.get<double>()) || v.get<double>() <= 0) {
-    return ctx.Error(field + ".unit_scale", "must be a finite number > 0 (metres per file unit)");
+  // Micrometres to kilometres per file unit: beyond, no capture means it (1e300 was accepted and
+  // made the output non-finite; found by scripts/probe_reliability.py).
+  constexpr double kMinScale = 1e-6, kMaxScale = 1e3;
+  if (!v.is_number() || !(v.get<double>() >= kMinScale && v.get<double>() <= kMaxScale)) {
+    return ctx.Error(field + ".unit_scale",
+                     "must be a number in [1e-06, 1000] (metres per file unit)");
   }
   return v.get<double>();
 }
